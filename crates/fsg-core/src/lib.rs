@@ -1,0 +1,45 @@
+//! # fsg-core
+//!
+//! The zero-allocation core of fsgslam, after P. Skrzypczyński, *Spatial Uncertainty Management
+//! for Simultaneous Localization and Mapping*. Equation numbers `(n)` are the paper's; section
+//! numbers `§n` are those of `docs/algorithms.md` in the shared reference material.
+//!
+//! No IO lives here: the crate takes scans and odometry as values and returns estimates.
+//! Every buffer is sized at construction; processing a scan allocates nothing.
+
+#![deny(missing_docs)]
+
+pub mod chi2;
+pub mod geometry;
+pub mod scan;
+pub mod segment;
+pub mod sensor;
+
+pub use geometry::Pose2;
+pub use scan::{Beam, Scan, ScanError};
+pub use segment::Segment;
+pub use sensor::{SensorConfig, SensorModel};
+
+/// A configuration parameter out of its domain.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigError {
+    /// Dotted name of the parameter, e.g. `sensor.sigma_phi_deg`.
+    pub parameter: &'static str,
+    /// What is wrong with it.
+    pub reason: &'static str,
+}
+
+impl ConfigError {
+    /// A new error for `parameter`.
+    pub const fn new(parameter: &'static str, reason: &'static str) -> Self {
+        ConfigError { parameter, reason }
+    }
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "invalid parameter {}: {}", self.parameter, self.reason)
+    }
+}
+
+impl std::error::Error for ConfigError {}
