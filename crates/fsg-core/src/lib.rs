@@ -14,6 +14,7 @@ pub mod geometry;
 pub mod scan;
 pub mod segment;
 pub mod sensor;
+pub mod wlsm;
 
 pub use geometry::Pose2;
 pub use scan::{Beam, Scan, ScanError};

@@ -1,0 +1,1094 @@
+//! WLSM: weighted least-squares scan matching with a full 3×3 displacement covariance
+//! (Pfister, Kriechbaum, Roumeliotis and Burdick, ICRA 2002; `docs/algorithms.md` §8), the
+//! "alternative odometry" sensor of the paper's section V.
+//!
+//! Scan 1 (the *reference*) was taken at pose 1, scan 2 (the *current* scan) at pose 2. The
+//! unknown is `x_12 = (T, φ)`, the pose of frame 2 in frame 1 (§8.1). Every iteration
+//!
+//! 1. maps the current points into frame 1 with the estimate, `q_i = R(φ) ²u_i + T`;
+//! 2. projects each `q_i` onto the reference **polyline**: consecutive valid reference points
+//!    joined when their gap is below `g_max` (§8.3), found through an angular index of the
+//!    reference points (no allocation, no tree);
+//! 3. rejects the pair when the distance exceeds the current gate (which shrinks geometrically
+//!    from `gate_initial_m` to `gate_final_m`), when the projection falls beyond the end of a
+//!    polyline (no overlap there), or, once the gate is final, when its normalised residual is
+//!    above the χ² gate;
+//! 4. weights it by the inverse of its error covariance and takes one joint Gauss–Newton step in
+//!    `(T_x, T_y, φ)` with `H_i = [I₂ | J R(φ) ²u_i]` (§8.5, joint form).
+//!
+//! At convergence the covariance is the inverse of the Fisher information of the same cost,
+//! `Σ = (Σ H_iᵀ P_i⁻¹ H_i)⁻¹` (§8.6, full form: the T–φ correlation is kept), additive in frame 1.
+//!
+//! # Error model of a pair (§8.2, §8.4)
+//!
+//! `¹Q` is the covariance of the projected reference point, `(1−s)² Q_a + s² Q_b` for the foot at
+//! fraction `s` of the segment `[a, b]`; `²Q` is `Beam::covariance` of the current point (the
+//! same matrix as §8.2's `Q`). Two models are implemented ([`CorrespondenceModel`]):
+//!
+//! * [`CorrespondenceModel::PointToLine`] (the default): the residual is the signed distance
+//!   along the segment normal `n`, with variance `nᵀ(¹Q + R ²Q Rᵀ)n`. This is the limit of §8.4's
+//!   `P_i = ¹Q + C_i + R ²Q Rᵀ` for a tangent variance `σ_c² → ∞`: it claims no information along
+//!   the surface, where a projection measures nothing. §8.8 found it the most consistent model.
+//! * [`CorrespondenceModel::Uniform`]: Pfister's 2-D residual to the foot point with
+//!   `C_i = (L²/12) t tᵀ` along the tangent `t` of a segment of length `L` (§8.4).
+//!
+//! # Honesty of the covariance (§8.8)
+//!
+//! Both raw covariances are optimistic: adjacent pairs share reference points (their errors are
+//! correlated) and the polyline is itself noisy. The reported covariance is the raw one times a
+//! **fixed** factor, [`WlsmConfig::covariance_inflation`]; its default was measured once by Monte
+//! Carlo on a calibration room (see the field's doc) and is checked, not re-tuned, by the NEES
+//! tests on other scenes. The raw matrix is reported as well.
+//!
+//! # Degeneracy
+//!
+//! The information matrix is analysed in scaled coordinates `(T_x, T_y, ρ φ)`, with `ρ` the RMS
+//! distance of the paired points from the origin of frame 1, so that all three axes are in metres.
+//! An eigenvalue below `degeneracy_ratio` times the largest one marks an unobservable direction
+//! (a featureless corridor leaves the translation along it free): the Gauss–Newton step does not
+//! move along it (the estimate keeps the initial guess there), the result is flagged, and the
+//! covariance along it is at least `degenerate_sigma_m²`, never falsely confident.
+
+use std::f64::consts::PI;
+
+use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector2, Vector3};
+
+use crate::chi2::chi2_quantile;
+use crate::geometry::{rot2, symmetrize3, wrap_angle, Pose2};
+use crate::scan::Scan;
+use crate::ConfigError;
+
+/// How the error of a correspondence is modelled (§8.4, §8.8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CorrespondenceModel {
+    /// Point-to-line: the residual along the segment normal only (tangent variance → ∞).
+    #[default]
+    PointToLine,
+    /// Pfister's 2-D residual to the projected point, with a uniform correspondence error of
+    /// variance `L²/12` along the tangent of a segment of length `L`.
+    Uniform,
+}
+
+impl CorrespondenceModel {
+    /// Degrees of freedom of one residual.
+    #[inline]
+    fn dof(self) -> u32 {
+        match self {
+            CorrespondenceModel::PointToLine => 1,
+            CorrespondenceModel::Uniform => 2,
+        }
+    }
+}
+
+/// Configuration of the WLSM matcher.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WlsmConfig {
+    /// Correspondence-error model. Default: point-to-line, the most consistent in §8.8.
+    pub model: CorrespondenceModel,
+    /// Maximum number of Gauss–Newton iterations. Default 40: §8.7 reports convergence in 5–20
+    /// iterations; the gate schedule needs about 8 of them to reach its final value.
+    pub max_iterations: u32,
+    /// Convergence threshold on the translation step (m). Default 1e-6 m (microslam, §8.5),
+    /// far below the sensor noise.
+    pub tolerance_translation_m: f64,
+    /// Convergence threshold on the rotation step (rad). Default 1e-6 rad (microslam, §8.5).
+    pub tolerance_rotation_rad: f64,
+    /// Convergence threshold on the Mahalanobis length of the step, `√(Δᵀ Λ Δ)` (in standard
+    /// deviations of the estimate; dimensionless). Default 0.01: a step of 1 % of the estimate's
+    /// own uncertainty changes nothing statistically.
+    pub tolerance_mahalanobis: f64,
+    /// Iterations at the final gate after which the pairs are frozen (count). Default 5:
+    /// re-association has settled by then in simulation; freezing ends the limit cycles that a
+    /// pair hopping across the χ² gate or between the segments of a vertex can cause.
+    pub freeze_after: u32,
+    /// Correspondence gate at the first iteration (m). Default 0.5 m: above the error of a
+    /// wheel-odometry or constant-velocity guess between two scans at ≥ 5 Hz.
+    pub gate_initial_m: f64,
+    /// Final correspondence gate (m). Default 0.1 m: twenty times the LMS 200 range σ (eq. 3),
+    /// still excluding most points of other surfaces.
+    pub gate_final_m: f64,
+    /// Factor by which the gate shrinks per iteration, in (0, 1]. Default 0.7 (from 0.5 m to
+    /// 0.1 m in 5 iterations), the "shrinking gate" of §8.3.
+    pub gate_shrink: f64,
+    /// Probability of the χ² gate on the normalised residual of a pair, applied once the gate is
+    /// final; 0 disables it. Default 0.999: rejects mixed pixels and moving objects while losing
+    /// 0.1 % of good pairs.
+    pub chi2_gate_probability: f64,
+    /// Absolute part of the largest gap between consecutive reference points joined into a
+    /// polyline segment (m). Default 0.1 m: no door or person fits through it.
+    pub gap_absolute_m: f64,
+    /// Range-proportional part of the gap, in units of the point spacing `r δθ` of a surface
+    /// seen head-on (dimensionless). Default 5: surfaces up to about 78° of incidence stay joined.
+    pub gap_relative: f64,
+    /// Smallest number of valid points in either scan (count). Default 20.
+    pub min_points: usize,
+    /// Smallest number of accepted pairs (count); fewer means no overlap. Default 20: three
+    /// parameters need a comfortable redundancy for the χ² diagnostics to mean something.
+    pub min_pairs: usize,
+    /// Fixed factor applied to the raw Fisher covariance (dimensionless, ≥ 1). Default 2.0 for
+    /// point-to-line: the raw covariance measured on the calibration room of §8.8 (the
+    /// `wlsm_calibration` test: 8 × 6 m room with a pillar and an oblique wall, 361 beams, the
+    /// LMS 200 model, displacement (0.35 m, 0.12 m, 6°), 200 Monte Carlo runs) gave an average
+    /// NEES of 5.1–5.8 instead of 3 (two seeds; see `docs/wlsm.md`), so 2.0 brings it to ≈ 2.9.
+    /// The Uniform model measured ≈ 18 on the same runs; it would need about 6.
+    pub covariance_inflation: f64,
+    /// Ratio λ_min/λ_max of the scaled information below which a direction counts as
+    /// unobservable (dimensionless). Default 1e-3: a standard deviation 30 times the best one.
+    pub degeneracy_ratio: f64,
+    /// Smallest standard deviation reported along an unobservable direction (m, in the scaled
+    /// coordinates of the module docs). Default 1 m: ten times a typical inter-scan motion, so
+    /// that any fusion prefers other information along it.
+    pub degenerate_sigma_m: f64,
+}
+
+impl Default for WlsmConfig {
+    fn default() -> Self {
+        WlsmConfig {
+            model: CorrespondenceModel::PointToLine,
+            max_iterations: 40,
+            tolerance_translation_m: 1e-6,
+            tolerance_rotation_rad: 1e-6,
+            tolerance_mahalanobis: 0.01,
+            freeze_after: 5,
+            gate_initial_m: 0.5,
+            gate_final_m: 0.1,
+            gate_shrink: 0.7,
+            chi2_gate_probability: 0.999,
+            gap_absolute_m: 0.1,
+            gap_relative: 5.0,
+            min_points: 20,
+            min_pairs: 20,
+            covariance_inflation: 2.0,
+            degeneracy_ratio: 1e-3,
+            degenerate_sigma_m: 1.0,
+        }
+    }
+}
+
+fn positive(v: f64) -> bool {
+    v.is_finite() && v > 0.0
+}
+
+impl WlsmConfig {
+    /// Checks that every parameter is in its domain.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.max_iterations == 0 {
+            return Err(ConfigError::new("wlsm.max_iterations", "must be ≥ 1"));
+        }
+        if !positive(self.tolerance_translation_m) {
+            return Err(ConfigError::new(
+                "wlsm.tolerance_translation_m",
+                "must be finite and > 0",
+            ));
+        }
+        if !positive(self.tolerance_rotation_rad) {
+            return Err(ConfigError::new(
+                "wlsm.tolerance_rotation_rad",
+                "must be finite and > 0",
+            ));
+        }
+        if !positive(self.tolerance_mahalanobis) {
+            return Err(ConfigError::new(
+                "wlsm.tolerance_mahalanobis",
+                "must be finite and > 0",
+            ));
+        }
+        if !positive(self.gate_final_m) {
+            return Err(ConfigError::new(
+                "wlsm.gate_final_m",
+                "must be finite and > 0",
+            ));
+        }
+        if !(positive(self.gate_initial_m) && self.gate_initial_m >= self.gate_final_m) {
+            return Err(ConfigError::new(
+                "wlsm.gate_initial_m",
+                "must be finite and ≥ gate_final_m",
+            ));
+        }
+        if !(self.gate_shrink > 0.0 && self.gate_shrink <= 1.0) {
+            return Err(ConfigError::new("wlsm.gate_shrink", "must be in (0, 1]"));
+        }
+        if !(self.chi2_gate_probability >= 0.0 && self.chi2_gate_probability < 1.0) {
+            return Err(ConfigError::new(
+                "wlsm.chi2_gate_probability",
+                "must be in [0, 1)",
+            ));
+        }
+        if !(self.gap_absolute_m.is_finite() && self.gap_absolute_m >= 0.0) {
+            return Err(ConfigError::new(
+                "wlsm.gap_absolute_m",
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !(self.gap_relative.is_finite() && self.gap_relative >= 0.0) {
+            return Err(ConfigError::new(
+                "wlsm.gap_relative",
+                "must be finite and ≥ 0",
+            ));
+        }
+        if self.gap_absolute_m == 0.0 && self.gap_relative == 0.0 {
+            return Err(ConfigError::new(
+                "wlsm.gap_absolute_m",
+                "both gap terms are zero: no polyline",
+            ));
+        }
+        if self.min_points < 3 {
+            return Err(ConfigError::new("wlsm.min_points", "must be ≥ 3"));
+        }
+        if self.min_pairs < 3 {
+            return Err(ConfigError::new(
+                "wlsm.min_pairs",
+                "must be ≥ 3 (three unknowns)",
+            ));
+        }
+        if !(self.covariance_inflation.is_finite() && self.covariance_inflation >= 1.0) {
+            return Err(ConfigError::new(
+                "wlsm.covariance_inflation",
+                "must be finite and ≥ 1",
+            ));
+        }
+        if !(self.degeneracy_ratio.is_finite()
+            && self.degeneracy_ratio > 0.0
+            && self.degeneracy_ratio < 1.0)
+        {
+            return Err(ConfigError::new(
+                "wlsm.degeneracy_ratio",
+                "must be in (0, 1)",
+            ));
+        }
+        if !positive(self.degenerate_sigma_m) {
+            return Err(ConfigError::new(
+                "wlsm.degenerate_sigma_m",
+                "must be finite and > 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Why a match could not be computed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MatchError {
+    /// A scan has more beams than the matcher was built for.
+    TooManyBeams {
+        /// Beams in the scan.
+        got: usize,
+        /// Capacity of the matcher.
+        capacity: usize,
+    },
+    /// Too few valid, finite points in a scan.
+    TooFewPoints {
+        /// Valid points of the reference scan (count).
+        reference: usize,
+        /// Valid points of the current scan (count).
+        current: usize,
+        /// Required (count).
+        required: usize,
+    },
+    /// The initial guess is not finite.
+    NonFiniteGuess,
+    /// Too few pairs passed the gates: the scans do not overlap (under this guess).
+    NoOverlap {
+        /// Pairs accepted at the failing iteration (count).
+        pairs: usize,
+        /// Required (count).
+        required: usize,
+    },
+    /// The iteration produced a non-finite estimate, or the information matrix vanished.
+    Diverged,
+    /// [`Matcher::match_to_reference`] was called before any reference was set.
+    NoReference,
+}
+
+impl std::fmt::Display for MatchError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MatchError::TooManyBeams { got, capacity } => {
+                write!(
+                    f,
+                    "scan has {got} beams, the matcher was built for {capacity}"
+                )
+            }
+            MatchError::TooFewPoints {
+                reference,
+                current,
+                required,
+            } => write!(
+                f,
+                "too few valid points (reference {reference}, current {current}, need {required})"
+            ),
+            MatchError::NonFiniteGuess => write!(f, "initial guess is not finite"),
+            MatchError::NoOverlap { pairs, required } => {
+                write!(f, "scans do not overlap: {pairs} pairs, need {required}")
+            }
+            MatchError::Diverged => write!(f, "scan matching diverged"),
+            MatchError::NoReference => write!(f, "no reference scan set"),
+        }
+    }
+}
+
+impl std::error::Error for MatchError {}
+
+/// The result of one match, with its diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Match {
+    /// `x_12`: pose of the current scan's robot frame in the reference one (m, rad).
+    pub displacement: Pose2,
+    /// Covariance of `x_12`, additive in frame 1, inflated by the configured factor
+    /// (m², m·rad, rad²). Convert with `geometry::additive_to_differential` for SPmodel use.
+    pub covariance: Matrix3<f64>,
+    /// The raw Fisher covariance `(Σ Hᵀ P⁻¹ H)⁻¹`, before inflation (m², m·rad, rad²).
+    pub raw_covariance: Matrix3<f64>,
+    /// Gauss–Newton iterations run (count).
+    pub iterations: u32,
+    /// Pairs used in the final iteration (count).
+    pub pairs: usize,
+    /// Valid points of the current scan (count); `pairs / current_points` is the overlap.
+    pub current_points: usize,
+    /// Mean normalised squared residual per degree of freedom of the final pairs
+    /// (dimensionless; ≈ 1 when the noise model fits the data).
+    pub mean_chi2: f64,
+    /// RMS of the residual distances of the final pairs (m).
+    pub residual_rms_m: f64,
+    /// True when the step fell below the tolerances with the gate at its final value.
+    pub converged: bool,
+    /// True when a direction is unobservable (see the module docs).
+    pub degenerate: bool,
+    /// Unit eigenvector of the smallest eigenvalue of the information, in the scaled coordinates
+    /// `(T_x, T_y, ρ φ)` (m, m, m): the least constrained direction.
+    pub weakest_direction: Vector3<f64>,
+    /// λ_min / λ_max of the scaled information (dimensionless; small means ill-conditioned).
+    pub information_ratio: f64,
+    /// ρ, the RMS distance of the paired points from the origin of frame 1 (m).
+    pub rotation_scale_m: f64,
+}
+
+/// One accepted correspondence of the last iteration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pair {
+    /// Index of the current point among the valid points of the current scan.
+    pub current: u32,
+    /// Index of the reference segment (its first vertex among the valid reference points).
+    pub segment: u32,
+    /// Position of the foot along the segment, in [0, 1] (dimensionless).
+    pub s: f64,
+    /// Distance from the mapped current point to the segment's line (m).
+    pub distance: f64,
+    /// Normalised squared residual (dimensionless).
+    pub chi2: f64,
+}
+
+/// The WLSM matcher. Every buffer is sized at construction: matching allocates nothing.
+#[derive(Debug, Clone)]
+pub struct Matcher {
+    config: WlsmConfig,
+    chi2_gate: f64,
+    capacity: usize,
+    // Reference, compacted to its valid points in beam order.
+    ref_pts: Vec<Vector2<f64>>,
+    ref_cov: Vec<Matrix2<f64>>,
+    /// `joined[k]`: vertex k and k+1 form a segment.
+    joined: Vec<bool>,
+    /// Unit tangent and length of segment k (meaningful when `joined[k]`).
+    seg_dir: Vec<Vector2<f64>>,
+    seg_len: Vec<f64>,
+    /// Vertex indices sorted by their angle about the origin of frame 1, and those angles.
+    order: Vec<u32>,
+    sorted_angle: Vec<f64>,
+    /// Largest angle any segment subtends at the origin (rad).
+    seg_span_max: f64,
+    has_reference: bool,
+    // Current scan, compacted.
+    cur_pts: Vec<Vector2<f64>>,
+    cur_cov: Vec<Matrix2<f64>>,
+    pairs: Vec<Pair>,
+}
+
+/// Squared distance of `q` to the segment from `a` along unit `t` with length `len`, and the
+/// unclamped fraction of the foot.
+#[inline]
+fn segment_distance2(q: &Vector2<f64>, a: &Vector2<f64>, t: &Vector2<f64>, len: f64) -> (f64, f64) {
+    let d = q - a;
+    let along = d.dot(t);
+    let s = along / len;
+    let sc = s.clamp(0.0, 1.0) * len;
+    let e = d - t * sc;
+    (e.norm_squared(), s)
+}
+
+impl Matcher {
+    /// A matcher for scans of at most `capacity` beams.
+    pub fn new(config: WlsmConfig, capacity: usize) -> Result<Self, ConfigError> {
+        config.validate()?;
+        if capacity == 0 {
+            return Err(ConfigError::new("wlsm.capacity", "must be ≥ 1"));
+        }
+        let chi2_gate = if config.chi2_gate_probability > 0.0 {
+            chi2_quantile(config.chi2_gate_probability, config.model.dof())
+        } else {
+            f64::INFINITY
+        };
+        Ok(Matcher {
+            config,
+            chi2_gate,
+            capacity,
+            ref_pts: Vec::with_capacity(capacity),
+            ref_cov: Vec::with_capacity(capacity),
+            joined: Vec::with_capacity(capacity),
+            seg_dir: Vec::with_capacity(capacity),
+            seg_len: Vec::with_capacity(capacity),
+            order: Vec::with_capacity(capacity),
+            sorted_angle: Vec::with_capacity(capacity),
+            seg_span_max: 0.0,
+            has_reference: false,
+            cur_pts: Vec::with_capacity(capacity),
+            cur_cov: Vec::with_capacity(capacity),
+            pairs: Vec::with_capacity(capacity),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &WlsmConfig {
+        &self.config
+    }
+
+    /// The largest scan (beams) the matcher accepts.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// The pairs accepted in the last iteration of the last match.
+    pub fn pairs(&self) -> &[Pair] {
+        &self.pairs
+    }
+
+    /// Valid reference points of the current reference (robot frame of scan 1, m).
+    pub fn reference_points(&self) -> &[Vector2<f64>] {
+        &self.ref_pts
+    }
+
+    /// Matches `current` against `reference`: `set_reference` then `match_to_reference`.
+    pub fn match_scans(
+        &mut self,
+        reference: &Scan,
+        current: &Scan,
+        initial_guess: &Pose2,
+    ) -> Result<Match, MatchError> {
+        self.set_reference(reference)?;
+        self.match_to_reference(current, initial_guess)
+    }
+
+    /// True when a reference scan is set.
+    pub fn has_reference(&self) -> bool {
+        self.has_reference
+    }
+
+    /// Forgets the reference.
+    pub fn clear_reference(&mut self) {
+        self.has_reference = false;
+    }
+
+    /// Prepares `reference` as scan 1: its polyline (§8.3) and angular index. It stays the
+    /// reference for every following [`Matcher::match_to_reference`] until replaced.
+    pub fn set_reference(&mut self, reference: &Scan) -> Result<(), MatchError> {
+        self.has_reference = false;
+        if reference.len() > self.capacity {
+            return Err(MatchError::TooManyBeams {
+                got: reference.len(),
+                capacity: self.capacity,
+            });
+        }
+        self.ref_pts.clear();
+        self.ref_cov.clear();
+        self.joined.clear();
+        self.seg_dir.clear();
+        self.seg_len.clear();
+        self.order.clear();
+        self.sorted_angle.clear();
+        self.seg_span_max = 0.0;
+        let step = if reference.angle_increment.is_finite() {
+            reference.angle_increment.abs()
+        } else {
+            0.0
+        };
+        // (beam index, range) of the last kept vertex.
+        let mut last: Option<(usize, f64)> = None;
+        for (i, b) in reference.beams().iter().enumerate() {
+            if !(b.is_valid()
+                && b.point.x.is_finite()
+                && b.point.y.is_finite()
+                && b.range.is_finite())
+            {
+                continue;
+            }
+            if !(b.covariance.iter().all(|v| v.is_finite())) {
+                continue;
+            }
+            if let Some((li, lr)) = last {
+                let k = self.ref_pts.len() - 1;
+                let d = b.point - self.ref_pts[k];
+                let len = d.norm();
+                let skipped = (i - li) as f64;
+                let gap = self.config.gap_absolute_m
+                    + self.config.gap_relative * lr.min(b.range) * step * skipped;
+                // At most one invalid beam may lie in between; a longer dropout breaks the polyline.
+                if i - li <= 2 && len <= gap && len > 1e-9 {
+                    self.joined[k] = true;
+                    self.seg_dir[k] = d / len;
+                    self.seg_len[k] = len;
+                }
+            }
+            self.ref_pts.push(b.point);
+            self.ref_cov.push(b.covariance);
+            self.joined.push(false);
+            self.seg_dir.push(Vector2::zeros());
+            self.seg_len.push(0.0);
+            last = Some((i, b.range));
+        }
+        let n = self.ref_pts.len();
+        for k in 0..n {
+            self.order.push(k as u32);
+        }
+        {
+            let pts = &self.ref_pts;
+            self.order.sort_unstable_by(|&a, &b| {
+                let pa = pts[a as usize];
+                let pb = pts[b as usize];
+                pa.y.atan2(pa.x)
+                    .total_cmp(&pb.y.atan2(pb.x))
+                    .then(a.cmp(&b))
+            });
+        }
+        for &k in &self.order {
+            let p = self.ref_pts[k as usize];
+            self.sorted_angle.push(p.y.atan2(p.x));
+        }
+        for k in 0..n.saturating_sub(1) {
+            if self.joined[k] {
+                let a = self.ref_pts[k];
+                let b = self.ref_pts[k + 1];
+                let span = wrap_angle(b.y.atan2(b.x) - a.y.atan2(a.x)).abs();
+                self.seg_span_max = self.seg_span_max.max(span);
+            }
+        }
+        self.has_reference = true;
+        Ok(())
+    }
+
+    /// Closest reference segment to `q` within `gate` (m): (segment, unclamped s, distance²).
+    fn closest_segment(&self, q: &Vector2<f64>, gate: f64) -> Option<(usize, f64, f64)> {
+        let rho = q.norm();
+        let half = if gate >= rho {
+            PI
+        } else {
+            (gate / rho).asin() + self.seg_span_max + 1e-9
+        };
+        let mut best: Option<(usize, f64, f64)> = None;
+        let mut best_d2 = gate * gate;
+        let mut visit = |lo: usize, hi: usize, best: &mut Option<(usize, f64, f64)>| {
+            for &v in &self.order[lo..hi] {
+                let v = v as usize;
+                // The segments on both sides of vertex v.
+                let first = v.saturating_sub(1);
+                for k in first..=v {
+                    if !self.joined[k] {
+                        continue;
+                    }
+                    let (d2, s) =
+                        segment_distance2(q, &self.ref_pts[k], &self.seg_dir[k], self.seg_len[k]);
+                    if d2 < best_d2 || (d2 == best_d2 && best.is_some_and(|b| k < b.0)) {
+                        best_d2 = d2;
+                        *best = Some((k, s, d2));
+                    }
+                }
+            }
+        };
+        let n = self.order.len();
+        if half >= PI {
+            visit(0, n, &mut best);
+        } else {
+            let alpha = q.y.atan2(q.x);
+            let lo = alpha - half;
+            let hi = alpha + half;
+            let lower = |x: f64| self.sorted_angle.partition_point(|&a| a < x);
+            let upper = |x: f64| self.sorted_angle.partition_point(|&a| a <= x);
+            if lo < -PI {
+                visit(0, upper(hi), &mut best);
+                visit(lower(lo + 2.0 * PI), n, &mut best);
+            } else if hi > PI {
+                visit(lower(lo), n, &mut best);
+                visit(0, upper(hi - 2.0 * PI), &mut best);
+            } else {
+                let (a, b) = (lower(lo), upper(hi));
+                visit(a, b.max(a), &mut best);
+            }
+        }
+        best
+    }
+
+    /// Matches `current` against the reference set last, starting from `initial_guess` (the
+    /// prior estimate of `x_12`).
+    pub fn match_to_reference(
+        &mut self,
+        current: &Scan,
+        initial_guess: &Pose2,
+    ) -> Result<Match, MatchError> {
+        if !self.has_reference {
+            return Err(MatchError::NoReference);
+        }
+        if current.len() > self.capacity {
+            return Err(MatchError::TooManyBeams {
+                got: current.len(),
+                capacity: self.capacity,
+            });
+        }
+        if !initial_guess.is_finite() {
+            return Err(MatchError::NonFiniteGuess);
+        }
+        self.cur_pts.clear();
+        self.cur_cov.clear();
+        for b in current.beams() {
+            if b.is_valid()
+                && b.point.x.is_finite()
+                && b.point.y.is_finite()
+                && b.covariance.iter().all(|v| v.is_finite())
+            {
+                self.cur_pts.push(b.point);
+                self.cur_cov.push(b.covariance);
+            }
+        }
+        let cfg = self.config;
+        let segments = self.joined.iter().filter(|&&j| j).count();
+        if self.ref_pts.len() < cfg.min_points
+            || self.cur_pts.len() < cfg.min_points
+            || segments < 2
+        {
+            return Err(MatchError::TooFewPoints {
+                reference: self.ref_pts.len(),
+                current: self.cur_pts.len(),
+                required: cfg.min_points,
+            });
+        }
+
+        let mut x = Vector3::new(initial_guess.x, initial_guess.y, initial_guess.phi);
+        let mut gate = cfg.gate_initial_m;
+        let mut converged = false;
+        let mut iterations = 0;
+        let mut acc = Accumulated::default();
+        let mut final_iterations = 0;
+        for it in 0..cfg.max_iterations {
+            iterations = it + 1;
+            let gate_final = gate <= cfg.gate_final_m;
+            // Re-associating at every step can cycle (a pair hopping across the χ² gate or
+            // between the two segments of a vertex): after a few steps at the final gate the
+            // pairs are frozen, and Gauss–Newton converges on that fixed set.
+            let frozen = final_iterations >= cfg.freeze_after;
+            acc = self.accumulate(&x, gate, gate_final, frozen);
+            if gate_final {
+                final_iterations += 1;
+            }
+            if acc.pairs < cfg.min_pairs {
+                return Err(MatchError::NoOverlap {
+                    pairs: acc.pairs,
+                    required: cfg.min_pairs,
+                });
+            }
+            let analysis = analyse(&acc, cfg.degeneracy_ratio).ok_or(MatchError::Diverged)?;
+            let step = analysis.step(&acc.gradient);
+            if !(step.iter().all(|v| v.is_finite())) {
+                return Err(MatchError::Diverged);
+            }
+            if std::env::var_os("WLSM_DEBUG").is_some() {
+                eprintln!(
+                    "it {it} gate {gate:.3} pairs {} step {:.3e} {:.3e} chi {:.3}",
+                    acc.pairs,
+                    step.fixed_rows::<2>(0).norm(),
+                    step[2],
+                    acc.chi2
+                );
+            }
+            x += step;
+            x[2] = wrap_angle(x[2]);
+            let m2 = |v: &Vector3<f64>| (v.transpose() * acc.information * v)[0];
+            let small = (step.fixed_rows::<2>(0).norm() < cfg.tolerance_translation_m
+                && step[2].abs() < cfg.tolerance_rotation_rad)
+                || m2(&step) < cfg.tolerance_mahalanobis * cfg.tolerance_mahalanobis;
+            if gate_final && small {
+                converged = true;
+                break;
+            }
+            gate = (gate * cfg.gate_shrink).max(cfg.gate_final_m);
+        }
+        let analysis = analyse(&acc, cfg.degeneracy_ratio).ok_or(MatchError::Diverged)?;
+        let mut raw = analysis.covariance(cfg.degenerate_sigma_m);
+        symmetrize3(&mut raw);
+        if !raw.iter().all(|v| v.is_finite()) || !x.iter().all(|v| v.is_finite()) {
+            return Err(MatchError::Diverged);
+        }
+        let dof = f64::from(cfg.model.dof());
+        let n = acc.pairs as f64;
+        Ok(Match {
+            displacement: Pose2::new(x[0], x[1], x[2]),
+            covariance: raw * cfg.covariance_inflation,
+            raw_covariance: raw,
+            iterations,
+            pairs: acc.pairs,
+            current_points: self.cur_pts.len(),
+            mean_chi2: acc.chi2 / (n * dof),
+            residual_rms_m: (acc.dist2 / n).sqrt(),
+            converged,
+            degenerate: analysis.degenerate,
+            weakest_direction: analysis.weakest,
+            information_ratio: analysis.ratio,
+            rotation_scale_m: analysis.scale,
+        })
+    }
+
+    /// One pass at estimate `x`: new correspondences within `gate` (with the χ² gate when
+    /// `chi2_active`), or, when `frozen`, the pairs of the previous pass kept as they are.
+    fn accumulate(
+        &mut self,
+        x: &Vector3<f64>,
+        gate: f64,
+        chi2_active: bool,
+        frozen: bool,
+    ) -> Accumulated {
+        let r = rot2(x[2]);
+        let t = Vector2::new(x[0], x[1]);
+        let mut acc = Accumulated::default();
+        if frozen {
+            for j in 0..self.pairs.len() {
+                let p = self.pairs[j];
+                let i = p.current as usize;
+                let k = p.segment as usize;
+                let ru = r * self.cur_pts[i];
+                let q = ru + t;
+                let (_, s) =
+                    segment_distance2(&q, &self.ref_pts[k], &self.seg_dir[k], self.seg_len[k]);
+                if let Some(terms) = self.pair_terms(i, k, s, &r, &ru, &q) {
+                    acc.add(&terms, &q);
+                    self.pairs[j] = Pair {
+                        s: s.clamp(0.0, 1.0),
+                        distance: terms.dist2.sqrt(),
+                        chi2: terms.chi2,
+                        ..p
+                    };
+                }
+            }
+            return acc;
+        }
+        self.pairs.clear();
+        for i in 0..self.cur_pts.len() {
+            let ru = r * self.cur_pts[i];
+            let q = ru + t;
+            let Some((k, s, _)) = self.closest_segment(&q, gate) else {
+                continue;
+            };
+            // Beyond the end of a polyline: nothing there to pair with (§8.3).
+            let starts = k == 0 || !self.joined[k - 1];
+            let ends = k + 1 >= self.joined.len() || !self.joined[k + 1];
+            if (s < 0.0 && starts) || (s > 1.0 && ends) {
+                continue;
+            }
+            let Some(terms) = self.pair_terms(i, k, s, &r, &ru, &q) else {
+                continue;
+            };
+            if chi2_active && terms.chi2 > self.chi2_gate {
+                continue;
+            }
+            acc.add(&terms, &q);
+            self.pairs.push(Pair {
+                current: i as u32,
+                segment: k as u32,
+                s: s.clamp(0.0, 1.0),
+                distance: terms.dist2.sqrt(),
+                chi2: terms.chi2,
+            });
+        }
+        acc
+    }
+
+    /// Information, gradient and χ² of current point `i` paired with reference segment `k` at
+    /// foot fraction `s` (unclamped), with `ru = R(φ) ²u_i` and `q = ru + T`.
+    #[inline]
+    fn pair_terms(
+        &self,
+        i: usize,
+        k: usize,
+        s: f64,
+        r: &Matrix2<f64>,
+        ru: &Vector2<f64>,
+        q: &Vector2<f64>,
+    ) -> Option<PairTerms> {
+        let sc = s.clamp(0.0, 1.0);
+        let a = self.ref_pts[k];
+        let tan = self.seg_dir[k];
+        // ¹Q of the foot point, and ²Q rotated into frame 1 (§8.4).
+        let q1 = self.ref_cov[k] * ((1.0 - sc) * (1.0 - sc)) + self.ref_cov[k + 1] * (sc * sc);
+        let q2 = r * self.cur_cov[i] * r.transpose();
+        // ∂q/∂φ = J R u.
+        let g = Vector2::new(-ru.y, ru.x);
+        match self.config.model {
+            CorrespondenceModel::PointToLine => {
+                let nrm = Vector2::new(-tan.y, tan.x);
+                let e = nrm.dot(&(a - q));
+                let var = (nrm.transpose() * (q1 + q2) * nrm)[0];
+                if !(var > 0.0 && var.is_finite()) {
+                    return None;
+                }
+                let w = 1.0 / var;
+                let h = Vector3::new(nrm.x, nrm.y, nrm.dot(&g));
+                Some(PairTerms {
+                    information: h * h.transpose() * w,
+                    gradient: h * (e * w),
+                    chi2: e * e * w,
+                    dist2: e * e,
+                })
+            }
+            CorrespondenceModel::Uniform => {
+                let len = self.seg_len[k];
+                let foot = a + tan * (sc * len);
+                let eps = foot - q;
+                let p = q1 + q2 + tan * tan.transpose() * (len * len / 12.0);
+                let w = p.try_inverse()?;
+                let chi2 = (eps.transpose() * w * eps)[0];
+                if !chi2.is_finite() {
+                    return None;
+                }
+                // H = [I₂ | g]: HᵀWH and HᵀWε written out.
+                let wg = w * g;
+                let mut info = Matrix3::zeros();
+                info.fixed_view_mut::<2, 2>(0, 0).copy_from(&w);
+                info.fixed_view_mut::<2, 1>(0, 2).copy_from(&wg);
+                info.fixed_view_mut::<1, 2>(2, 0).copy_from(&wg.transpose());
+                info[(2, 2)] = g.dot(&wg);
+                let we = w * eps;
+                Some(PairTerms {
+                    information: info,
+                    gradient: Vector3::new(we.x, we.y, g.dot(&we)),
+                    chi2,
+                    dist2: eps.norm_squared(),
+                })
+            }
+        }
+    }
+}
+
+/// The contribution of one pair to the normal equations.
+struct PairTerms {
+    information: Matrix3<f64>,
+    gradient: Vector3<f64>,
+    chi2: f64,
+    dist2: f64,
+}
+
+/// Normal equations and statistics of one pass.
+#[derive(Debug, Clone, Copy, Default)]
+struct Accumulated {
+    information: Matrix3<f64>,
+    gradient: Vector3<f64>,
+    pairs: usize,
+    chi2: f64,
+    dist2: f64,
+    radius2: f64,
+}
+
+impl Accumulated {
+    #[inline]
+    fn add(&mut self, t: &PairTerms, q: &Vector2<f64>) {
+        self.information += t.information;
+        self.gradient += t.gradient;
+        self.pairs += 1;
+        self.chi2 += t.chi2;
+        self.dist2 += t.dist2;
+        self.radius2 += q.norm_squared();
+    }
+}
+
+/// Eigen-analysis of the information in scaled coordinates.
+struct Analysis {
+    /// Scaled information `D Λ D`, `D = diag(1, 1, 1/ρ)`, as eigenvalues and eigenvectors.
+    values: Vector3<f64>,
+    vectors: Matrix3<f64>,
+    /// Eigenvalues at or above this are observable.
+    floor: f64,
+    scale: f64,
+    degenerate: bool,
+    weakest: Vector3<f64>,
+    ratio: f64,
+}
+
+fn analyse(acc: &Accumulated, degeneracy_ratio: f64) -> Option<Analysis> {
+    let scale = (acc.radius2 / acc.pairs.max(1) as f64).sqrt().max(1e-3);
+    let d = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / scale));
+    let scaled = d * acc.information * d;
+    if !scaled.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let eig = SymmetricEigen::new(scaled);
+    let (mut imin, mut imax) = (0, 0);
+    for i in 1..3 {
+        if eig.eigenvalues[i] < eig.eigenvalues[imin] {
+            imin = i;
+        }
+        if eig.eigenvalues[i] > eig.eigenvalues[imax] {
+            imax = i;
+        }
+    }
+    let lmax = eig.eigenvalues[imax];
+    if !(lmax > 0.0 && lmax.is_finite()) {
+        return None;
+    }
+    let lmin = eig.eigenvalues[imin];
+    let floor = degeneracy_ratio * lmax;
+    let mut weakest: Vector3<f64> = eig.eigenvectors.column(imin).into();
+    // A deterministic sign: largest component positive.
+    let big = weakest.iamax();
+    if weakest[big] < 0.0 {
+        weakest = -weakest;
+    }
+    Some(Analysis {
+        values: eig.eigenvalues,
+        vectors: eig.eigenvectors,
+        floor,
+        scale,
+        degenerate: lmin < floor,
+        weakest,
+        ratio: lmin.max(0.0) / lmax,
+    })
+}
+
+impl Analysis {
+    fn unscale(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / self.scale))
+    }
+
+    /// Gauss–Newton step `Λ⁻¹ g` restricted to the observable eigen-directions.
+    fn step(&self, gradient: &Vector3<f64>) -> Vector3<f64> {
+        let d = self.unscale();
+        let g = d * gradient;
+        let mut s = Vector3::zeros();
+        for i in 0..3 {
+            let l = self.values[i];
+            if l >= self.floor {
+                let v = self.vectors.column(i);
+                s += v * (v.dot(&g) / l);
+            }
+        }
+        d * s
+    }
+
+    /// `Λ⁻¹`, with at least `sigma²` (scaled m²) along unobservable eigen-directions.
+    fn covariance(&self, sigma: f64) -> Matrix3<f64> {
+        let d = self.unscale();
+        let mut c = Matrix3::zeros();
+        for i in 0..3 {
+            let l = self.values[i];
+            let var = if l >= self.floor {
+                1.0 / l
+            } else {
+                (1.0 / l.max(1e-300)).max(sigma * sigma)
+            };
+            let var = var.min(1e12);
+            let v = self.vectors.column(i);
+            c += v * v.transpose() * var;
+        }
+        d * c * d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_validation_catches_bad_values() {
+        assert!(WlsmConfig::default().validate().is_ok());
+        let bad = [
+            WlsmConfig {
+                max_iterations: 0,
+                ..Default::default()
+            },
+            WlsmConfig {
+                gate_final_m: f64::NAN,
+                ..Default::default()
+            },
+            WlsmConfig {
+                gate_initial_m: 0.01,
+                ..Default::default()
+            },
+            WlsmConfig {
+                gate_shrink: 1.5,
+                ..Default::default()
+            },
+            WlsmConfig {
+                chi2_gate_probability: 1.0,
+                ..Default::default()
+            },
+            WlsmConfig {
+                covariance_inflation: 0.5,
+                ..Default::default()
+            },
+            WlsmConfig {
+                degeneracy_ratio: 0.0,
+                ..Default::default()
+            },
+            WlsmConfig {
+                min_pairs: 2,
+                ..Default::default()
+            },
+        ];
+        for c in bad {
+            assert!(c.validate().is_err(), "{c:?}");
+            assert!(Matcher::new(c, 10).is_err());
+        }
+        assert!(Matcher::new(WlsmConfig::default(), 0).is_err());
+    }
+
+    #[test]
+    fn segment_distance_is_the_point_to_segment_distance() {
+        let a = Vector2::new(1.0, 0.0);
+        let t = Vector2::new(0.0, 1.0);
+        let (d2, s) = segment_distance2(&Vector2::new(1.5, 0.5), &a, &t, 2.0);
+        assert!((d2 - 0.25).abs() < 1e-12 && (s - 0.25).abs() < 1e-12);
+        let (d2, s) = segment_distance2(&Vector2::new(1.0, 3.0), &a, &t, 2.0);
+        assert!((d2 - 1.0).abs() < 1e-12 && (s - 1.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn step_and_covariance_invert_a_regular_information() {
+        let m = Matrix3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
+        let acc = Accumulated {
+            information: m,
+            gradient: Vector3::new(1.0, -2.0, 0.5),
+            pairs: 10,
+            radius2: 40.0,
+            ..Default::default()
+        };
+        let a = analyse(&acc, 1e-6).unwrap();
+        assert!(!a.degenerate);
+        let inv = m.try_inverse().unwrap();
+        assert!((a.covariance(1.0) - inv).norm() < 1e-10);
+        assert!((a.step(&acc.gradient) - inv * acc.gradient).norm() < 1e-10);
+    }
+
+    #[test]
+    fn a_null_direction_is_flagged_and_left_alone() {
+        // No information along x at all.
+        let m = Matrix3::new(0.0, 0.0, 0.0, 0.0, 3.0, 0.2, 0.0, 0.2, 2.0);
+        let acc = Accumulated {
+            information: m,
+            gradient: Vector3::new(1.0, -2.0, 0.5),
+            pairs: 10,
+            radius2: 10.0,
+            ..Default::default()
+        };
+        let a = analyse(&acc, 1e-3).unwrap();
+        assert!(a.degenerate);
+        assert!(a.weakest[0] > 0.999);
+        assert!(a.step(&acc.gradient)[0].abs() < 1e-12);
+        let c = a.covariance(1.0);
+        assert!(c[(0, 0)] >= 1.0);
+        assert!(c.iter().all(|v| v.is_finite()));
+    }
+}
