@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use wlsm_common::*;
 
-const RUNS: usize = 200;
+const RUNS: usize = 400;
 
 /// Average raw NEES, average NEES with the configured inflation, and RMS errors.
 fn monte_carlo(config: WlsmConfig, seed: u64) -> (f64, f64, [f64; 3]) {
@@ -27,11 +27,25 @@ fn monte_carlo(config: WlsmConfig, seed: u64) -> (f64, f64, [f64; 3]) {
     let mut sq = [0.0; 3];
     let mut converged = 0;
     for _ in 0..RUNS {
-        let p1 = Pose2::new(
-            2.0 + rng.gen_range(-0.3..0.3),
-            2.5 + rng.gen_range(-0.3..0.3),
-            rng.gen_range(-0.5..0.5),
-        );
+        // Anywhere in the room at least 0.6 m from the walls and the pillar, any heading.
+        let p1 = loop {
+            let p = Pose2::new(
+                rng.gen_range(0.6..6.5),
+                rng.gen_range(0.6..5.0),
+                rng.gen_range(-3.1..3.1),
+            );
+            let q = p.compose(&truth);
+            let clear = |x: f64, y: f64| !(4.4..6.0).contains(&x) || !(1.4..3.0).contains(&y);
+            if clear(p.x, p.y)
+                && clear(q.x, q.y)
+                && q.x > 0.6
+                && q.x < 7.4
+                && q.y > 0.6
+                && q.y < 5.4
+            {
+                break p;
+            }
+        };
         let p2 = p1.compose(&truth);
         scan_at(
             &world,

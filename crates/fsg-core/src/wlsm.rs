@@ -120,17 +120,23 @@ pub struct WlsmConfig {
     /// Range-proportional part of the gap, in units of the point spacing `r δθ` of a surface
     /// seen head-on (dimensionless). Default 5: surfaces up to about 78° of incidence stay joined.
     pub gap_relative: f64,
+    /// Arc length of the reference polyline over which the surface tangent of a segment is
+    /// fitted (m); 0 uses the segment itself. Default 0.3 m: with the LMS 200's 5 mm noise the
+    /// tangent is then good to about 1° at 1 m range, and a corner is still resolved (the window
+    /// shrinks where the points do not fit one line).
+    pub tangent_window_m: f64,
     /// Smallest number of valid points in either scan (count). Default 20.
     pub min_points: usize,
     /// Smallest number of accepted pairs (count); fewer means no overlap. Default 20: three
     /// parameters need a comfortable redundancy for the χ² diagnostics to mean something.
     pub min_pairs: usize,
-    /// Fixed factor applied to the raw Fisher covariance (dimensionless, ≥ 1). Default 2.0 for
-    /// point-to-line: the raw covariance measured on the calibration room of §8.8 (the
-    /// `wlsm_calibration` test: 8 × 6 m room with a pillar and an oblique wall, 361 beams, the
-    /// LMS 200 model, displacement (0.35 m, 0.12 m, 6°), 200 Monte Carlo runs) gave an average
-    /// NEES of 5.1–5.8 instead of 3 (two seeds; see `docs/wlsm.md`), so 2.0 brings it to ≈ 2.9.
-    /// The Uniform model measured ≈ 18 on the same runs; it would need about 6.
+    /// Fixed factor applied to the raw Fisher covariance (dimensionless, ≥ 1). Default 1.4 for
+    /// point-to-line. Measured once on the calibration room of §8.8 (the `wlsm_calibration`
+    /// test: 8 × 6 m room with a pillar and an oblique wall, the LMS 200 model with 361 beams,
+    /// displacement (0.35 m, 0.12 m, 6°), random start poses, 2 × 400 Monte Carlo runs): the raw
+    /// average NEES was 4.14 and 3.93 instead of 3, i.e. optimistic by ≈ 1.35 (adjacent pairs
+    /// share reference points, and picking the closest of many noisy segments biases residuals
+    /// small). 1.4 brings it to ≈ 2.9. The Uniform model measured ≥ 11; it would need ≥ 4.
     pub covariance_inflation: f64,
     /// Ratio λ_min/λ_max of the scaled information below which a direction counts as
     /// unobservable (dimensionless). Default 1e-3: a standard deviation 30 times the best one.
@@ -156,9 +162,10 @@ impl Default for WlsmConfig {
             chi2_gate_probability: 0.999,
             gap_absolute_m: 0.1,
             gap_relative: 5.0,
+            tangent_window_m: 0.3,
             min_points: 20,
             min_pairs: 20,
-            covariance_inflation: 2.0,
+            covariance_inflation: 1.4,
             degeneracy_ratio: 1e-3,
             degenerate_sigma_m: 1.0,
         }
@@ -230,6 +237,12 @@ impl WlsmConfig {
             return Err(ConfigError::new(
                 "wlsm.gap_absolute_m",
                 "both gap terms are zero: no polyline",
+            ));
+        }
+        if !(self.tangent_window_m.is_finite() && self.tangent_window_m >= 0.0) {
+            return Err(ConfigError::new(
+                "wlsm.tangent_window_m",
+                "must be finite and ≥ 0",
             ));
         }
         if self.min_points < 3 {
@@ -392,6 +405,10 @@ pub struct Matcher {
     /// Unit tangent and length of segment k (meaningful when `joined[k]`).
     seg_dir: Vec<Vector2<f64>>,
     seg_len: Vec<f64>,
+    /// Surface tangent at segment k from a local total-least-squares fit (see `fit_tangents`).
+    seg_tangent: Vec<Vector2<f64>>,
+    /// Prefix sums over the vertices for the local fits: arc length, x, y, xx, xy, yy, tr Q.
+    prefix: Vec<[f64; 7]>,
     /// Vertex indices sorted by their angle about the origin of frame 1, and those angles.
     order: Vec<u32>,
     sorted_angle: Vec<f64>,
@@ -437,6 +454,8 @@ impl Matcher {
             joined: Vec::with_capacity(capacity),
             seg_dir: Vec::with_capacity(capacity),
             seg_len: Vec::with_capacity(capacity),
+            seg_tangent: Vec::with_capacity(capacity),
+            prefix: Vec::with_capacity(capacity + 1),
             order: Vec::with_capacity(capacity),
             sorted_angle: Vec::with_capacity(capacity),
             seg_span_max: 0.0,
@@ -503,6 +522,8 @@ impl Matcher {
         self.joined.clear();
         self.seg_dir.clear();
         self.seg_len.clear();
+        self.seg_tangent.clear();
+        self.prefix.clear();
         self.order.clear();
         self.sorted_angle.clear();
         self.seg_span_max = 0.0;
@@ -571,8 +592,80 @@ impl Matcher {
                 self.seg_span_max = self.seg_span_max.max(span);
             }
         }
+        self.fit_tangents();
         self.has_reference = true;
         Ok(())
+    }
+
+    /// The surface tangent of every segment from a total-least-squares line through the
+    /// vertices within `tangent_window_m` of arc length around it (same polyline only). Two
+    /// neighbouring points a centimetre apart with millimetres of noise give a tangent that is
+    /// off by tens of degrees, which would invent information along the surface (a corridor
+    /// would look constrained along its axis); the local fit averages that out. Near a corner
+    /// the window is halved until the fit residual is compatible with the point noise, so the
+    /// fit does not straddle two walls.
+    fn fit_tangents(&mut self) {
+        let n = self.ref_pts.len();
+        let mut acc = [0.0f64; 7];
+        self.prefix.push(acc);
+        for j in 0..n {
+            let p = self.ref_pts[j];
+            if j > 0 && self.joined[j - 1] {
+                acc[0] += self.seg_len[j - 1];
+            }
+            acc[1] += p.x;
+            acc[2] += p.y;
+            acc[3] += p.x * p.x;
+            acc[4] += p.x * p.y;
+            acc[5] += p.y * p.y;
+            acc[6] += self.ref_cov[j].trace();
+            self.prefix.push(acc);
+        }
+        let window = self.config.tangent_window_m;
+        let mut c0 = 0; // first vertex of the current polyline
+        for k in 0..n {
+            if k > 0 && !self.joined[k - 1] {
+                c0 = k;
+            }
+            let seg = self.seg_dir[k];
+            self.seg_tangent.push(seg);
+            if !self.joined[k] || window <= 0.0 {
+                continue;
+            }
+            let mut c1 = k + 1;
+            while c1 + 1 < n && self.joined[c1] {
+                c1 += 1;
+            }
+            // Arc length of vertex j: prefix[j + 1][0].
+            let arc = |j: usize| self.prefix[j + 1][0];
+            let mid = 0.5 * (arc(k) + arc(k + 1));
+            let mut half = 0.5 * window;
+            while half > 0.0 {
+                // lo: first vertex of [c0, k] with arc ≥ mid − half; hi: last of [k+1, c1] ≤ mid + half.
+                let lo = c0 + (c0..=k).filter(|&j| arc(j) < mid - half).count();
+                let hi = k + (k + 1..=c1).filter(|&j| arc(j) <= mid + half).count();
+                let (lo, hi) = (lo.min(k), hi.max(k + 1));
+                let m = (hi - lo + 1) as f64;
+                if m < 3.0 {
+                    break;
+                }
+                let (a, b) = (self.prefix[hi + 1], self.prefix[lo]);
+                let d = |i: usize| a[i] - b[i];
+                let (mx, my) = (d(1) / m, d(2) / m);
+                let sxx = d(3) / m - mx * mx;
+                let sxy = d(4) / m - mx * my;
+                let syy = d(5) / m - my * my;
+                let noise = d(6) / m;
+                let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+                let lmin = 0.5 * (sxx + syy) - (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+                if lmin <= 3.0 * noise {
+                    let t = Vector2::new(theta.cos(), theta.sin());
+                    self.seg_tangent[k] = if t.dot(&seg) < 0.0 { -t } else { t };
+                    break;
+                }
+                half *= 0.5;
+            }
+        }
     }
 
     /// Closest reference segment to `q` within `gate` (m): (segment, unclamped s, distance²).
@@ -698,15 +791,6 @@ impl Matcher {
             if !(step.iter().all(|v| v.is_finite())) {
                 return Err(MatchError::Diverged);
             }
-            if std::env::var_os("WLSM_DEBUG").is_some() {
-                eprintln!(
-                    "it {it} gate {gate:.3} pairs {} step {:.3e} {:.3e} chi {:.3}",
-                    acc.pairs,
-                    step.fixed_rows::<2>(0).norm(),
-                    step[2],
-                    acc.chi2
-                );
-            }
             x += step;
             x[2] = wrap_angle(x[2]);
             let m2 = |v: &Vector3<f64>| (v.transpose() * acc.information * v)[0];
@@ -822,7 +906,8 @@ impl Matcher {
     ) -> Option<PairTerms> {
         let sc = s.clamp(0.0, 1.0);
         let a = self.ref_pts[k];
-        let tan = self.seg_dir[k];
+        let foot = a + self.seg_dir[k] * (sc * self.seg_len[k]);
+        let tan = self.seg_tangent[k];
         // ¹Q of the foot point, and ²Q rotated into frame 1 (§8.4).
         let q1 = self.ref_cov[k] * ((1.0 - sc) * (1.0 - sc)) + self.ref_cov[k + 1] * (sc * sc);
         let q2 = r * self.cur_cov[i] * r.transpose();
@@ -831,7 +916,7 @@ impl Matcher {
         match self.config.model {
             CorrespondenceModel::PointToLine => {
                 let nrm = Vector2::new(-tan.y, tan.x);
-                let e = nrm.dot(&(a - q));
+                let e = nrm.dot(&(foot - q));
                 let var = (nrm.transpose() * (q1 + q2) * nrm)[0];
                 if !(var > 0.0 && var.is_finite()) {
                     return None;
@@ -847,7 +932,6 @@ impl Matcher {
             }
             CorrespondenceModel::Uniform => {
                 let len = self.seg_len[k];
-                let foot = a + tan * (sc * len);
                 let eps = foot - q;
                 let p = q1 + q2 + tan * tan.transpose() * (len * len / 12.0);
                 let w = p.try_inverse()?;
