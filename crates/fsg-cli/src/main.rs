@@ -1,1 +1,5 @@
+//! `fsg-cli`: the command-line front of fsgslam.
+
+mod picture;
+
 fn main() {}
