@@ -9,6 +9,7 @@
 
 #![deny(missing_docs)]
 
+pub mod altodom;
 pub mod chi2;
 pub mod geometry;
 pub mod scan;

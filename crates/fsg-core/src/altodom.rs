@@ -1,0 +1,733 @@
+//! The alternative odometry of the paper's section V (`docs/algorithms.md` §1, §8.9, §9.4):
+//! the displacement between two consecutive EKF steps composed from WLSM increments between
+//! consecutive scans, with SPmodel compounding of the covariances,
+//! `C_0k = J(⊖x̂_k−1,k) C_0,k−1 J(⊖x̂_k−1,k)ᵀ + Q_d,k` ([`compound_differential`]).
+//!
+//! # Scans, roles and the independence rule
+//!
+//! Every scan is pushed with its [`ScanRole`]. A [`ScanRole::Feature`] scan is the one the EKF
+//! extracts segments from (one in about ten, §1): the paper forbids using it for matching, or
+//! the prediction and the update would share data and the filter would count it twice. Its
+//! ranges are **never read** here; only its time stamp is.
+//!
+//! # Bridging the two ends of an interval (§14, open point 3)
+//!
+//! The EKF needs the displacement between the poses of two feature scans, `F_{k−1}` and `F_k`.
+//! Between them lie matching scans `M_1 … M_n`; the increments `M_i → M_{i+1}` are plain WLSM
+//! matches. The two ends touch a feature scan. The choice made here:
+//!
+//! * the feature scan `F_k` is skipped: the scan **before** it, `M_n`, is matched directly with
+//!   the scan **after** it, `M'_1`. The increment `x_{M_n, M'_1}` uses no data of `F_k`, so the
+//!   whole chain stays independent of the EKF observations, with or without wheel odometry;
+//! * that increment is split at the feature scan's time stamp, `τ = (t_F − t_{M_n}) /
+//!   (t_{M'_1} − t_{M_n})`, by SE(2) interpolation at constant velocity (the geodesic
+//!   `exp(τ log x)`): `a = x_{M_n F}` closes interval k, `b = ⊖a ⊕ x` opens interval k+1;
+//! * the split parts are perfectly correlated (one match). Giving them `τ Σ` and `(1−τ) Σ` makes
+//!   each part conservative (its true covariance is `τ² Σ`, `(1−τ)² Σ`) and their sum exactly
+//!   `Σ`, the covariance of the whole skip; a small interpolation term
+//!   ([`AltOdomConfig::bridge_sigma_m`], [`AltOdomConfig::bridge_sigma_rad`]) is added to both
+//!   for the deviation from constant velocity over two scan periods;
+//! * when the skip match fails or is degenerate and wheel odometry is present, the two wheel
+//!   increments `M_n → F` and `F → M'_1` are used as they are (no interpolation needed).
+//!
+//! The price is one scan period of latency: interval k is complete only when `M'_1` arrives.
+//! The alternatives were worse: wheel odometry for the two end increments (impossible
+//! lidar-only, and the poorly modelled odometry is what WLSM is there to replace), or matching
+//! against the feature scan (breaks the independence the paper insists on).
+//!
+//! # Sources of an increment
+//!
+//! A match is used when it converged, overlaps enough, fits the noise model
+//! ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel increment
+//! (with its covariance) replaces it ([`IncrementSource::Wheel`]); a degenerate match in
+//! lidar-only operation is kept, since its covariance is already large along the unobservable
+//! direction. With [`AltOdomConfig::fuse_wheel`], a good match and the wheel increment are
+//! fused by information weighting (§8.9), which also handles degeneracy gracefully. Lidar-only
+//! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
+//! identity) with a large prior covariance ([`IncrementSource::Prior`]).
+//!
+//! # Conventions
+//!
+//! Wheel increments are `(x_{prev, this}, Σ)`: the pose of this scan's robot frame in the
+//! previous scan's (whatever its role), with Σ **additive in the previous frame** (m², m·rad,
+//! rad²), the convention of [`Match::covariance`]. Interval covariances are given both in SPmodel
+//! differential form (§3.2, for the EKF prediction of §10.3) and additive.
+
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+
+use crate::geometry::{
+    additive_to_differential, compound, compound_differential, differential_to_additive, rot3,
+    symmetrize3, wrap_angle, Pose2,
+};
+use crate::scan::Scan;
+use crate::wlsm::{Match, MatchError, Matcher, WlsmConfig};
+use crate::ConfigError;
+
+/// What a pushed scan is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScanRole {
+    /// A scan between EKF steps: matched with its neighbours.
+    Matching,
+    /// The scan of an EKF step (feature extraction): never matched; ends an interval.
+    Feature,
+}
+
+/// How the guess (and the lidar-only fallback) is formed without wheel odometry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LidarOnlyGuess {
+    /// The last good increment's velocity times the time since the reference (default: robots
+    /// move smoothly at scan rate).
+    #[default]
+    ConstantVelocity,
+    /// No motion.
+    Identity,
+}
+
+/// Where an increment came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IncrementSource {
+    /// A WLSM match.
+    Wlsm,
+    /// A WLSM match fused with the wheel increment (§8.9).
+    Fused,
+    /// The wheel increment (the match failed or was degenerate).
+    Wheel,
+    /// Lidar-only and the match failed: the guess with the prior covariance.
+    Prior,
+}
+
+/// Configuration of the alternative odometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AltOdomConfig {
+    /// Fuse good matches with the wheel increment by information weighting (§8.9; not in the
+    /// paper, which uses WLSM in place of the encoders). Default false, as in the paper.
+    pub fuse_wheel: bool,
+    /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
+    /// Default 0.3: below it most of the scan saw something the reference did not.
+    pub min_overlap: f64,
+    /// Largest mean χ² per degree of freedom of a usable match (dimensionless). Default 9: the
+    /// χ² gate bounds a pair at 10.8, so a mean near it means the pairs are mostly wrong.
+    pub max_mean_chi2: f64,
+    /// Guess without wheel odometry. Default constant velocity.
+    pub lidar_only_guess: LidarOnlyGuess,
+    /// Standard deviation of the lidar-only prior on each translation component (m).
+    /// Default 0.5 m: the matcher's initial gate, beyond which a match cannot recover anyway.
+    pub prior_sigma_m: f64,
+    /// Standard deviation of the lidar-only prior on the rotation (rad). Default 0.35 rad (20°).
+    pub prior_sigma_rad: f64,
+    /// Standard deviation of the constant-velocity interpolation at a bridge, per translation
+    /// component (m). Default 0.005 m: 0.5 m/s² over two 0.2 s scan periods moves the midpoint by
+    /// a few millimetres.
+    pub bridge_sigma_m: f64,
+    /// Standard deviation of the interpolation at a bridge, in rotation (rad). Default 0.005
+    /// rad, by the same reasoning for 1 rad/s².
+    pub bridge_sigma_rad: f64,
+}
+
+impl Default for AltOdomConfig {
+    fn default() -> Self {
+        AltOdomConfig {
+            fuse_wheel: false,
+            min_overlap: 0.3,
+            max_mean_chi2: 9.0,
+            lidar_only_guess: LidarOnlyGuess::ConstantVelocity,
+            prior_sigma_m: 0.5,
+            prior_sigma_rad: 0.35,
+            bridge_sigma_m: 0.005,
+            bridge_sigma_rad: 0.005,
+        }
+    }
+}
+
+impl AltOdomConfig {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.min_overlap.is_finite() && (0.0..=1.0).contains(&self.min_overlap)) {
+            return Err(ConfigError::new("altodom.min_overlap", "must be in [0, 1]"));
+        }
+        if !(self.max_mean_chi2.is_finite() && self.max_mean_chi2 > 0.0) {
+            return Err(ConfigError::new(
+                "altodom.max_mean_chi2",
+                "must be finite and > 0",
+            ));
+        }
+        for (v, name) in [
+            (self.prior_sigma_m, "altodom.prior_sigma_m"),
+            (self.prior_sigma_rad, "altodom.prior_sigma_rad"),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ConfigError::new(name, "must be finite and > 0"));
+            }
+        }
+        for (v, name) in [
+            (self.bridge_sigma_m, "altodom.bridge_sigma_m"),
+            (self.bridge_sigma_rad, "altodom.bridge_sigma_rad"),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::new(name, "must be finite and ≥ 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why a scan could not be taken.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AltOdomError {
+    /// Two feature scans without a matching scan between them: the first interval cannot be
+    /// bridged. The scan was ignored.
+    ConsecutiveFeatureScans,
+    /// The scan's time stamp is not finite or goes backwards (s).
+    BadStamp {
+        /// The stamp (s).
+        stamp: f64,
+    },
+    /// The wheel increment is not finite.
+    BadWheelIncrement,
+    /// The scan does not fit the matcher.
+    TooManyBeams {
+        /// Beams in the scan.
+        got: usize,
+        /// Capacity.
+        capacity: usize,
+    },
+}
+
+impl std::fmt::Display for AltOdomError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AltOdomError::ConsecutiveFeatureScans => {
+                write!(f, "two feature scans with no matching scan between them")
+            }
+            AltOdomError::BadStamp { stamp } => write!(f, "bad scan time stamp {stamp}"),
+            AltOdomError::BadWheelIncrement => write!(f, "wheel increment is not finite"),
+            AltOdomError::TooManyBeams { got, capacity } => {
+                write!(f, "scan has {got} beams, capacity {capacity}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for AltOdomError {}
+
+/// The composed displacement between two EKF steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interval {
+    /// `x_{F_{k−1} F_k}`: the pose of the feature scan's robot frame in the previous one's, or
+    /// in the first scan's frame for the first interval (m, m, rad).
+    pub displacement: Pose2,
+    /// SPmodel differential covariance of the displacement, in the frame of `F_k`
+    /// (m², m·rad, rad²): the `Q_d` of the EKF prediction (§10.3).
+    pub covariance: Matrix3<f64>,
+    /// The same covariance, additive in the frame of `F_{k−1}` (m², m·rad, rad²).
+    pub additive_covariance: Matrix3<f64>,
+    /// Time stamp of the start of the interval (s).
+    pub start_stamp: f64,
+    /// Time stamp of the feature scan that ends it (s).
+    pub end_stamp: f64,
+    /// Increments (or parts of a bridge) composed (count).
+    pub increments: u32,
+    /// Of which WLSM matches (count).
+    pub wlsm: u32,
+    /// Of which fused matches (count).
+    pub fused: u32,
+    /// Of which wheel-odometry fallbacks (count).
+    pub wheel: u32,
+    /// Of which lidar-only prior fallbacks (count).
+    pub prior: u32,
+}
+
+/// What one pushed scan did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport {
+    /// Source of the increment this scan closed; `None` for a feature scan or the first scan.
+    pub source: Option<IncrementSource>,
+    /// The increment (pose, additive covariance in the previous matching scan's frame).
+    pub increment: Option<(Pose2, Matrix3<f64>)>,
+    /// The match, when one was attempted and succeeded (its diagnostics).
+    pub matched: Option<Match>,
+    /// The error, when the match was attempted and failed.
+    pub match_error: Option<MatchError>,
+    /// An interval completed by this scan (the bridge over a feature scan).
+    pub interval: Option<Interval>,
+}
+
+/// A wheel increment accumulated over several scans (additive covariance in its start frame).
+#[derive(Debug, Clone, Copy)]
+struct Wheel {
+    pose: Pose2,
+    cov: Matrix3<f64>,
+    present: bool,
+}
+
+impl Wheel {
+    const NONE: Wheel = Wheel {
+        pose: Pose2::IDENTITY,
+        cov: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        present: false,
+    };
+
+    fn push(&mut self, w: Option<(Pose2, Matrix3<f64>)>) {
+        match w {
+            Some((p, c)) => {
+                let (pose, cov) = compound(&self.pose, &self.cov, &p, &c);
+                *self = Wheel {
+                    pose,
+                    cov,
+                    present: true,
+                };
+            }
+            // A missing increment makes the whole accumulation unusable.
+            None => self.present = false,
+        }
+    }
+}
+
+/// A feature scan waiting for the next matching scan to bridge it.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    stamp: f64,
+    /// Wheel odometry from the reference to the feature scan.
+    before: Wheel,
+}
+
+/// The interval being built: composed from its anchor (the last feature scan) to the reference.
+#[derive(Debug, Clone, Copy)]
+struct Chain {
+    pose: Pose2,
+    cov_d: Matrix3<f64>,
+    start_stamp: f64,
+    counts: [u32; 4],
+    increments: u32,
+}
+
+impl Chain {
+    fn new(start_stamp: f64) -> Self {
+        Chain {
+            pose: Pose2::IDENTITY,
+            cov_d: Matrix3::zeros(),
+            start_stamp,
+            counts: [0; 4],
+            increments: 0,
+        }
+    }
+
+    /// Appends an increment with additive covariance `sigma` in the chain's end frame.
+    fn push(&mut self, x: &Pose2, sigma: &Matrix3<f64>, source: IncrementSource) {
+        let q = additive_to_differential(x.phi, sigma);
+        let (pose, mut cov) = compound_differential(&self.pose, &self.cov_d, x, &q);
+        symmetrize3(&mut cov);
+        self.pose = pose;
+        self.cov_d = cov;
+        self.increments += 1;
+        self.counts[source as usize] += 1;
+    }
+
+    fn finish(&self, end_stamp: f64) -> Interval {
+        Interval {
+            displacement: self.pose,
+            covariance: self.cov_d,
+            additive_covariance: differential_to_additive(self.pose.phi, &self.cov_d),
+            start_stamp: self.start_stamp,
+            end_stamp,
+            increments: self.increments,
+            wlsm: self.counts[IncrementSource::Wlsm as usize],
+            fused: self.counts[IncrementSource::Fused as usize],
+            wheel: self.counts[IncrementSource::Wheel as usize],
+            prior: self.counts[IncrementSource::Prior as usize],
+        }
+    }
+}
+
+/// SE(2) logarithm: the twist `(v_x, v_y, ω)` whose exponential is `x`.
+fn se2_log(x: &Pose2) -> Vector3<f64> {
+    let th = x.phi;
+    let t = Vector2::new(x.x, x.y);
+    let (a, b) = if th.abs() < 1e-9 {
+        (1.0 - th * th / 6.0, th / 2.0)
+    } else {
+        (th.sin() / th, (1.0 - th.cos()) / th)
+    };
+    // V = [[a, −b], [b, a]]; V⁻¹ = [[a, b], [−b, a]] / (a² + b²).
+    let vinv = Matrix2::new(a, b, -b, a) / (a * a + b * b);
+    let u = vinv * t;
+    Vector3::new(u.x, u.y, th)
+}
+
+/// SE(2) exponential of a twist.
+fn se2_exp(u: &Vector3<f64>) -> Pose2 {
+    let th = u[2];
+    let (a, b) = if th.abs() < 1e-9 {
+        (1.0 - th * th / 6.0, th / 2.0)
+    } else {
+        (th.sin() / th, (1.0 - th.cos()) / th)
+    };
+    Pose2::new(a * u[0] - b * u[1], b * u[0] + a * u[1], th)
+}
+
+/// `exp(τ log x)`: the pose a fraction τ along the constant-velocity path to `x`.
+pub fn interpolate(x: &Pose2, tau: f64) -> Pose2 {
+    se2_exp(&(se2_log(x) * tau))
+}
+
+/// Information-weighted fusion of two estimates of the same increment, both with additive
+/// covariances in the same frame (§8.9): `Q = (Q_o⁻¹ + Q_s⁻¹)⁻¹`,
+/// `x = x_o + Q Q_s⁻¹ (x_s − x_o)` with the angle difference wrapped. `None` when a covariance
+/// is singular.
+pub fn fuse(
+    xo: &Pose2,
+    qo: &Matrix3<f64>,
+    xs: &Pose2,
+    qs: &Matrix3<f64>,
+) -> Option<(Pose2, Matrix3<f64>)> {
+    let io = qo.try_inverse()?;
+    let is = qs.try_inverse()?;
+    let mut q = (io + is).try_inverse()?;
+    symmetrize3(&mut q);
+    let d = Vector3::new(xs.x - xo.x, xs.y - xo.y, wrap_angle(xs.phi - xo.phi));
+    let dx = q * is * d;
+    let x = Pose2::new(xo.x + dx[0], xo.y + dx[1], xo.phi + dx[2]);
+    (x.is_finite() && q.iter().all(|v| v.is_finite())).then_some((x, q))
+}
+
+/// The alternative odometry: a WLSM matcher, the reference scan, and the interval being built.
+#[derive(Debug, Clone)]
+pub struct AltOdometry {
+    config: AltOdomConfig,
+    matcher: Matcher,
+    chain: Chain,
+    /// Time stamp of the reference (the last matching scan), when there is one.
+    reference_stamp: Option<f64>,
+    last_stamp: Option<f64>,
+    /// The first scan seen was a feature scan and no matching scan followed yet.
+    anchored_at_feature: bool,
+    pending: Option<Pending>,
+    /// Wheel odometry since the reference (or since the pending feature scan).
+    wheel: Wheel,
+    /// Velocity of the last good increment, as a twist per second.
+    velocity: Option<Vector3<f64>>,
+    /// Pose of the reference scan in the frame of the first scan (dead reckoning).
+    pose: Pose2,
+}
+
+impl AltOdometry {
+    /// A new alternative odometry for scans of at most `capacity` beams.
+    pub fn new(
+        config: AltOdomConfig,
+        wlsm: WlsmConfig,
+        capacity: usize,
+    ) -> Result<Self, ConfigError> {
+        config.validate()?;
+        Ok(AltOdometry {
+            config,
+            matcher: Matcher::new(wlsm, capacity)?,
+            chain: Chain::new(0.0),
+            reference_stamp: None,
+            last_stamp: None,
+            anchored_at_feature: false,
+            pending: None,
+            wheel: Wheel::NONE,
+            velocity: None,
+            pose: Pose2::IDENTITY,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AltOdomConfig {
+        &self.config
+    }
+
+    /// The matcher (its diagnostics, its pairs).
+    pub fn matcher(&self) -> &Matcher {
+        &self.matcher
+    }
+
+    /// Dead-reckoned pose of the last matching scan in the frame of the first scan (m, m, rad).
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
+    /// The displacement composed so far in the current interval, from its start to the last
+    /// matching scan, with its SPmodel differential covariance.
+    pub fn partial(&self) -> (Pose2, Matrix3<f64>) {
+        (self.chain.pose, self.chain.cov_d)
+    }
+
+    /// Takes the next scan. `wheel` is the wheel-odometry increment from the previously pushed
+    /// scan (whatever its role) to this one, with its additive covariance in the previous
+    /// frame; `None` for lidar-only operation.
+    pub fn push(
+        &mut self,
+        scan: &Scan,
+        role: ScanRole,
+        wheel: Option<(Pose2, Matrix3<f64>)>,
+    ) -> Result<StepReport, AltOdomError> {
+        let stamp = scan.stamp;
+        if !stamp.is_finite() || self.last_stamp.is_some_and(|t| stamp < t) {
+            return Err(AltOdomError::BadStamp { stamp });
+        }
+        if let Some((p, c)) = wheel {
+            if !(p.is_finite() && c.iter().all(|v| v.is_finite())) {
+                return Err(AltOdomError::BadWheelIncrement);
+            }
+        }
+        if scan.len() > self.matcher.capacity() {
+            return Err(AltOdomError::TooManyBeams {
+                got: scan.len(),
+                capacity: self.matcher.capacity(),
+            });
+        }
+        let mut report = StepReport {
+            source: None,
+            increment: None,
+            matched: None,
+            match_error: None,
+            interval: None,
+        };
+        if role == ScanRole::Feature {
+            if self.pending.is_some() {
+                return Err(AltOdomError::ConsecutiveFeatureScans);
+            }
+            self.last_stamp = Some(stamp);
+            if self.reference_stamp.is_none() && self.chain.increments == 0 {
+                // The very first scan is a feature scan: it anchors the first interval.
+                self.chain = Chain::new(stamp);
+                self.anchored_at_feature = true;
+                self.wheel = Wheel::NONE;
+                self.wheel.present = true;
+                return Ok(report);
+            }
+            self.wheel.push(wheel);
+            self.pending = Some(Pending {
+                stamp,
+                before: self.wheel,
+            });
+            self.wheel = Wheel::NONE;
+            self.wheel.present = true;
+            return Ok(report);
+        }
+
+        self.wheel.push(wheel);
+        self.last_stamp = Some(stamp);
+        let Some(ref_stamp) = self.reference_stamp else {
+            // First matching scan: it becomes the reference.
+            if self.anchored_at_feature {
+                // From the anchoring feature scan to here no match is allowed: wheel, or prior.
+                let (x, c, src) = self.fallback(0.0);
+                self.chain.push(&x, &c, src);
+                self.pose = self.pose.compose(&x);
+                report.source = Some(src);
+                report.increment = Some((x, c));
+            } else {
+                self.chain = Chain::new(stamp);
+            }
+            self.set_reference(scan, stamp)?;
+            return Ok(report);
+        };
+
+        let dt = stamp - ref_stamp;
+        // The wheel increment over the whole step (across a pending feature scan, too).
+        let total_wheel = match &self.pending {
+            Some(p) if p.before.present && self.wheel.present => {
+                let (pose, cov) = compound(
+                    &p.before.pose,
+                    &p.before.cov,
+                    &self.wheel.pose,
+                    &self.wheel.cov,
+                );
+                Wheel {
+                    pose,
+                    cov,
+                    present: true,
+                }
+            }
+            Some(_) => Wheel::NONE,
+            None => self.wheel,
+        };
+        let guess = if total_wheel.present {
+            total_wheel.pose
+        } else {
+            self.lidar_guess(dt)
+        };
+        let result = self.matcher.match_to_reference(scan, &guess);
+        let (x, sigma, src) = match result {
+            Ok(m) => {
+                report.matched = Some(m);
+                let usable = m.converged
+                    && (m.pairs as f64) >= self.config.min_overlap * m.current_points as f64
+                    && m.mean_chi2 <= self.config.max_mean_chi2;
+                if !usable {
+                    self.fallback_with(&total_wheel, dt)
+                } else if total_wheel.present && self.config.fuse_wheel {
+                    match fuse(
+                        &total_wheel.pose,
+                        &total_wheel.cov,
+                        &m.displacement,
+                        &m.covariance,
+                    ) {
+                        Some((x, c)) => (x, c, IncrementSource::Fused),
+                        None => (m.displacement, m.covariance, IncrementSource::Wlsm),
+                    }
+                } else if m.degenerate && total_wheel.present {
+                    (total_wheel.pose, total_wheel.cov, IncrementSource::Wheel)
+                } else {
+                    (m.displacement, m.covariance, IncrementSource::Wlsm)
+                }
+            }
+            Err(e) => {
+                report.match_error = Some(e);
+                self.fallback_with(&total_wheel, dt)
+            }
+        };
+        if matches!(src, IncrementSource::Wlsm | IncrementSource::Fused) && dt > 0.0 {
+            self.velocity = Some(se2_log(&x) / dt);
+        }
+        report.source = Some(src);
+        report.increment = Some((x, sigma));
+        self.pose = self.pose.compose(&x);
+
+        if let Some(p) = self.pending.take() {
+            // The bridge over the feature scan (module docs).
+            let (a, ca, b, cb) =
+                if src == IncrementSource::Wheel && p.before.present && self.wheel.present {
+                    (p.before.pose, p.before.cov, self.wheel.pose, self.wheel.cov)
+                } else {
+                    let tau = if dt > 0.0 {
+                        ((p.stamp - ref_stamp) / dt).clamp(0.0, 1.0)
+                    } else {
+                        0.5
+                    };
+                    let a = interpolate(&x, tau);
+                    let b = a.between(&x);
+                    let bridge = Matrix3::from_diagonal(&Vector3::new(
+                        self.config.bridge_sigma_m.powi(2),
+                        self.config.bridge_sigma_m.powi(2),
+                        self.config.bridge_sigma_rad.powi(2),
+                    ));
+                    let r = rot3(-a.phi);
+                    (
+                        a,
+                        sigma * tau + bridge,
+                        b,
+                        r * sigma * (1.0 - tau) * r.transpose() + bridge,
+                    )
+                };
+            self.chain.push(&a, &ca, src);
+            report.interval = Some(self.chain.finish(p.stamp));
+            self.chain = Chain::new(p.stamp);
+            self.chain.push(&b, &cb, src);
+        } else {
+            self.chain.push(&x, &sigma, src);
+        }
+        self.set_reference(scan, stamp)?;
+        Ok(report)
+    }
+
+    fn set_reference(&mut self, scan: &Scan, stamp: f64) -> Result<(), AltOdomError> {
+        self.anchored_at_feature = false;
+        self.wheel = Wheel::NONE;
+        self.wheel.present = true;
+        match self.matcher.set_reference(scan) {
+            Ok(()) => {
+                self.reference_stamp = Some(stamp);
+                Ok(())
+            }
+            Err(MatchError::TooManyBeams { got, capacity }) => {
+                Err(AltOdomError::TooManyBeams { got, capacity })
+            }
+            // Other errors cannot happen in set_reference; a bad reference then fails its match.
+            Err(_) => {
+                self.reference_stamp = Some(stamp);
+                Ok(())
+            }
+        }
+    }
+
+    fn lidar_guess(&self, dt: f64) -> Pose2 {
+        match (self.config.lidar_only_guess, self.velocity) {
+            (LidarOnlyGuess::ConstantVelocity, Some(v)) if dt > 0.0 => se2_exp(&(v * dt)),
+            _ => Pose2::IDENTITY,
+        }
+    }
+
+    fn prior(&self) -> Matrix3<f64> {
+        let (t, r) = (self.config.prior_sigma_m, self.config.prior_sigma_rad);
+        Matrix3::from_diagonal(&Vector3::new(t * t, t * t, r * r))
+    }
+
+    fn fallback(&self, dt: f64) -> (Pose2, Matrix3<f64>, IncrementSource) {
+        let w = self.wheel;
+        self.fallback_with(&w, dt)
+    }
+
+    fn fallback_with(&self, wheel: &Wheel, dt: f64) -> (Pose2, Matrix3<f64>, IncrementSource) {
+        if wheel.present {
+            (wheel.pose, wheel.cov, IncrementSource::Wheel)
+        } else {
+            (self.lidar_guess(dt), self.prior(), IncrementSource::Prior)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolation_follows_the_constant_velocity_arc() {
+        let x = Pose2::new(0.4, 0.1, 0.3);
+        let h = interpolate(&x, 0.5);
+        // Two halves compose to the whole.
+        let w = h.compose(&h);
+        assert!(
+            (w.x - x.x).abs() < 1e-12 && (w.y - x.y).abs() < 1e-12 && (w.phi - x.phi).abs() < 1e-12
+        );
+        assert_eq!(interpolate(&x, 0.0), Pose2::new(0.0, 0.0, 0.0));
+        let one = interpolate(&x, 1.0);
+        assert!((one.x - x.x).abs() < 1e-12 && (one.y - x.y).abs() < 1e-12);
+        let tiny = Pose2::new(0.1, 0.0, 1e-12);
+        assert!((interpolate(&tiny, 0.25).x - 0.025).abs() < 1e-12);
+    }
+
+    #[test]
+    fn fusion_weights_by_information() {
+        let xo = Pose2::new(1.0, 0.0, 0.0);
+        let xs = Pose2::new(1.2, 0.0, 0.0);
+        let q = Matrix3::identity() * 0.01;
+        let (x, c) = fuse(&xo, &q, &xs, &(q * 3.0)).unwrap();
+        // Weights 3:1 towards the more precise one.
+        assert!((x.x - 1.05).abs() < 1e-12);
+        assert!((c[(0, 0)] - 0.0075).abs() < 1e-12);
+        // Angles are fused across ±π.
+        let (x, _) = fuse(
+            &Pose2::new(0.0, 0.0, 3.1),
+            &q,
+            &Pose2::new(0.0, 0.0, -3.1),
+            &q,
+        )
+        .unwrap();
+        assert!(x.phi.abs() > 3.1);
+        assert!(fuse(&xo, &Matrix3::zeros(), &xs, &q).is_none());
+    }
+
+    #[test]
+    fn config_validation() {
+        assert!(AltOdomConfig::default().validate().is_ok());
+        for c in [
+            AltOdomConfig {
+                min_overlap: 1.5,
+                ..Default::default()
+            },
+            AltOdomConfig {
+                prior_sigma_m: 0.0,
+                ..Default::default()
+            },
+            AltOdomConfig {
+                bridge_sigma_rad: f64::NAN,
+                ..Default::default()
+            },
+        ] {
+            assert!(c.validate().is_err());
+        }
+    }
+}

@@ -1,0 +1,93 @@
+//! Zero allocation per match: a counting global allocator around the system one. The matcher
+//! and the alternative odometry are built and warmed up, the counter is reset, scans are
+//! matched, and the count must stay at zero.
+
+mod wlsm_common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use fsg_core::altodom::{AltOdomConfig, AltOdometry, ScanRole};
+use fsg_core::wlsm::{Matcher, WlsmConfig};
+use fsg_core::{Pose2, Scan, SensorModel};
+use nalgebra::Matrix3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use wlsm_common::*;
+
+struct Counting;
+
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
+    let world = World::office();
+    let model = SensorModel::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    // A short path, scans prepared before counting (the scan buffers are the caller's).
+    let mut scans: Vec<Scan> = (0..12).map(|_| Scan::with_capacity(BEAMS)).collect();
+    let mut pose = Pose2::new(1.5, 1.5, 0.4);
+    let step = Pose2::new(0.08, 0.0, 0.03);
+    for (i, s) in scans.iter_mut().enumerate() {
+        scan_at(
+            &world,
+            &model,
+            &pose,
+            &Pose2::IDENTITY,
+            &mut rng,
+            s,
+            i as f64 * 0.2,
+        );
+        pose = pose.compose(&step);
+    }
+    let wheel = (
+        step,
+        Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-4, 1e-4, 1e-4)),
+    );
+    let mut matcher = Matcher::new(WlsmConfig::default(), BEAMS).unwrap();
+    let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
+    // Warm up.
+    matcher.match_scans(&scans[0], &scans[1], &step).unwrap();
+    alt.push(&scans[0], ScanRole::Matching, Some(wheel))
+        .unwrap();
+
+    ALLOCS.store(0, Ordering::SeqCst);
+    let mut ok = 0;
+    for i in 1..scans.len() {
+        if matcher.match_scans(&scans[i - 1], &scans[i], &step).is_ok() {
+            ok += 1;
+        }
+        let role = if i % 5 == 0 {
+            ScanRole::Feature
+        } else {
+            ScanRole::Matching
+        };
+        let _ = alt.push(&scans[i], role, Some(wheel)).unwrap();
+    }
+    let n = ALLOCS.load(Ordering::SeqCst);
+    assert_eq!(ok, scans.len() - 1);
+    assert_eq!(n, 0, "{n} allocations while matching");
+    // The counter does count.
+    let v: Vec<u64> = std::hint::black_box(vec![1, 2, 3]);
+    assert!(ALLOCS.load(Ordering::SeqCst) > 0 && v.len() == 3);
+}
