@@ -24,9 +24,10 @@
 //!   `exp(τ log x)`): `a = x_{M_n F}` closes interval k, `b = ⊖a ⊕ x` opens interval k+1;
 //! * the split parts are perfectly correlated (one match). Giving them `τ Σ` and `(1−τ) Σ` makes
 //!   each part conservative (its true covariance is `τ² Σ`, `(1−τ)² Σ`) and their sum exactly
-//!   `Σ`, the covariance of the whole skip; a small interpolation term
-//!   ([`AltOdomConfig::bridge_sigma_m`], [`AltOdomConfig::bridge_sigma_rad`]) is added to both
-//!   for the deviation from constant velocity over two scan periods;
+//!   `Σ`, the covariance of the whole skip; an interpolation term for the deviation from
+//!   constant velocity over the two scan periods, from an RMS acceleration
+//!   ([`AltOdomConfig::bridge_accel_m_s2`], [`AltOdomConfig::bridge_accel_rad_s2`]), is added
+//!   to both;
 //! * when the skip match fails or is degenerate and wheel odometry is present, the two wheel
 //!   increments `M_n → F` and `F → M'_1` are used as they are (no interpolation needed).
 //!
@@ -115,13 +116,16 @@ pub struct AltOdomConfig {
     pub prior_sigma_m: f64,
     /// Standard deviation of the lidar-only prior on the rotation (rad). Default 0.35 rad (20°).
     pub prior_sigma_rad: f64,
-    /// Standard deviation of the constant-velocity interpolation at a bridge, per translation
-    /// component (m). Default 0.005 m: 0.5 m/s² over two 0.2 s scan periods moves the midpoint by
-    /// a few millimetres.
-    pub bridge_sigma_m: f64,
-    /// Standard deviation of the interpolation at a bridge, in rotation (rad). Default 0.005
-    /// rad, by the same reasoning for 1 rad/s².
-    pub bridge_sigma_rad: f64,
+    /// RMS linear acceleration of the robot (m/s²), for the error of the constant-velocity
+    /// interpolation at a bridge: under a constant acceleration `a` the pose at the split,
+    /// `t_a` after the start and `t_b` before the end, is off the interpolation by `a t_a t_b / 2`,
+    /// which is the standard deviation added (per component). Default 0.1 m/s², a gently
+    /// driven indoor robot: 2 mm at 5 Hz (t_a = t_b = 0.2 s), comparable to one WLSM increment.
+    /// It makes the intervals conservative when the robot moves at constant velocity.
+    pub bridge_accel_m_s2: f64,
+    /// RMS angular acceleration (rad/s²), for the same term in rotation. Default 0.15 rad/s²:
+    /// 0.003 rad (0.17°) at 5 Hz.
+    pub bridge_accel_rad_s2: f64,
 }
 
 impl Default for AltOdomConfig {
@@ -133,8 +137,8 @@ impl Default for AltOdomConfig {
             lidar_only_guess: LidarOnlyGuess::ConstantVelocity,
             prior_sigma_m: 0.5,
             prior_sigma_rad: 0.35,
-            bridge_sigma_m: 0.005,
-            bridge_sigma_rad: 0.005,
+            bridge_accel_m_s2: 0.1,
+            bridge_accel_rad_s2: 0.15,
         }
     }
 }
@@ -160,8 +164,8 @@ impl AltOdomConfig {
             }
         }
         for (v, name) in [
-            (self.bridge_sigma_m, "altodom.bridge_sigma_m"),
-            (self.bridge_sigma_rad, "altodom.bridge_sigma_rad"),
+            (self.bridge_accel_m_s2, "altodom.bridge_accel_m_s2"),
+            (self.bridge_accel_rad_s2, "altodom.bridge_accel_rad_s2"),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::new(name, "must be finite and ≥ 0"));
@@ -599,11 +603,11 @@ impl AltOdometry {
                     };
                     let a = interpolate(&x, tau);
                     let b = a.between(&x);
-                    let bridge = Matrix3::from_diagonal(&Vector3::new(
-                        self.config.bridge_sigma_m.powi(2),
-                        self.config.bridge_sigma_m.powi(2),
-                        self.config.bridge_sigma_rad.powi(2),
-                    ));
+                    // a t_a t_b / 2 with t_a = τ dt, t_b = (1 − τ) dt.
+                    let k = 0.5 * tau * (1.0 - tau) * dt * dt;
+                    let st = k * self.config.bridge_accel_m_s2;
+                    let sr = k * self.config.bridge_accel_rad_s2;
+                    let bridge = Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr));
                     let r = rot3(-a.phi);
                     (
                         a,
@@ -723,7 +727,7 @@ mod tests {
                 ..Default::default()
             },
             AltOdomConfig {
-                bridge_sigma_rad: f64::NAN,
+                bridge_accel_rad_s2: f64::NAN,
                 ..Default::default()
             },
         ] {

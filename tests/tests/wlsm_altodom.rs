@@ -1,0 +1,350 @@
+//! The alternative odometry on synthetic paths: intervals between feature scans against the
+//! ground truth, the independence of the feature scans, the wheel fallback in a corridor,
+//! fusion, and lidar-only dead reckoning against biased wheel odometry.
+
+mod wlsm_common;
+
+use fsg_core::altodom::{AltOdomConfig, AltOdometry, IncrementSource, ScanRole};
+use fsg_core::geometry::{compound, wrap_angle};
+use fsg_core::wlsm::WlsmConfig;
+use fsg_core::{Pose2, Scan, SensorModel};
+use nalgebra::{Matrix3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use wlsm_common::*;
+
+/// One scan of a path: true pose, the scan, and the wheel increment from the previous scan.
+struct Step {
+    truth: Pose2,
+    scan: Scan,
+    wheel: (Pose2, Matrix3<f64>),
+}
+
+/// A smooth path through `world` at 5 Hz: forward speed `v` (m/s) and turn rate `w(t)`
+/// (rad/s). Wheel odometry has a systematic error (2 % distance scale, 0.05 rad/m heading drift)
+/// and random noise; its reported covariance models only the random part (as a poorly
+/// calibrated robot's would).
+fn path(
+    world: &World,
+    start: Pose2,
+    n: usize,
+    v: f64,
+    w: impl Fn(f64) -> f64,
+    seed: u64,
+) -> Vec<Step> {
+    let model = SensorModel::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let dt = 0.2;
+    let mut truth = start;
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let t = i as f64 * dt;
+        let inc = if i == 0 {
+            Pose2::IDENTITY
+        } else {
+            let (ds, dth) = (v * dt, w(t) * dt);
+            Pose2::new(ds * (dth / 2.0).cos(), ds * (dth / 2.0).sin(), dth)
+        };
+        truth = truth.compose(&inc);
+        let ds = inc.translation().norm();
+        let (sd, sth) = (
+            0.01 * ds.sqrt() + 1e-4,
+            0.01 * ds.sqrt() + 0.002 * inc.phi.abs().sqrt() + 1e-4,
+        );
+        let g = |rng: &mut ChaCha8Rng| rng.sample::<f64, _>(StandardNormal);
+        let odo = Pose2::new(
+            inc.x * 1.02 + sd * g(&mut rng),
+            inc.y * 1.02 + sd * g(&mut rng),
+            inc.phi + 0.05 * ds + sth * g(&mut rng),
+        );
+        let cov = Matrix3::from_diagonal(&Vector3::new(sd * sd, sd * sd, sth * sth));
+        let mut scan = Scan::with_capacity(BEAMS);
+        scan_at(
+            world,
+            &model,
+            &truth,
+            &Pose2::new(0.1, 0.0, 0.0),
+            &mut rng,
+            &mut scan,
+            t,
+        );
+        out.push(Step {
+            truth,
+            scan,
+            wheel: (odo, cov),
+        });
+    }
+    out
+}
+
+fn role(i: usize) -> ScanRole {
+    if i % 10 == 5 {
+        ScanRole::Feature
+    } else {
+        ScanRole::Matching
+    }
+}
+
+/// 1.4 loops of a circle of radius 0.8 m around (3.0, 5.0) in the office's upper leg, at
+/// 0.3 m/s.
+fn office_loop(seed: u64) -> Vec<Step> {
+    path(
+        &World::office(),
+        Pose2::new(3.0, 4.2, 0.0),
+        120,
+        0.3,
+        |_| 0.375,
+        seed,
+    )
+}
+
+#[test]
+fn intervals_match_the_true_displacement_between_feature_scans() {
+    for (accel, two_sided) in [
+        (0.0, true),
+        (AltOdomConfig::default().bridge_accel_m_s2, false),
+    ] {
+        interval_check(accel, two_sided);
+    }
+}
+
+/// The intervals on the office loop, with the bridge's acceleration terms at `accel` (m/s², and
+/// 1.5 × in rad/s²). Whatever the terms, the NEES must stay below the 95 % upper bound (never
+/// over-confident). It is expected well below 3: consecutive increments share a scan, so their
+/// errors are anti-correlated and the chain's error nearly telescopes, while the compounding
+/// treats them as independent (measured: average 0.47 for ten increments per interval). With
+/// the acceleration terms at 0 (exact here: the path has constant velocity) it must still be
+/// above 0.15, i.e. not inflated by more than about the n/2 that telescoping explains.
+fn interval_check(accel: f64, two_sided: bool) {
+    let steps = office_loop(21);
+    let cfg = AltOdomConfig {
+        bridge_accel_m_s2: accel,
+        bridge_accel_rad_s2: 1.5 * accel,
+        ..Default::default()
+    };
+    let mut alt = AltOdometry::new(cfg, WlsmConfig::default(), BEAMS).unwrap();
+    let mut last_feature: Option<Pose2> = None;
+    let (mut n, mut sum_nees) = (0usize, 0.0);
+    for (i, s) in steps.iter().enumerate() {
+        let r = alt.push(&s.scan, role(i), Some(s.wheel)).unwrap();
+        if role(i) == ScanRole::Feature && last_feature.is_none() {
+            // The first interval starts at scan 0.
+            last_feature = Some(s.truth);
+            let _ = steps[0].truth;
+        }
+        if let Some(iv) = r.interval {
+            // Completed by the scan after a feature scan.
+            let fi = i - 1;
+            assert_eq!(role(fi), ScanRole::Feature);
+            assert_eq!(iv.end_stamp, steps[fi].scan.stamp);
+            let start = if iv.start_stamp == 0.0 {
+                steps[0].truth
+            } else {
+                last_feature.unwrap()
+            };
+            let truth = start.between(&steps[fi].truth);
+            // SPmodel error e = ⊖x̂ ⊕ x (§12).
+            let e = iv.displacement.between(&truth);
+            let e = Vector3::new(e.x, e.y, wrap_angle(e.phi));
+            let nees = (e.transpose() * iv.covariance.try_inverse().unwrap() * e)[0];
+            println!(
+                "interval {:.1}-{:.1} s: {} incr ({} wlsm, {} wheel), error {:.1} mm {:.1} mm {:.3} deg, NEES {nees:.2}",
+                iv.start_stamp,
+                iv.end_stamp,
+                iv.increments,
+                iv.wlsm,
+                iv.wheel,
+                e.x * 1e3,
+                e.y * 1e3,
+                e.z.to_degrees()
+            );
+            assert!(e.fixed_rows::<2>(0).norm() < 0.02, "interval error {e:?}");
+            assert!(e.z.abs() < 0.5f64.to_radians());
+            sum_nees += nees;
+            n += 1;
+            last_feature = Some(steps[fi].truth);
+        }
+    }
+    assert!(n >= 10);
+    let avg = sum_nees / n as f64;
+    let (lo, hi) = nees_bounds(n, 3);
+    let _ = lo;
+    println!("bridge accel {accel}: average interval NEES {avg:.2} over {n} intervals (95% [{lo:.2}, {hi:.2}])");
+    assert!(avg < hi, "interval NEES {avg} above {hi}");
+    if two_sided {
+        assert!(
+            avg > 0.15,
+            "interval NEES {avg}: the covariance is far too large"
+        );
+    }
+}
+
+#[test]
+fn feature_scans_are_never_used() {
+    // Replacing every feature scan by an empty one changes nothing: bit-identical intervals.
+    let steps = office_loop(22);
+    let run = |blank: bool| {
+        let mut alt =
+            AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
+        let mut blank_scan = Scan::with_capacity(BEAMS);
+        let mut out = Vec::new();
+        for (i, s) in steps.iter().enumerate() {
+            let scan = if blank && role(i) == ScanRole::Feature {
+                let model = SensorModel::default();
+                blank_scan
+                    .fill_from_ranges(
+                        &model,
+                        &Pose2::IDENTITY,
+                        &[f64::NAN; BEAMS],
+                        -1.5,
+                        0.01,
+                        s.scan.stamp,
+                    )
+                    .unwrap();
+                &blank_scan
+            } else {
+                &s.scan
+            };
+            if let Some(iv) = alt.push(scan, role(i), Some(s.wheel)).unwrap().interval {
+                out.push(iv);
+            }
+        }
+        (out, alt.pose())
+    };
+    let (a, pa) = run(false);
+    let (b, pb) = run(true);
+    assert!(!a.is_empty());
+    assert_eq!(a, b);
+    assert_eq!(pa, pb);
+}
+
+#[test]
+fn lidar_only_dead_reckoning_beats_biased_wheel_odometry() {
+    let steps = office_loop(23);
+    let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
+    let mut odo = Pose2::IDENTITY;
+    let mut sources = [0usize; 4];
+    for (i, s) in steps.iter().enumerate() {
+        let r = alt.push(&s.scan, ScanRole::Matching, None).unwrap();
+        if let Some(src) = r.source {
+            sources[src as usize] += 1;
+        }
+        if i > 0 {
+            odo = odo.compose(&s.wheel.0);
+        }
+    }
+    let truth = steps[0].truth.between(&steps.last().unwrap().truth);
+    let e_lidar = alt.pose().between(&truth);
+    let e_odo = odo.between(&truth);
+    println!(
+        "lidar-only end error {:.3} m {:.2} deg; wheel odometry {:.3} m {:.2} deg; sources {sources:?}",
+        e_lidar.translation().norm(),
+        e_lidar.phi.to_degrees(),
+        e_odo.translation().norm(),
+        e_odo.phi.to_degrees()
+    );
+    assert_eq!(sources[IncrementSource::Wlsm as usize], steps.len() - 1);
+    assert!(e_lidar.translation().norm() < 0.05);
+    assert!(e_lidar.translation().norm() * 5.0 < e_odo.translation().norm());
+}
+
+#[test]
+fn corridor_falls_back_to_the_wheels_and_fusion_uses_both() {
+    let world = World::corridor(80.0, 2.4);
+    let steps = path(&world, Pose2::new(-10.0, 0.0, 0.0), 30, 0.4, |_| 0.0, 24);
+    for fuse in [false, true] {
+        let cfg = AltOdomConfig {
+            fuse_wheel: fuse,
+            ..Default::default()
+        };
+        let mut alt = AltOdometry::new(cfg, WlsmConfig::default(), BEAMS).unwrap();
+        let mut counts = [0usize; 4];
+        for s in &steps {
+            let r = alt
+                .push(&s.scan, ScanRole::Matching, Some(s.wheel))
+                .unwrap();
+            if let Some(m) = r.matched {
+                assert!(m.degenerate, "corridor match not degenerate");
+            }
+            if let (Some(src), Some((x, c))) = (r.source, r.increment) {
+                counts[src as usize] += 1;
+                // Along the corridor the increment is the wheel's, never the matcher's guess
+                // dressed up as a measurement: its variance is the wheel's.
+                assert!(
+                    (c[(0, 0)] - s.wheel.1[(0, 0)]).abs() <= 0.05 * s.wheel.1[(0, 0)],
+                    "{c:?}"
+                );
+                if fuse {
+                    // Across it, the fused increment is much tighter than the wheels alone.
+                    assert!(c[(1, 1)] < 0.1 * s.wheel.1[(1, 1)] + 1e-9);
+                    assert!((x.x - s.wheel.0.x).abs() < 1e-3);
+                }
+            }
+        }
+        let expect = if fuse {
+            IncrementSource::Fused
+        } else {
+            IncrementSource::Wheel
+        };
+        assert_eq!(
+            counts[expect as usize],
+            steps.len() - 1,
+            "fuse {fuse}: {counts:?}"
+        );
+    }
+}
+
+#[test]
+fn failed_matches_fall_back_with_their_covariance() {
+    let steps = office_loop(25);
+    let model = SensorModel::default();
+    let mut empty = Scan::with_capacity(BEAMS);
+    empty
+        .fill_from_ranges(&model, &Pose2::IDENTITY, &[8.191; BEAMS], -1.5, 0.01, 0.0)
+        .unwrap();
+    // With wheels: the wheel increment and its covariance.
+    let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
+    alt.push(&steps[0].scan, ScanRole::Matching, Some(steps[0].wheel))
+        .unwrap();
+    empty.stamp = steps[1].scan.stamp;
+    let r = alt
+        .push(&empty, ScanRole::Matching, Some(steps[1].wheel))
+        .unwrap();
+    assert_eq!(r.source, Some(IncrementSource::Wheel));
+    assert!(r.match_error.is_some());
+    assert_eq!(
+        r.increment.unwrap().1,
+        compound(
+            &Pose2::IDENTITY,
+            &Matrix3::zeros(),
+            &steps[1].wheel.0,
+            &steps[1].wheel.1
+        )
+        .1
+    );
+    // Lidar-only: the prior.
+    let cfg = AltOdomConfig::default();
+    let mut alt = AltOdometry::new(cfg, WlsmConfig::default(), BEAMS).unwrap();
+    alt.push(&steps[0].scan, ScanRole::Matching, None).unwrap();
+    let r = alt.push(&empty, ScanRole::Matching, None).unwrap();
+    assert_eq!(r.source, Some(IncrementSource::Prior));
+    assert_eq!(r.increment.unwrap().1[(0, 0)], cfg.prior_sigma_m.powi(2));
+    // Bad input is a typed error.
+    let mut bad = steps[2].scan.clone();
+    bad.stamp = f64::NAN;
+    assert!(alt.push(&bad, ScanRole::Matching, None).is_err());
+    let nan = (
+        Pose2 {
+            x: f64::NAN,
+            y: 0.0,
+            phi: 0.0,
+        },
+        Matrix3::zeros(),
+    );
+    assert!(alt
+        .push(&steps[2].scan, ScanRole::Matching, Some(nan))
+        .is_err());
+    alt.push(&steps[3].scan, ScanRole::Feature, None).unwrap();
+    assert!(alt.push(&steps[4].scan, ScanRole::Feature, None).is_err());
+}
