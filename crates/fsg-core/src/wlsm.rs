@@ -110,6 +110,10 @@ pub struct WlsmConfig {
     /// Factor by which the gate shrinks per iteration, in (0, 1]. Default 0.7 (from 0.5 m to
     /// 0.1 m in 5 iterations), the "shrinking gate" of §8.3.
     pub gate_shrink: f64,
+    /// Use every n-th current point while the gate is still shrinking (count, ≥ 1). Default 2:
+    /// those iterations only bring the pose into the basin of convergence, and halve their cost;
+    /// the final iterations and the covariance use every point.
+    pub coarse_stride: usize,
     /// Probability of the χ² gate on the normalised residual of a pair, applied once the gate is
     /// final; 0 disables it. Default 0.999: rejects mixed pixels and moving objects while losing
     /// 0.1 % of good pairs.
@@ -159,6 +163,7 @@ impl Default for WlsmConfig {
             gate_initial_m: 0.5,
             gate_final_m: 0.1,
             gate_shrink: 0.7,
+            coarse_stride: 2,
             chi2_gate_probability: 0.999,
             gap_absolute_m: 0.1,
             gap_relative: 5.0,
@@ -214,6 +219,9 @@ impl WlsmConfig {
         }
         if !(self.gate_shrink > 0.0 && self.gate_shrink <= 1.0) {
             return Err(ConfigError::new("wlsm.gate_shrink", "must be in (0, 1]"));
+        }
+        if self.coarse_stride == 0 {
+            return Err(ConfigError::new("wlsm.coarse_stride", "must be ≥ 1"));
         }
         if !(self.chi2_gate_probability >= 0.0 && self.chi2_gate_probability < 1.0) {
             return Err(ConfigError::new(
@@ -412,6 +420,8 @@ pub struct Matcher {
     /// Vertex indices sorted by their angle about the origin of frame 1, and those angles.
     order: Vec<u32>,
     sorted_angle: Vec<f64>,
+    /// Angle of every vertex about the origin (rad), in vertex order.
+    vertex_angle: Vec<f64>,
     /// Largest angle any segment subtends at the origin (rad).
     seg_span_max: f64,
     has_reference: bool,
@@ -419,6 +429,43 @@ pub struct Matcher {
     cur_pts: Vec<Vector2<f64>>,
     cur_cov: Vec<Matrix2<f64>>,
     pairs: Vec<Pair>,
+}
+
+/// Largest error of [`fast_atan2`] (rad), with a tenfold margin over the measured 1e-5 rad
+/// (`fast_atan2_is_accurate` test).
+const FAST_ATAN2_ERROR: f64 = 1e-4;
+
+/// `atan2(y, x)` (rad) by a degree-11 odd polynomial on [0, 1] and the octant symmetries: five
+/// times cheaper than libm's; its error bound enters the search's angular margins.
+#[inline]
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den, swap) = if ay > ax {
+        (ax, ay, true)
+    } else {
+        (ay, ax, false)
+    };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let t = num / den;
+    let t2 = t * t;
+    let mut a = t
+        * (0.999_977_26
+            + t2 * (-0.332_623_47
+                + t2 * (0.193_543_46
+                    + t2 * (-0.116_432_87 + t2 * (0.052_653_32 + t2 * -0.011_721_20)))));
+    if swap {
+        a = 0.5 * PI - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 {
+        -a
+    } else {
+        a
+    }
 }
 
 /// Squared distance of `q` to the segment from `a` along unit `t` with length `len`, and the
@@ -458,6 +505,7 @@ impl Matcher {
             prefix: Vec::with_capacity(capacity + 1),
             order: Vec::with_capacity(capacity),
             sorted_angle: Vec::with_capacity(capacity),
+            vertex_angle: Vec::with_capacity(capacity),
             seg_span_max: 0.0,
             has_reference: false,
             cur_pts: Vec::with_capacity(capacity),
@@ -526,6 +574,7 @@ impl Matcher {
         self.prefix.clear();
         self.order.clear();
         self.sorted_angle.clear();
+        self.vertex_angle.clear();
         self.seg_span_max = 0.0;
         let step = if reference.angle_increment.is_finite() {
             reference.angle_increment.abs()
@@ -568,27 +617,22 @@ impl Matcher {
         }
         let n = self.ref_pts.len();
         for k in 0..n {
+            let p = self.ref_pts[k];
             self.order.push(k as u32);
+            self.vertex_angle.push(fast_atan2(p.y, p.x));
         }
         {
-            let pts = &self.ref_pts;
+            let ang = &self.vertex_angle;
             self.order.sort_unstable_by(|&a, &b| {
-                let pa = pts[a as usize];
-                let pb = pts[b as usize];
-                pa.y.atan2(pa.x)
-                    .total_cmp(&pb.y.atan2(pb.x))
-                    .then(a.cmp(&b))
+                ang[a as usize].total_cmp(&ang[b as usize]).then(a.cmp(&b))
             });
         }
         for &k in &self.order {
-            let p = self.ref_pts[k as usize];
-            self.sorted_angle.push(p.y.atan2(p.x));
+            self.sorted_angle.push(self.vertex_angle[k as usize]);
         }
         for k in 0..n.saturating_sub(1) {
             if self.joined[k] {
-                let a = self.ref_pts[k];
-                let b = self.ref_pts[k + 1];
-                let span = wrap_angle(b.y.atan2(b.x) - a.y.atan2(a.x)).abs();
+                let span = wrap_angle(self.vertex_angle[k + 1] - self.vertex_angle[k]).abs();
                 self.seg_span_max = self.seg_span_max.max(span);
             }
         }
@@ -642,8 +686,10 @@ impl Matcher {
             let mut half = 0.5 * window;
             while half > 0.0 {
                 // lo: first vertex of [c0, k] with arc ≥ mid − half; hi: last of [k+1, c1] ≤ mid + half.
-                let lo = c0 + (c0..=k).filter(|&j| arc(j) < mid - half).count();
-                let hi = k + (k + 1..=c1).filter(|&j| arc(j) <= mid + half).count();
+                // Arc lengths are non-decreasing along a polyline: binary searches.
+                let arcs = &self.prefix[c0 + 1..=c1 + 1];
+                let lo = c0 + arcs[..=k - c0].partition_point(|p| p[0] < mid - half);
+                let hi = k + arcs[k + 1 - c0..].partition_point(|p| p[0] <= mid + half);
                 let (lo, hi) = (lo.min(k), hi.max(k + 1));
                 let m = (hi - lo + 1) as f64;
                 if m < 3.0 {
@@ -656,11 +702,21 @@ impl Matcher {
                 let sxy = d(4) / m - mx * my;
                 let syy = d(5) / m - my * my;
                 let noise = d(6) / m;
-                let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-                let lmin = 0.5 * (sxx + syy) - (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+                // Principal axis of the scatter [[sxx, sxy], [sxy, syy]], without trigonometry.
+                let root = (0.25 * (sxx - syy).powi(2) + sxy * sxy).sqrt();
+                let (lmax, lmin) = (0.5 * (sxx + syy) + root, 0.5 * (sxx + syy) - root);
                 if lmin <= 3.0 * noise {
-                    let t = Vector2::new(theta.cos(), theta.sin());
-                    self.seg_tangent[k] = if t.dot(&seg) < 0.0 { -t } else { t };
+                    let (u, w) = (Vector2::new(sxy, lmax - sxx), Vector2::new(lmax - syy, sxy));
+                    let v = if u.norm_squared() >= w.norm_squared() {
+                        u
+                    } else {
+                        w
+                    };
+                    let len = v.norm();
+                    if len > 0.0 {
+                        let t = v / len;
+                        self.seg_tangent[k] = if t.dot(&seg) < 0.0 { -t } else { t };
+                    }
                     break;
                 }
                 half *= 0.5;
@@ -669,51 +725,100 @@ impl Matcher {
     }
 
     /// Closest reference segment to `q` within `gate` (m): (segment, unclamped s, distance²).
-    fn closest_segment(&self, q: &Vector2<f64>, gate: f64) -> Option<(usize, f64, f64)> {
-        let rho = q.norm();
-        let half = if gate >= rho {
-            PI
-        } else {
-            (gate / rho).asin() + self.seg_span_max + 1e-9
-        };
+    ///
+    /// Two walkers leave the bearing of `q` in the angular index, one each way, and stop when no
+    /// vertex further out can be closer than the best so far: a vertex at angular distance δ
+    /// from `q` (about the origin) is at least `|q| sin δ` away (`|q|` beyond 90°). Every segment
+    /// not yet tested has both endpoints beyond the walkers (its vertices' segments are tested
+    /// when a vertex is visited), so the bound covers it once δ exceeds the largest angle a
+    /// segment subtends.
+    fn closest_segment(
+        &self,
+        q: &Vector2<f64>,
+        gate: f64,
+        hint: &std::cell::Cell<usize>,
+    ) -> Option<(usize, f64, f64)> {
+        let n = self.order.len();
+        if n == 0 {
+            return None;
+        }
+        let rho2 = q.norm_squared();
+        let alpha = fast_atan2(q.y, q.x);
         let mut best: Option<(usize, f64, f64)> = None;
         let mut best_d2 = gate * gate;
-        let mut visit = |lo: usize, hi: usize, best: &mut Option<(usize, f64, f64)>| {
-            for &v in &self.order[lo..hi] {
-                let v = v as usize;
-                // The segments on both sides of vertex v.
-                let first = v.saturating_sub(1);
-                for k in first..=v {
-                    if !self.joined[k] {
-                        continue;
-                    }
-                    let (d2, s) =
-                        segment_distance2(q, &self.ref_pts[k], &self.seg_dir[k], self.seg_len[k]);
-                    if d2 < best_d2 || (d2 == best_d2 && best.is_some_and(|b| k < b.0)) {
-                        best_d2 = d2;
-                        *best = Some((k, s, d2));
-                    }
+        let span = self.seg_span_max;
+        let visit = |idx: usize, best: &mut Option<(usize, f64, f64)>, best_d2: &mut f64| {
+            let v = self.order[idx] as usize;
+            // The segments on both sides of vertex v.
+            for k in v.saturating_sub(1)..=v {
+                if !self.joined[k] {
+                    continue;
+                }
+                let (d2, s) =
+                    segment_distance2(q, &self.ref_pts[k], &self.seg_dir[k], self.seg_len[k]);
+                if d2 < *best_d2 || (d2 == *best_d2 && best.is_some_and(|b| k < b.0)) {
+                    *best_d2 = d2;
+                    *best = Some((k, s, d2));
                 }
             }
         };
-        let n = self.order.len();
-        if half >= PI {
-            visit(0, n, &mut best);
-        } else {
-            let alpha = q.y.atan2(q.x);
-            let lo = alpha - half;
-            let hi = alpha + half;
-            let lower = |x: f64| self.sorted_angle.partition_point(|&a| a < x);
-            let upper = |x: f64| self.sorted_angle.partition_point(|&a| a <= x);
-            if lo < -PI {
-                visit(0, upper(hi), &mut best);
-                visit(lower(lo + 2.0 * PI), n, &mut best);
-            } else if hi > PI {
-                visit(lower(lo), n, &mut best);
-                visit(0, upper(hi - 2.0 * PI), &mut best);
+        let done = |idx: usize, best_d2: f64| {
+            // True angular distance ≥ the approximate one less both angles' errors.
+            let d = wrap_angle(self.sorted_angle[idx] - alpha).abs() - 2.0 * FAST_ATAN2_ERROR;
+            if d < span {
+                return false;
+            }
+            // sin d ≥ d − d³/6 on [0, π/2].
+            let lb2 = if d >= 0.5 * PI {
+                rho2
             } else {
-                let (a, b) = (lower(lo), upper(hi));
-                visit(a, b.max(a), &mut best);
+                rho2 * (d - d * d * d / 6.0).powi(2)
+            };
+            lb2 >= best_d2
+        };
+        // Where alpha falls in the index: a short walk from the previous query's position (the
+        // current points come in bearing order), else a binary search.
+        let mut start = hint.get().min(n);
+        let sa = &self.sorted_angle;
+        let mut steps = 0;
+        loop {
+            if start > 0 && sa[start - 1] >= alpha {
+                start -= 1;
+            } else if start < n && sa[start] < alpha {
+                start += 1;
+            } else {
+                break;
+            }
+            steps += 1;
+            if steps > 8 {
+                start = sa.partition_point(|&a| a < alpha);
+                break;
+            }
+        }
+        hint.set(start);
+        let (mut right, mut left) = (start, start + n - 1);
+        let (mut right_open, mut left_open) = (true, true);
+        let mut visited = 0;
+        while visited < n && (right_open || left_open) {
+            if right_open {
+                let idx = right % n;
+                if done(idx, best_d2) {
+                    right_open = false;
+                } else {
+                    visit(idx, &mut best, &mut best_d2);
+                    right += 1;
+                    visited += 1;
+                }
+            }
+            if left_open && visited < n {
+                let idx = left % n;
+                if done(idx, best_d2) {
+                    left_open = false;
+                } else {
+                    visit(idx, &mut best, &mut best_d2);
+                    left += n - 1;
+                    visited += 1;
+                }
             }
         }
         best
@@ -780,7 +885,13 @@ impl Matcher {
             if gate_final {
                 final_iterations += 1;
             }
-            if acc.pairs < cfg.min_pairs {
+            // A coarse pass sees one point in `coarse_stride`.
+            let seen = if gate_final {
+                acc.pairs
+            } else {
+                acc.pairs * cfg.coarse_stride
+            };
+            if seen < cfg.min_pairs || acc.pairs < 3 {
                 return Err(MatchError::NoOverlap {
                     pairs: acc.pairs,
                     required: cfg.min_pairs,
@@ -862,10 +973,18 @@ impl Matcher {
             return acc;
         }
         self.pairs.clear();
-        for i in 0..self.cur_pts.len() {
+        let hint = std::cell::Cell::new(0);
+        // Coarse to fine: every other point while the gate is still shrinking (the pose is only
+        // being brought into the basin); all of them once it is final.
+        let stride = if chi2_active {
+            1
+        } else {
+            self.config.coarse_stride.max(1)
+        };
+        for i in (0..self.cur_pts.len()).step_by(stride) {
             let ru = r * self.cur_pts[i];
             let q = ru + t;
-            let Some((k, s, _)) = self.closest_segment(&q, gate) else {
+            let Some((k, s, _)) = self.closest_segment(&q, gate, &hint) else {
                 continue;
             };
             // Beyond the end of a polyline: nothing there to pair with (§8.3).
@@ -1127,6 +1246,22 @@ mod tests {
             assert!(Matcher::new(c, 10).is_err());
         }
         assert!(Matcher::new(WlsmConfig::default(), 0).is_err());
+    }
+
+    #[test]
+    fn fast_atan2_is_accurate() {
+        let mut worst: f64 = 0.0;
+        for i in 0..20000 {
+            let a = -PI + 2.0 * PI * (i as f64 + 0.5) / 20000.0;
+            for r in [1e-3, 1.0, 30.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                worst = worst.max(wrap_angle(fast_atan2(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < 0.1 * FAST_ATAN2_ERROR, "worst error {worst}");
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+        assert!((fast_atan2(0.0, -1.0) - PI).abs() < 1e-12);
+        assert!((fast_atan2(1.0, 0.0) - 0.5 * PI).abs() < 1e-5);
     }
 
     #[test]
