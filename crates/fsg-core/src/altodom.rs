@@ -109,6 +109,14 @@ pub struct AltOdomConfig {
     /// Largest mean χ² per degree of freedom of a usable match (dimensionless). Default 9: the
     /// χ² gate bounds a pair at 10.8, so a mean near it means the pairs are mostly wrong.
     pub max_mean_chi2: f64,
+    /// Probability of the consistency gate between a match and the wheel increment, when both
+    /// are present: a match whose difference from the wheel increment has a Mahalanobis
+    /// distance (under the sum of both covariances) above the χ²₃ quantile is treated as failed.
+    /// 0 disables the gate. Default 0 (off): the gate is only as good as the wheel covariance,
+    /// and an uncalibrated robot's (the case WLSM is for, §9) would reject good matches; on the
+    /// Intel log with a rough wheel model it rejected 5 % of the matches and made the
+    /// trajectory's rotation worse locally. Turn it on (e.g. 0.9999) with calibrated odometry.
+    pub wheel_gate_probability: f64,
     /// Guess without wheel odometry. Default constant velocity.
     pub lidar_only_guess: LidarOnlyGuess,
     /// Standard deviation of the lidar-only prior on each translation component (m).
@@ -134,6 +142,7 @@ impl Default for AltOdomConfig {
             fuse_wheel: false,
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
+            wheel_gate_probability: 0.0,
             lidar_only_guess: LidarOnlyGuess::ConstantVelocity,
             prior_sigma_m: 0.5,
             prior_sigma_rad: 0.35,
@@ -148,6 +157,12 @@ impl AltOdomConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         if !(self.min_overlap.is_finite() && (0.0..=1.0).contains(&self.min_overlap)) {
             return Err(ConfigError::new("altodom.min_overlap", "must be in [0, 1]"));
+        }
+        if !(self.wheel_gate_probability >= 0.0 && self.wheel_gate_probability < 1.0) {
+            return Err(ConfigError::new(
+                "altodom.wheel_gate_probability",
+                "must be in [0, 1)",
+            ));
         }
         if !(self.max_mean_chi2.is_finite() && self.max_mean_chi2 > 0.0) {
             return Err(ConfigError::new(
@@ -181,7 +196,7 @@ pub enum AltOdomError {
     /// Two feature scans without a matching scan between them: the first interval cannot be
     /// bridged. The scan was ignored.
     ConsecutiveFeatureScans,
-    /// The scan's time stamp is not finite or goes backwards (s).
+    /// The scan's time stamp is not finite (s).
     BadStamp {
         /// The stamp (s).
         stamp: f64,
@@ -412,6 +427,8 @@ pub struct AltOdometry {
     velocity: Option<Vector3<f64>>,
     /// Pose of the reference scan in the frame of the first scan (dead reckoning).
     pose: Pose2,
+    /// χ²₃ quantile of the wheel consistency gate (∞ when disabled).
+    wheel_gate: f64,
 }
 
 impl AltOdometry {
@@ -433,6 +450,11 @@ impl AltOdometry {
             wheel: Wheel::NONE,
             velocity: None,
             pose: Pose2::IDENTITY,
+            wheel_gate: if config.wheel_gate_probability > 0.0 {
+                crate::chi2::chi2_quantile(config.wheel_gate_probability, 3)
+            } else {
+                f64::INFINITY
+            },
         })
     }
 
@@ -467,7 +489,9 @@ impl AltOdometry {
         wheel: Option<(Pose2, Matrix3<f64>)>,
     ) -> Result<StepReport, AltOdomError> {
         let stamp = scan.stamp;
-        if !stamp.is_finite() || self.last_stamp.is_some_and(|t| stamp < t) {
+        // Real logs have stamps that step back now and then (the Intel log's ipc times do): they
+        // are accepted; only the time-based parts (constant velocity, bridge split) need dt > 0.
+        if !stamp.is_finite() {
             return Err(AltOdomError::BadStamp { stamp });
         }
         if let Some((p, c)) = wheel {
@@ -559,7 +583,8 @@ impl AltOdometry {
                 report.matched = Some(m);
                 let usable = m.converged
                     && (m.pairs as f64) >= self.config.min_overlap * m.current_points as f64
-                    && m.mean_chi2 <= self.config.max_mean_chi2;
+                    && m.mean_chi2 <= self.config.max_mean_chi2
+                    && (!total_wheel.present || self.agrees(&m, &total_wheel));
                 if !usable {
                     self.fallback_with(&total_wheel, dt)
                 } else if total_wheel.present && self.config.fuse_wheel {
@@ -644,6 +669,22 @@ impl AltOdometry {
                 self.reference_stamp = Some(stamp);
                 Ok(())
             }
+        }
+    }
+
+    /// The consistency gate between a match and the wheel increment.
+    fn agrees(&self, m: &Match, wheel: &Wheel) -> bool {
+        if self.wheel_gate.is_infinite() {
+            return true;
+        }
+        let d = Vector3::new(
+            m.displacement.x - wheel.pose.x,
+            m.displacement.y - wheel.pose.y,
+            wrap_angle(m.displacement.phi - wheel.pose.phi),
+        );
+        match (m.covariance + wheel.cov).try_inverse() {
+            Some(inv) => (d.transpose() * inv * d)[0] <= self.wheel_gate,
+            None => true,
         }
     }
 
