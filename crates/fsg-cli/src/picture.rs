@@ -150,7 +150,12 @@ impl Picture {
         let col = |c: Rgb| format!("rgb({},{},{})", c.0, c.1, c.2);
         for shape in &self.shapes {
             match shape {
-                Shape::Line { a, b, colour, width } => {
+                Shape::Line {
+                    a,
+                    b,
+                    colour,
+                    width,
+                } => {
                     let (x1, y1) = f.px(*a);
                     let (x2, y2) = f.px(*b);
                     let _ = writeln!(
@@ -159,7 +164,11 @@ impl Picture {
                         col(*colour)
                     );
                 }
-                Shape::Polyline { points, colour, width } => {
+                Shape::Polyline {
+                    points,
+                    colour,
+                    width,
+                } => {
                     let mut d = String::new();
                     for p in points {
                         let (x, y) = f.px(*p);
@@ -171,7 +180,12 @@ impl Picture {
                         col(*colour)
                     );
                 }
-                Shape::Ellipse { centre, covariance, sigmas, colour } => {
+                Shape::Ellipse {
+                    centre,
+                    covariance,
+                    sigmas,
+                    colour,
+                } => {
                     let (a, b, ang) = ellipse_axes(covariance, *sigmas);
                     let (x, y) = f.px(*centre);
                     let _ = writeln!(
@@ -236,14 +250,23 @@ impl Picture {
         for shape in &self.shapes {
             let mut pb = PathBuilder::new();
             let (c, w) = match shape {
-                Shape::Line { a, b, colour, width } => {
+                Shape::Line {
+                    a,
+                    b,
+                    colour,
+                    width,
+                } => {
                     let (x1, y1) = f.px(*a);
                     let (x2, y2) = f.px(*b);
                     pb.move_to(x1 as f32, y1 as f32);
                     pb.line_to(x2 as f32, y2 as f32);
                     (*colour, *width)
                 }
-                Shape::Polyline { points, colour, width } => {
+                Shape::Polyline {
+                    points,
+                    colour,
+                    width,
+                } => {
                     for (i, p) in points.iter().enumerate() {
                         let (x, y) = f.px(*p);
                         if i == 0 {
@@ -254,7 +277,12 @@ impl Picture {
                     }
                     (*colour, *width)
                 }
-                Shape::Ellipse { centre, covariance, sigmas, colour } => {
+                Shape::Ellipse {
+                    centre,
+                    covariance,
+                    sigmas,
+                    colour,
+                } => {
                     let (a, b, ang) = ellipse_axes(covariance, *sigmas);
                     let (sa, ca) = ang.sin_cos();
                     for k in 0..=48 {
@@ -275,12 +303,15 @@ impl Picture {
                 pm.stroke_path(&path, &paint(c), &stroke(w), Transform::identity(), None);
             }
         }
-        pm.save_png(path).map_err(|e| format!("{}: {e}", path.display()))
+        pm.save_png(path)
+            .map_err(|e| format!("{}: {e}", path.display()))
     }
 }
 
 fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 #[cfg(test)]
@@ -307,9 +338,23 @@ mod tests {
         let p = Picture {
             title: "a < b".into(),
             shapes: vec![
-                Shape::Line { a: [0.0, 0.0], b: [1.0, 1.0], colour: colour::MAP, width: 2.0 },
-                Shape::Polyline { points: vec![[0.0, 0.0], [2.0, 0.5]], colour: colour::ESTIMATE, width: 1.0 },
-                Shape::Ellipse { centre: [1.0, 0.0], covariance: [[0.01, 0.0], [0.0, 0.04]], sigmas: 3.0, colour: colour::ELLIPSE },
+                Shape::Line {
+                    a: [0.0, 0.0],
+                    b: [1.0, 1.0],
+                    colour: colour::MAP,
+                    width: 2.0,
+                },
+                Shape::Polyline {
+                    points: vec![[0.0, 0.0], [2.0, 0.5]],
+                    colour: colour::ESTIMATE,
+                    width: 1.0,
+                },
+                Shape::Ellipse {
+                    centre: [1.0, 0.0],
+                    covariance: [[0.01, 0.0], [0.0, 0.04]],
+                    sigmas: 3.0,
+                    colour: colour::ELLIPSE,
+                },
             ],
             legend: vec![("map".into(), colour::MAP)],
         };
