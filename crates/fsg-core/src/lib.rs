@@ -11,6 +11,7 @@
 
 pub mod chi2;
 pub mod geometry;
+pub mod odometry;
 pub mod scan;
 pub mod segment;
 pub mod sensor;
