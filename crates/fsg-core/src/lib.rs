@@ -10,11 +10,13 @@
 #![deny(missing_docs)]
 
 pub mod chi2;
+pub mod ekf;
 pub mod geometry;
 pub mod scan;
 pub mod segment;
 pub mod sensor;
 
+pub use ekf::{EkfConfig, EkfSlam};
 pub use geometry::Pose2;
 pub use scan::{Beam, Scan, ScanError};
 pub use segment::Segment;
