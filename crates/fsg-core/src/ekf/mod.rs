@@ -472,3 +472,6 @@ impl EkfSlam {
         })
     }
 }
+
+#[cfg(test)]
+mod tests;
