@@ -22,7 +22,10 @@ pub fn shared_data(rel: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("SKIPPED: {} not found (the shared reference data is absent)", p.display());
+        eprintln!(
+            "SKIPPED: {} not found (the shared reference data is absent)",
+            p.display()
+        );
         None
     }
 }

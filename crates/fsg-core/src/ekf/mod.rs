@@ -75,6 +75,11 @@ pub struct EkfConfig {
     pub jcbb_node_budget: u64,
     /// Feature validation policy; [`FeatureValidation::Off`] (the paper) by default.
     pub validation: FeatureValidation,
+    /// Whether an observation that is individually compatible with some feature but left
+    /// unpaired by JCBB ("ambiguous", e.g. a joint-gate tail event) becomes a new feature. The
+    /// paper adds every unmatched observation, so `true` by default; `false` avoids the
+    /// duplicate of a known wall that such an observation creates.
+    pub augment_ambiguous: bool,
 }
 
 impl Default for EkfConfig {
@@ -89,6 +94,7 @@ impl Default for EkfConfig {
             max_candidates: 8,
             jcbb_node_budget: 20_000,
             validation: FeatureValidation::Off,
+            augment_ambiguous: true,
         }
     }
 }
@@ -196,6 +202,8 @@ pub struct UpdateReport {
     pub matching_ratio: f64,
     /// Individually compatible (observation, feature) pairs kept for JCBB.
     pub ic_candidates: usize,
+    /// Unpaired observations that had individually compatible candidates.
+    pub ambiguous: usize,
     /// Features added from unmatched observations.
     pub added: usize,
     /// Unmatched observations not added because the map is full (capacity overflow).
@@ -428,10 +436,16 @@ impl EkfSlam {
             FeatureValidation::Off => FeatureStatus::Confirmed,
             FeatureValidation::Tentative { .. } => FeatureStatus::Tentative,
         };
-        let (mut added, mut rejected) = (0, 0);
+        let (mut added, mut rejected, mut ambiguous) = (0, 0, 0);
         for (i, o) in obs.iter().enumerate() {
             if self.assoc.paired_feature(i).is_some() {
                 continue;
+            }
+            if self.assoc.candidate_count(i) > 0 {
+                ambiguous += 1;
+                if !self.config.augment_ambiguous {
+                    continue;
+                }
             }
             match self.map.augment(o, step, status) {
                 Some(_) => added += 1,
@@ -461,6 +475,7 @@ impl EkfSlam {
                 matched as f64 / obs.len() as f64
             },
             ic_candidates: ic,
+            ambiguous,
             added,
             rejected_capacity: rejected,
             pruned,
