@@ -10,7 +10,10 @@
 #![deny(missing_docs)]
 
 pub mod chi2;
+pub mod cluster;
 pub mod geometry;
+pub mod iepf;
+pub mod linefit;
 pub mod scan;
 pub mod segment;
 pub mod sensor;

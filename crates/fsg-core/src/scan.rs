@@ -69,6 +69,8 @@ pub struct Scan {
     pub stamp: f64,
     /// Angular step between consecutive beams (rad).
     pub angle_increment: f64,
+    /// The sensor's location in the robot frame, `x_RS`, that the scan was filled with (m, rad).
+    pub mount: Pose2,
     beams: Vec<Beam>,
     valid: usize,
 }
@@ -79,6 +81,7 @@ impl Scan {
         Scan {
             stamp: 0.0,
             angle_increment: 0.0,
+            mount: Pose2::IDENTITY,
             beams: Vec::with_capacity(capacity),
             valid: 0,
         }
@@ -125,6 +128,7 @@ impl Scan {
     ) -> Result<(), ScanError> {
         let variant = model.config().variant;
         self.begin(words.len(), stamp, variant.resolution.step_rad())?;
+        self.mount = *mount;
         for (i, &w) in words.iter().enumerate() {
             let bearing = variant.bearing_rad(i);
             self.push(model, mount, bearing, model.range_from_word(w));
@@ -147,6 +151,7 @@ impl Scan {
             return Err(ScanError::BadAngles);
         }
         self.begin(ranges.len(), stamp, angle_increment)?;
+        self.mount = *mount;
         for (i, &r) in ranges.iter().enumerate() {
             let bearing = angle_min + i as f64 * angle_increment;
             self.push(model, mount, bearing, model.range_from_metres(r.into()));
