@@ -82,7 +82,10 @@ pub fn chi2_cdf(x: f64, dof: u32) -> f64 {
 
 /// The χ² quantile: the x with `P(χ²_dof ≤ x) = p`, for `0 < p < 1` and `dof ≥ 1`.
 pub fn chi2_quantile(p: f64, dof: u32) -> f64 {
-    assert!(p > 0.0 && p < 1.0 && dof >= 1, "chi2_quantile needs 0 < p < 1 and dof ≥ 1");
+    assert!(
+        p > 0.0 && p < 1.0 && dof >= 1,
+        "chi2_quantile needs 0 < p < 1 and dof ≥ 1"
+    );
     let k = f64::from(dof);
     let (mut lo, mut hi) = (0.0, k + 10.0 * (2.0 * k).sqrt() + 50.0);
     while chi2_cdf(hi, dof) < p {
@@ -163,7 +166,10 @@ mod tests {
         let n = 50.0;
         let lo = chi2_quantile(0.025, 150) / n;
         let hi = chi2_quantile(0.975, 150) / n;
-        assert!((lo - 2.360).abs() < 2e-3 && (hi - 3.716).abs() < 2e-3, "{lo} {hi}");
+        assert!(
+            (lo - 2.360).abs() < 2e-3 && (hi - 3.716).abs() < 2e-3,
+            "{lo} {hi}"
+        );
         let lo = chi2_quantile(0.025, 2);
         assert!((lo - 0.051).abs() < 1e-3);
     }

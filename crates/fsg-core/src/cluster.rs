@@ -49,11 +49,20 @@ impl Default for ClusterConfig {
 impl ClusterConfig {
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if !(self.phi_i_max_deg.is_finite() && self.phi_i_max_deg > 0.0 && self.phi_i_max_deg < 90.0) {
-            return Err(ConfigError::new("cluster.phi_i_max_deg", "must be in (0, 90)"));
+        if !(self.phi_i_max_deg.is_finite()
+            && self.phi_i_max_deg > 0.0
+            && self.phi_i_max_deg < 90.0)
+        {
+            return Err(ConfigError::new(
+                "cluster.phi_i_max_deg",
+                "must be in (0, 90)",
+            ));
         }
         if !(self.sigma_band.is_finite() && self.sigma_band >= 0.0) {
-            return Err(ConfigError::new("cluster.sigma_band", "must be finite and ≥ 0"));
+            return Err(ConfigError::new(
+                "cluster.sigma_band",
+                "must be finite and ≥ 0",
+            ));
         }
         if self.min_points < 2 {
             return Err(ConfigError::new("cluster.min_points", "must be ≥ 2"));
@@ -136,7 +145,12 @@ impl RangeClustering {
     /// half-open index ranges `[start, end)` into `points` to `groups` (cleared first). Groups
     /// smaller than `min_points` are dropped. Never grows `groups` beyond its capacity: when it is
     /// full the remaining groups are not reported and the number of them is returned.
-    pub fn cluster(&mut self, points: &[RangePoint], step: f64, groups: &mut Vec<(u32, u32)>) -> usize {
+    pub fn cluster(
+        &mut self,
+        points: &[RangePoint],
+        step: f64,
+        groups: &mut Vec<(u32, u32)>,
+    ) -> usize {
         groups.clear();
         let step = step.abs();
         if points.is_empty() || !(step.is_finite() && step > 0.0) {
@@ -169,9 +183,16 @@ mod tests {
     #[test]
     fn factors_match_the_table() {
         let p = 70f64.to_radians();
-        for (d, kmin, kmax) in [(0.25, 0.98800, 1.01198), (0.5, 0.97599, 1.02394), (1.0, 0.95190, 1.04780)] {
+        for (d, kmin, kmax) in [
+            (0.25, 0.98800, 1.01198),
+            (0.5, 0.97599, 1.02394),
+            (1.0, 0.95190, 1.04780),
+        ] {
             let (a, b) = range_factors(p, f64::to_radians(d));
-            assert!((a - kmin).abs() < 1e-5 && (b - kmax).abs() < 1e-5, "{d}: {a} {b}");
+            assert!(
+                (a - kmin).abs() < 1e-5 && (b - kmax).abs() < 1e-5,
+                "{d}: {a} {b}"
+            );
         }
     }
 
@@ -207,7 +228,11 @@ mod tests {
         let mut groups = Vec::with_capacity(8);
         let inside = 2.0 * kmax + 3.0 * 0.005 - 1e-6;
         let outside = 2.0 * kmax + 3.0 * 0.005 + 1e-6;
-        c.cluster(&pts(&[2.0, inside, inside, inside, inside, inside]), step, &mut groups);
+        c.cluster(
+            &pts(&[2.0, inside, inside, inside, inside, inside]),
+            step,
+            &mut groups,
+        );
         assert_eq!(groups, vec![(0, 6)]);
         let mut v = pts(&[2.0; 10]);
         v[5].range = outside;
@@ -242,9 +267,18 @@ mod tests {
     #[test]
     fn bad_config_is_rejected() {
         for bad in [
-            ClusterConfig { phi_i_max_deg: 90.0, ..Default::default() },
-            ClusterConfig { sigma_band: f64::NAN, ..Default::default() },
-            ClusterConfig { min_points: 1, ..Default::default() },
+            ClusterConfig {
+                phi_i_max_deg: 90.0,
+                ..Default::default()
+            },
+            ClusterConfig {
+                sigma_band: f64::NAN,
+                ..Default::default()
+            },
+            ClusterConfig {
+                min_points: 1,
+                ..Default::default()
+            },
         ] {
             assert!(RangeClustering::new(bad).is_err());
         }

@@ -96,11 +96,7 @@ impl Pose2 {
     #[inline]
     pub fn inverse(&self) -> Pose2 {
         let (s, c) = self.phi.sin_cos();
-        Pose2::new(
-            -self.x * c - self.y * s,
-            self.x * s - self.y * c,
-            -self.phi,
-        )
+        Pose2::new(-self.x * c - self.y * s, self.x * s - self.y * c, -self.phi)
     }
 
     /// `⊖self ⊕ other`: the location of `other` seen from `self`.
@@ -136,17 +132,7 @@ impl Pose2 {
 #[inline]
 pub fn j1_compose(a: &Pose2, b: &Pose2) -> Matrix3<f64> {
     let ik = a.compose(b);
-    Matrix3::new(
-        1.0,
-        0.0,
-        -(ik.y - a.y),
-        0.0,
-        1.0,
-        ik.x - a.x,
-        0.0,
-        0.0,
-        1.0,
-    )
+    Matrix3::new(1.0, 0.0, -(ik.y - a.y), 0.0, 1.0, ik.x - a.x, 0.0, 0.0, 1.0)
 }
 
 /// `J2⊕(x_ij, x_jk) = ∂(x_ij ⊕ x_jk)/∂x_jk = R3(φ_ij)` (§3.1).
@@ -165,10 +151,18 @@ pub fn j_inverse(a: &Pose2) -> Matrix3<f64> {
 
 /// First-order covariance of `a ⊕ b` for independent `a` and `b`, with additive (parent-frame)
 /// covariances (§3.1, §9.4).
-pub fn compound(a: &Pose2, ca: &Matrix3<f64>, b: &Pose2, cb: &Matrix3<f64>) -> (Pose2, Matrix3<f64>) {
+pub fn compound(
+    a: &Pose2,
+    ca: &Matrix3<f64>,
+    b: &Pose2,
+    cb: &Matrix3<f64>,
+) -> (Pose2, Matrix3<f64>) {
     let j1 = j1_compose(a, b);
     let j2 = j2_compose(a, b);
-    (a.compose(b), j1 * ca * j1.transpose() + j2 * cb * j2.transpose())
+    (
+        a.compose(b),
+        j1 * ca * j1.transpose() + j2 * cb * j2.transpose(),
+    )
 }
 
 /// Additive covariance of `⊖a` (§3.1).
@@ -278,9 +272,18 @@ mod tests {
         for (a, b) in samples() {
             let n1 = numeric(|v| a_compose(&Pose2::from_vector(v), &b), &a.to_vector());
             let n2 = numeric(|v| a_compose(&a, &Pose2::from_vector(v)), &b.to_vector());
-            assert!((n1 - j1_compose(&a, &b)).abs().max() < 1e-6, "J1 {a:?} {b:?}");
-            assert!((n2 - j2_compose(&a, &b)).abs().max() < 1e-6, "J2 {a:?} {b:?}");
-            let ni = numeric(|v| Pose2::from_vector(v).inverse().to_vector(), &a.to_vector());
+            assert!(
+                (n1 - j1_compose(&a, &b)).abs().max() < 1e-6,
+                "J1 {a:?} {b:?}"
+            );
+            assert!(
+                (n2 - j2_compose(&a, &b)).abs().max() < 1e-6,
+                "J2 {a:?} {b:?}"
+            );
+            let ni = numeric(
+                |v| Pose2::from_vector(v).inverse().to_vector(),
+                &a.to_vector(),
+            );
             assert!((ni - j_inverse(&a)).abs().max() < 1e-6, "J⊖ {a:?}");
         }
     }
@@ -310,7 +313,10 @@ mod tests {
     fn differential_is_rotated_additive_to_first_order() {
         // x̂ ⊕ d ≈ x̂ + R3(φ̂) d (§13 check 3).
         for (a, _) in samples() {
-            let n = numeric(|d| a.compose(&Pose2::from_vector(d)).to_vector(), &Vector3::zeros());
+            let n = numeric(
+                |d| a.compose(&Pose2::from_vector(d)).to_vector(),
+                &Vector3::zeros(),
+            );
             assert!((n - rot3(a.phi)).abs().max() < 1e-6);
             let sigma = Matrix3::new(0.04, 0.01, 0.002, 0.01, 0.09, -0.003, 0.002, -0.003, 0.01);
             let back = differential_to_additive(a.phi, &additive_to_differential(a.phi, &sigma));

@@ -78,16 +78,25 @@ impl SplitConfig {
             return Err(ConfigError::new("split.k_sigma", "must be finite and > 0"));
         }
         if !(self.min_distance_m.is_finite() && self.min_distance_m >= 0.0) {
-            return Err(ConfigError::new("split.min_distance_m", "must be finite and ≥ 0"));
+            return Err(ConfigError::new(
+                "split.min_distance_m",
+                "must be finite and ≥ 0",
+            ));
         }
         if !(self.merge_probability > 0.0 && self.merge_probability < 1.0) {
-            return Err(ConfigError::new("split.merge_probability", "must be in (0, 1)"));
+            return Err(ConfigError::new(
+                "split.merge_probability",
+                "must be in (0, 1)",
+            ));
         }
         if self.min_points < 2 {
             return Err(ConfigError::new("split.min_points", "must be ≥ 2"));
         }
         if !(self.min_length_m.is_finite() && self.min_length_m >= 0.0) {
-            return Err(ConfigError::new("split.min_length_m", "must be finite and ≥ 0"));
+            return Err(ConfigError::new(
+                "split.min_length_m",
+                "must be finite and ≥ 0",
+            ));
         }
         Ok(())
     }
@@ -136,7 +145,11 @@ pub struct Segmenter {
 
 impl Segmenter {
     /// A segmenter for groups of at most `max_points` points.
-    pub fn new(config: SplitConfig, fit: FitConfig, max_points: usize) -> Result<Self, ConfigError> {
+    pub fn new(
+        config: SplitConfig,
+        fit: FitConfig,
+        max_points: usize,
+    ) -> Result<Self, ConfigError> {
         config.validate()?;
         fit.validate()?;
         let cap = 2 * max_points.max(1) + 2;
@@ -163,7 +176,8 @@ impl Segmenter {
     /// splitting line where it passes the point (m).
     #[inline]
     fn threshold(&self, c: &Matrix2<f64>, n: &Vector2<f64>, line_variance: f64) -> f64 {
-        (self.config.k_sigma * (normal_variance(c, n).max(0.0) + line_variance).sqrt()).max(self.config.min_distance_m)
+        (self.config.k_sigma * (normal_variance(c, n).max(0.0) + line_variance).sqrt())
+            .max(self.config.min_distance_m)
     }
 
     /// The splitting recursion on the inclusive range `[a, b]`; pieces (inclusive) in order.
@@ -213,7 +227,9 @@ impl Segmenter {
             // (IEPF), at most the larger end-point variance; a TLS fit of m points (SaM), about
             // the mean point variance over m, which is negligible here.
             let line_var = match self.config.method {
-                SplitMethod::Iepf => normal_variance(&covs[ia], &n).max(normal_variance(&covs[ib], &n)),
+                SplitMethod::Iepf => {
+                    normal_variance(&covs[ia], &n).max(normal_variance(&covs[ib], &n))
+                }
                 SplitMethod::SplitAndMerge => 0.0,
             };
             // Farthest interior point; for split-and-merge an end point beyond the threshold
@@ -233,7 +249,8 @@ impl Segmenter {
                 self.stack.push((a, k));
                 continue;
             }
-            let far = |k: usize| (n.dot(&pts[k]) - r).abs() > self.threshold(&covs[k], &n, line_var);
+            let far =
+                |k: usize| (n.dot(&pts[k]) - r).abs() > self.threshold(&covs[k], &n, line_var);
             if self.config.method == SplitMethod::SplitAndMerge && far(ia) {
                 self.stack.push((a + 1, b));
                 self.stack.push((a, a));
@@ -246,7 +263,14 @@ impl Segmenter {
         }
     }
 
-    fn union_is_straight(&self, pts: &[Vector2<f64>], covs: &[Matrix2<f64>], fit: &LineFit, a: usize, b: usize) -> bool {
+    fn union_is_straight(
+        &self,
+        pts: &[Vector2<f64>],
+        covs: &[Matrix2<f64>],
+        fit: &LineFit,
+        a: usize,
+        b: usize,
+    ) -> bool {
         let n = fit.normal();
         let line_var = 1.0 / fit.info_y;
         (a..b).all(|k| (n.dot(&pts[k]) - fit.r).abs() <= self.threshold(&covs[k], &n, line_var))
@@ -254,7 +278,9 @@ impl Segmenter {
 
     fn emit(&self, piece: Piece, out: &mut Vec<Piece>) -> bool {
         let n = (piece.end - piece.start) as usize;
-        if n < self.config.min_points || piece.fit.s_max - piece.fit.s_min < self.config.min_length_m {
+        if n < self.config.min_points
+            || piece.fit.s_max - piece.fit.s_min < self.config.min_length_m
+        {
             return true;
         }
         if out.len() < out.capacity() {
@@ -290,7 +316,11 @@ impl Segmenter {
             let next = if ib >= ia + 2 {
                 fit_line(&pts[ia..ib], &covs[ia..ib], viewpoint, &self.fit)
                     .ok()
-                    .map(|fit| Piece { start: a, end: b + 1, fit })
+                    .map(|fit| Piece {
+                        start: a,
+                        end: b + 1,
+                        fit,
+                    })
             } else {
                 None
             };
@@ -318,9 +348,14 @@ impl Segmenter {
                     let d2 = test.map_or(f64::INFINITY, |t| line_difference_d2(&cur.fit, &t));
                     if d2 <= self.gate {
                         let (ua, ub) = (cur.start as usize, next.end as usize);
-                        if let Ok(fit) = fit_line(&pts[ua..ub], &covs[ua..ub], viewpoint, &self.fit) {
+                        if let Ok(fit) = fit_line(&pts[ua..ub], &covs[ua..ub], viewpoint, &self.fit)
+                        {
                             if self.union_is_straight(pts, covs, &fit, ua, ub) {
-                                merged = Some(Piece { start: cur.start, end: next.end, fit });
+                                merged = Some(Piece {
+                                    start: cur.start,
+                                    end: next.end,
+                                    fit,
+                                });
                             }
                         }
                     }
@@ -358,7 +393,11 @@ mod tests {
             let th = (-30.0 + i as f64 * 0.5f64).to_radians();
             // Wall 1: x = 3 (for y ≤ 1); wall 2: y = 1 (for x ≤ 3).
             let r1 = 3.0 / th.cos();
-            let r2 = if th > 0.0 { 1.0 / th.sin() } else { f64::INFINITY };
+            let r2 = if th > 0.0 {
+                1.0 / th.sin()
+            } else {
+                f64::INFINITY
+            };
             let r = r1.min(r2);
             let sr = 0.005;
             let rr = r + sr * unit.sample(rng);
@@ -373,16 +412,33 @@ mod tests {
         for method in [SplitMethod::Iepf, SplitMethod::SplitAndMerge] {
             let mut rng = ChaCha8Rng::seed_from_u64(3);
             let (pts, covs) = corner(&mut rng);
-            let cfg = SplitConfig { method, ..SplitConfig::default() };
+            let cfg = SplitConfig {
+                method,
+                ..SplitConfig::default()
+            };
             let mut s = Segmenter::new(cfg, FitConfig::default(), pts.len()).unwrap();
             let mut out = Vec::with_capacity(8);
-            s.segment(&pts, &covs, &Vector2::zeros(), 0, pts.len() as u32, &mut out);
+            s.segment(
+                &pts,
+                &covs,
+                &Vector2::zeros(),
+                0,
+                pts.len() as u32,
+                &mut out,
+            );
             assert_eq!(out.len(), 2, "{method:?}: {out:?}");
             let a0 = out[0].fit.alpha;
             let a1 = out[1].fit.alpha;
             // Wall 1 normal (1, 0) at r = 3; wall 2 normal (0, 1) at r = 1.
-            assert!(a0.abs() < 0.01 && (out[0].fit.r - 3.0).abs() < 0.01, "{method:?} {:?}", out[0].fit);
-            assert!((a1 - std::f64::consts::FRAC_PI_2).abs() < 0.02 && (out[1].fit.r - 1.0).abs() < 0.01);
+            assert!(
+                a0.abs() < 0.01 && (out[0].fit.r - 3.0).abs() < 0.01,
+                "{method:?} {:?}",
+                out[0].fit
+            );
+            assert!(
+                (a1 - std::f64::consts::FRAC_PI_2).abs() < 0.02
+                    && (out[1].fit.r - 1.0).abs() < 0.01
+            );
             assert!(out[0].end as usize >= out[1].start as usize);
         }
     }
@@ -409,7 +465,6 @@ mod tests {
             out.clear();
             s.segment(&pts, &covs, &Vector2::zeros(), 0, 300, &mut out);
             single += usize::from(out.len() == 1 && out[0].end - out[0].start == 300);
-
         }
         assert!(single >= 196, "{single}/200 walls in one piece");
     }

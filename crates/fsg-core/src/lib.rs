@@ -11,14 +11,18 @@
 
 pub mod chi2;
 pub mod cluster;
+pub mod frontend;
 pub mod geometry;
+pub mod grid;
 pub mod iepf;
 pub mod linefit;
 pub mod scan;
 pub mod segment;
 pub mod sensor;
 
+pub use frontend::{ExtractError, ExtractStats, Extractor, ExtractorConfig, SegmentBuffer};
 pub use geometry::Pose2;
+pub use grid::{CellSets, FuzzyGrid, GridConfig, GridError};
 pub use scan::{Beam, Scan, ScanError};
 pub use segment::Segment;
 pub use sensor::{SensorConfig, SensorModel};

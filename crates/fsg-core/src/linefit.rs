@@ -50,7 +50,10 @@ impl FitConfig {
             return Err(ConfigError::new("fit.max_iterations", "must be ≥ 1"));
         }
         if !(self.tolerance_rad.is_finite() && self.tolerance_rad > 0.0) {
-            return Err(ConfigError::new("fit.tolerance_rad", "must be finite and > 0"));
+            return Err(ConfigError::new(
+                "fit.tolerance_rad",
+                "must be finite and > 0",
+            ));
         }
         Ok(())
     }
@@ -150,7 +153,10 @@ pub fn normal_variance(c: &Matrix2<f64>, n: &Vector2<f64>) -> f64 {
 
 /// Weighted scatter: weighted centroid and `(S_xx, S_yy, S_xy)`.
 #[inline]
-fn scatter<W: FnMut(usize) -> f64>(points: &[Vector2<f64>], mut w: W) -> (Vector2<f64>, f64, f64, f64, f64) {
+fn scatter<W: FnMut(usize) -> f64>(
+    points: &[Vector2<f64>],
+    mut w: W,
+) -> (Vector2<f64>, f64, f64, f64, f64) {
     let mut sw = 0.0;
     let mut c = Vector2::zeros();
     for (k, p) in points.iter().enumerate() {
@@ -213,7 +219,11 @@ pub fn tls_polar(rho: &[f64], theta: &[f64], weights: &[f64]) -> (f64, f64) {
 pub fn tls_eigen(points: &[Vector2<f64>], weights: &[f64]) -> (f64, f64) {
     let (c, _, sxx, syy, sxy) = scatter(points, |k| weights[k]);
     let eig = Matrix2::new(sxx, sxy, sxy, syy).symmetric_eigen();
-    let k = if eig.eigenvalues[0] <= eig.eigenvalues[1] { 0 } else { 1 };
+    let k = if eig.eigenvalues[0] <= eig.eigenvalues[1] {
+        0
+    } else {
+        1
+    };
     let n = eig.eigenvectors.column(k);
     let alpha = n[1].atan2(n[0]);
     (alpha, c.x * alpha.cos() + c.y * alpha.sin())
@@ -272,11 +282,13 @@ pub fn fit_line(
             1.0 / pk
         });
         if bad {
-            return Err(if covariances.iter().all(|c| c.iter().all(|v| v.is_finite())) {
-                FitError::Degenerate
-            } else {
-                FitError::NotFinite
-            });
+            return Err(
+                if covariances.iter().all(|c| c.iter().all(|v| v.is_finite())) {
+                    FitError::Degenerate
+                } else {
+                    FitError::NotFinite
+                },
+            );
         }
         let mut next = 0.5 * (-2.0 * sxy).atan2(syy - sxx);
         // The normal is defined modulo π: keep the representative nearest the current one.
@@ -314,7 +326,8 @@ pub fn fit_line(
         s_bar += t.dot(p) / normal_variance(c, &n);
     }
     s_bar /= sw;
-    let (mut info_phi, mut s_min, mut s_max, mut worst) = (0.0, f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+    let (mut info_phi, mut s_min, mut s_max, mut worst) =
+        (0.0, f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
     for (p, c) in points.iter().zip(covariances) {
         let pk = normal_variance(c, &n);
         let ds = t.dot(p) - s_bar;
@@ -343,7 +356,11 @@ pub fn fit_line(
 /// and `b` (same frame), as in §12: `(y where the true line crosses E's y-axis, wrap(φ_true − φ̂))`,
 /// with the true direction taken within ±90° of E's x-axis (m, rad). `None` when the true line is
 /// parallel to E's y-axis.
-pub fn spmodel_line_error(estimate: &Pose2, a: &Vector2<f64>, b: &Vector2<f64>) -> Option<Vector2<f64>> {
+pub fn spmodel_line_error(
+    estimate: &Pose2,
+    a: &Vector2<f64>,
+    b: &Vector2<f64>,
+) -> Option<Vector2<f64>> {
     let pa = estimate.inverse_transform_point(a);
     let pb = estimate.inverse_transform_point(b);
     let mut d = pb - pa;
@@ -408,22 +425,43 @@ mod tests {
         let (_, _, polar) = wall_truth();
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let (pts, _) = noisy(&polar, &mut rng);
-        let w: Vec<f64> = polar.iter().map(|&(rho, _)| 1.0 / sigma_r(rho).powi(2)).collect();
+        let w: Vec<f64> = polar
+            .iter()
+            .map(|&(rho, _)| 1.0 / sigma_r(rho).powi(2))
+            .collect();
         let rho: Vec<f64> = pts.iter().map(|p| p.norm()).collect();
         let th: Vec<f64> = pts.iter().map(|p| p.y.atan2(p.x)).collect();
         let (ap, rp) = tls_polar(&rho, &th, &w);
-        let norm = |(a, r): (f64, f64)| if r < 0.0 { (wrap_angle(a + PI), -r) } else { (wrap_angle(a), r) };
+        let norm = |(a, r): (f64, f64)| {
+            if r < 0.0 {
+                (wrap_angle(a + PI), -r)
+            } else {
+                (wrap_angle(a), r)
+            }
+        };
         let (ac, rc) = norm(tls_cartesian(&pts, &w));
         let (ae, re) = norm(tls_eigen(&pts, &w));
-        assert!((ap - ac).abs() < 1e-9 && (rp - rc).abs() < 1e-9, "{ap} {ac} {rp} {rc}");
-        assert!((ae - ac).abs() < 1e-9 && (re - rc).abs() < 1e-9, "{ae} {ac} {re} {rc}");
+        assert!(
+            (ap - ac).abs() < 1e-9 && (rp - rc).abs() < 1e-9,
+            "{ap} {ac} {rp} {rc}"
+        );
+        assert!(
+            (ae - ac).abs() < 1e-9 && (re - rc).abs() < 1e-9,
+            "{ae} {ac} {re} {rc}"
+        );
     }
 
     #[test]
     fn exact_points_give_the_line_and_its_frame() {
         let (alpha, r, polar) = wall_truth();
-        let pts: Vec<Vector2<f64>> = polar.iter().map(|&(rho, th)| Vector2::new(rho * th.cos(), rho * th.sin())).collect();
-        let covs: Vec<Matrix2<f64>> = polar.iter().map(|&(rho, th)| point_covariance(rho, th, sigma_r(rho), SIGMA_PHI)).collect();
+        let pts: Vec<Vector2<f64>> = polar
+            .iter()
+            .map(|&(rho, th)| Vector2::new(rho * th.cos(), rho * th.sin()))
+            .collect();
+        let covs: Vec<Matrix2<f64>> = polar
+            .iter()
+            .map(|&(rho, th)| point_covariance(rho, th, sigma_r(rho), SIGMA_PHI))
+            .collect();
         let f = fit_line(&pts, &covs, &Vector2::zeros(), &FitConfig::default()).unwrap();
         assert!((f.alpha - alpha).abs() < 1e-12 && (f.r - r).abs() < 1e-12);
         let e = f.frame();
@@ -435,14 +473,34 @@ mod tests {
         assert!(f.s_min < 0.0 && f.s_max > 0.0);
         assert!((f.s_max - f.s_min - 2.5).abs() < 1e-9);
         // Seen from beyond the line, the orientation flips.
-        let g = fit_line(&pts, &covs, &(Vector2::new(alpha.cos(), alpha.sin()) * 6.0), &FitConfig::default()).unwrap();
+        let g = fit_line(
+            &pts,
+            &covs,
+            &(Vector2::new(alpha.cos(), alpha.sin()) * 6.0),
+            &FitConfig::default(),
+        )
+        .unwrap();
         assert!((wrap_angle(g.alpha - alpha - PI)).abs() < 1e-12 && (g.r + r).abs() < 1e-12);
-        assert_eq!(fit_line(&pts[..1], &covs[..1], &Vector2::zeros(), &FitConfig::default()), Err(FitError::TooFewPoints));
+        assert_eq!(
+            fit_line(
+                &pts[..1],
+                &covs[..1],
+                &Vector2::zeros(),
+                &FitConfig::default()
+            ),
+            Err(FitError::TooFewPoints)
+        );
         let same = [pts[0]; 3];
-        assert_eq!(fit_line(&same, &covs[..3], &Vector2::zeros(), &FitConfig::default()), Err(FitError::Degenerate));
+        assert_eq!(
+            fit_line(&same, &covs[..3], &Vector2::zeros(), &FitConfig::default()),
+            Err(FitError::Degenerate)
+        );
         let mut nan = pts.clone();
         nan[3].x = f64::NAN;
-        assert_eq!(fit_line(&nan, &covs, &Vector2::zeros(), &FitConfig::default()), Err(FitError::NotFinite));
+        assert_eq!(
+            fit_line(&nan, &covs, &Vector2::zeros(), &FitConfig::default()),
+            Err(FitError::NotFinite)
+        );
     }
 
     #[test]
@@ -489,9 +547,15 @@ mod tests {
         let (se, ce, sar, jm) = (se / k, ce_mean / k, sar / k, jmean / k);
         for i in 0..2 {
             let ratio = se[(i, i)] / ce[(i, i)];
-            assert!((ratio - 1.0).abs() < 0.08, "C_E diag {i}: MC/model = {ratio}");
+            assert!(
+                (ratio - 1.0).abs() < 0.08,
+                "C_E diag {i}: MC/model = {ratio}"
+            );
             let ratio = sar[(i, i)] / jm[(i, i)];
-            assert!((ratio - 1.0).abs() < 0.08, "(α,r) diag {i}: MC/model = {ratio}");
+            assert!(
+                (ratio - 1.0).abs() < 0.08,
+                "(α,r) diag {i}: MC/model = {ratio}"
+            );
         }
         // Diagonal in the centroid frame: the sample correlation is small.
         assert!(se[(0, 1)].abs() / (se[(0, 0)] * se[(1, 1)]).sqrt() < 0.06);

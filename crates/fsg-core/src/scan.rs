@@ -52,9 +52,14 @@ impl std::fmt::Display for ScanError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             ScanError::TooManyBeams { got, capacity } => {
-                write!(f, "scan has {got} beams, the pipeline was built for at most {capacity}")
+                write!(
+                    f,
+                    "scan has {got} beams, the pipeline was built for at most {capacity}"
+                )
             }
-            ScanError::BadAngles => write!(f, "scan angles are not finite or the increment is zero"),
+            ScanError::BadAngles => {
+                write!(f, "scan angles are not finite or the increment is zero")
+            }
             ScanError::Empty => write!(f, "scan has no beams"),
         }
     }
@@ -243,8 +248,15 @@ mod tests {
     fn log_ranges_mark_codes_and_nan_invalid() {
         let model = SensorModel::default();
         let mut scan = Scan::with_capacity(4);
-        scan.fill_from_ranges(&model, &Pose2::IDENTITY, &[1.0f32, f32::NAN, 8.191, 2.0], -0.1, 0.1, 0.0)
-            .unwrap();
+        scan.fill_from_ranges(
+            &model,
+            &Pose2::IDENTITY,
+            &[1.0f32, f32::NAN, 8.191, 2.0],
+            -0.1,
+            0.1,
+            0.0,
+        )
+        .unwrap();
         assert_eq!(scan.valid_count(), 2);
         assert_eq!(
             scan.fill_from_ranges(&model, &Pose2::IDENTITY, &[1.0f64], 0.0, 0.0, 0.0),

@@ -37,8 +37,10 @@ impl Segment {
     #[inline]
     pub fn endpoints(&self) -> (Vector2<f64>, Vector2<f64>) {
         (
-            self.location.transform_point(&Vector2::new(self.s_min, 0.0)),
-            self.location.transform_point(&Vector2::new(self.s_max, 0.0)),
+            self.location
+                .transform_point(&Vector2::new(self.s_min, 0.0)),
+            self.location
+                .transform_point(&Vector2::new(self.s_max, 0.0)),
         )
     }
 

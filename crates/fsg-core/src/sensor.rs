@@ -254,13 +254,22 @@ impl SensorConfig {
     /// Checks that every parameter is physical.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if !(self.sigma_phi_deg.is_finite() && self.sigma_phi_deg >= 0.0) {
-            return Err(ConfigError::new("sensor.sigma_phi_deg", "must be finite and ≥ 0"));
+            return Err(ConfigError::new(
+                "sensor.sigma_phi_deg",
+                "must be finite and ≥ 0",
+            ));
         }
         if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
-            return Err(ConfigError::new("sensor.min_range_m", "must be finite and ≥ 0"));
+            return Err(ConfigError::new(
+                "sensor.min_range_m",
+                "must be finite and ≥ 0",
+            ));
         }
         if !(self.sigma_r_scale.is_finite() && self.sigma_r_scale > 0.0) {
-            return Err(ConfigError::new("sensor.sigma_r_scale", "must be finite and > 0"));
+            return Err(ConfigError::new(
+                "sensor.sigma_r_scale",
+                "must be finite and > 0",
+            ));
         }
         Ok(())
     }
@@ -339,7 +348,11 @@ impl SensorModel {
     pub fn sigma_r_m(&self, raw_m: f64) -> f64 {
         let s = sigma_r_mm(raw_m * 1e3);
         let q = self.config.range_mode.unit_mm();
-        let s = if q > 1.0 { (s * s + q * q / 12.0).sqrt() } else { s };
+        let s = if q > 1.0 {
+            (s * s + q * q / 12.0).sqrt()
+        } else {
+            s
+        };
         s * 1e-3 * self.config.sigma_r_scale
     }
 
@@ -464,21 +477,39 @@ mod tests {
         assert_eq!(m8.classify(0x1FFB), Err(InvalidReading::LowSignalToNoise));
         assert_eq!(m8.classify(0x1FFA), Err(InvalidReading::ChannelError));
         assert_eq!(m8.classify(0x1FF7), Err(InvalidReading::OutOfRange));
-        assert_eq!(m8.classify(0x1FF8), Err(InvalidReading::UnknownCode(0x1FF8)));
+        assert_eq!(
+            m8.classify(0x1FF8),
+            Err(InvalidReading::UnknownCode(0x1FF8))
+        );
         assert_eq!(m8.classify(0x1FF6), Ok(0x1FF6));
         // Flag bits (field A/B, dazzle) above bit 12 are masked off in the 8 m mode.
         assert_eq!(m8.classify(0x2000 | 1234), Ok(1234));
-        assert_eq!(RangeMode::Mm16.classify(0x3FFB), Err(InvalidReading::LowSignalToNoise));
-        assert_eq!(RangeMode::Mm16.classify(0x3FF7), Err(InvalidReading::OutOfRange));
+        assert_eq!(
+            RangeMode::Mm16.classify(0x3FFB),
+            Err(InvalidReading::LowSignalToNoise)
+        );
+        assert_eq!(
+            RangeMode::Mm16.classify(0x3FF7),
+            Err(InvalidReading::OutOfRange)
+        );
         assert_eq!(RangeMode::Mm16.classify(10979), Ok(10979));
-        assert_eq!(RangeMode::Mm32.classify(0x7FFF), Err(InvalidReading::NoEcho));
-        assert_eq!(RangeMode::Cm80.classify(8183), Err(InvalidReading::OutOfRange));
+        assert_eq!(
+            RangeMode::Mm32.classify(0x7FFF),
+            Err(InvalidReading::NoEcho)
+        );
+        assert_eq!(
+            RangeMode::Cm80.classify(8183),
+            Err(InvalidReading::OutOfRange)
+        );
         assert!((RangeMode::Mm8.max_range_m() - 8.182).abs() < 1e-9);
         assert!((RangeMode::Mm16.max_range_m() - 16.374).abs() < 1e-9);
         assert!((RangeMode::Mm32.max_range_m() - 32.758).abs() < 1e-9);
         assert!((RangeMode::Cm80.max_range_m() - 81.82).abs() < 1e-9);
         let m = SensorModel::default();
-        assert_eq!(m.range_from_metres(f64::NAN), Err(InvalidReading::NotFinite));
+        assert_eq!(
+            m.range_from_metres(f64::NAN),
+            Err(InvalidReading::NotFinite)
+        );
         assert_eq!(m.range_from_metres(8.183), Err(InvalidReading::OutOfRange));
         assert_eq!(m.range_from_metres(0.01), Err(InvalidReading::TooClose));
         let cm = SensorModel::new(SensorConfig {

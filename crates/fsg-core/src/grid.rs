@@ -1,0 +1,877 @@
+//! The fuzzy support grid (FSG) of the paper, section III.A, eqs. (5) and (6)
+//! (`docs/algorithms.md` §4), after Oriolo, Ulivi and Vendittelli.
+//!
+//! Every cell holds two independent memberships: in the set of empty cells E and in the set of
+//! occupied cells O. From them, with the **standard complement** `¬a = 1 − a` and the **min
+//! t-norm** for ∩ (§4.3; Oriolo et al. are believed to use it, and it is the only t-norm that
+//! is idempotent, so that `A ∩ A = A`):
+//! ```text
+//! A = E ∩ O            μ_A = min(μ_E, μ_O)                 ambiguous          (5)
+//! I = ¬E ∩ ¬O          μ_I = min(1 − μ_E, 1 − μ_O)         indeterminate      (5)
+//! S = O² ∩ ¬A ∩ ¬I     μ_S = min(μ_O², 1 − μ_A, 1 − μ_I)   support            (6)
+//! ```
+//!
+//! ## Per-reading memberships (§4.1, reconstructed; §14 item 1)
+//! For a reading of corrected range r with deviation σ_r, along the beam (distance ρ from the
+//! sensor):
+//! * **Occupied** `μ_O = k_O g_O(ρ)`, `g_O = 1 − ((ρ − r)/Δ_O)²` for `|ρ − r| < Δ_O`, with
+//!   `Δ_O = b σ_r + c/2` (b the σ band, c the cell size), over the beam's footprint: the arc of
+//!   angular width `w` (default the angular step Δφ, so that the footprints of consecutive beams
+//!   tile the scan) at each ρ. The footprint is sampled at half a cell.
+//! * **Empty** `μ_E = k_E g_E(ρ_out)` on the cells the beam's centre line traverses (an
+//!   Amanatides–Woo DDA), with ρ_out the distance at which the beam leaves the cell: the whole
+//!   cell must lie in front of the hit. The empty region stops a stand-off `Δ_E` short of the hit,
+//!   `Δ_E = (b σ_r + √2 c)/cos φ_i,max`: at an incidence up to φ_i,max (70°, §2.1) the beam passes
+//!   within a cell diagonal of the surface over that distance, so nearer cells may contain the
+//!   surface itself. Before the stand-off, `g_E` tapers quadratically to 0 over one cell (the
+//!   shape of the reconstruction), and is 1 before that.
+//! * **No return** (no echo / out of range): E only, up to `no_return_range_m` (a dark surface
+//!   may not return at long range), with `g_E = 1` on the cells wholly inside it.
+//! * Other invalid readings (dazzle, too close, not finite) carry no information.
+//!
+//! ## Aggregation (eq. (5), §4.2) and forgetting
+//! * Readings of one pose: `O^k = max_i O_i^k` (the standard union). Near the sensor one cell is
+//!   crossed by tens of beams of the same scan; those are not independent evidence, and a Dombi
+//!   union would empty every cell near the robot at every scan. `E^k` is then restricted to
+//!   `E^k ∩ ¬O^k` (min t-norm): within one pose, a cell that a beam hits is not declared empty by a
+//!   neighbouring beam that grazes its corner.
+//! * Across poses: `O ← O ∪ O^k`, `E ← E ∪ E^k` with the **Dombi union** of parameter λ. It is
+//!   computed exactly in its additive form: with `z(a) = (a/(1 − a))^λ`,
+//!   `U_λ(a, b) = z⁻¹(z(a) + z(b))`, so each cell stores `z` and the union is a sum.
+//!   Default λ = 1 (the value Oriolo et al. used is not verified, §4.2; at λ = 1, z is the odds,
+//!   ten readings of 0.2 give 0.714, and the union needs no power function).
+//! * **Forgetting.** A pure union never decreases a membership, so stale evidence would live for
+//!   as long as the cell stays in the window. Every update multiplies the stored z of every cell
+//!   by `decay` (evidence fades geometrically in the Dombi generator domain, the dual of the
+//!   union: `decay = 1` is the paper's pure union). A wall seen at every scan settles at
+//!   `z = z(k_O)/(1 − decay)`; a place a person left loses its O evidence while the beams that
+//!   now pass through it pile up E, so it becomes ambiguous at once (low S) and empty after a few
+//!   time constants. The decay is applied lazily through one global scale factor, so an update
+//!   costs only the cells it touches.
+//!
+//! ## Locality
+//! The window is square, `2 × half_extent_m` wide, centred on the sensor at every update, and
+//! moves by whole cells. Storage is a ring buffer indexed by the world cell index modulo the
+//! window size, so evidence keeps its world position without copying; the rows or columns that
+//! enter the window are cleared. Nothing is allocated after construction.
+
+use nalgebra::Vector2;
+use std::f64::consts::SQRT_2;
+
+use crate::geometry::Pose2;
+use crate::scan::Scan;
+use crate::ConfigError;
+
+/// Configuration of the fuzzy support grid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridConfig {
+    /// Cell size c (m). Default 0.05 m: an order of magnitude above σ_r of the LMS 200 (4–17 mm)
+    /// and below the 0.5° beam spacing up to 5.7 m, so a wall makes a continuous chain of cells;
+    /// 340 × 340 cells cover the 8 m mode.
+    pub cell_size_m: f64,
+    /// Half the side of the square window around the sensor (m). Default 8.5 m, at least the
+    /// 8.18 m maximum range of the paper's 8 m mode; beyond the window the grid has no evidence
+    /// and points there have zero support.
+    pub half_extent_m: f64,
+    /// Dombi union parameter λ (dimensionless, > 0). Default 1 (see the module docs).
+    pub lambda: f64,
+    /// Height k_O of one reading's occupancy (dimensionless, in (0, 1)). Default 0.5: one
+    /// reading gives `μ_S ≤ 0.25`, so a point needs the hits of several poses to be supported.
+    pub k_occupied: f64,
+    /// Height k_E of one reading's emptiness (dimensionless, in (0, 1)). Default 0.4: emptiness
+    /// is seen by many beams and poses; k_E < k_O as in the reconstruction (§4.1).
+    pub k_empty: f64,
+    /// Band b of the range uncertainty in σ_r (dimensionless). Default 3, as the clustering.
+    pub sigma_band: f64,
+    /// Largest incidence of a valid reading, φ_i,max (deg), for the empty stand-off.
+    /// Default 70°, the paper's value (§2.1).
+    pub phi_i_max_deg: f64,
+    /// Width of a beam's footprint as a multiple of the scan's angular step (dimensionless).
+    /// Default 1: the footprints of consecutive beams tile the field of view.
+    pub beam_width_factor: f64,
+    /// Range up to which a no-return beam marks cells empty (m). Default 4 m: half the 8 m mode's
+    /// range, where dark surfaces still return.
+    pub no_return_range_m: f64,
+    /// Factor applied to all evidence at every update (dimensionless, in (0, 1]). Default 0.95:
+    /// a time constant of 20 updates, about 0.5 s at the LMS 200's 37.5 Hz (0.5°), long enough for
+    /// a wall to pile up support over several poses, short enough for a place a person left to
+    /// become empty again within a second or two.
+    pub decay: f64,
+}
+
+impl Default for GridConfig {
+    fn default() -> Self {
+        GridConfig {
+            cell_size_m: 0.05,
+            half_extent_m: 8.5,
+            lambda: 1.0,
+            k_occupied: 0.5,
+            k_empty: 0.4,
+            sigma_band: 3.0,
+            phi_i_max_deg: 70.0,
+            beam_width_factor: 1.0,
+            no_return_range_m: 4.0,
+            decay: 0.95,
+        }
+    }
+}
+
+/// Largest window side (cells), to bound the memory of a configuration.
+pub const MAX_CELLS_PER_SIDE: usize = 4096;
+
+impl GridConfig {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !pos(self.cell_size_m) {
+            return Err(ConfigError::new(
+                "grid.cell_size_m",
+                "must be finite and > 0",
+            ));
+        }
+        if !(pos(self.half_extent_m) && self.half_extent_m >= 2.0 * self.cell_size_m) {
+            return Err(ConfigError::new(
+                "grid.half_extent_m",
+                "must be finite and ≥ two cells",
+            ));
+        }
+        if self.cells_per_side() > MAX_CELLS_PER_SIDE {
+            return Err(ConfigError::new(
+                "grid.half_extent_m",
+                "window larger than 4096 cells a side",
+            ));
+        }
+        if !(pos(self.lambda) && self.lambda <= 100.0) {
+            return Err(ConfigError::new("grid.lambda", "must be in (0, 100]"));
+        }
+        if !(self.k_occupied > 0.0 && self.k_occupied < 1.0) {
+            return Err(ConfigError::new("grid.k_occupied", "must be in (0, 1)"));
+        }
+        if !(self.k_empty > 0.0 && self.k_empty < 1.0) {
+            return Err(ConfigError::new("grid.k_empty", "must be in (0, 1)"));
+        }
+        if !(self.sigma_band.is_finite() && self.sigma_band >= 0.0) {
+            return Err(ConfigError::new(
+                "grid.sigma_band",
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !(self.phi_i_max_deg.is_finite()
+            && self.phi_i_max_deg >= 0.0
+            && self.phi_i_max_deg < 89.0)
+        {
+            return Err(ConfigError::new("grid.phi_i_max_deg", "must be in [0, 89)"));
+        }
+        if !(self.beam_width_factor.is_finite()
+            && self.beam_width_factor >= 0.0
+            && self.beam_width_factor <= 10.0)
+        {
+            return Err(ConfigError::new(
+                "grid.beam_width_factor",
+                "must be in [0, 10]",
+            ));
+        }
+        if !(self.no_return_range_m.is_finite() && self.no_return_range_m >= 0.0) {
+            return Err(ConfigError::new(
+                "grid.no_return_range_m",
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !(self.decay > 0.0 && self.decay <= 1.0) {
+            return Err(ConfigError::new("grid.decay", "must be in (0, 1]"));
+        }
+        Ok(())
+    }
+
+    /// Window side (cells).
+    pub fn cells_per_side(&self) -> usize {
+        (2.0 * self.half_extent_m / self.cell_size_m).ceil() as usize
+    }
+}
+
+/// Why an update was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GridError {
+    /// The pose is not finite.
+    NonFinitePose,
+    /// The scan's mount or angular step is not finite.
+    BadScan,
+}
+
+impl std::fmt::Display for GridError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GridError::NonFinitePose => write!(f, "the pose of the grid update is not finite"),
+            GridError::BadScan => write!(f, "the scan's mount or angular step is not finite"),
+        }
+    }
+}
+
+impl std::error::Error for GridError {}
+
+/// The memberships of one cell in the five sets (dimensionless, in [0, 1]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CellSets {
+    /// μ_E, empty.
+    pub empty: f64,
+    /// μ_O, occupied.
+    pub occupied: f64,
+    /// μ_A = min(μ_E, μ_O), ambiguous.
+    pub ambiguous: f64,
+    /// μ_I = min(1 − μ_E, 1 − μ_O), indeterminate.
+    pub indeterminate: f64,
+    /// μ_S = min(μ_O², 1 − μ_A, 1 − μ_I), support, eq. (6).
+    pub support: f64,
+}
+
+impl CellSets {
+    /// The derived sets of eqs. (5), (6) from μ_E and μ_O.
+    #[inline]
+    pub fn from_memberships(empty: f64, occupied: f64) -> Self {
+        let ambiguous = empty.min(occupied);
+        let indeterminate = (1.0 - empty).min(1.0 - occupied);
+        CellSets {
+            empty,
+            occupied,
+            ambiguous,
+            indeterminate,
+            support: (occupied * occupied)
+                .min(1.0 - ambiguous)
+                .min(1.0 - indeterminate),
+        }
+    }
+}
+
+/// The Dombi union `U_λ(a, b) = 1 − 1/(1 + [(a/(1−a))^λ + (b/(1−b))^λ]^{1/λ})` (§4.2).
+pub fn dombi_union(a: f64, b: f64, lambda: f64) -> f64 {
+    if a >= 1.0 || b >= 1.0 {
+        return 1.0;
+    }
+    let z = (a / (1.0 - a)).powf(lambda) + (b / (1.0 - b)).powf(lambda);
+    1.0 - 1.0 / (1.0 + z.powf(1.0 / lambda))
+}
+
+/// The local fuzzy support grid. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct FuzzyGrid {
+    config: GridConfig,
+    n: usize,
+    cell: f64,
+    inv_cell: f64,
+    /// World cell index of the window's first column and row; `None` before the first update.
+    origin: Option<[i64; 2]>,
+    /// Stored Dombi generators of E and O; the true value is `stored × scale`.
+    z_empty: Vec<f32>,
+    z_occupied: Vec<f32>,
+    scale: f64,
+    /// Memberships E^k and O^k of the current pose, and the cells they touch.
+    pose_empty: Vec<f32>,
+    pose_occupied: Vec<f32>,
+    touched: Vec<u32>,
+    lambda_is_one: bool,
+    z_k_empty: f64,
+    updates: u64,
+}
+
+/// Renormalise the lazy decay before the stored values grow past this factor.
+const MIN_SCALE: f64 = 1e-20;
+
+impl FuzzyGrid {
+    /// A grid for a validated configuration; allocates all its memory here.
+    pub fn new(config: GridConfig) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let n = config.cells_per_side();
+        let cells = n * n;
+        let lambda_is_one = config.lambda == 1.0;
+        let z_k_empty = (config.k_empty / (1.0 - config.k_empty)).powf(config.lambda);
+        Ok(FuzzyGrid {
+            config,
+            n,
+            cell: config.cell_size_m,
+            inv_cell: 1.0 / config.cell_size_m,
+            origin: None,
+            z_empty: vec![0.0; cells],
+            z_occupied: vec![0.0; cells],
+            scale: 1.0,
+            pose_empty: vec![0.0; cells],
+            pose_occupied: vec![0.0; cells],
+            touched: Vec::with_capacity(cells),
+            lambda_is_one,
+            z_k_empty,
+            updates: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &GridConfig {
+        &self.config
+    }
+
+    /// Number of updates so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// Forgets everything.
+    pub fn clear(&mut self) {
+        self.z_empty.fill(0.0);
+        self.z_occupied.fill(0.0);
+        self.scale = 1.0;
+        self.origin = None;
+    }
+
+    #[inline]
+    fn generator(&self, mu: f64) -> f64 {
+        let odds = mu / (1.0 - mu);
+        if self.lambda_is_one {
+            odds
+        } else if mu == self.config.k_empty {
+            self.z_k_empty
+        } else {
+            odds.powf(self.config.lambda)
+        }
+    }
+
+    #[inline]
+    fn membership(&self, stored: f32) -> f64 {
+        let z = f64::from(stored) * self.scale;
+        if z <= 0.0 {
+            return 0.0;
+        }
+        let q = if self.lambda_is_one {
+            z
+        } else {
+            z.powf(1.0 / self.config.lambda)
+        };
+        q / (1.0 + q)
+    }
+
+    #[inline]
+    fn slot_of(&self, ix: i64, iy: i64) -> usize {
+        let n = self.n as i64;
+        (iy.rem_euclid(n) * n + ix.rem_euclid(n)) as usize
+    }
+
+    /// The window slot of a world point, if it is inside the window.
+    #[inline]
+    fn slot_at(&self, p: &Vector2<f64>) -> Option<usize> {
+        let org = self.origin?;
+        let ix = (p.x * self.inv_cell).floor();
+        let iy = (p.y * self.inv_cell).floor();
+        if !(ix.is_finite() && iy.is_finite()) {
+            return None;
+        }
+        let (ix, iy) = (ix as i64, iy as i64);
+        let n = self.n as i64;
+        if ix < org[0] || iy < org[1] || ix >= org[0] + n || iy >= org[1] + n {
+            return None;
+        }
+        Some(self.slot_of(ix, iy))
+    }
+
+    /// The memberships of the cell holding world point `p`; a point outside the window has no
+    /// evidence (μ_E = μ_O = 0, fully indeterminate).
+    pub fn sets_at(&self, p: &Vector2<f64>) -> CellSets {
+        match self.slot_at(p) {
+            Some(s) => CellSets::from_memberships(
+                self.membership(self.z_empty[s]),
+                self.membership(self.z_occupied[s]),
+            ),
+            None => CellSets::from_memberships(0.0, 0.0),
+        }
+    }
+
+    /// μ_S of the cell holding world point `p` (dimensionless).
+    #[inline]
+    pub fn support_at(&self, p: &Vector2<f64>) -> f64 {
+        self.sets_at(p).support
+    }
+
+    /// A read-only view of the window for output and plots.
+    pub fn view(&self) -> GridView<'_> {
+        GridView { grid: self }
+    }
+
+    /// Moves the window so that the sensor at `p` is in its central cell, clearing the rows and
+    /// columns that enter it.
+    fn recentre(&mut self, p: &Vector2<f64>) {
+        let n = self.n as i64;
+        let want = [
+            (p.x * self.inv_cell).floor() as i64 - n / 2,
+            (p.y * self.inv_cell).floor() as i64 - n / 2,
+        ];
+        let Some(org) = self.origin else {
+            self.origin = Some(want);
+            return;
+        };
+        if (want[0] - org[0]).abs() >= n || (want[1] - org[1]).abs() >= n {
+            self.z_empty.fill(0.0);
+            self.z_occupied.fill(0.0);
+            self.origin = Some(want);
+            return;
+        }
+        for axis in 0..2 {
+            let d = want[axis] - org[axis];
+            // World indices along `axis` that enter the window.
+            let (lo, hi) = if d > 0 {
+                (org[axis] + n, org[axis] + n + d)
+            } else {
+                (org[axis] + d, org[axis])
+            };
+            for w in lo..hi {
+                let s = w.rem_euclid(n) as usize;
+                if axis == 0 {
+                    for row in 0..self.n {
+                        self.z_empty[row * self.n + s] = 0.0;
+                        self.z_occupied[row * self.n + s] = 0.0;
+                    }
+                } else {
+                    let r = s * self.n..(s + 1) * self.n;
+                    self.z_empty[r.clone()].fill(0.0);
+                    self.z_occupied[r].fill(0.0);
+                }
+            }
+        }
+        self.origin = Some(want);
+    }
+
+    #[inline]
+    fn mark_empty(&mut self, slot: usize, mu: f32) {
+        let cur = self.pose_empty[slot];
+        if mu > cur {
+            if cur == 0.0 && self.pose_occupied[slot] == 0.0 {
+                self.touched.push(slot as u32);
+            }
+            self.pose_empty[slot] = mu;
+        }
+    }
+
+    #[inline]
+    fn mark_occupied(&mut self, slot: usize, mu: f32) {
+        let cur = self.pose_occupied[slot];
+        if mu > cur {
+            if cur == 0.0 && self.pose_empty[slot] == 0.0 {
+                self.touched.push(slot as u32);
+            }
+            self.pose_occupied[slot] = mu;
+        }
+    }
+
+    /// Distance along direction `u` from `o` (inside the window) to the window's border (m).
+    #[inline]
+    fn exit_distance(&self, o: &Vector2<f64>, u: &Vector2<f64>) -> f64 {
+        let org = self.origin.unwrap_or([0, 0]);
+        let lo = [org[0] as f64 * self.cell, org[1] as f64 * self.cell];
+        let side = self.n as f64 * self.cell;
+        let mut t = f64::INFINITY;
+        for k in 0..2 {
+            if u[k] > 0.0 {
+                t = t.min((lo[k] + side - o[k]) / u[k]);
+            } else if u[k] < 0.0 {
+                t = t.min((lo[k] - o[k]) / u[k]);
+            }
+        }
+        t
+    }
+
+    /// The empty part of a beam: DDA from `o` along unit `u`; cells leaving the beam at
+    /// `ρ_out ≤ end − taper` get k_E, then a quadratic taper to 0 at `end`.
+    fn cast_empty(&mut self, o: &Vector2<f64>, u: &Vector2<f64>, end: f64, taper: f64) {
+        let limit = end.min(self.exit_distance(o, u) * (1.0 - 1e-12));
+        if !(limit > 0.0) {
+            return;
+        }
+        let c = self.cell;
+        let n = self.n;
+        let ix = (o.x * self.inv_cell).floor() as i64;
+        let iy = (o.y * self.inv_cell).floor() as i64;
+        let axis = |u: f64, o: f64, i: i64| -> (i64, f64, f64) {
+            if u > 0.0 {
+                (1, c / u, ((i + 1) as f64 * c - o) / u)
+            } else if u < 0.0 {
+                (-1, -c / u, (i as f64 * c - o) / u)
+            } else {
+                (0, f64::INFINITY, f64::INFINITY)
+            }
+        };
+        let (stx, tdx, mut tmx) = axis(u.x, o.x, ix);
+        let (sty, tdy, mut tmy) = axis(u.y, o.y, iy);
+        let mut sx = ix.rem_euclid(n as i64) as usize;
+        let mut sy = iy.rem_euclid(n as i64) as usize;
+        let k_e = self.config.k_empty;
+        let full = end - taper;
+        let mut t_in = 0.0;
+        while t_in < limit {
+            let t_out = tmx.min(tmy);
+            let g = if t_out <= full {
+                1.0
+            } else if t_out < end {
+                let q = (end - t_out) / taper;
+                q * q
+            } else {
+                0.0
+            };
+            if g > 0.0 {
+                self.mark_empty(sy * n + sx, (k_e * g) as f32);
+            }
+            if tmx < tmy {
+                sx = if stx > 0 {
+                    if sx + 1 == n {
+                        0
+                    } else {
+                        sx + 1
+                    }
+                } else if sx == 0 {
+                    n - 1
+                } else {
+                    sx - 1
+                };
+                tmx += tdx;
+            } else {
+                sy = if sty > 0 {
+                    if sy + 1 == n {
+                        0
+                    } else {
+                        sy + 1
+                    }
+                } else if sy == 0 {
+                    n - 1
+                } else {
+                    sy - 1
+                };
+                tmy += tdy;
+            }
+            t_in = t_out;
+        }
+    }
+
+    /// The occupied footprint of a hit at range `r` along `theta` (world) from `o`.
+    fn cast_occupied(&mut self, o: &Vector2<f64>, theta: f64, r: f64, half_width: f64, width: f64) {
+        let h = 0.5 * self.cell;
+        let radial = ((2.0 * half_width / h).ceil() as usize).max(1) + 1;
+        let lateral = ((r * width / h).ceil() as usize).clamp(1, 64);
+        let k_o = self.config.k_occupied;
+        for l in 0..lateral {
+            let th = if lateral == 1 {
+                theta
+            } else {
+                theta + width * ((l as f64 + 0.5) / lateral as f64 - 0.5)
+            };
+            let (s, c) = th.sin_cos();
+            for j in 1..radial {
+                let rho = r - half_width + 2.0 * half_width * j as f64 / radial as f64;
+                let q = (rho - r) / half_width;
+                let g = 1.0 - q * q;
+                if g <= 0.0 {
+                    continue;
+                }
+                let p = Vector2::new(o.x + rho * c, o.y + rho * s);
+                if let Some(slot) = self.slot_at(&p) {
+                    self.mark_occupied(slot, (k_o * g) as f32);
+                }
+            }
+        }
+    }
+
+    /// One update, eq. (5): the readings of `scan`, taken with the robot at `pose_world`, are
+    /// aggregated into `O^k`, `E^k` and united with the grid. Allocates nothing.
+    pub fn update(&mut self, scan: &Scan, pose_world: &Pose2) -> Result<(), GridError> {
+        if !pose_world.is_finite() {
+            return Err(GridError::NonFinitePose);
+        }
+        if !(scan.mount.is_finite() && scan.angle_increment.is_finite()) {
+            return Err(GridError::BadScan);
+        }
+        let sensor = pose_world.compose(&scan.mount);
+        let o = sensor.translation();
+        self.recentre(&o);
+        // Forgetting: all stored evidence is multiplied by `decay` (lazily, by the scale).
+        self.scale *= self.config.decay;
+        if self.scale < MIN_SCALE {
+            let s = self.scale as f32;
+            self.z_empty.iter_mut().for_each(|z| *z *= s);
+            self.z_occupied.iter_mut().for_each(|z| *z *= s);
+            self.scale = 1.0;
+        }
+        let cfg = self.config;
+        let c = self.cell;
+        let cos_max = cfg.phi_i_max_deg.to_radians().cos();
+        let width = cfg.beam_width_factor * scan.angle_increment.abs();
+        for beam in scan.beams() {
+            let theta = sensor.phi + beam.bearing;
+            if !theta.is_finite() {
+                continue;
+            }
+            let u = Vector2::new(theta.cos(), theta.sin());
+            match beam.status {
+                Ok(()) => {
+                    let r = beam.range;
+                    let band = cfg.sigma_band * beam.sigma_r;
+                    let stand_off = (band + SQRT_2 * c) / cos_max;
+                    self.cast_empty(&o, &u, r - stand_off, c);
+                    self.cast_occupied(&o, theta, r, band + 0.5 * c, width);
+                }
+                Err(e) if e.is_no_return() => {
+                    self.cast_empty(&o, &u, cfg.no_return_range_m, 0.0);
+                }
+                Err(_) => {}
+            }
+        }
+        // O ← O ∪ O^k, E ← E ∪ (E^k ∩ ¬O^k), in the Dombi generator domain.
+        let inv_scale = 1.0 / self.scale;
+        for i in 0..self.touched.len() {
+            let slot = self.touched[i] as usize;
+            let occ = f64::from(self.pose_occupied[slot]);
+            let emp = f64::from(self.pose_empty[slot]).min(1.0 - occ);
+            if occ > 0.0 {
+                self.z_occupied[slot] += (self.generator(occ) * inv_scale) as f32;
+            }
+            if emp > 0.0 {
+                self.z_empty[slot] += (self.generator(emp) * inv_scale) as f32;
+            }
+            self.pose_occupied[slot] = 0.0;
+            self.pose_empty[slot] = 0.0;
+        }
+        self.touched.clear();
+        self.updates += 1;
+        Ok(())
+    }
+}
+
+/// A read-only view of the grid's window, cell by cell, for output and plots. Columns run
+/// along world x, rows along world y, from the window's lower-left corner.
+#[derive(Debug, Clone, Copy)]
+pub struct GridView<'a> {
+    grid: &'a FuzzyGrid,
+}
+
+impl GridView<'_> {
+    /// Cells per side of the window.
+    pub fn cells_per_side(&self) -> usize {
+        self.grid.n
+    }
+
+    /// Cell size (m).
+    pub fn cell_size(&self) -> f64 {
+        self.grid.cell
+    }
+
+    /// World coordinates of the window's lower-left corner (m); `None` before the first update.
+    pub fn origin(&self) -> Option<Vector2<f64>> {
+        self.grid
+            .origin
+            .map(|o| Vector2::new(o[0] as f64 * self.grid.cell, o[1] as f64 * self.grid.cell))
+    }
+
+    /// World coordinates of the centre of cell (`col`, `row`) (m).
+    pub fn cell_center(&self, col: usize, row: usize) -> Option<Vector2<f64>> {
+        let o = self.origin()?;
+        Some(o + Vector2::new(col as f64 + 0.5, row as f64 + 0.5) * self.grid.cell)
+    }
+
+    /// The sets of cell (`col`, `row`); `None` outside the window or before the first update.
+    pub fn sets(&self, col: usize, row: usize) -> Option<CellSets> {
+        let org = self.grid.origin?;
+        if col >= self.grid.n || row >= self.grid.n {
+            return None;
+        }
+        let s = self.grid.slot_of(org[0] + col as i64, org[1] + row as i64);
+        Some(CellSets::from_memberships(
+            self.grid.membership(self.grid.z_empty[s]),
+            self.grid.membership(self.grid.z_occupied[s]),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sensor::SensorModel;
+
+    #[test]
+    fn dombi_union_matches_the_table() {
+        // Check 16 of §13.
+        let table = [
+            (0.5, [0.6316, 0.8, 0.8043, 0.8571]),
+            (1.0, [0.4615, 0.6667, 0.7209, 0.75]),
+            (2.0, [0.3774, 0.5858, 0.7012, 0.6796]),
+            (5.0, [0.3299, 0.5346, 0.7, 0.6328]),
+            (50.0, [0.3029, 0.5035, 0.7, 0.6033]),
+        ];
+        let pairs = [(0.3, 0.3), (0.5, 0.5), (0.2, 0.7), (0.6, 0.6)];
+        for (lambda, want) in table {
+            for (k, &(a, b)) in pairs.iter().enumerate() {
+                assert!(
+                    (dombi_union(a, b, lambda) - want[k]).abs() < 6e-5,
+                    "λ={lambda} {a} {b}"
+                );
+            }
+        }
+        for lambda in [0.5, 1.0, 3.0] {
+            assert!((dombi_union(0.37, 0.0, lambda) - 0.37).abs() < 1e-12);
+            assert_eq!(dombi_union(0.37, 1.0, lambda), 1.0);
+        }
+        for (lambda, want) in [(0.5, 0.9615), (1.0, 0.7143), (2.0, 0.4415)] {
+            let mut a = 0.0;
+            for _ in 0..10 {
+                a = dombi_union(a, 0.2, lambda);
+            }
+            assert!((a - want).abs() < 6e-5, "{lambda}: {a}");
+        }
+    }
+
+    #[test]
+    fn the_additive_form_is_the_dombi_union() {
+        for lambda in [0.5, 1.0, 2.5] {
+            let g = FuzzyGrid::new(GridConfig {
+                lambda,
+                decay: 1.0,
+                ..GridConfig::default()
+            })
+            .unwrap();
+            let (a, b) = (0.3, 0.65);
+            let z = g.generator(a) + g.generator(b);
+            let q = z.powf(1.0 / lambda);
+            assert!((q / (1.0 + q) - dombi_union(a, b, lambda)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn derived_sets_follow_eqs_5_and_6() {
+        let s = CellSets::from_memberships(0.2, 0.9);
+        assert!((s.ambiguous - 0.2).abs() < 1e-15);
+        assert!((s.indeterminate - 0.1).abs() < 1e-15);
+        assert!((s.support - 0.8).abs() < 1e-15);
+        assert_eq!(CellSets::from_memberships(0.0, 0.0).support, 0.0);
+        assert!(CellSets::from_memberships(0.9, 0.9).support < 0.11);
+    }
+
+    /// A scan of a wall y = `wall_y` (world) from `pose`, 361 beams over 180°.
+    fn wall_scan(model: &SensorModel, pose: &Pose2, wall_y: f64, scan: &mut Scan) {
+        let mut ranges = [f64::INFINITY; 361];
+        for (i, r) in ranges.iter_mut().enumerate() {
+            let th = pose.phi - std::f64::consts::FRAC_PI_2 + (i as f64 * 0.5).to_radians();
+            let s = th.sin();
+            if s > 1e-9 {
+                let d = (wall_y - pose.y) / s;
+                if d < 8.0 {
+                    *r = d;
+                }
+            }
+        }
+        scan.fill_from_ranges(
+            model,
+            &Pose2::IDENTITY,
+            &ranges,
+            -std::f64::consts::FRAC_PI_2,
+            0.5f64.to_radians(),
+            0.0,
+        )
+        .unwrap();
+    }
+
+    #[test]
+    fn a_wall_seen_from_several_poses_is_supported_and_the_free_space_is_empty() {
+        let model = SensorModel::default();
+        let mut grid = FuzzyGrid::new(GridConfig::default()).unwrap();
+        let mut scan = Scan::with_capacity(361);
+        for k in 0..15 {
+            let pose = Pose2::new(0.03 * k as f64, 0.0, std::f64::consts::FRAC_PI_2);
+            wall_scan(&model, &pose, 2.0, &mut scan);
+            grid.update(&scan, &pose).unwrap();
+        }
+        for x in [-2.0, -1.0, 0.0, 0.5, 1.0, 2.0] {
+            let s = grid.sets_at(&Vector2::new(x, 2.0 - 0.003));
+            assert!(s.support > 0.7, "wall at x={x}: {s:?}");
+            let f = grid.sets_at(&Vector2::new(x * 0.5, 1.0));
+            assert!(f.empty > 0.85 && f.support < 0.01, "free at x={x}: {f:?}");
+        }
+        // Behind the wall nothing is known.
+        assert!(grid.sets_at(&Vector2::new(0.0, 2.5)).indeterminate > 0.99);
+        // Outside the window, no evidence.
+        assert_eq!(grid.support_at(&Vector2::new(100.0, 0.0)), 0.0);
+    }
+
+    #[test]
+    fn evidence_keeps_its_world_position_while_the_window_moves() {
+        let model = SensorModel::default();
+        let cfg = GridConfig {
+            half_extent_m: 3.0,
+            decay: 1.0,
+            ..GridConfig::default()
+        };
+        let mut grid = FuzzyGrid::new(cfg).unwrap();
+        let mut scan = Scan::with_capacity(361);
+        let pose = Pose2::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        for _ in 0..5 {
+            wall_scan(&model, &pose, 2.0, &mut scan);
+            grid.update(&scan, &pose).unwrap();
+        }
+        let p = Vector2::new(0.4, 2.0 - 0.003);
+        let before = grid.sets_at(&p);
+        assert!(before.support > 0.5);
+        // Readings that carry no information (not finite) move the window without evidence.
+        let nothing = [f64::NAN; 361];
+        scan.fill_from_ranges(&model, &Pose2::IDENTITY, &nothing, -1.5, 0.01, 0.0)
+            .unwrap();
+        for k in 1..=20 {
+            let moved = Pose2::new(0.037 * k as f64, -0.021 * k as f64, 0.3);
+            grid.update(&scan, &moved).unwrap();
+            assert_eq!(grid.sets_at(&p), before, "step {k}");
+        }
+        // The point leaves the window: when it comes back, the cell was cleared.
+        grid.update(&scan, &Pose2::new(10.0, 0.0, 0.0)).unwrap();
+        assert_eq!(grid.sets_at(&p).occupied, 0.0);
+        grid.update(&scan, &pose).unwrap();
+        assert_eq!(grid.sets_at(&p).occupied, 0.0);
+        // And a window shifted by less than its side clears exactly the cells that entered.
+        for _ in 0..5 {
+            wall_scan(&model, &pose, 2.0, &mut scan);
+            grid.update(&scan, &pose).unwrap();
+        }
+        scan.fill_from_ranges(&model, &Pose2::IDENTITY, &nothing, -1.5, 0.01, 0.0)
+            .unwrap();
+        let v = grid.sets_at(&p);
+        grid.update(&scan, &Pose2::new(2.0, 0.0, 0.0)).unwrap();
+        assert_eq!(grid.sets_at(&p), v, "still inside the window");
+        grid.update(&scan, &Pose2::new(3.6, 0.0, 0.0)).unwrap();
+        assert_eq!(grid.sets_at(&p).occupied, 0.0, "left the window");
+        grid.update(&scan, &Pose2::new(2.0, 0.0, 0.0)).unwrap();
+        assert_eq!(grid.sets_at(&p).occupied, 0.0, "re-entered cleared");
+        let view = grid.view();
+        assert_eq!(view.cells_per_side(), 120);
+        let c = view.cell_center(60, 60).unwrap();
+        assert!((c - Vector2::new(2.025, 0.025)).norm() < 1e-9, "{c}");
+        assert!(view.sets(120, 0).is_none());
+    }
+
+    #[test]
+    fn bad_input_is_rejected() {
+        assert!(FuzzyGrid::new(GridConfig {
+            cell_size_m: 0.0,
+            ..GridConfig::default()
+        })
+        .is_err());
+        assert!(FuzzyGrid::new(GridConfig {
+            decay: 1.5,
+            ..GridConfig::default()
+        })
+        .is_err());
+        assert!(FuzzyGrid::new(GridConfig {
+            k_empty: 1.0,
+            ..GridConfig::default()
+        })
+        .is_err());
+        assert!(FuzzyGrid::new(GridConfig {
+            half_extent_m: 1e6,
+            ..GridConfig::default()
+        })
+        .is_err());
+        let mut g = FuzzyGrid::new(GridConfig::default()).unwrap();
+        let scan = Scan::with_capacity(4);
+        assert_eq!(
+            g.update(&scan, &Pose2::new(f64::NAN, 0.0, 0.0)),
+            Err(GridError::NonFinitePose)
+        );
+    }
+}
