@@ -478,7 +478,7 @@ impl FuzzyGrid {
     /// `ρ_out ≤ end − taper` get k_E, then a quadratic taper to 0 at `end`.
     fn cast_empty(&mut self, o: &Vector2<f64>, u: &Vector2<f64>, end: f64, taper: f64) {
         let limit = end.min(self.exit_distance(o, u) * (1.0 - 1e-12));
-        if !(limit > 0.0) {
+        if limit.is_nan() || limit <= 0.0 {
             return;
         }
         let c = self.cell;
