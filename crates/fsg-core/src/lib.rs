@@ -16,6 +16,7 @@ pub mod geometry;
 pub mod grid;
 pub mod iepf;
 pub mod linefit;
+pub mod odometry;
 pub mod scan;
 pub mod segment;
 pub mod sensor;
