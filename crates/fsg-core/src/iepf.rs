@@ -141,6 +141,7 @@ pub struct Segmenter {
     gate: f64,
     stack: Vec<(u32, u32)>,
     pieces: Vec<(u32, u32)>,
+    merged: Vec<Piece>,
 }
 
 impl Segmenter {
@@ -159,6 +160,7 @@ impl Segmenter {
             gate: chi2_quantile(config.merge_probability, 2),
             stack: Vec::with_capacity(cap),
             pieces: Vec::with_capacity(cap),
+            merged: Vec::with_capacity(cap),
         })
     }
 
@@ -276,6 +278,46 @@ impl Segmenter {
         (a..b).all(|k| (n.dot(&pts[k]) - fit.r).abs() <= self.threshold(&covs[k], &n, line_var))
     }
 
+    /// A split point shared by two adjacent pieces stays only in the one whose line (fitted
+    /// without it) it is nearer to, in normal standard deviations; the other is re-fitted.
+    /// At a corner the farthest point is the sample nearest the corner, which lies on one wall
+    /// only, and in a short piece it would be a leverage point.
+    fn resolve_shared_points(
+        &mut self,
+        pts: &[Vector2<f64>],
+        covs: &[Matrix2<f64>],
+        viewpoint: &Vector2<f64>,
+    ) {
+        for i in 1..self.merged.len() {
+            let (a, b) = (self.merged[i - 1], self.merged[i]);
+            if b.start + 1 != a.end || a.end < a.start + 3 || b.end < b.start + 3 {
+                continue;
+            }
+            let k = b.start as usize;
+            let (a0, b1) = (a.start as usize, b.end as usize);
+            let fa = fit_line(&pts[a0..k], &covs[a0..k], viewpoint, &self.fit);
+            let fb = fit_line(&pts[k + 1..b1], &covs[k + 1..b1], viewpoint, &self.fit);
+            let (Ok(fa), Ok(fb)) = (fa, fb) else { continue };
+            let dist = |f: &LineFit| {
+                let n = f.normal();
+                (n.dot(&pts[k]) - f.r).abs() / normal_variance(&covs[k], &n).max(1e-30).sqrt()
+            };
+            if dist(&fa) <= dist(&fb) {
+                self.merged[i] = Piece {
+                    start: b.start + 1,
+                    end: b.end,
+                    fit: fb,
+                };
+            } else {
+                self.merged[i - 1] = Piece {
+                    start: a.start,
+                    end: a.end - 1,
+                    fit: fa,
+                };
+            }
+        }
+    }
+
     fn emit(&self, piece: Piece, out: &mut Vec<Piece>) -> bool {
         let n = (piece.end - piece.start) as usize;
         if n < self.config.min_points
@@ -308,7 +350,7 @@ impl Segmenter {
             return 0;
         }
         self.split(pts, covs, start, end - 1);
-        let mut lost = 0;
+        self.merged.clear();
         let mut current: Option<Piece> = None;
         for i in 0..self.pieces.len() {
             let (a, b) = self.pieces[i];
@@ -328,7 +370,7 @@ impl Segmenter {
                 // An isolated point (detached by split-and-merge) or a degenerate piece: the
                 // neighbours on either side are no longer adjacent.
                 if let Some(c) = current.take() {
-                    lost += usize::from(!self.emit(c, out));
+                    self.merged.push(c);
                 }
                 continue;
             };
@@ -362,7 +404,7 @@ impl Segmenter {
                     match merged {
                         Some(m) => Some(m),
                         None => {
-                            lost += usize::from(!self.emit(cur, out));
+                            self.merged.push(cur);
                             Some(next)
                         }
                     }
@@ -370,7 +412,12 @@ impl Segmenter {
             };
         }
         if let Some(c) = current {
-            lost += usize::from(!self.emit(c, out));
+            self.merged.push(c);
+        }
+        self.resolve_shared_points(pts, covs, viewpoint);
+        let mut lost = 0;
+        for i in 0..self.merged.len() {
+            lost += usize::from(!self.emit(self.merged[i], out));
         }
         lost
     }
