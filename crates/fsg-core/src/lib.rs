@@ -9,6 +9,7 @@
 
 #![deny(missing_docs)]
 
+pub mod altodom;
 pub mod chi2;
 pub mod ekf;
 pub mod cluster;
@@ -21,6 +22,7 @@ pub mod odometry;
 pub mod scan;
 pub mod segment;
 pub mod sensor;
+pub mod wlsm;
 
 pub use ekf::{EkfConfig, EkfSlam};
 pub use frontend::{ExtractError, ExtractStats, Extractor, ExtractorConfig, SegmentBuffer};
