@@ -69,8 +69,8 @@ impl Scenario {
 /// `corridor-people`, the paper's Fig. 6 setting: a corridor 26 m long and 2.5 m wide with door
 /// recesses, a pilaster, a cabinet, two rooms off open doorways and a dead-end door niche. The
 /// robot drives 23.5 m down the middle at 0.4 m/s; five people walk by: one ahead of the robot in
-/// its direction, one towards it, two crossing between the rooms and doors, one pacing at the
-/// far end. Every scan (37.5 Hz); mixed-pixel rate 0.5.
+/// its direction, one towards it and back, one crossing the corridor in front of it from room to
+/// room, one coming out of a door niche, one coming from the far end. Every scan (37.5 Hz); mixed-pixel rate 0.5.
 pub fn corridor_people() -> Scenario {
     let mut w = World::new();
     let h = 1.25;
@@ -151,15 +151,16 @@ pub fn corridor_people() -> Scenario {
         Person::walking(&[[2.8, 0.25], [25.0, 0.25]], 0.55, 1.0, false),
         // Towards the robot along the north side, and back.
         Person::walking(&[[24.0, 0.75], [1.0, 0.75]], 1.2, 3.0, true),
-        // From the north room across the corridor into the south room.
+        // From the north room across the corridor, 2.5 m in front of the robot, into the
+        // south room.
         Person::walking(
             &[[7.45, 3.0], [7.45, 1.0], [9.5, -1.0], [9.5, -3.5]],
             1.0,
             10.0,
-            true,
+            false,
         ),
-        // Pacing across the corridor near the far end.
-        Person::walking(&[[21.0, -0.9], [21.5, 0.9]], 0.7, 0.0, true),
+        // From the far end towards the robot along the south side.
+        Person::walking(&[[25.5, -0.7], [2.0, -0.7]], 1.0, 25.0, false),
         // Out of the door niche and down the corridor.
         Person::walking(&[[18.45, 2.6], [18.45, 0.9], [13.5, 0.9]], 1.1, 20.0, true),
     ];
@@ -243,7 +244,7 @@ pub fn poor_odometry_loop() -> Scenario {
     };
     s.mixed_pixel_rate = 0.3;
     s.people = vec![Person::walking(
-        &[[13.75, 3.0], [13.75, 8.0]],
+        &[[13.05, 3.0], [13.05, 8.0]],
         1.0,
         30.0,
         true,
@@ -325,12 +326,8 @@ pub fn office_loops() -> Scenario {
     s.odometry = calibrated();
     s.mixed_pixel_rate = 0.3;
     s.people = vec![
-        Person::walking(
-            &[[1.0, 6.0], [1.5, 9.0], [4.0, 12.8], [8.0, 12.6]],
-            1.1,
-            5.0,
-            true,
-        ),
+        // Pacing along the north corridor beside the robot's lane.
+        Person::walking(&[[2.0, 13.45], [8.3, 13.45]], 1.1, 5.0, true),
         Person::walking(&[[18.1, 2.0], [18.1, 12.0]], 0.9, 40.0, true),
     ];
     s
