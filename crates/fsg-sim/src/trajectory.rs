@@ -71,9 +71,8 @@ impl Path {
                 "must be finite and > 0",
             ));
         }
-        if !(self.start_pause_s.is_finite() && self.start_pause_s >= 0.0)
-            || !(self.end_pause_s.is_finite() && self.end_pause_s >= 0.0)
-        {
+        let pause_ok = |v: f64| v.is_finite() && v >= 0.0;
+        if !(pause_ok(self.start_pause_s) && pause_ok(self.end_pause_s)) {
             return Err(ConfigError::new("path.pause", "must be finite and ≥ 0"));
         }
         if !self.start.is_finite()
