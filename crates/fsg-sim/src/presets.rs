@@ -2,10 +2,10 @@
 //!
 //! | preset | world | path | scans |
 //! |---|---|---|---|
-//! | `corridor-people` | corridor 26 × 2.5 m, 2 rooms, 6 recesses, 5 people | 23.5 m, 0.4 m/s, 37.5 Hz | 2 243 |
-//! | `poor-odometry-loop` | office loop 15 × 10 m, corridors 2.5 m, E_d = 1.01, E_b = 1.04 | 45.75 m, CW, 18.8 Hz | 2 016 |
-//! | `office-loops` | office 20 × 14 m, two loops (figure eight) | 92.5 m, 12.5 Hz | 2 707 |
-//! | `featureless-corridor` | straight corridor 50 × 2 m, no features | 10 m, 37.5 Hz | 786 |
+//! | `corridor-people` | corridor 26 × 2.5 m, 2 rooms, 6 recesses, 5 people | 23.5 m, 0.4 m/s, 37.5 Hz | 2 277 |
+//! | `poor-odometry-loop` | office loop 15 × 10 m, corridors 2.5 m, E_d = 1.01, E_b = 1.04 | 45.75 m, CW, 18.8 Hz | 2 020 |
+//! | `office-loops` | office 20 × 14 m, two loops (figure eight) | 92.5 m, 12.5 Hz | 2 693 |
+//! | `featureless-corridor` | straight corridor 50 × 2 m, no features | 10 m, 37.5 Hz | 826 |
 
 use fsg_core::odometry::{OdometryNoise, SystematicErrors};
 use fsg_core::Pose2;

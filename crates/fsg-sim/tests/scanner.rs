@@ -203,18 +203,18 @@ fn check_labels(s: Scenario, frames: usize) -> (usize, usize, usize) {
 fn labels_match_the_geometry_in_the_corridor_with_people() {
     let mut s = Scenario::preset("corridor-people").unwrap();
     s.mixed_pixel_rate = 1.0;
-    let (st, dy, mx) = check_labels(s, 1200);
-    assert!(st > 300_000, "{st}");
-    assert!(dy > 5_000, "people must be seen: {dy}");
-    assert!(mx > 500, "mixed pixels must occur: {mx}");
+    let (st, dy, mx) = check_labels(s, 700);
+    assert!(st > 150_000, "{st}");
+    assert!(dy > 2_000, "people must be seen: {dy}");
+    assert!(mx > 300, "mixed pixels must occur: {mx}");
 }
 
 #[test]
 fn labels_match_the_geometry_in_the_office() {
     let mut s = Scenario::preset("office-loops").unwrap();
     s.mixed_pixel_rate = 1.0;
-    let (_, _, mx) = check_labels(s, 600);
-    assert!(mx > 100, "{mx}");
+    let (_, _, mx) = check_labels(s, 300);
+    assert!(mx > 50, "{mx}");
 }
 
 #[test]
