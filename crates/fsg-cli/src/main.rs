@@ -1,5 +1,270 @@
 //! `fsg-cli`: the command-line front of fsgslam.
 
+mod output;
 mod picture;
+mod run;
 
-fn main() {}
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use fsg_core::sensor::RangeMode;
+use fsg_core::{PipelineConfig, Pose2};
+use fsg_io::record::LogRecord;
+use fsg_sim::{Scenario, Simulator};
+
+#[derive(Parser)]
+#[command(
+    name = "fsg-cli",
+    version,
+    about = "ROS-free 2D laser SLAM (fuzzy support grid + WLSM + EKF-SLAM)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ModeArg {
+    /// The paper's system: FSG-supported extraction and WLSM odometry.
+    Paper,
+    /// The baseline: split-and-merge on raw scans and wheel odometry.
+    Baseline,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Full SLAM on a built-in simulator scenario; writes the results folder.
+    Demo {
+        /// Scenario (see `fsg-cli scenarios`).
+        #[arg(long, default_value = "corridor-people")]
+        scenario: String,
+        /// Seed of the simulator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Which system.
+        #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
+        mode: ModeArg,
+        /// Ignore the wheel odometry (lidar-only; paper mode only).
+        #[arg(long)]
+        lidar_only: bool,
+        /// Results folder.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+    },
+    /// Lists the simulator scenarios.
+    Scenarios,
+    /// SLAM offline on a log (CARMEN .clf, .clf.bz2, .clf.gz); writes the results folder.
+    Replay {
+        /// The log.
+        log: PathBuf,
+        /// Results folder.
+        #[arg(long, default_value = "out/replay")]
+        out: PathBuf,
+        /// Which system.
+        #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
+        mode: ModeArg,
+        /// Ignore the log's odometry (lidar-only; paper mode only).
+        #[arg(long)]
+        lidar_only: bool,
+        /// Range mode of the scanner that recorded the log: the error codes it marks as
+        /// invalid. Classic CARMEN logs of an LMS in cm mode carry 81.83 m for "no return".
+        #[arg(long, value_enum, default_value_t = RangeModeArg::Cm80)]
+        range_mode: RangeModeArg,
+        /// Extract features every N scans.
+        #[arg(long, default_value_t = 10)]
+        feature_every: u32,
+        /// No progress line.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum RangeModeArg {
+    /// 8 m, mm.
+    #[value(name = "8m")]
+    Mm8,
+    /// 16 m, mm.
+    #[value(name = "16m")]
+    Mm16,
+    /// 32 m, mm.
+    #[value(name = "32m")]
+    Mm32,
+    /// 80 m, cm.
+    #[value(name = "80m")]
+    Cm80,
+}
+
+fn base_config(mode: ModeArg) -> PipelineConfig {
+    match mode {
+        ModeArg::Paper => PipelineConfig::paper(),
+        ModeArg::Baseline => PipelineConfig::baseline(),
+    }
+}
+
+fn demo(
+    scenario: &str,
+    seed: u64,
+    mode: ModeArg,
+    lidar_only: bool,
+    out: &Path,
+) -> Result<(), String> {
+    let sc = Scenario::preset(scenario).ok_or_else(|| {
+        format!(
+            "unknown scenario {scenario:?}; known: {}",
+            fsg_sim::SCENARIOS.join(", ")
+        )
+    })?;
+    if lidar_only && matches!(mode, ModeArg::Baseline) {
+        return Err(
+            "the baseline needs wheel odometry: --lidar-only goes with --mode paper".into(),
+        );
+    }
+    let sim = Simulator::try_new(sc, seed).map_err(|e| e.to_string())?;
+    let result = run::run_simulation(sim, base_config(mode), !lidar_only)?;
+    let title = format!("fsgslam: {scenario} (seed {seed})");
+    let s = output::write_all(out, &result, &title)?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
+    );
+    println!(
+        "results in {}/ (trajectory.tum, map.json, map.svg, map.png, summary.json)",
+        out.display()
+    );
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn replay(
+    log: &Path,
+    out: &Path,
+    mode: ModeArg,
+    lidar_only: bool,
+    range_mode: RangeModeArg,
+    feature_every: u32,
+    quiet: bool,
+) -> Result<(), String> {
+    if lidar_only && matches!(mode, ModeArg::Baseline) {
+        return Err(
+            "the baseline needs wheel odometry: --lidar-only goes with --mode paper".into(),
+        );
+    }
+    let mut reader =
+        fsg_io::open_log(log, &fsg_io::OpenOptions::default()).map_err(|e| e.to_string())?;
+    let mut config = base_config(mode);
+    config.sensor.range_mode = match range_mode {
+        RangeModeArg::Mm8 => RangeMode::Mm8,
+        RangeModeArg::Mm16 => RangeMode::Mm16,
+        RangeModeArg::Mm32 => RangeMode::Mm32,
+        RangeModeArg::Cm80 => RangeMode::Cm80,
+    };
+    config.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(feature_every);
+    let mut runner: Option<run::Runner> = None;
+    let mut bad_records = 0usize;
+    let t0 = std::time::Instant::now();
+    while let Some(rec) = reader.next_record() {
+        let rec = match rec {
+            Ok(r) => r,
+            Err(e) => {
+                bad_records += 1;
+                if bad_records <= 5 {
+                    eprintln!("warning: {e}");
+                }
+                continue;
+            }
+        };
+        let LogRecord::Scan(scan) = rec else { continue };
+        let r = match runner.as_mut() {
+            Some(r) => r,
+            None => {
+                // The laser offset of the log is the sensor mount.
+                config.mount = scan.laser_offset;
+                runner.insert(run::Runner::new(
+                    config.clone(),
+                    &log.display().to_string(),
+                )?)
+            }
+        };
+        let odo: Option<Pose2> = if lidar_only { None } else { scan.odom };
+        r.ranges(
+            &scan.ranges,
+            scan.angle_min,
+            scan.angle_increment,
+            scan.stamp,
+            odo,
+        );
+        let n = r.result.estimates.len();
+        if !quiet && n % 500 == 0 && n > 0 {
+            let el = t0.elapsed().as_secs_f64();
+            eprint!(
+                "\r{n} scans, {:.0} scans/s, map {} segments   ",
+                n as f64 / el,
+                r.pipeline.ekf().map().len()
+            );
+        }
+    }
+    if !quiet {
+        eprintln!();
+    }
+    let runner = runner.ok_or_else(|| format!("{}: no laser scan in the log", log.display()))?;
+    let result = runner.finish();
+    let title = format!("fsgslam: {}", log.display());
+    let s = output::write_all(out, &result, &title)?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
+    );
+    eprintln!(
+        "{} scans in {:.1} s; results in {}/",
+        result.estimates.len(),
+        t0.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.command {
+        Command::Demo {
+            scenario,
+            seed,
+            mode,
+            lidar_only,
+            out,
+        } => demo(&scenario, seed, mode, lidar_only, &out),
+        Command::Scenarios => {
+            for name in fsg_sim::SCENARIOS {
+                let s = Scenario::preset(name).expect("listed presets exist");
+                println!("{name:22} {}", s.description);
+            }
+            Ok(())
+        }
+        Command::Replay {
+            log,
+            out,
+            mode,
+            lidar_only,
+            range_mode,
+            feature_every,
+            quiet,
+        } => replay(
+            &log,
+            &out,
+            mode,
+            lidar_only,
+            range_mode,
+            feature_every,
+            quiet,
+        ),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

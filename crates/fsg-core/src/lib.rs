@@ -11,14 +11,15 @@
 
 pub mod altodom;
 pub mod chi2;
-pub mod ekf;
 pub mod cluster;
+pub mod ekf;
 pub mod frontend;
 pub mod geometry;
 pub mod grid;
 pub mod iepf;
 pub mod linefit;
 pub mod odometry;
+pub mod pipeline;
 pub mod scan;
 pub mod segment;
 pub mod sensor;
@@ -28,6 +29,7 @@ pub use ekf::{EkfConfig, EkfSlam};
 pub use frontend::{ExtractError, ExtractStats, Extractor, ExtractorConfig, SegmentBuffer};
 pub use geometry::Pose2;
 pub use grid::{CellSets, FuzzyGrid, GridConfig, GridError};
+pub use pipeline::{Mode, Pipeline, PipelineConfig, PipelineError, ScanEstimate, StepOutput};
 pub use scan::{Beam, Scan, ScanError};
 pub use segment::Segment;
 pub use sensor::{SensorConfig, SensorModel};

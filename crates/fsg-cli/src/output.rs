@@ -1,0 +1,257 @@
+//! The results folder of a run: trajectory (TUM), map (JSON), picture (SVG, PNG) and a JSON
+//! summary of the metrics. Everything written here is a function of the estimates alone, so
+//! the same input and configuration give the same bytes (timings go to `timing.json`).
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use fsg_core::Segment;
+use fsg_io::record::StampedPose;
+use serde_json::{json, Value};
+
+use crate::picture::{colour, Picture, Shape};
+use crate::run::RunResult;
+
+/// Distance (m) and angle (rad) within which a map segment lies on a true wall.
+const ON_WALL_M: f64 = 0.25;
+const ON_WALL_RAD: f64 = 0.175;
+
+fn seg_to_wall_distance(p: [f64; 2], w: &[[f64; 2]; 2]) -> f64 {
+    let (ax, ay, bx, by) = (w[0][0], w[0][1], w[1][0], w[1][1]);
+    let (dx, dy) = (bx - ax, by - ay);
+    let l2 = dx * dx + dy * dy;
+    let t = if l2 > 0.0 {
+        (((p[0] - ax) * dx + (p[1] - ay) * dy) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    ((p[0] - ax - t * dx).powi(2) + (p[1] - ay - t * dy).powi(2)).sqrt()
+}
+
+/// True when the segment's centre lies on a true wall, parallel to it.
+pub fn on_true_wall(s: &Segment, walls: &[[[f64; 2]; 2]]) -> bool {
+    let c = s.center();
+    walls.iter().any(|w| {
+        let wall_angle = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
+        let d = fsg_core::geometry::wrap_angle(s.location.phi - wall_angle);
+        let parallel = d.abs().min(std::f64::consts::PI - d.abs()) < ON_WALL_RAD;
+        parallel && seg_to_wall_distance([c.x, c.y], w) < ON_WALL_M
+    })
+}
+
+/// RMS and final translational error (m) and RMS heading error (deg) of `est` against `truth`,
+/// matching poses by stamp.
+pub fn trajectory_error(est: &[StampedPose], truth: &[StampedPose]) -> Value {
+    let mut sum_t = 0.0;
+    let mut sum_r = 0.0;
+    let mut n = 0usize;
+    let mut last = 0.0;
+    let mut j = 0usize;
+    for e in est {
+        while j + 1 < truth.len() && truth[j].stamp < e.stamp - 1e-9 {
+            j += 1;
+        }
+        if (truth[j].stamp - e.stamp).abs() > 1e-6 {
+            continue;
+        }
+        let d = truth[j].pose.between(&e.pose);
+        let t2 = d.x * d.x + d.y * d.y;
+        sum_t += t2;
+        sum_r += d.phi.to_degrees().powi(2);
+        last = t2.sqrt();
+        n += 1;
+    }
+    if n == 0 {
+        return Value::Null;
+    }
+    json!({
+        "poses": n,
+        "rms_translation_m": (sum_t / n as f64).sqrt(),
+        "rms_rotation_deg": (sum_r / n as f64).sqrt(),
+        "final_translation_m": last,
+    })
+}
+
+/// The estimated trajectory as stamped poses.
+pub fn trajectory(r: &RunResult) -> Vec<StampedPose> {
+    r.estimates
+        .iter()
+        .map(|e| StampedPose::new(e.stamp, e.pose))
+        .collect()
+}
+
+/// The summary of a run (deterministic).
+pub fn summary(r: &RunResult) -> Value {
+    let steps = &r.ekf_steps;
+    let n = steps.len().max(1) as f64;
+    let mean =
+        |f: &dyn Fn(&fsg_core::pipeline::EkfStep) -> f64| steps.iter().map(f).sum::<f64>() / n;
+    let est = trajectory(r);
+    let mut s = json!({
+        "input": r.input,
+        "scans": r.estimates.len(),
+        "skipped_scans": r.skipped.len(),
+        "ekf_steps": steps.len(),
+        "map_segments": r.map.len(),
+        "mean_observations": mean(&|e| e.update.observations as f64),
+        "mean_matched": mean(&|e| e.update.matched as f64),
+        "mean_matching_ratio": mean(&|e| e.update.matching_ratio),
+        "mean_nis_per_dof": mean(&|e| if e.update.nis_dof > 0 { e.update.nis / e.update.nis_dof as f64 } else { 0.0 }),
+        "wlsm_increments": steps.iter().map(|e| u64::from(e.wlsm_increments)).sum::<u64>(),
+        "fallback_increments": steps.iter().map(|e| u64::from(e.fallback_increments)).sum::<u64>(),
+        "final_pose": est.last().map(|p| json!([p.pose.x, p.pose.y, p.pose.phi])),
+    });
+    if let Some(t) = &r.truth {
+        let spurious = r.map.iter().filter(|m| !on_true_wall(m, &t.walls)).count();
+        s["truth"] = json!({
+            "trajectory_error": trajectory_error(&est, &t.poses),
+            "odometry_error": trajectory_error(&r.odometry, &t.poses),
+            "map_segments_off_walls": spurious,
+            "observed_segments": t.observations,
+            "observed_segments_mostly_dynamic_or_mixed": t.spurious_observations,
+        });
+    }
+    if let Some((i, why)) = r.skipped.first() {
+        s["first_skipped"] = json!({"scan": i, "reason": why});
+    }
+    s
+}
+
+/// The map picture: true walls (simulator), map segments with their 3σ ellipses at the centre,
+/// the estimated path and the odometry.
+pub fn picture(r: &RunResult, title: &str) -> Picture {
+    let mut p = Picture {
+        title: title.to_string(),
+        ..Picture::default()
+    };
+    if let Some(t) = &r.truth {
+        for w in &t.walls {
+            p.shapes.push(Shape::Line {
+                a: w[0],
+                b: w[1],
+                colour: colour::TRUTH,
+                width: 4.0,
+            });
+        }
+        p.shapes.push(Shape::Polyline {
+            points: t.poses.iter().map(|s| [s.pose.x, s.pose.y]).collect(),
+            colour: colour::TRUE_PATH,
+            width: 1.0,
+        });
+        p.legend.push(("true walls".into(), colour::TRUTH));
+    }
+    if !r.odometry.is_empty() {
+        p.shapes.push(Shape::Polyline {
+            points: r.odometry.iter().map(|s| [s.pose.x, s.pose.y]).collect(),
+            colour: colour::ODOMETRY,
+            width: 1.0,
+        });
+        p.legend.push(("odometry".into(), colour::ODOMETRY));
+    }
+    p.shapes.push(Shape::Polyline {
+        points: r.estimates.iter().map(|e| [e.pose.x, e.pose.y]).collect(),
+        colour: colour::ESTIMATE,
+        width: 1.5,
+    });
+    p.legend.push(("estimated path".into(), colour::ESTIMATE));
+    for s in &r.map {
+        let (a, b) = s.endpoints();
+        let spurious = r.truth.as_ref().is_some_and(|t| !on_true_wall(s, &t.walls));
+        p.shapes.push(Shape::Line {
+            a: [a.x, a.y],
+            b: [b.x, b.y],
+            colour: if spurious {
+                colour::SPURIOUS
+            } else {
+                colour::MAP
+            },
+            width: 2.0,
+        });
+    }
+    p.legend.push(("map segments".into(), colour::MAP));
+    if r.truth.is_some() {
+        p.legend
+            .push(("segments off the walls".into(), colour::SPURIOUS));
+    }
+    // Pose covariance every few EKF steps.
+    let feature: Vec<_> = r.estimates.iter().filter(|e| e.feature).collect();
+    let every = (feature.len() / 25).max(1);
+    for e in feature.iter().step_by(every) {
+        let c = e.covariance;
+        p.shapes.push(Shape::Ellipse {
+            centre: [e.pose.x, e.pose.y],
+            covariance: [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
+            sigmas: 3.0,
+            colour: colour::ELLIPSE,
+        });
+    }
+    p
+}
+
+/// The map as JSON: every segment with its endpoints, SPmodel location and covariance.
+pub fn map_json(map: &[Segment]) -> Value {
+    json!({
+        "frame": "W (initial robot pose)",
+        "units": "m, rad; covariance of (d_y, d_phi) in m^2, m*rad, rad^2",
+        "segments": map.iter().map(|s| {
+            let (a, b) = s.endpoints();
+            json!({
+                "endpoints": [[a.x, a.y], [b.x, b.y]],
+                "location": [s.location.x, s.location.y, s.location.phi],
+                "extent": [s.s_min, s.s_max],
+                "covariance": [[s.covariance[(0,0)], s.covariance[(0,1)]], [s.covariance[(1,0)], s.covariance[(1,1)]]],
+            })
+        }).collect::<Vec<_>>(),
+    })
+}
+
+fn write_json(path: &Path, v: &Value) -> Result<(), String> {
+    let f = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::to_writer_pretty(BufWriter::new(f), v)
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn write_tum(path: &Path, poses: &[StampedPose]) -> Result<(), String> {
+    let f = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    fsg_io::tum::write_tum(BufWriter::new(f), poses)
+        .map(|_| ())
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Writes the results folder.
+pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    write_tum(&dir.join("trajectory.tum"), &trajectory(r))?;
+    if !r.odometry.is_empty() {
+        write_tum(&dir.join("odometry.tum"), &r.odometry)?;
+    }
+    if let Some(t) = &r.truth {
+        write_tum(&dir.join("truth.tum"), &t.poses)?;
+    }
+    write_json(&dir.join("map.json"), &map_json(&r.map))?;
+    let s = summary(r);
+    write_json(&dir.join("summary.json"), &s)?;
+    let steps: Vec<Value> = r
+        .ekf_steps
+        .iter()
+        .map(|e| {
+            json!({
+                "scan": e.index, "stamp": e.stamp,
+                "observations": e.update.observations, "matched": e.update.matched,
+                "matching_ratio": e.update.matching_ratio, "map_size": e.update.map_size,
+                "nis": e.update.nis, "nis_dof": e.update.nis_dof,
+            })
+        })
+        .collect();
+    write_json(&dir.join("ekf_steps.json"), &Value::Array(steps))?;
+    let times: Vec<f64> = r.ekf_steps.iter().map(|e| e.estimation_time_s).collect();
+    write_json(
+        &dir.join("timing.json"),
+        &json!({ "estimation_time_s": times }),
+    )?;
+    let pic = picture(r, title);
+    std::fs::write(dir.join("map.svg"), pic.to_svg()).map_err(|e| e.to_string())?;
+    pic.save_png(&dir.join("map.png"))?;
+    Ok(s)
+}

@@ -1,0 +1,216 @@
+//! Running the pipeline over a source of scans (the simulator or a log) and collecting what the
+//! outputs need. The pipeline does the work; this only drives it and keeps the results.
+
+use fsg_core::pipeline::EkfStep;
+use fsg_core::{Pipeline, PipelineConfig, Pose2, ScanEstimate, Segment};
+use fsg_io::record::StampedPose;
+use fsg_sim::{BeamLabel, Frame, Simulator};
+
+/// Ground truth of a simulated run, in W (the frame of the initial true pose).
+#[derive(Debug, Clone, Default)]
+pub struct Truth {
+    /// True pose of every scan.
+    pub poses: Vec<StampedPose>,
+    /// True wall segments (m).
+    pub walls: Vec<[[f64; 2]; 2]>,
+    /// Observed segments (all feature scans) mostly made of dynamic-object or mixed-pixel
+    /// points, and all observed segments.
+    pub spurious_observations: usize,
+    /// All observed segments.
+    pub observations: usize,
+}
+
+/// Everything a run produced.
+#[derive(Debug, Clone, Default)]
+pub struct RunResult {
+    /// Name of the input (scenario or file).
+    pub input: String,
+    /// One estimate per processed scan, in scan order.
+    pub estimates: Vec<ScanEstimate>,
+    /// The EKF steps.
+    pub ekf_steps: Vec<EkfStep>,
+    /// Scans the pipeline refused, with the reason.
+    pub skipped: Vec<(u64, String)>,
+    /// Wheel odometry of every scan that had it, in W (its first pose at the origin).
+    pub odometry: Vec<StampedPose>,
+    /// The final map in W, with the 2×2 covariance of each segment.
+    pub map: Vec<Segment>,
+    /// Ground truth (simulator only).
+    pub truth: Option<Truth>,
+}
+
+/// Drives a pipeline, keeping results.
+pub struct Runner {
+    /// The pipeline.
+    pub pipeline: Pipeline,
+    /// What has been collected.
+    pub result: RunResult,
+    odometry_origin: Option<Pose2>,
+    scans: u64,
+    /// The stamp of every scan as given: the pipeline is fed a non-decreasing time (some logs,
+    /// the Intel one among them, have stamps that go back), the outputs carry the scan's own.
+    stamps: Vec<f64>,
+    last_fed: f64,
+}
+
+impl Runner {
+    /// A runner for a configuration.
+    pub fn new(config: PipelineConfig, input: &str) -> Result<Self, String> {
+        Ok(Runner {
+            pipeline: Pipeline::new(config).map_err(|e| e.to_string())?,
+            result: RunResult {
+                input: input.to_string(),
+                ..RunResult::default()
+            },
+            odometry_origin: None,
+            scans: 0,
+            stamps: Vec::new(),
+            last_fed: f64::NEG_INFINITY,
+        })
+    }
+
+    fn note_odometry(&mut self, stamp: f64, odometry: Option<Pose2>) {
+        if let Some(o) = odometry {
+            let origin = *self.odometry_origin.get_or_insert(o);
+            self.result
+                .odometry
+                .push(StampedPose::new(stamp, origin.between(&o)));
+        }
+    }
+
+    fn collect(
+        &mut self,
+        out: Result<fsg_core::StepOutput, fsg_core::PipelineError>,
+    ) -> Option<EkfStep> {
+        self.scans += 1;
+        match out {
+            Ok(o) => {
+                let stamps = &self.stamps;
+                self.result
+                    .estimates
+                    .extend(o.finished().map(|e| ScanEstimate {
+                        stamp: stamps[e.index as usize],
+                        ..*e
+                    }));
+                if let Some(e) = o.ekf {
+                    self.result.ekf_steps.push(e);
+                }
+                o.ekf
+            }
+            Err(e) => {
+                self.result.skipped.push((self.scans - 1, e.to_string()));
+                None
+            }
+        }
+    }
+
+    fn feed_stamp(&mut self, stamp: f64) -> f64 {
+        self.stamps.push(stamp);
+        if stamp.is_finite() {
+            self.last_fed = self.last_fed.max(stamp);
+        }
+        self.last_fed
+    }
+
+    /// One scan of LMS 200 words.
+    pub fn words(&mut self, words: &[u16], stamp: f64, odometry: Option<Pose2>) -> Option<EkfStep> {
+        self.note_odometry(stamp, odometry);
+        let fed = self.feed_stamp(stamp);
+        let out = self.pipeline.step_words(words, fed, odometry);
+        self.collect(out)
+    }
+
+    /// One scan of ranges in metres.
+    pub fn ranges(
+        &mut self,
+        ranges: &[f32],
+        angle_min: f64,
+        angle_increment: f64,
+        stamp: f64,
+        odometry: Option<Pose2>,
+    ) -> Option<EkfStep> {
+        self.note_odometry(stamp, odometry);
+        let fed = self.feed_stamp(stamp);
+        let out = self
+            .pipeline
+            .step_ranges(ranges, angle_min, angle_increment, fed, odometry);
+        self.collect(out)
+    }
+
+    /// Closes the run: the pending feature scan, and the final map.
+    pub fn finish(mut self) -> RunResult {
+        if let Some(e) = self.pipeline.finish() {
+            let stamp = self.stamps[e.index as usize];
+            self.result.estimates.push(ScanEstimate { stamp, ..e });
+        }
+        let map = self.pipeline.ekf().map();
+        self.result.map = (0..map.len()).map(|j| map.feature_segment(j)).collect();
+        self.result
+    }
+}
+
+/// Runs a whole simulated scenario through a pipeline built from `config` (its sensor and mount
+/// are taken from the scenario, and the nominal odometry model from the scenario unless
+/// `keep_odometry_model`).
+pub fn run_simulation(
+    mut sim: Simulator,
+    mut config: PipelineConfig,
+    use_odometry: bool,
+) -> Result<RunResult, String> {
+    let scenario = sim.scenario().clone();
+    config.sensor = scenario.sensor;
+    config.mount = scenario.mount;
+    config.odometry = scenario.nominal_odometry;
+    let mut runner = Runner::new(config, &scenario.name)?;
+    let mut frame = Frame::with_capacity(scenario.sensor.variant.beam_count());
+    let mut truth = Truth::default();
+    let mut origin: Option<Pose2> = None;
+    // Labels of the last feature scan: its EKF step arrives one scan later.
+    let mut labels_of: Vec<(u64, Vec<BeamLabel>)> = Vec::new();
+    while sim.next_frame(&mut frame) {
+        let o = *origin.get_or_insert(frame.true_pose);
+        truth
+            .poses
+            .push(StampedPose::new(frame.stamp, o.between(&frame.true_pose)));
+        labels_of.push((u64::from(frame.index), frame.labels.clone()));
+        if labels_of.len() > 3 {
+            labels_of.remove(0);
+        }
+        let odo = use_odometry.then_some(frame.odometry);
+        if let Some(step) = runner.words(&frame.words, frame.stamp, odo) {
+            if let Some((_, labels)) = labels_of.iter().find(|(i, _)| *i == step.index) {
+                let segs = runner.pipeline.last_segments().len();
+                for s in 0..segs {
+                    let beams = runner.pipeline.extractor().segment_beams(s);
+                    let bad = beams
+                        .iter()
+                        .filter(|&&b| {
+                            matches!(
+                                labels[b as usize],
+                                BeamLabel::Dynamic { .. } | BeamLabel::MixedPixel
+                            )
+                        })
+                        .count();
+                    truth.observations += 1;
+                    if 2 * bad > beams.len() {
+                        truth.spurious_observations += 1;
+                    }
+                }
+            }
+        }
+    }
+    let o = origin.unwrap_or(Pose2::IDENTITY).inverse();
+    truth.walls = scenario
+        .world
+        .walls
+        .iter()
+        .map(|w| {
+            let a = o.transform_point(&w.a);
+            let b = o.transform_point(&w.b);
+            [[a.x, a.y], [b.x, b.y]]
+        })
+        .collect();
+    let mut result = runner.finish();
+    result.truth = Some(truth);
+    Ok(result)
+}

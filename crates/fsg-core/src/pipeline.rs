@@ -1,0 +1,678 @@
+//! The paper's scheme tied together (`docs/algorithms.md` §1): one [`Pipeline::step`] per scan.
+//!
+//! * **Every scan** is corrected by the sensor model and added to the fuzzy support grid, at the
+//!   best pose available: the last EKF pose compounded with the alternative odometry since.
+//! * **Scans between two EKF steps** feed WLSM; their increments, composed, are the
+//!   displacement of the EKF prediction ([`crate::altodom`]).
+//! * **One scan in N** (N = 10 as in the paper, or by time or distance travelled) is the feature
+//!   scan: its points with high support μ_S are clustered, split and fitted into segments that
+//!   update the EKF. It is never matched (the independence rule).
+//!
+//! The alternative odometry bridges each feature scan by matching its two neighbours, so the
+//! displacement to a feature scan is known one scan later: the EKF step of feature scan k runs
+//! when scan k+1 arrives. A [`StepOutput`] therefore carries up to two finished scan estimates
+//! (the feature scan, then the current one); [`Pipeline::finish`] closes a feature scan still
+//! pending at the end of a log, so that every scan gets a pose and none is dropped.
+//!
+//! [`Mode::Baseline`] is the system the paper compares against: plain split-and-merge on the
+//! raw scan and encoder odometry, no grid, no scan matching.
+//!
+//! After [`Pipeline::new`], a step allocates nothing.
+
+use std::time::Instant;
+
+use nalgebra::Matrix3;
+
+use crate::altodom::{AltOdomConfig, AltOdomError, AltOdometry, IncrementSource, ScanRole};
+use crate::ekf::{EkfConfig, EkfError, EkfSlam, UpdateReport};
+use crate::frontend::{ExtractError, ExtractStats, Extractor, ExtractorConfig, SegmentBuffer};
+use crate::geometry::{
+    additive_to_differential, compound_differential, differential_to_additive, Pose2,
+};
+use crate::grid::{FuzzyGrid, GridConfig, GridError};
+use crate::odometry::{increment_from_poses, OdometryNoise};
+use crate::scan::{Scan, ScanError};
+use crate::sensor::{SensorConfig, SensorModel};
+use crate::wlsm::WlsmConfig;
+use crate::ConfigError;
+
+/// Which system runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// The paper's system: FSG-supported extraction and WLSM alternative odometry.
+    #[default]
+    Paper,
+    /// The baseline of the paper's Figs. 6–8: split-and-merge on raw scans and wheel odometry.
+    Baseline,
+}
+
+/// When a scan is a feature scan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FeatureSchedule {
+    /// Every N-th scan (N ≥ 2, so that matching scans lie between feature scans). The paper
+    /// extracts features "in average each ten FSG updating cycles".
+    EveryScans(u32),
+    /// The first scan at least this many seconds after the previous feature scan (s): for logs
+    /// recorded at other rates than the paper's.
+    Interval(f64),
+    /// The first scan after the robot has travelled this far (m) or turned this much (rad)
+    /// since the previous feature scan, by the odometry of the pipeline.
+    Travel {
+        /// Distance (m).
+        metres: f64,
+        /// Rotation (rad).
+        radians: f64,
+    },
+}
+
+impl Default for FeatureSchedule {
+    fn default() -> Self {
+        FeatureSchedule::EveryScans(10)
+    }
+}
+
+/// Configuration of the whole pipeline: one struct per stage.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PipelineConfig {
+    /// The system. Default: the paper's.
+    pub mode: Mode,
+    /// Sensor model (range mode, variant, noise). Defaults of the paper.
+    pub sensor: SensorConfig,
+    /// Location of the scanner in the robot frame, `x_RS` (m, rad). Default identity.
+    pub mount: Pose2,
+    /// Largest number of beams in a scan. Default 1081: the LMS 200's 721 interlaced values and
+    /// the common 270° scanners of ROS logs fit.
+    pub max_beams: usize,
+    /// Largest number of segments extracted from one scan. Default 64; indoor LMS 200 scans
+    /// give 5–30.
+    pub max_segments: usize,
+    /// Which scans are feature scans. Default every 10th, as in the paper.
+    pub schedule: FeatureSchedule,
+    /// Wheel-odometry noise, for the increments between the cumulative odometry poses given to
+    /// [`Pipeline::step_words`] / [`Pipeline::step_ranges`].
+    pub odometry: OdometryNoise,
+    /// Fuzzy support grid (paper mode).
+    pub grid: GridConfig,
+    /// Segment extraction. [`PipelineConfig::baseline`] sets the baseline's.
+    pub extractor: ExtractorConfig,
+    /// WLSM matcher (paper mode).
+    pub wlsm: WlsmConfig,
+    /// Alternative odometry (paper mode).
+    pub altodom: AltOdomConfig,
+    /// EKF-SLAM.
+    pub ekf: EkfConfig,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            mode: Mode::Paper,
+            sensor: SensorConfig::default(),
+            mount: Pose2::IDENTITY,
+            max_beams: 1081,
+            max_segments: 64,
+            schedule: FeatureSchedule::default(),
+            odometry: OdometryNoise::default(),
+            grid: GridConfig::default(),
+            extractor: ExtractorConfig::default(),
+            wlsm: WlsmConfig::default(),
+            altodom: AltOdomConfig::default(),
+            ekf: EkfConfig::default(),
+        }
+    }
+}
+
+impl PipelineConfig {
+    /// The paper's system with the defaults.
+    pub fn paper() -> Self {
+        PipelineConfig::default()
+    }
+
+    /// The baseline of the paper's comparison: split-and-merge on raw scans, wheel odometry.
+    pub fn baseline() -> Self {
+        PipelineConfig {
+            mode: Mode::Baseline,
+            extractor: ExtractorConfig::baseline(),
+            ..PipelineConfig::default()
+        }
+    }
+
+    /// Checks every stage's parameters.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.sensor.validate()?;
+        if !self.mount.is_finite() {
+            return Err(ConfigError::new("pipeline.mount", "must be finite"));
+        }
+        if self.max_beams == 0 || self.max_beams > 1 << 16 {
+            return Err(ConfigError::new(
+                "pipeline.max_beams",
+                "must be in 1..=65536",
+            ));
+        }
+        if self.max_segments == 0 {
+            return Err(ConfigError::new("pipeline.max_segments", "must be ≥ 1"));
+        }
+        match self.schedule {
+            FeatureSchedule::EveryScans(n) if n < 2 => {
+                return Err(ConfigError::new(
+                    "pipeline.schedule",
+                    "every N scans needs N ≥ 2",
+                ))
+            }
+            FeatureSchedule::Interval(s) if !(s.is_finite() && s > 0.0) => {
+                return Err(ConfigError::new(
+                    "pipeline.schedule",
+                    "interval must be > 0 s",
+                ))
+            }
+            FeatureSchedule::Travel { metres, radians }
+                if !(metres.is_finite()
+                    && radians.is_finite()
+                    && metres > 0.0
+                    && radians > 0.0) =>
+            {
+                return Err(ConfigError::new(
+                    "pipeline.schedule",
+                    "travel thresholds must be > 0",
+                ))
+            }
+            _ => {}
+        }
+        self.odometry.validate()?;
+        self.grid.validate()?;
+        self.extractor.validate()?;
+        self.wlsm.validate()?;
+        self.altodom.validate()?;
+        self.ekf.validate()?;
+        if self.mode == Mode::Baseline && self.extractor.use_support {
+            return Err(ConfigError::new(
+                "extractor.use_support",
+                "the baseline extracts from raw scans: no grid",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Why a step failed. The pipeline stays usable: the scan is skipped with its reason.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PipelineError {
+    /// The scan could not be converted.
+    Scan(ScanError),
+    /// The time stamp is not finite, or earlier than the previous scan's (s).
+    BadStamp(f64),
+    /// The odometry pose is not finite.
+    BadOdometry,
+    /// The baseline needs wheel odometry with every scan.
+    OdometryRequired,
+    /// The alternative odometry refused the scan.
+    AltOdom(AltOdomError),
+    /// The grid refused the scan.
+    Grid(GridError),
+    /// Extraction failed.
+    Extract(ExtractError),
+    /// The EKF failed.
+    Ekf(EkfError),
+}
+
+impl std::fmt::Display for PipelineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PipelineError::Scan(e) => write!(f, "scan: {e}"),
+            PipelineError::BadStamp(t) => {
+                write!(f, "scan time stamp {t} is not finite or goes back")
+            }
+            PipelineError::BadOdometry => write!(f, "odometry pose is not finite"),
+            PipelineError::OdometryRequired => {
+                write!(f, "the baseline mode needs wheel odometry with every scan")
+            }
+            PipelineError::AltOdom(e) => write!(f, "alternative odometry: {e:?}"),
+            PipelineError::Grid(e) => write!(f, "support grid: {e:?}"),
+            PipelineError::Extract(e) => write!(f, "extraction: {e:?}"),
+            PipelineError::Ekf(e) => write!(f, "EKF: {e:?}"),
+        }
+    }
+}
+
+impl std::error::Error for PipelineError {}
+
+/// The estimate of the robot at one scan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScanEstimate {
+    /// Index of the scan in the input, from 0.
+    pub index: u64,
+    /// The scan's own time stamp (s).
+    pub stamp: f64,
+    /// True for a feature scan (an EKF step).
+    pub feature: bool,
+    /// Robot pose in W, the frame of the initial pose (m, m, rad).
+    pub pose: Pose2,
+    /// Covariance of the pose, additive in W (m², m·rad, rad²).
+    pub covariance: Matrix3<f64>,
+}
+
+/// What the EKF step of a feature scan did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfStep {
+    /// Index of the feature scan.
+    pub index: u64,
+    /// Time stamp of the feature scan (s).
+    pub stamp: f64,
+    /// Extraction statistics.
+    pub extraction: ExtractStats,
+    /// Data association and update (observations, matched, ratio, map size, NIS, …).
+    pub update: UpdateReport,
+    /// Wall-clock time of prediction + association + update (s): the paper's Fig. 8B. Not part
+    /// of the estimate, so outputs stay bit-identical.
+    pub estimation_time_s: f64,
+    /// Number of the interval's increments from WLSM (paper mode).
+    pub wlsm_increments: u32,
+    /// Number of the interval's increments from wheel odometry or the prior.
+    pub fallback_increments: u32,
+}
+
+/// The result of one step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepOutput {
+    /// Scans whose estimate became final with this step, in scan order (at most two).
+    finished: [Option<ScanEstimate>; 2],
+    /// The EKF step, when a feature scan was processed.
+    pub ekf: Option<EkfStep>,
+    /// Source of the increment that reached the current scan (paper mode).
+    pub increment_source: Option<IncrementSource>,
+}
+
+impl StepOutput {
+    /// The scans whose estimate became final, in scan order.
+    pub fn finished(&self) -> impl Iterator<Item = &ScanEstimate> {
+        self.finished.iter().flatten()
+    }
+
+    fn push(&mut self, e: ScanEstimate) {
+        let slot = if self.finished[0].is_none() { 0 } else { 1 };
+        self.finished[slot] = Some(e);
+    }
+}
+
+/// A feature scan waiting for the bridge over it (paper mode).
+#[derive(Debug, Clone, Copy)]
+struct PendingFeature {
+    index: u64,
+    stamp: f64,
+}
+
+/// The whole pipeline.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    config: PipelineConfig,
+    model: SensorModel,
+    scan: Scan,
+    feature_scan: Scan,
+    grid: FuzzyGrid,
+    extractor: Extractor,
+    segments: SegmentBuffer,
+    altodom: AltOdometry,
+    ekf: EkfSlam,
+    /// Next scan index.
+    index: u64,
+    last_stamp: Option<f64>,
+    last_odometry: Option<Pose2>,
+    pending: Option<PendingFeature>,
+    /// Scans since the last feature scan, and its stamp (schedule).
+    since_feature: u32,
+    last_feature_stamp: f64,
+    /// Baseline: wheel chain since the last EKF step (pose, differential covariance).
+    wheel_chain: (Pose2, Matrix3<f64>),
+    /// Travel schedule: motion since the last feature scan, by the best increments (m, rad).
+    travel: (f64, f64),
+    /// Pose of the previous scan in W (for the travel schedule and the lidar-only extrapolation).
+    last_pose: Pose2,
+}
+
+impl Pipeline {
+    /// A pipeline for a validated configuration; every buffer is allocated here.
+    pub fn new(config: PipelineConfig) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let model = SensorModel::new(config.sensor)?;
+        Ok(Pipeline {
+            model,
+            scan: Scan::with_capacity(config.max_beams),
+            feature_scan: Scan::with_capacity(config.max_beams),
+            grid: FuzzyGrid::new(config.grid)?,
+            extractor: Extractor::new(config.extractor, config.max_beams)?,
+            segments: SegmentBuffer::with_capacity(config.max_segments),
+            altodom: AltOdometry::new(config.altodom, config.wlsm, config.max_beams)?,
+            ekf: EkfSlam::new(config.ekf.clone())?,
+            index: 0,
+            last_stamp: None,
+            last_odometry: None,
+            pending: None,
+            since_feature: 0,
+            last_feature_stamp: f64::NEG_INFINITY,
+            wheel_chain: (Pose2::IDENTITY, Matrix3::zeros()),
+            travel: (0.0, 0.0),
+            last_pose: Pose2::IDENTITY,
+            config,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PipelineConfig {
+        &self.config
+    }
+
+    /// The sensor model.
+    pub fn sensor_model(&self) -> &SensorModel {
+        &self.model
+    }
+
+    /// The EKF (its map, its robot estimate).
+    pub fn ekf(&self) -> &EkfSlam {
+        &self.ekf
+    }
+
+    /// The support grid (paper mode).
+    pub fn grid(&self) -> &FuzzyGrid {
+        &self.grid
+    }
+
+    /// The last converted scan.
+    pub fn last_scan(&self) -> &Scan {
+        &self.scan
+    }
+
+    /// The segments of the last feature scan, in its robot frame.
+    pub fn last_segments(&self) -> &SegmentBuffer {
+        &self.segments
+    }
+
+    /// The extractor (beams of the last segments, for plots).
+    pub fn extractor(&self) -> &Extractor {
+        &self.extractor
+    }
+
+    /// Number of scans taken so far.
+    pub fn scans(&self) -> u64 {
+        self.index
+    }
+
+    /// One step with LMS 200 value words in the configured range mode and variant.
+    /// `odometry` is the cumulative wheel-odometry pose at the scan (odometry frame), if any.
+    pub fn step_words(
+        &mut self,
+        words: &[u16],
+        stamp: f64,
+        odometry: Option<Pose2>,
+    ) -> Result<StepOutput, PipelineError> {
+        let r = self.check_stamp(stamp).and_then(|()| {
+            let mount = self.config.mount;
+            self.scan
+                .fill_from_words(&self.model, &mount, words, stamp)
+                .map_err(PipelineError::Scan)?;
+            self.process(odometry)
+        });
+        // Every input scan has an index, refused or not.
+        self.index += 1;
+        r
+    }
+
+    /// One step with ranges in metres (a log): NaN, ±inf and values at or above the range
+    /// mode's error codes are invalid beams. Bearings `angle_min + i·angle_increment` (rad).
+    pub fn step_ranges<T: Copy + Into<f64>>(
+        &mut self,
+        ranges: &[T],
+        angle_min: f64,
+        angle_increment: f64,
+        stamp: f64,
+        odometry: Option<Pose2>,
+    ) -> Result<StepOutput, PipelineError> {
+        let r = self.check_stamp(stamp).and_then(|()| {
+            let mount = self.config.mount;
+            self.scan
+                .fill_from_ranges(
+                    &self.model,
+                    &mount,
+                    ranges,
+                    angle_min,
+                    angle_increment,
+                    stamp,
+                )
+                .map_err(PipelineError::Scan)?;
+            self.process(odometry)
+        });
+        self.index += 1;
+        r
+    }
+
+    /// Closes a feature scan still waiting for its bridge at the end of the input, with the
+    /// prediction alone (no later scan exists to match across it): its pose is the last pose
+    /// compounded with the interval so far, and its segments are not used. Returns its estimate.
+    pub fn finish(&mut self) -> Option<ScanEstimate> {
+        let p = self.pending.take()?;
+        let (pose, cov) = self.current_estimate();
+        Some(ScanEstimate {
+            index: p.index,
+            stamp: p.stamp,
+            feature: true,
+            pose,
+            covariance: cov,
+        })
+    }
+
+    fn check_stamp(&self, stamp: f64) -> Result<(), PipelineError> {
+        if !stamp.is_finite() || self.last_stamp.is_some_and(|t| stamp < t) {
+            return Err(PipelineError::BadStamp(stamp));
+        }
+        Ok(())
+    }
+
+    /// The wheel increment since the previous scan, from cumulative odometry poses.
+    fn wheel_increment(
+        &mut self,
+        odometry: Option<Pose2>,
+    ) -> Result<Option<(Pose2, Matrix3<f64>)>, PipelineError> {
+        let Some(odo) = odometry else {
+            self.last_odometry = None;
+            return Ok(None);
+        };
+        if !odo.is_finite() {
+            return Err(PipelineError::BadOdometry);
+        }
+        let inc = self
+            .last_odometry
+            .map(|prev| increment_from_poses(&prev, &odo, &self.config.odometry));
+        self.last_odometry = Some(odo);
+        Ok(inc)
+    }
+
+    fn role(&self, stamp: f64) -> ScanRole {
+        if self.index == 0 {
+            // W is the first pose; the grid has no evidence yet, so the first scan only seeds it.
+            return ScanRole::Matching;
+        }
+        let due = match self.config.schedule {
+            FeatureSchedule::EveryScans(n) => self.since_feature + 1 >= n,
+            FeatureSchedule::Interval(s) => stamp - self.last_feature_stamp >= s,
+            FeatureSchedule::Travel { metres, radians } => {
+                self.travel.0 >= metres || self.travel.1 >= radians
+            }
+        };
+        // Two feature scans in a row would leave no matching scan to bridge the first.
+        if due && self.pending.is_none() {
+            ScanRole::Feature
+        } else {
+            ScanRole::Matching
+        }
+    }
+
+    fn process(&mut self, odometry: Option<Pose2>) -> Result<StepOutput, PipelineError> {
+        let stamp = self.scan.stamp;
+        let wheel = self.wheel_increment(odometry)?;
+        let role = self.role(stamp);
+        let out = match self.config.mode {
+            Mode::Paper => self.process_paper(role, wheel)?,
+            Mode::Baseline => self.process_baseline(role, wheel)?,
+        };
+        self.last_stamp = Some(stamp);
+        if role == ScanRole::Feature {
+            self.since_feature = 0;
+            self.last_feature_stamp = stamp;
+            self.travel = (0.0, 0.0);
+        } else {
+            self.since_feature += 1;
+        }
+        Ok(out)
+    }
+
+    /// Pose and additive covariance of the robot now: the EKF pose compounded with the motion
+    /// since the last EKF step (§9.4, SPmodel form).
+    fn current_estimate(&self) -> (Pose2, Matrix3<f64>) {
+        let (partial, partial_cov) = match self.config.mode {
+            Mode::Paper => self.altodom.partial(),
+            Mode::Baseline => self.wheel_chain,
+        };
+        let robot = self.ekf.robot();
+        let p_rr = self.ekf.map().robot_covariance();
+        let (pose, cov_d) = compound_differential(&robot, &p_rr, &partial, &partial_cov);
+        (pose, differential_to_additive(pose.phi, &cov_d))
+    }
+
+    fn note_motion(&mut self, pose: &Pose2) {
+        let d = self.last_pose.between(pose);
+        self.travel.0 += d.translation().norm();
+        self.travel.1 += d.phi.abs();
+        self.last_pose = *pose;
+    }
+
+    fn process_paper(
+        &mut self,
+        role: ScanRole,
+        wheel: Option<(Pose2, Matrix3<f64>)>,
+    ) -> Result<StepOutput, PipelineError> {
+        let mut out = StepOutput::default();
+        let report = self
+            .altodom
+            .push(&self.scan, role, wheel)
+            .map_err(PipelineError::AltOdom)?;
+        out.increment_source = report.source;
+        if role == ScanRole::Feature {
+            // Kept until the bridge over it is known (next scan).
+            std::mem::swap(&mut self.scan, &mut self.feature_scan);
+            self.pending = Some(PendingFeature {
+                index: self.index,
+                stamp: self.feature_scan.stamp,
+            });
+            return Ok(out);
+        }
+        if let Some(interval) = report.interval {
+            let p = self
+                .pending
+                .take()
+                .expect("an interval closes only at a pending feature scan");
+            let t0 = Instant::now();
+            self.ekf
+                .predict(&interval.displacement, &interval.covariance)
+                .map_err(PipelineError::Ekf)?;
+            let pose = self.ekf.robot();
+            self.grid
+                .update(&self.feature_scan, &pose)
+                .map_err(PipelineError::Grid)?;
+            let extraction = self
+                .extractor
+                .extract(
+                    &self.feature_scan,
+                    Some((&self.grid, &pose)),
+                    &mut self.segments,
+                )
+                .map_err(PipelineError::Extract)?;
+            let update = self
+                .ekf
+                .update(self.segments.as_slice())
+                .map_err(PipelineError::Ekf)?;
+            let estimation_time_s = t0.elapsed().as_secs_f64();
+            let robot = self.ekf.robot();
+            let cov = differential_to_additive(robot.phi, &self.ekf.map().robot_covariance());
+            out.push(ScanEstimate {
+                index: p.index,
+                stamp: p.stamp,
+                feature: true,
+                pose: robot,
+                covariance: cov,
+            });
+            out.ekf = Some(EkfStep {
+                index: p.index,
+                stamp: p.stamp,
+                extraction,
+                update,
+                estimation_time_s,
+                wlsm_increments: interval.wlsm + interval.fused,
+                fallback_increments: interval.wheel + interval.prior,
+            });
+        }
+        let (pose, cov) = self.current_estimate();
+        self.grid
+            .update(&self.scan, &pose)
+            .map_err(PipelineError::Grid)?;
+        self.note_motion(&pose);
+        out.push(ScanEstimate {
+            index: self.index,
+            stamp: self.scan.stamp,
+            feature: false,
+            pose,
+            covariance: cov,
+        });
+        Ok(out)
+    }
+
+    fn process_baseline(
+        &mut self,
+        role: ScanRole,
+        wheel: Option<(Pose2, Matrix3<f64>)>,
+    ) -> Result<StepOutput, PipelineError> {
+        let mut out = StepOutput::default();
+        match wheel {
+            Some((inc, sigma)) => {
+                let q = additive_to_differential(inc.phi, &sigma);
+                let (chain, chain_cov) = self.wheel_chain;
+                self.wheel_chain = compound_differential(&chain, &chain_cov, &inc, &q);
+            }
+            // The first scan has no increment; later scans must have one.
+            None if self.index == 0 => {}
+            None => return Err(PipelineError::OdometryRequired),
+        }
+        let feature = role == ScanRole::Feature;
+        if feature {
+            let t0 = Instant::now();
+            let (u, q) = self.wheel_chain;
+            self.ekf.predict(&u, &q).map_err(PipelineError::Ekf)?;
+            self.wheel_chain = (Pose2::IDENTITY, Matrix3::zeros());
+            let extraction = self
+                .extractor
+                .extract(&self.scan, None, &mut self.segments)
+                .map_err(PipelineError::Extract)?;
+            let update = self
+                .ekf
+                .update(self.segments.as_slice())
+                .map_err(PipelineError::Ekf)?;
+            out.ekf = Some(EkfStep {
+                index: self.index,
+                stamp: self.scan.stamp,
+                extraction,
+                update,
+                estimation_time_s: t0.elapsed().as_secs_f64(),
+                wlsm_increments: 0,
+                fallback_increments: self.since_feature + 1,
+            });
+        }
+        let (pose, cov) = self.current_estimate();
+        self.note_motion(&pose);
+        out.push(ScanEstimate {
+            index: self.index,
+            stamp: self.scan.stamp,
+            feature,
+            pose,
+            covariance: cov,
+        });
+        Ok(out)
+    }
+}
