@@ -323,20 +323,20 @@ impl Association {
             n1 -= w1 * self.y[col];
         }
         // Cholesky of the Schur complement Σ_s.
-        if !(s00 > 0.0) {
+        if s00.is_nan() || s00 <= 0.0 {
             return None;
         }
         let l00 = s00.sqrt();
         let l10 = s01 / l00;
         let t = s11 - l10 * l10;
-        if !(t > 0.0) {
+        if t.is_nan() || t <= 0.0 {
             return None;
         }
         let l11 = t.sqrt();
         let y0 = n0 / l00;
         let y1 = (n1 - l10 * y0) / l11;
         let d2_new = d2 + y0 * y0 + y1 * y1;
-        if !(d2_new < chi2.get(2 * (np + 1))) {
+        if d2_new.is_nan() || d2_new >= chi2.get(2 * (np + 1)) {
             return None;
         }
         self.l[r0 * z + q] = l00;

@@ -1,4 +1,5 @@
 //! Tests of the filter against dense reference formulas and constructed association cases.
+#![allow(clippy::needless_range_loop)] // index loops mirror the hypothesis notation
 
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SMatrix, SVector, Vector3};
 

@@ -77,7 +77,7 @@ fn cholesky(s: &mut [f64], st: usize, z: usize) -> bool {
         for k in 0..j {
             d -= s[j * st + k] * s[j * st + k];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
@@ -122,6 +122,8 @@ pub struct JointUpdate {
 
 /// The joint update with the pairings `pairs` (candidates of the chosen hypothesis), followed by
 /// the centering. On failure nothing is modified.
+// Index loops mirror the block formulas (several buffers indexed by the same i).
+#[allow(clippy::needless_range_loop)]
 pub fn joint_update(
     map: &mut StochasticMap,
     buf: &mut UpdateBuffers,
@@ -243,11 +245,16 @@ pub fn joint_update(
             let kr = buf.kc[r];
             for c in r..n {
                 let yc = &buf.yk[c * w..c * w + zz];
-                let mut acc = 0.0;
-                for q in 0..zz {
-                    acc += xr[q] * yc[q];
+                // zz = 4p: four independent accumulators in a fixed order (deterministic, and
+                // free of the serial dependency of one running sum).
+                let mut acc = [0.0f64; 4];
+                for (xa, ya) in xr.chunks_exact(4).zip(yc.chunks_exact(4)) {
+                    for t in 0..4 {
+                        acc[t] += xa[t] * ya[t];
+                    }
                 }
-                pm[r * st + c] = (pm[r * st + c] + acc) * kr * buf.kc[c];
+                let dot = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+                pm[r * st + c] = (pm[r * st + c] + dot) * kr * buf.kc[c];
             }
         }
         mirror_upper(pm, st, n);
