@@ -60,6 +60,7 @@ fn bench(c: &mut Criterion) {
         let (f, obs) = setup(n);
         let check = f.clone().update(&obs).unwrap();
         assert_eq!(check.matched, 10, "benchmark observations must all pair");
+        eprintln!("n = {n}: {check:?}");
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
             b.iter_batched_ref(
                 || f.clone(),
