@@ -4,7 +4,8 @@
 //!
 //! * [`carmen`]: streaming reader of CARMEN logs (`.clf`, `.clf.bz2`, `.clf.gz`);
 //! * [`relations`]: the relations metric of Kümmerle et al. (2009) against a `.relations` file;
-//! * [`tum`] and [`kitti`]: trajectory files that evo reads.
+//! * [`tum`] and [`kitti`]: trajectory files that evo reads;
+//! * [`mcap`]: ROS 2 / ROS 1 / Foxglove MCAP logs in, ros2-profile MCAP out.
 //!
 //! Every reader yields the format-independent [`LogRecord`]s of [`record`] through the
 //! [`LogReader`] trait; [`open_log`] picks the reader from the file.
@@ -13,6 +14,7 @@
 
 pub mod carmen;
 pub mod kitti;
+pub mod mcap;
 pub mod record;
 pub mod relations;
 pub mod tum;
@@ -25,16 +27,19 @@ pub use record::{
 };
 
 /// An error of any log reader.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum LogError {
     /// From the CARMEN reader.
     Carmen(carmen::CarmenError),
+    /// From the MCAP reader.
+    Mcap(crate::mcap::McapError),
 }
 
 impl fmt::Display for LogError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             LogError::Carmen(e) => write!(f, "{e}"),
+            LogError::Mcap(e) => write!(f, "{e}"),
         }
     }
 }
@@ -43,7 +48,14 @@ impl std::error::Error for LogError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             LogError::Carmen(e) => Some(e),
+            LogError::Mcap(e) => Some(e),
         }
+    }
+}
+
+impl From<crate::mcap::McapError> for LogError {
+    fn from(e: crate::mcap::McapError) -> Self {
+        LogError::Mcap(e)
     }
 }
 
@@ -58,9 +70,32 @@ impl From<carmen::CarmenError> for LogError {
 pub struct OpenOptions {
     /// Options of the CARMEN reader.
     pub carmen: carmen::CarmenConfig,
+    /// Options of the MCAP reader (topics).
+    pub mcap: crate::mcap::McapOptions,
 }
 
-/// Opens a log with the reader its name asks for: CARMEN for anything else than `.mcap`.
+/// Opens a log with the reader it needs: MCAP for a directory (rosbag2) or a file that starts
+/// with the MCAP magic bytes, CARMEN (plain, bzip2 or gzip) otherwise.
 pub fn open_log(path: &Path, options: &OpenOptions) -> Result<Box<dyn LogReader + Send>, LogError> {
-    Ok(Box::new(carmen::CarmenReader::open(path, options.carmen)?))
+    if is_mcap(path) {
+        Ok(Box::new(crate::mcap::McapReader::open(
+            path,
+            options.mcap.clone(),
+        )?))
+    } else {
+        Ok(Box::new(carmen::CarmenReader::open(path, options.carmen)?))
+    }
+}
+
+/// True for a directory or a file whose first bytes are the MCAP magic `\x89MCAP0\r\n`.
+fn is_mcap(path: &Path) -> bool {
+    use std::io::Read;
+    if path.is_dir() {
+        return true;
+    }
+    let mut magic = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .map(|_| &magic == b"\x89MCAP0\r\n")
+        .unwrap_or(false)
 }
