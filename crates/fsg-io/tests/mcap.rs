@@ -228,6 +228,10 @@ fn written_files_read_back() {
     let dir = common::temp_dir("mcap-roundtrip");
     let path = dir.join("out.mcap");
     let (scans, odoms) = write_sample(&path);
+    // For the Python-side check (tests/py/check_mcap.py).
+    if let Some(keep) = std::env::var_os("FSG_IO_KEEP_MCAP") {
+        std::fs::copy(&path, keep).unwrap();
+    }
 
     let topics = list_topics(&path).unwrap();
     let names: Vec<&str> = topics.iter().map(|t| t.topic.as_str()).collect();
@@ -634,4 +638,35 @@ fn carmen_scans_convert_to_laser_scans_keeping_validity() {
     assert!((m.stamp - c.stamp).abs() < 1e-6);
     assert!((m.angle_increment - c.angle_increment).abs() < 1e-7);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A rosbag2 directory written by `rosbags` (tests/py/check_mcap.py --write DIR), when
+/// `FSG_IO_PY_MCAP` names one.
+#[test]
+fn python_written_file() {
+    let Some(dir) = std::env::var_os("FSG_IO_PY_MCAP") else {
+        eprintln!("SKIPPED: FSG_IO_PY_MCAP not set (see tests/py/check_mcap.py)");
+        return;
+    };
+    let recs: Vec<LogRecord> = McapReader::open(Path::new(&dir), McapOptions::default())
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(recs.len(), 40);
+    let mut i = 0;
+    for r in &recs {
+        match r {
+            LogRecord::Scan(s) => {
+                assert_eq!(s.ranges.len(), 361);
+                assert!(s.ranges.iter().all(|&v| v == 1.0 + i as f32));
+                assert_eq!(s.stamp, 1_700_000_000.5 + i as f64);
+                i += 1;
+            }
+            LogRecord::Odometry(o) => {
+                assert!((o.pose.phi - 0.1 * i as f64).abs() < 1e-12);
+                assert_eq!(o.covariance.unwrap()[(2, 2)], 0.02);
+            }
+        }
+    }
+    assert_eq!(i, 20);
 }
