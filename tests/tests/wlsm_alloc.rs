@@ -66,6 +66,12 @@ fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
     );
     let mut matcher = Matcher::new(WlsmConfig::default(), BEAMS).unwrap();
     let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
+    // Motion correction on (as for an LMS 200 at 0.5°: beams spread over 26.6 ms).
+    let times: Vec<f64> = (0..BEAMS)
+        .map(|i| (i as f64 / BEAMS as f64 - 0.5) * 0.0266)
+        .collect();
+    alt.set_beam_times(&times).unwrap();
+    matcher.set_beam_times(&times).unwrap();
     // Warm up.
     matcher.match_scans(&scans[0], &scans[1], &step).unwrap();
     alt.push(&scans[0], ScanRole::Matching, Some(wheel))

@@ -54,14 +54,14 @@
 //! rad²), the convention of [`Match::covariance`]. Interval covariances are given both in SPmodel
 //! differential form (§3.2, for the EKF prediction of §10.3) and additive.
 
-use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 use crate::geometry::{
     additive_to_differential, compound, compound_differential, differential_to_additive, rot3,
     symmetrize3, wrap_angle, Pose2,
 };
 use crate::scan::Scan;
-use crate::wlsm::{Match, MatchError, Matcher, WlsmConfig};
+use crate::wlsm::{se2_exp, se2_log, Match, MatchError, Matcher, WlsmConfig};
 use crate::ConfigError;
 
 /// What a pushed scan is for.
@@ -117,6 +117,12 @@ pub struct AltOdomConfig {
     /// Intel log with a rough wheel model it rejected 5 % of the matches and made the
     /// trajectory's rotation worse locally. Turn it on (e.g. 0.9999) with calibrated odometry.
     pub wheel_gate_probability: f64,
+    /// Largest speed trusted for the motion correction of the scans (m/s); a faster velocity
+    /// estimate (a failed match, a stamp glitch) is not used, so that one bad increment cannot
+    /// distort the next scans. Default 3 m/s, above any indoor robot.
+    pub deskew_max_speed_m_s: f64,
+    /// Largest turn rate trusted for the motion correction (rad/s). Default π rad/s.
+    pub deskew_max_rate_rad_s: f64,
     /// Guess without wheel odometry. Default constant velocity.
     pub lidar_only_guess: LidarOnlyGuess,
     /// Standard deviation of the lidar-only prior on each translation component (m).
@@ -143,6 +149,8 @@ impl Default for AltOdomConfig {
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
             wheel_gate_probability: 0.0,
+            deskew_max_speed_m_s: 3.0,
+            deskew_max_rate_rad_s: std::f64::consts::PI,
             lidar_only_guess: LidarOnlyGuess::ConstantVelocity,
             prior_sigma_m: 0.5,
             prior_sigma_rad: 0.35,
@@ -173,6 +181,8 @@ impl AltOdomConfig {
         for (v, name) in [
             (self.prior_sigma_m, "altodom.prior_sigma_m"),
             (self.prior_sigma_rad, "altodom.prior_sigma_rad"),
+            (self.deskew_max_speed_m_s, "altodom.deskew_max_speed_m_s"),
+            (self.deskew_max_rate_rad_s, "altodom.deskew_max_rate_rad_s"),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ConfigError::new(name, "must be finite and > 0"));
@@ -358,32 +368,6 @@ impl Chain {
     }
 }
 
-/// SE(2) logarithm: the twist `(v_x, v_y, ω)` whose exponential is `x`.
-fn se2_log(x: &Pose2) -> Vector3<f64> {
-    let th = x.phi;
-    let t = Vector2::new(x.x, x.y);
-    let (a, b) = if th.abs() < 1e-9 {
-        (1.0 - th * th / 6.0, th / 2.0)
-    } else {
-        (th.sin() / th, (1.0 - th.cos()) / th)
-    };
-    // V = [[a, −b], [b, a]]; V⁻¹ = [[a, b], [−b, a]] / (a² + b²).
-    let vinv = Matrix2::new(a, b, -b, a) / (a * a + b * b);
-    let u = vinv * t;
-    Vector3::new(u.x, u.y, th)
-}
-
-/// SE(2) exponential of a twist.
-fn se2_exp(u: &Vector3<f64>) -> Pose2 {
-    let th = u[2];
-    let (a, b) = if th.abs() < 1e-9 {
-        (1.0 - th * th / 6.0, th / 2.0)
-    } else {
-        (th.sin() / th, (1.0 - th.cos()) / th)
-    };
-    Pose2::new(a * u[0] - b * u[1], b * u[0] + a * u[1], th)
-}
-
 /// `exp(τ log x)`: the pose a fraction τ along the constant-velocity path to `x`.
 pub fn interpolate(x: &Pose2, tau: f64) -> Pose2 {
     se2_exp(&(se2_log(x) * tau))
@@ -471,6 +455,18 @@ impl AltOdometry {
     /// Dead-reckoned pose of the last matching scan in the frame of the first scan (m, m, rad).
     pub fn pose(&self) -> Pose2 {
         self.pose
+    }
+
+    /// Beam times relative to the scan stamp (s), to correct the scans for the robot's motion
+    /// during the sweep ([`Matcher::set_beam_times`]); the velocity used is the guess's (for the
+    /// scan being matched) and the accepted increment's (for the scan as the next reference).
+    pub fn set_beam_times(&mut self, offsets: &[f64]) -> Result<(), AltOdomError> {
+        self.matcher
+            .set_beam_times(offsets)
+            .map_err(|_| AltOdomError::TooManyBeams {
+                got: offsets.len(),
+                capacity: self.matcher.capacity(),
+            })
     }
 
     /// The displacement composed so far in the current interval, from its start to the last
@@ -577,7 +573,8 @@ impl AltOdometry {
         } else {
             self.lidar_guess(dt)
         };
-        let result = self.matcher.match_to_reference(scan, &guess);
+        let twist = self.twist(&guess, dt);
+        let result = self.matcher.match_to_reference_moving(scan, &guess, &twist);
         let (x, sigma, src) = match result {
             Ok(m) => {
                 report.matched = Some(m);
@@ -611,6 +608,7 @@ impl AltOdometry {
         if matches!(src, IncrementSource::Wlsm | IncrementSource::Fused) && dt > 0.0 {
             self.velocity = Some(se2_log(&x) / dt);
         }
+        let twist = self.twist(&x, dt);
         report.source = Some(src);
         report.increment = Some((x, sigma));
         self.pose = self.pose.compose(&x);
@@ -648,15 +646,24 @@ impl AltOdometry {
         } else {
             self.chain.push(&x, &sigma, src);
         }
-        self.set_reference(scan, stamp)?;
+        self.set_reference_moving(scan, stamp, &twist)?;
         Ok(report)
     }
 
     fn set_reference(&mut self, scan: &Scan, stamp: f64) -> Result<(), AltOdomError> {
+        self.set_reference_moving(scan, stamp, &Vector3::zeros())
+    }
+
+    fn set_reference_moving(
+        &mut self,
+        scan: &Scan,
+        stamp: f64,
+        twist: &Vector3<f64>,
+    ) -> Result<(), AltOdomError> {
         self.anchored_at_feature = false;
         self.wheel = Wheel::NONE;
         self.wheel.present = true;
-        match self.matcher.set_reference(scan) {
+        match self.matcher.set_reference_moving(scan, twist) {
             Ok(()) => {
                 self.reference_stamp = Some(stamp);
                 Ok(())
@@ -685,6 +692,21 @@ impl AltOdometry {
         match (m.covariance + wheel.cov).try_inverse() {
             Some(inv) => (d.transpose() * inv * d)[0] <= self.wheel_gate,
             None => true,
+        }
+    }
+
+    /// The body velocity of increment `x` over `dt`, or zero when it is not plausible.
+    fn twist(&self, x: &Pose2, dt: f64) -> Vector3<f64> {
+        if dt <= 0.0 {
+            return Vector3::zeros();
+        }
+        let v = se2_log(x) / dt;
+        let plausible = v.fixed_rows::<2>(0).norm() <= self.config.deskew_max_speed_m_s
+            && v[2].abs() <= self.config.deskew_max_rate_rad_s;
+        if plausible {
+            v
+        } else {
+            Vector3::zeros()
         }
     }
 

@@ -134,13 +134,15 @@ pub struct WlsmConfig {
     /// Smallest number of accepted pairs (count); fewer means no overlap. Default 20: three
     /// parameters need a comfortable redundancy for the χ² diagnostics to mean something.
     pub min_pairs: usize,
-    /// Fixed factor applied to the raw Fisher covariance (dimensionless, ≥ 1). Default 1.4 for
-    /// point-to-line. Measured once on the calibration room of §8.8 (the `wlsm_calibration`
-    /// test: 8 × 6 m room with a pillar and an oblique wall, the LMS 200 model with 361 beams,
-    /// displacement (0.35 m, 0.12 m, 6°), random start poses, 2 × 400 Monte Carlo runs): the raw
-    /// average NEES was 4.14 and 3.93 instead of 3, i.e. optimistic by ≈ 1.35 (adjacent pairs
-    /// share reference points, and picking the closest of many noisy segments biases residuals
-    /// small). 1.4 brings it to ≈ 2.9. The Uniform model measured ≥ 11; it would need ≥ 4.
+    /// Fixed factor applied to the raw Fisher covariance (dimensionless, ≥ 1). Default 1.3 for
+    /// point-to-line, measured once by Monte Carlo with the LMS 200 model, 361 beams: the raw
+    /// average NEES (ideal 3) was 4.14 and 3.93 on §8.8's calibration room (8 × 6 m, a pillar,
+    /// an oblique wall; displacement (0.35 m, 0.12 m, 6°); 2 × 400 runs, `wlsm_calibration`),
+    /// 4.0 on the synthetic office (50 runs) and 3.6 on the simulator's office-loops
+    /// (150 matches): optimistic by 1.2–1.37, because adjacent pairs share reference points and
+    /// the closest of many noisy segments is picked. 1.3 is the mean of those ratios. The
+    /// Uniform model measured 11 to over 10³ on the calibration room (its linear convergence
+    /// along the surfaces often stops early); it is not recommended.
     pub covariance_inflation: f64,
     /// Ratio λ_min/λ_max of the scaled information below which a direction counts as
     /// unobservable (dimensionless). Default 1e-3: a standard deviation 30 times the best one.
@@ -170,7 +172,7 @@ impl Default for WlsmConfig {
             tangent_window_m: 0.3,
             min_points: 20,
             min_pairs: 20,
-            covariance_inflation: 1.4,
+            covariance_inflation: 1.3,
             degeneracy_ratio: 1e-3,
             degenerate_sigma_m: 1.0,
         }
@@ -425,10 +427,38 @@ pub struct Matcher {
     /// Largest angle any segment subtends at the origin (rad).
     seg_span_max: f64,
     has_reference: bool,
+    /// Time of every beam relative to its scan's stamp (s); empty: no motion correction.
+    beam_times: Vec<f64>,
     // Current scan, compacted.
     cur_pts: Vec<Vector2<f64>>,
     cur_cov: Vec<Matrix2<f64>>,
     pairs: Vec<Pair>,
+}
+
+/// SE(2) exponential of a twist `(v_x, v_y, ω)` (m, m, rad): the pose reached by moving
+/// with that constant body velocity for unit time.
+pub fn se2_exp(u: &Vector3<f64>) -> Pose2 {
+    let th = u[2];
+    let (a, b) = if th.abs() < 1e-9 {
+        (1.0 - th * th / 6.0, th / 2.0)
+    } else {
+        (th.sin() / th, (1.0 - th.cos()) / th)
+    };
+    Pose2::new(a * u[0] - b * u[1], b * u[0] + a * u[1], th)
+}
+
+/// SE(2) logarithm: the twist `(v_x, v_y, ω)` whose exponential is `x`.
+pub fn se2_log(x: &Pose2) -> Vector3<f64> {
+    let th = x.phi;
+    let (a, b) = if th.abs() < 1e-9 {
+        (1.0 - th * th / 6.0, th / 2.0)
+    } else {
+        (th.sin() / th, (1.0 - th.cos()) / th)
+    };
+    // V = [[a, −b], [b, a]]; V⁻¹ = [[a, b], [−b, a]] / (a² + b²).
+    let vinv = Matrix2::new(a, b, -b, a) / (a * a + b * b);
+    let u = vinv * Vector2::new(x.x, x.y);
+    Vector3::new(u.x, u.y, th)
 }
 
 /// Largest error of [`fast_atan2`] (rad), with a tenfold margin over the measured 1e-5 rad
@@ -508,6 +538,7 @@ impl Matcher {
             vertex_angle: Vec::with_capacity(capacity),
             seg_span_max: 0.0,
             has_reference: false,
+            beam_times: Vec::with_capacity(capacity),
             cur_pts: Vec::with_capacity(capacity),
             cur_cov: Vec::with_capacity(capacity),
             pairs: Vec::with_capacity(capacity),
@@ -558,7 +589,53 @@ impl Matcher {
     /// Prepares `reference` as scan 1: its polyline (§8.3) and angular index. It stays the
     /// reference for every following [`Matcher::match_to_reference`] until replaced.
     pub fn set_reference(&mut self, reference: &Scan) -> Result<(), MatchError> {
+        self.set_reference_moving(reference, &Vector3::zeros())
+    }
+
+    /// Sets the time of every beam relative to its scan's stamp (s), for the motion correction
+    /// of [`Matcher::set_reference_moving`] and [`Matcher::match_to_reference_moving`]: a
+    /// scanner that sweeps its beams over tens of milliseconds (the LMS 200 takes two mirror
+    /// revolutions, 26.6 ms, at 0.5°) sees each beam from a different pose while the robot
+    /// moves, and uncorrected scans bias the matched rotation (in the simulator by 7 % of the
+    /// turn). An empty slice turns the correction off (the default).
+    pub fn set_beam_times(&mut self, offsets: &[f64]) -> Result<(), MatchError> {
+        if offsets.len() > self.capacity {
+            return Err(MatchError::TooManyBeams {
+                got: offsets.len(),
+                capacity: self.capacity,
+            });
+        }
+        if !offsets.iter().all(|t| t.is_finite()) {
+            return Err(MatchError::NonFiniteGuess);
+        }
+        self.beam_times.clear();
+        self.beam_times.extend_from_slice(offsets);
+        Ok(())
+    }
+
+    /// The point of beam `i` in the robot frame at the scan's stamp, for a robot moving with
+    /// `twist` (m/s, m/s, rad/s, in its own frame): `exp(τ_i ξ) ⊕ p`.
+    #[inline]
+    fn deskew(&self, i: usize, p: &Vector2<f64>, twist: &Vector3<f64>) -> Vector2<f64> {
+        match self.beam_times.get(i) {
+            Some(&tau) if tau != 0.0 && twist.iter().any(|&v| v != 0.0) => {
+                se2_exp(&(twist * tau)).transform_point(p)
+            }
+            _ => *p,
+        }
+    }
+
+    /// [`Matcher::set_reference`] for a scan taken while the robot moved with `twist`
+    /// (m/s, m/s, rad/s, robot frame); see [`Matcher::set_beam_times`].
+    pub fn set_reference_moving(
+        &mut self,
+        reference: &Scan,
+        twist: &Vector3<f64>,
+    ) -> Result<(), MatchError> {
         self.has_reference = false;
+        if !twist.iter().all(|v| v.is_finite()) {
+            return Err(MatchError::NonFiniteGuess);
+        }
         if reference.len() > self.capacity {
             return Err(MatchError::TooManyBeams {
                 got: reference.len(),
@@ -596,7 +673,7 @@ impl Matcher {
             }
             if let Some((li, lr)) = last {
                 let k = self.ref_pts.len() - 1;
-                let d = b.point - self.ref_pts[k];
+                let d = self.deskew(i, &b.point, twist) - self.ref_pts[k];
                 let len = d.norm();
                 let skipped = (i - li) as f64;
                 let gap = self.config.gap_absolute_m
@@ -608,7 +685,7 @@ impl Matcher {
                     self.seg_len[k] = len;
                 }
             }
-            self.ref_pts.push(b.point);
+            self.ref_pts.push(self.deskew(i, &b.point, twist));
             self.ref_cov.push(b.covariance);
             self.joined.push(false);
             self.seg_dir.push(Vector2::zeros());
@@ -831,6 +908,20 @@ impl Matcher {
         current: &Scan,
         initial_guess: &Pose2,
     ) -> Result<Match, MatchError> {
+        self.match_to_reference_moving(current, initial_guess, &Vector3::zeros())
+    }
+
+    /// [`Matcher::match_to_reference`] for a current scan taken while the robot moved with
+    /// `twist` (m/s, m/s, rad/s, robot frame); see [`Matcher::set_beam_times`].
+    pub fn match_to_reference_moving(
+        &mut self,
+        current: &Scan,
+        initial_guess: &Pose2,
+        twist: &Vector3<f64>,
+    ) -> Result<Match, MatchError> {
+        if !twist.iter().all(|v| v.is_finite()) {
+            return Err(MatchError::NonFiniteGuess);
+        }
         if !self.has_reference {
             return Err(MatchError::NoReference);
         }
@@ -845,13 +936,14 @@ impl Matcher {
         }
         self.cur_pts.clear();
         self.cur_cov.clear();
-        for b in current.beams() {
+        for (i, b) in current.beams().iter().enumerate() {
             if b.is_valid()
                 && b.point.x.is_finite()
                 && b.point.y.is_finite()
                 && b.covariance.iter().all(|v| v.is_finite())
             {
-                self.cur_pts.push(b.point);
+                let p = self.deskew(i, &b.point, twist);
+                self.cur_pts.push(p);
                 self.cur_cov.push(b.covariance);
             }
         }
