@@ -744,6 +744,7 @@ impl Matcher {
         }
         let window = self.config.tangent_window_m;
         let mut c0 = 0; // first vertex of the current polyline
+        let mut c1 = 0; // its last vertex (valid once c1 > k)
         for k in 0..n {
             if k > 0 && !self.joined[k - 1] {
                 c0 = k;
@@ -753,9 +754,12 @@ impl Matcher {
             if !self.joined[k] || window <= 0.0 {
                 continue;
             }
-            let mut c1 = k + 1;
-            while c1 + 1 < n && self.joined[c1] {
-                c1 += 1;
+            // Last vertex of this polyline, found once per polyline.
+            if c1 <= k {
+                c1 = k + 1;
+                while c1 + 1 < n && self.joined[c1] {
+                    c1 += 1;
+                }
             }
             // Arc length of vertex j: prefix[j + 1][0].
             let arc = |j: usize| self.prefix[j + 1][0];
