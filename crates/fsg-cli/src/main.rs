@@ -74,6 +74,10 @@ enum Command {
         /// Extract features every N scans.
         #[arg(long, default_value_t = 10)]
         feature_every: u32,
+        /// Ground-truth relations (Kümmerle et al. 2009) to evaluate the trajectory against;
+        /// by default `LOG`'s name with `.relations` in place of `.clf[.bz2|.gz]`, when it exists.
+        #[arg(long)]
+        relations: Option<PathBuf>,
         /// No progress line.
         #[arg(long)]
         quiet: bool,
@@ -144,6 +148,7 @@ fn replay(
     lidar_only: bool,
     range_mode: RangeModeArg,
     feature_every: u32,
+    relations: Option<PathBuf>,
     quiet: bool,
 ) -> Result<(), String> {
     if lidar_only && matches!(mode, ModeArg::Baseline) {
@@ -211,7 +216,12 @@ fn replay(
     let runner = runner.ok_or_else(|| format!("{}: no laser scan in the log", log.display()))?;
     let result = runner.finish();
     let title = format!("fsgslam: {}", log.display());
-    let s = output::write_all(out, &result, &title)?;
+    let mut s = output::write_all(out, &result, &title)?;
+    if let Some(path) = relations.or_else(|| default_relations(log)) {
+        s["relations"] = evaluate_relations(&path, &result)?;
+        let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
+        std::fs::write(out.join("summary.json"), text).map_err(|e| e.to_string())?;
+    }
     println!(
         "{}",
         serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
@@ -223,6 +233,35 @@ fn replay(
         out.display()
     );
     Ok(())
+}
+
+/// The relations metric of the estimate and of the odometry.
+fn evaluate_relations(path: &Path, result: &run::RunResult) -> Result<serde_json::Value, String> {
+    use fsg_io::relations::{evaluate, read_relations, RelationsConfig, RelationsReport};
+    let rel = read_relations(path).map_err(|e| e.to_string())?;
+    let config = RelationsConfig::default();
+    let est = evaluate(&rel, &output::trajectory(result), &config).map_err(|e| e.to_string())?;
+    let odo = evaluate(&rel, &result.odometry, &config).map_err(|e| e.to_string())?;
+    eprintln!("relations, estimate: {est}");
+    eprintln!("relations, odometry: {odo}");
+    let js = |r: &RelationsReport| {
+        serde_json::json!({
+            "relations": r.errors.len(), "unmatched": r.unmatched.len(),
+            "translation_m": {"mean": r.translation_m.mean, "std": r.translation_m.std},
+            "rotation_deg": {"mean": r.rotation_deg.mean, "std": r.rotation_deg.std},
+        })
+    };
+    Ok(
+        serde_json::json!({ "file": path.display().to_string(), "estimate": js(&est), "odometry": js(&odo) }),
+    )
+}
+
+/// `intel.clf.bz2` → `intel.relations`, when that file exists.
+fn default_relations(log: &Path) -> Option<PathBuf> {
+    let name = log.file_name()?.to_str()?;
+    let stem = name.split(".clf").next()?;
+    let p = log.with_file_name(format!("{stem}.relations"));
+    p.exists().then_some(p)
 }
 
 fn main() -> ExitCode {
@@ -249,6 +288,7 @@ fn main() -> ExitCode {
             lidar_only,
             range_mode,
             feature_every,
+            relations,
             quiet,
         } => replay(
             &log,
@@ -257,6 +297,7 @@ fn main() -> ExitCode {
             lidar_only,
             range_mode,
             feature_every,
+            relations,
             quiet,
         ),
     };
