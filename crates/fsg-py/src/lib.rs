@@ -69,6 +69,13 @@ fn parse_variant(fov: u32, resolution: f64) -> PyResult<Variant> {
     })
 }
 
+/// Points (N, 2), covariances (N, 2, 2) and the validity mask (N,) of a converted scan.
+type Converted<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray3<f64>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
 /// The LMS 200 uncertainty model of the paper, section II.
 #[pyclass(name = "SensorModel", module = "fsgslam._native", frozen)]
 struct PySensorModel {
@@ -135,11 +142,7 @@ impl PySensorModel {
         ranges: PyReadonlyArray1<'py, f64>,
         angle_min: f64,
         angle_increment: f64,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray3<f64>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
+    ) -> PyResult<Converted<'py>> {
         let r = ranges
             .as_slice()
             .map_err(|_| PyValueError::new_err("ranges must be a contiguous 1-D float64 array"))?;

@@ -311,7 +311,7 @@ impl Simulator {
         for (k, p) in self.scenario.people.iter().enumerate() {
             for c in p.legs_at(people_time) {
                 if let Some(t) = ray_circle(origin, &d, &c, p.leg_radius_m) {
-                    if best.map_or(true, |b| t < b.range) {
+                    if best.is_none_or(|b| t < b.range) {
                         best = Some(Hit {
                             range: t,
                             target: Target::Person(k as u32),

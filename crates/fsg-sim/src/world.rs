@@ -154,7 +154,7 @@ impl World {
         let mut best: Option<(f64, u32)> = None;
         for w in &self.walls {
             if let Some(t) = ray_segment(origin, dir, &w.a, &(w.b - w.a)) {
-                if best.map_or(true, |(bt, _)| t < bt) {
+                if best.is_none_or(|(bt, _)| t < bt) {
                     best = Some((t, w.id));
                 }
             }

@@ -81,7 +81,7 @@ impl World {
             // o + t d = a + u e
             let t = (w.x * (-e.y) - w.y * (-e.x)) / den;
             let u = (d.x * w.y - d.y * w.x) / den;
-            if t > 1e-6 && (0.0..=1.0).contains(&u) && best.map_or(true, |bt| t < bt) {
+            if t > 1e-6 && (0.0..=1.0).contains(&u) && best.is_none_or(|bt| t < bt) {
                 best = Some(t);
             }
         }
