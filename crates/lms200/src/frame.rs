@@ -218,6 +218,21 @@ impl Encoded {
         Ok(Encoded { buf, len })
     }
 
+    /// Raw bytes as they are (no framing added), e.g. a bare ACK, or a copy of a received telegram.
+    pub fn from_raw(bytes: &[u8]) -> Result<Self, FrameError> {
+        if bytes.len() > MAX_TELEGRAM {
+            return Err(FrameError::BufferTooSmall {
+                needed: bytes.len(),
+            });
+        }
+        let mut buf = [0u8; MAX_TELEGRAM];
+        buf[..bytes.len()].copy_from_slice(bytes);
+        Ok(Encoded {
+            buf,
+            len: bytes.len(),
+        })
+    }
+
     /// The bytes on the wire.
     pub fn as_bytes(&self) -> &[u8] {
         &self.buf[..self.len]
