@@ -217,6 +217,8 @@ pub struct EmulatorStats {
     pub faults: u64,
     /// Bytes sent.
     pub bytes_sent: u64,
+    /// Accepted 77h writes (EEPROM cycles).
+    pub config_writes: u64,
 }
 
 /// The emulated device.
@@ -586,6 +588,7 @@ impl<S: ScanSource> EmulatorCore<S> {
                 let ok = c.mode().is_some() && c.unit().is_some();
                 if ok {
                     self.config = c;
+                    self.stats.config_writes += 1;
                 }
                 data[0] = ok as u8;
                 data[1..].copy_from_slice(&self.config.to_bytes());
