@@ -667,3 +667,46 @@ impl Command {
         })
     }
 }
+
+/// A variant string that is not `ANGLE/RESOLUTION` with a documented pair.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ParseVariantError(pub String);
+
+impl fmt::Display for ParseVariantError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "invalid variant '{}': expected 180/1, 180/0.5, 100/1, 100/0.5 or 100/0.25",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for ParseVariantError {}
+
+impl core::str::FromStr for Variant {
+    type Err = ParseVariantError;
+
+    /// Parses `ANGLE/RESOLUTION` in degrees, e.g. `180/0.5` or `100/0.25`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let err = || ParseVariantError(s.to_owned());
+        let (a, r) = s.split_once('/').ok_or_else(err)?;
+        let a: u16 = a.trim().parse().map_err(|_| err())?;
+        let r: f64 = r.trim().parse().map_err(|_| err())?;
+        if !r.is_finite() || r <= 0.0 || r > 1.0 {
+            return Err(err());
+        }
+        Variant::from_words(a, (r * 100.0).round() as u16).ok_or_else(err)
+    }
+}
+
+impl fmt::Display for Variant {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let r = match self.resolution {
+            Resolution::Deg1 => "1",
+            Resolution::Half => "0.5",
+            Resolution::Quarter => "0.25",
+        };
+        write!(f, "{}/{}", self.angle_deg(), r)
+    }
+}

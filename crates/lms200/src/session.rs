@@ -347,6 +347,9 @@ pub enum SessionEvent {
 }
 
 /// What the owner must do on the line, in order.
+// `Encoded` is inline (818 bytes) on purpose: the transmit queue is preallocated and boxing would
+// allocate per request.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Transmit {
     /// Change the host's baud rate (and discard pending input).
