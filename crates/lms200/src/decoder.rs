@@ -7,8 +7,8 @@
 //! 2. At an STX, each header field is checked as soon as it is present: the address (bit 7 set in
 //!    replies, and the expected LMS address if one is configured; below 80h in requests), `LEN`
 //!    (2…812 in replies, 1…812 in requests), the code (≥ 80h in replies, < 80h in requests), `LEN`
-//!    against the code ([`plausible_reply_len`]) and, for B0h, the INFO word's value count and
-//!    units against `LEN`. A failed check drops **one** byte and goes back to 1.
+//!    against the code ([`plausible_reply_len`]) and, for B0h, the INFO word's value count (≤ 401,
+//!    the largest variant) and units against `LEN`. A failed check drops **one** byte and goes back to 1.
 //! 3. An incomplete candidate waits for more bytes; nothing already received is lost. The
 //!    caller's inter-byte timeout ([`Decoder::abort_partial`]) drops its STX and rescans.
 //! 4. A CRC failure drops only the STX and rescans from the next byte, so a real telegram that
@@ -272,7 +272,7 @@ impl Decoder {
                 }
                 let info = u16::from_le_bytes([c[5], c[6]]);
                 let n = (info & 0x03FF) as usize;
-                if info >> 15 != 0 || (len != 4 + 2 * n && len != 6 + 2 * n) {
+                if info >> 15 != 0 || n > 401 || (len != 4 + 2 * n && len != 6 + 2 * n) {
                     return Check::Reject;
                 }
             }

@@ -174,7 +174,7 @@ fn full_buffer_of_noise_keeps_memory_bounded() {
     // Worst case: every byte a plausible B0h header prefix.
     let mut s = Vec::new();
     while s.len() < 20_000 {
-        s.extend_from_slice(&[0x02, 0x80, 0x28, 0x03, 0xB0, 0x92, 0x41]);
+        s.extend_from_slice(&[0x02, 0x80, 0x26, 0x03, 0xB0, 0x91, 0x41]);
     }
     let mut d = Decoder::default();
     let (seen, _) = run(&mut d, &[&s]);
