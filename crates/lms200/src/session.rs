@@ -302,6 +302,9 @@ impl Measurement {
 }
 
 /// What the session tells its owner.
+// `Measurement` is inline (≈ 830 bytes) on purpose: the event queue is preallocated, so a
+// streaming session allocates nothing per scan; boxing would allocate per scan.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum SessionEvent {
     /// The LMS answered at this host baud.
@@ -328,7 +331,7 @@ pub enum SessionEvent {
     /// Continuous output stopped (A0h to `20 25`).
     StreamingStopped,
     /// A measurement.
-    Measurement(Box<Measurement>),
+    Measurement(Measurement),
     /// A request was resent (NAK, missing ACK or reply).
     Retry {
         /// The command byte.
@@ -847,7 +850,7 @@ impl Inner {
                     .and_then(|c| c.mode())
                     .unwrap_or(MeasuringMode::Bits13FieldsAbDazzle);
                 self.stats.measurements += 1;
-                self.event(SessionEvent::Measurement(Box::new(Measurement {
+                self.event(SessionEvent::Measurement(Measurement {
                     received_at: now,
                     info: m.info,
                     units: m.units,
@@ -857,7 +860,7 @@ impl Inner {
                     status: r.status,
                     len,
                     raw,
-                })));
+                }));
                 if self.pending.as_ref().map(|p| p.step) == Some(Step::RequestScan) {
                     self.pending = None;
                     self.run_ops(now);
