@@ -14,7 +14,11 @@ fn scan_stream() -> Vec<u8> {
             d.extend_from_slice(&w.to_le_bytes());
         }
         s.push(0x06);
-        s.extend_from_slice(Encoded::new(0x80, 0xA0, &[0], Some(0x10)).unwrap().as_bytes());
+        s.extend_from_slice(
+            Encoded::new(0x80, 0xA0, &[0], Some(0x10))
+                .unwrap()
+                .as_bytes(),
+        );
         s.extend_from_slice(Encoded::new(0x80, 0xB0, &d, Some(0x10)).unwrap().as_bytes());
     }
     s

@@ -15,7 +15,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let baud: u32 = args.next().map_or(Ok(38400), |s| s.parse())?;
     let count: usize = args.next().map_or(Ok(10), |s| s.parse())?;
     let mut cfg = DriverConfig::new(path);
-    cfg.session.target_baud = Baud::from_bits_per_second(baud).ok_or("baud: 9600, 19200, 38400 or 500000")?;
+    cfg.session.target_baud =
+        Baud::from_bits_per_second(baud).ok_or("baud: 9600, 19200, 38400 or 500000")?;
     let mut d = Driver::open(cfg)?;
     let mut n = 0;
     while n < count {
@@ -41,6 +42,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let s = d.session().decoder_stats();
-    eprintln!("telegrams={} crc_errors={} skipped={}", s.telegrams, s.crc_errors, s.skipped_bytes);
+    eprintln!(
+        "telegrams={} crc_errors={} skipped={}",
+        s.telegrams, s.crc_errors, s.skipped_bytes
+    );
     Ok(())
 }

@@ -590,10 +590,7 @@ impl Command {
     pub fn parse(t: &Telegram<'_>) -> Result<Self, CommandError> {
         let code = t.code();
         let d = t.data();
-        let bad = CommandError::Length {
-            code,
-            len: d.len(),
-        };
+        let bad = CommandError::Length { code, len: d.len() };
         let need = |n: usize| if d.len() == n { Ok(()) } else { Err(bad) };
         Ok(match code {
             0x10 => need(0).map(|_| Command::Reset)?,
@@ -601,8 +598,9 @@ impl Command {
             0x30 => need(1).map(|_| Command::RequestValues(d[0]))?,
             0x31 => need(0).map(|_| Command::Status)?,
             0x32 => need(0).map(|_| Command::Errors)?,
-            // [TL] Table 7-40 shows a WORD, its example none: accept both (❓ §6.1).
-            0x35 if d.is_empty() || d.len() == 2 => Command::OperatingCounters,
+            // [TL] Table 7-40 shows a WORD, its example none (❓ §6.1): the WORD form parses as
+            // `Other` so that it re-encodes byte for byte.
+            0x35 if d.is_empty() => Command::OperatingCounters,
             0x36 => need(1).map(|_| Command::MeanValues(d[0]))?,
             0x37 | 0x3E | 0x76 => {
                 need(4)?;

@@ -81,7 +81,10 @@ mod tests {
         }
         let steps = [0x0002u16, 0x0284, 0x850B, 0x8913, 0x9283, 0x0503, 0x0A16];
         let mut c = Crc16::new();
-        for (b, want) in [0x02u8, 0x80, 0x03, 0x00, 0xA0, 0x00, 0x10].iter().zip(steps) {
+        for (b, want) in [0x02u8, 0x80, 0x03, 0x00, 0xA0, 0x00, 0x10]
+            .iter()
+            .zip(steps)
+        {
             c = c.update_byte(*b);
             assert_eq!(c.value(), want);
         }

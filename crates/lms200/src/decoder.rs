@@ -19,7 +19,9 @@
 //! and the largest candidate always fits, so [`Decoder::poll`] always makes progress on a full
 //! buffer.
 
-use crate::frame::{Direction, FrameError, Telegram, ACK, MAX_LEN, MAX_TELEGRAM, NAK, OVERHEAD, STX};
+use crate::frame::{
+    Direction, FrameError, Telegram, ACK, MAX_LEN, MAX_TELEGRAM, NAK, OVERHEAD, STX,
+};
 use crate::reply::plausible_reply_len;
 
 /// What the decoder found.

@@ -8,7 +8,9 @@
 
 use crate::command::Baud;
 use crate::emulator::{EmulatorConfig, EmulatorCore, EmulatorStats, Fault, ScanSource};
-use crate::session::{Session, SessionConfig, SessionConfigError, SessionError, SessionEvent, Transmit};
+use crate::session::{
+    Session, SessionConfig, SessionConfigError, SessionError, SessionEvent, Transmit,
+};
 use core::fmt;
 use std::io::{self, Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -100,7 +102,9 @@ fn open_error(path: &str, e: serialport::Error) -> DriverError {
 /// Opens `path` at `baud`, 8N1, no flow control.
 pub fn open_port(path: &str, baud: Baud) -> Result<Box<dyn serialport::SerialPort>, DriverError> {
     if !std::path::Path::new(path).exists() {
-        return Err(DriverError::NotFound { path: path.to_owned() });
+        return Err(DriverError::NotFound {
+            path: path.to_owned(),
+        });
     }
     serialport::new(path, baud.bits_per_second())
         .data_bits(serialport::DataBits::Eight)
@@ -218,7 +222,9 @@ impl Driver {
 
     fn flush_transmits(&mut self) {
         while let Some(t) = self.session.poll_transmit() {
-            let Some(port) = self.port.as_mut() else { return };
+            let Some(port) = self.port.as_mut() else {
+                return;
+            };
             let r = match t {
                 Transmit::SetBaud(b) => port
                     .set_baud_rate(b.bits_per_second())
@@ -246,7 +252,9 @@ impl Driver {
                         if self.cfg.retry_no_answer && self.was_connected_once {
                             self.disconnect();
                         } else {
-                            return Err(DriverError::NoAnswer { path: self.cfg.path.clone() });
+                            return Err(DriverError::NoAnswer {
+                                path: self.cfg.path.clone(),
+                            });
                         }
                     }
                     SessionEvent::Failed(err) => return Err(DriverError::Session(err)),
@@ -263,7 +271,9 @@ impl Driver {
             }
             if self.port.is_none() {
                 if Instant::now() < self.next_reconnect {
-                    std::thread::sleep(Duration::from_millis(20).min(deadline - Instant::now().min(deadline)));
+                    std::thread::sleep(
+                        Duration::from_millis(20).min(deadline - Instant::now().min(deadline)),
+                    );
                     continue;
                 }
                 match open_port(&self.cfg.path, self.cfg.session.probe_order()[0]) {
@@ -285,7 +295,9 @@ impl Driver {
                 .map_or(Duration::from_millis(10), |t| t.saturating_sub(now))
                 .clamp(Duration::from_millis(1), Duration::from_millis(10));
             let mut buf = [0u8; 1024];
-            let Some(port) = self.port.as_mut() else { continue };
+            let Some(port) = self.port.as_mut() else {
+                continue;
+            };
             let _ = port.set_timeout(wait);
             match port.read(&mut buf) {
                 Ok(0) => {}
@@ -296,7 +308,9 @@ impl Driver {
                 Err(e)
                     if matches!(
                         e.kind(),
-                        io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted
+                        io::ErrorKind::TimedOut
+                            | io::ErrorKind::WouldBlock
+                            | io::ErrorKind::Interrupted
                     ) => {}
                 Err(_) => self.disconnect(),
             }
@@ -318,19 +332,26 @@ pub struct PtyEmulator {
 
 impl fmt::Debug for PtyEmulator {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("PtyEmulator").field("path", &self.path).finish()
+        f.debug_struct("PtyEmulator")
+            .field("path", &self.path)
+            .finish()
     }
 }
 
 impl PtyEmulator {
     /// Starts an emulated LMS on a new pseudo-terminal pair; the host opens [`PtyEmulator::path`].
-    pub fn spawn<S: ScanSource + Send + 'static>(cfg: EmulatorConfig, source: S) -> io::Result<Self> {
+    pub fn spawn<S: ScanSource + Send + 'static>(
+        cfg: EmulatorConfig,
+        source: S,
+    ) -> io::Result<Self> {
         use serialport::SerialPort;
         let (mut master, slave) = serialport::TTYPort::pair().map_err(io::Error::from)?;
         let path = slave
             .name()
             .ok_or_else(|| io::Error::other("pseudo-terminal without a name"))?;
-        master.set_timeout(Duration::from_millis(1)).map_err(io::Error::from)?;
+        master
+            .set_timeout(Duration::from_millis(1))
+            .map_err(io::Error::from)?;
         let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::new(Mutex::new(EmulatorStats::default()));
         let (tx, rx) = mpsc::channel::<Fault>();

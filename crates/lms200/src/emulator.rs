@@ -558,7 +558,10 @@ impl<S: ScanSource> EmulatorCore<S> {
                 self.reply(now, 0xB1, &s, d, After::None);
             }
             Command::Errors => self.reply(now, 0xB2, &[], d, After::None),
-            Command::OperatingCounters => self.reply(now, 0xB5, &[0, 0, 1, 0], d, After::None),
+            Command::OperatingCounters
+            | Command::Other {
+                code: 0x35, len: 2, ..
+            } => self.reply(now, 0xB5, &[0, 0, 1, 0], d, After::None),
             Command::Type => {
                 let ts = self.cfg.type_string;
                 self.reply(now, 0xBA, &ts[..ts.len().min(32)], d, After::None)
@@ -614,7 +617,9 @@ impl<S: ScanSource> EmulatorCore<S> {
                     result = 1;
                 }
             }
-            ModeRequest::TestPassword { password } => result = (password != self.cfg.password) as u8,
+            ModeRequest::TestPassword { password } => {
+                result = (password != self.cfg.password) as u8
+            }
             ModeRequest::SetBaud(b) => after = After::SwitchBaud(b),
             ModeRequest::StreamAll | ModeRequest::StreamPartial => {
                 self.mode = m.sub();
@@ -756,7 +761,9 @@ impl<S: ScanSource> EmulatorCore<S> {
                 self.power_on_at = None;
                 let ts = self.cfg.type_string;
                 let addr = REPLY_ADDRESS_BIT | self.cfg.lms_address;
-                if let Ok(enc) = Encoded::new(addr, 0x90, &ts[..ts.len().min(32)], Some(self.cfg.status)) {
+                if let Ok(enc) =
+                    Encoded::new(addr, 0x90, &ts[..ts.len().min(32)], Some(self.cfg.status))
+                {
                     self.queue(t, enc, false, After::None);
                 }
             }
@@ -801,7 +808,9 @@ impl<S: ScanSource> EmulatorCore<S> {
                 break;
             }
             self.line_free_at += bt;
-            let Some(front) = self.tx.front_mut() else { break };
+            let Some(front) = self.tx.front_mut() else {
+                break;
+            };
             let mut b = front.data.as_bytes()[front.pos];
             front.pos += 1;
             let done = front.pos >= front.len;
@@ -826,9 +835,10 @@ impl<S: ScanSource> EmulatorCore<S> {
 
     /// The next time something is due (a byte, a reply, a scan, the power-on telegram).
     pub fn poll_timeout(&self) -> Option<Duration> {
-        let byte = self.tx.front().map(|o| {
-            self.line_free_at + Duration::from_nanos(self.byte_time_ns(o.scan))
-        });
+        let byte = self
+            .tx
+            .front()
+            .map(|o| self.line_free_at + Duration::from_nanos(self.byte_time_ns(o.scan)));
         [
             byte,
             self.replies.front().map(|r| r.0),

@@ -177,7 +177,9 @@ impl SessionConfig {
             return Err(SessionConfigError("nak_delay must be at least 30 ms (§4)"));
         }
         if self.timing.inter_byte_timeout <= Duration::from_millis(14) {
-            return Err(SessionConfigError("inter_byte_timeout must exceed 14 ms (§8.4)"));
+            return Err(SessionConfigError(
+                "inter_byte_timeout must exceed 14 ms (§8.4)",
+            ));
         }
         Ok(())
     }
@@ -243,12 +245,20 @@ impl fmt::Display for SessionError {
             SessionError::Timeout { command } => {
                 write!(f, "no reply to command {command:02X}h after all attempts")
             }
-            SessionError::Nak { command } => write!(f, "command {command:02X}h NAKed on every attempt"),
+            SessionError::Nak { command } => {
+                write!(f, "command {command:02X}h NAKed on every attempt")
+            }
             SessionError::IncorrectCommand { command } => {
-                write!(f, "LMS refused command {command:02X}h in its current state (92h)")
+                write!(
+                    f,
+                    "LMS refused command {command:02X}h in its current state (92h)"
+                )
             }
             SessionError::ModeRefused { sub, result } => {
-                write!(f, "mode change 20 {sub:02X} refused (A0h result {result:02X}h)")
+                write!(
+                    f,
+                    "mode change 20 {sub:02X} refused (A0h result {result:02X}h)"
+                )
             }
             SessionError::ConfigRejected => write!(f, "configuration rejected by the LMS"),
             SessionError::VariantRefused => write!(f, "variant refused by the LMS"),
@@ -670,7 +680,12 @@ impl Inner {
         self.state = State::Probing(idx);
         let b = self.cfg.probe_order()[idx];
         self.set_baud(b);
-        self.send(Step::Probe, Command::SetMode(ModeRequest::OnRequest), 1, now);
+        self.send(
+            Step::Probe,
+            Command::SetMode(ModeRequest::OnRequest),
+            1,
+            now,
+        );
     }
 
     fn command_for(&self, step: Step) -> Command {
@@ -686,10 +701,9 @@ impl Inner {
             Step::EnterInstall => Command::SetMode(ModeRequest::Installation {
                 password: cfg.password,
             }),
-            Step::WriteConfig => Command::WriteConfig(
-                cfg.config
-                    .apply(&self.device_config.unwrap_or_default()),
-            ),
+            Step::WriteConfig => {
+                Command::WriteConfig(cfg.config.apply(&self.device_config.unwrap_or_default()))
+            }
             Step::SetVariant => Command::SetVariant(cfg.variant.unwrap_or_default()),
             Step::StartStream | Step::StreamOn => Command::SetMode(ModeRequest::StreamAll),
             Step::RequestScan => Command::RequestValues(1),
@@ -699,7 +713,10 @@ impl Inner {
 
     fn send(&mut self, step: Step, cmd: Command, attempt: u32, now: Duration) {
         let enc = cmd.encode(self.cfg.lms_address);
-        let wire = Duration::from_micros(wire_time_us(enc.as_bytes().len(), self.baud.bits_per_second()));
+        let wire = Duration::from_micros(wire_time_us(
+            enc.as_bytes().len(),
+            self.baud.bits_per_second(),
+        ));
         self.tx.push_back(Transmit::Write(enc));
         self.stats.requests += 1;
         self.pending = Some(Pending {
@@ -726,7 +743,9 @@ impl Inner {
 
     /// Resend or give up after a NAK or timeout.
     fn retry(&mut self, now: Duration, nak: bool) {
-        let Some(p) = self.pending.clone() else { return };
+        let Some(p) = self.pending.clone() else {
+            return;
+        };
         let limit = if p.step == Step::Probe {
             self.cfg.probe_attempts
         } else {
@@ -792,7 +811,9 @@ impl Inner {
                 self.start_probe(0, now);
             }
         }
-        let Some(p) = self.pending.clone() else { return };
+        let Some(p) = self.pending.clone() else {
+            return;
+        };
         match p.wait {
             Wait::Resend(t) if now >= t => {
                 self.send(p.step, p.cmd, p.attempt + 1, now);
@@ -883,7 +904,9 @@ impl Inner {
             }
             _ => {}
         }
-        let Some(p) = self.pending.clone() else { return };
+        let Some(p) = self.pending.clone() else {
+            return;
+        };
         if code == 0x92 {
             let e = SessionError::IncorrectCommand {
                 command: p.cmd.code(),
@@ -1000,8 +1023,7 @@ impl Inner {
                     _ => 0,
                 };
                 let e = SessionError::ModeRefused { sub, result };
-                if self.state == State::Ready && matches!(step, Step::StreamOn | Step::StopStream)
-                {
+                if self.state == State::Ready && matches!(step, Step::StreamOn | Step::StopStream) {
                     self.event(SessionEvent::OperationFailed(e));
                     self.run_ops(now);
                 } else {

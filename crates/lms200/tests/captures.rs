@@ -25,7 +25,9 @@ fn rows(rel: &str) -> Option<Vec<Vec<String>>> {
 
 #[test]
 fn every_real_device_telegram_decodes() {
-    let Some(rows) = rows("lms200/rx_frames_crc_ok.txt") else { return };
+    let Some(rows) = rows("lms200/rx_frames_crc_ok.txt") else {
+        return;
+    };
     let mut counts = BTreeMap::new();
     let (mut no_echo, mut snr, mut overflow, mut max_valid) = (0, 0, 0, 0u16);
     let mode = MeasuringMode::Bits14FieldsAb; // the captured device's mode (F4h below)
@@ -35,11 +37,18 @@ fn every_real_device_telegram_decodes() {
         assert_eq!(t.as_bytes().len(), bytes.len());
         let r = Reply::parse(&t).unwrap_or_else(|e| panic!("{}: {e}", row[0]));
         assert_eq!(r.lms_address, 0);
-        assert!(matches!(r.status.0, 0x10 | 0x11), "status {:02X}", r.status.0);
+        assert!(
+            matches!(r.status.0, 0x10 | 0x11),
+            "status {:02X}",
+            r.status.0
+        );
         *counts.entry(t.code()).or_insert(0) += 1;
         match r.reply {
             Reply::Values(m) => {
-                assert_eq!((m.len(), m.units, m.partial, m.realtime), (361, Units::Millimetres, None, None));
+                assert_eq!(
+                    (m.len(), m.units, m.partial, m.realtime),
+                    (361, Units::Millimetres, None, None)
+                );
                 for v in m.values(mode) {
                     match v.distance {
                         Ok(d) => max_valid = max_valid.max(d),
@@ -66,10 +75,17 @@ fn every_real_device_telegram_decodes() {
                 assert_eq!(s.boot_version(), b"V02.02 ");
             }
             Reply::Type(s) => assert_eq!(s, b"LMS200;S18063;V02.19 "),
-            Reply::Config(c) | Reply::ConfigWritten { config: c, accepted: true } => {
+            Reply::Config(c)
+            | Reply::ConfigWritten {
+                config: c,
+                accepted: true,
+            } => {
                 assert_eq!(c.mode(), Some(MeasuringMode::Bits14FieldsAb));
                 assert_eq!(c.unit(), Some(Units::Millimetres));
-                assert_eq!((c.stop_threshold, c.multiple_evaluation, c.restart_mode), (0x70, 2, 2));
+                assert_eq!(
+                    (c.stop_threshold, c.multiple_evaluation, c.restart_mode),
+                    (0x70, 2, 2)
+                );
                 assert_eq!(c.dazzle_evaluation, 2);
                 assert!(!c.realtime_indices());
             }
@@ -84,8 +100,16 @@ fn every_real_device_telegram_decodes() {
             other => panic!("unexpected reply {other:?}"),
         }
     }
-    let want: BTreeMap<u8, i32> =
-        [(0xB0, 892), (0xA0, 66), (0xB1, 24), (0xB2, 5), (0xBA, 12), (0xF4, 12), (0xF7, 12)].into();
+    let want: BTreeMap<u8, i32> = [
+        (0xB0, 892),
+        (0xA0, 66),
+        (0xB1, 24),
+        (0xB2, 5),
+        (0xBA, 12),
+        (0xF4, 12),
+        (0xF7, 12),
+    ]
+    .into();
     assert_eq!(counts, want);
     // §7.4: 3FFFh ×2365, 3FFBh ×1008, 3FFDh ×41; the largest valid value is 10979 mm.
     assert_eq!((no_echo, snr, overflow, max_valid), (2365, 1008, 41, 10979));
@@ -93,7 +117,9 @@ fn every_real_device_telegram_decodes() {
 
 #[test]
 fn every_real_host_telegram_reencodes() {
-    let Some(rows) = rows("lms200/tx_frames_unique.txt") else { return };
+    let Some(rows) = rows("lms200/tx_frames_unique.txt") else {
+        return;
+    };
     assert_eq!(rows.len(), 9);
     for row in &rows {
         let bytes = hex(row.last().unwrap());
@@ -108,7 +134,9 @@ fn every_real_host_telegram_reencodes() {
 
 #[test]
 fn single_telegram_files() {
-    let Some(dir) = shared_data("lms200/bin") else { return };
+    let Some(dir) = shared_data("lms200/bin") else {
+        return;
+    };
     let mut n = 0;
     for entry in std::fs::read_dir(dir).unwrap() {
         let p = entry.unwrap().path();
@@ -121,15 +149,27 @@ fn single_telegram_files() {
         assert_eq!(t.as_bytes().len(), bytes.len(), "{name}");
         let r = Reply::parse(&t).unwrap();
         assert_eq!(format!("{:02X}", t.code()), name[..2], "{name}");
-        let want_status = if name.contains("status11") { 0x11 } else { 0x10 };
+        let want_status = if name.contains("status11") {
+            0x11
+        } else {
+            0x10
+        };
         assert_eq!(r.status.0, want_status, "{name}");
         if let Reply::Values(m) = r.reply {
             assert_eq!(m.len(), 361);
             let mode = MeasuringMode::Bits14FieldsAb;
             let has = |c: ErrorCode| m.values(mode).any(|v| v.distance == Err(c));
             if !name.contains("unknown_origin") {
-                assert_eq!(has(ErrorCode::LowSignalToNoise), name.contains("3FFB"), "{name}");
-                assert_eq!(has(ErrorCode::OperationOverflow), name.contains("3FFD"), "{name}");
+                assert_eq!(
+                    has(ErrorCode::LowSignalToNoise),
+                    name.contains("3FFB"),
+                    "{name}"
+                );
+                assert_eq!(
+                    has(ErrorCode::OperationOverflow),
+                    name.contains("3FFD"),
+                    "{name}"
+                );
                 assert_eq!(has(ErrorCode::NoEcho), name.contains("3FFF"), "{name}");
             } else {
                 // §7.5: 89 values have bit 13 set, none bits 14/15.
@@ -146,7 +186,9 @@ fn single_telegram_files() {
 /// the real truncated-B0h streams; the false header `02 80 02 00 02 42 00 40` is rejected.
 #[test]
 fn corrupt_and_resync_cases() {
-    let Some(rows) = rows("lms200/corrupt_and_resync_cases.txt") else { return };
+    let Some(rows) = rows("lms200/corrupt_and_resync_cases.txt") else {
+        return;
+    };
     assert_eq!(rows.len(), 5);
     for row in &rows {
         let bytes = hex(row.last().unwrap());
@@ -156,7 +198,10 @@ fn corrupt_and_resync_cases() {
             .split("), (")
             .filter(|s| !s.is_empty())
             .map(|s| {
-                let f: Vec<&str> = s.trim_matches(|c| c == '(' || c == ')').split(", ").collect();
+                let f: Vec<&str> = s
+                    .trim_matches(|c| c == '(' || c == ')')
+                    .split(", ")
+                    .collect();
                 (
                     f[0].parse().unwrap(),
                     u8::from_str_radix(f[1].trim_matches('\''), 16).unwrap(),
@@ -167,7 +212,12 @@ fn corrupt_and_resync_cases() {
         let mut got = Vec::new();
         let mut acks = Vec::new();
         let s = decode_capture(&bytes, &CaptureOptions::default(), |it| match it {
-            CaptureItem::Telegram { offset, telegram, reply, .. } => {
+            CaptureItem::Telegram {
+                offset,
+                telegram,
+                reply,
+                ..
+            } => {
                 assert!(reply.is_ok());
                 got.push((offset, telegram.code(), telegram.as_bytes().len()));
             }
@@ -179,7 +229,9 @@ fn corrupt_and_resync_cases() {
         for (off, _, _) in &want {
             assert!(acks.contains(&(off - 1)), "{}: ACK before the BAh", row[0]);
         }
-        let accounted = s.stats.skipped_bytes + s.stats.acks + s.stats.naks
+        let accounted = s.stats.skipped_bytes
+            + s.stats.acks
+            + s.stats.naks
             + got.iter().map(|g| g.2 as u64).sum::<u64>();
         assert_eq!(accounted, bytes.len() as u64, "every byte accounted for");
     }
@@ -187,13 +239,17 @@ fn corrupt_and_resync_cases() {
 
 #[test]
 fn wrong_baud_noise_has_no_telegram() {
-    let Some(rows) = rows("lms200/wrong_baud_noise.txt") else { return };
+    let Some(rows) = rows("lms200/wrong_baud_noise.txt") else {
+        return;
+    };
     assert_eq!(rows.len(), 4);
     for row in &rows {
         let bytes = hex(row.last().unwrap());
         assert!(bytes.len() > 7000);
         let mut dec = Decoder::default();
-        dec.feed(&bytes, |e| assert!(!matches!(e, Event::Telegram(_)), "{}", row[0]));
+        dec.feed(&bytes, |e| {
+            assert!(!matches!(e, Event::Telegram(_)), "{}", row[0])
+        });
         assert!(dec.buffered() <= Decoder::CAPACITY);
         assert_eq!(dec.stats().telegrams, 0);
     }
@@ -206,7 +262,9 @@ fn reconstructed_stream_matches_the_recording() {
     let Some(path) = shared_data("lms200/stream_reconstructed_2017_Aug_04_23-22-04.bin") else {
         return;
     };
-    let Some(rows) = rows("lms200/rx_frames_crc_ok.txt") else { return };
+    let Some(rows) = rows("lms200/rx_frames_crc_ok.txt") else {
+        return;
+    };
     let want: Vec<Vec<u8>> = rows
         .iter()
         .filter(|r| r[0].contains("23;22;04"))
@@ -218,7 +276,12 @@ fn reconstructed_stream_matches_the_recording() {
     let mut last_was_ack = false;
     let mut modes = Vec::new();
     let s = decode_capture(&bytes, &CaptureOptions::default(), |it| match it {
-        CaptureItem::Telegram { telegram, reply, mode, .. } => {
+        CaptureItem::Telegram {
+            telegram,
+            reply,
+            mode,
+            ..
+        } => {
             assert!(reply.is_ok());
             if telegram.code() != 0xB0 && last_was_ack {
                 acks_before_non_b0 += 1;

@@ -32,7 +32,10 @@ fn run(dec: &mut Decoder, chunks: &[&[u8]]) -> (Vec<Seen>, u64) {
 }
 
 fn a0() -> Vec<u8> {
-    Encoded::new(0x80, 0xA0, &[0], Some(0x10)).unwrap().as_bytes().to_vec()
+    Encoded::new(0x80, 0xA0, &[0], Some(0x10))
+        .unwrap()
+        .as_bytes()
+        .to_vec()
 }
 
 fn b0(n: usize, word: u16) -> Vec<u8> {
@@ -40,7 +43,10 @@ fn b0(n: usize, word: u16) -> Vec<u8> {
     for _ in 0..n {
         d.extend_from_slice(&word.to_le_bytes());
     }
-    Encoded::new(0x80, 0xB0, &d, Some(0x10)).unwrap().as_bytes().to_vec()
+    Encoded::new(0x80, 0xB0, &d, Some(0x10))
+        .unwrap()
+        .as_bytes()
+        .to_vec()
 }
 
 #[test]
@@ -73,7 +79,10 @@ fn two_in_one_go_and_garbage_before() {
     s.extend(b0(181, 500));
     let mut d = Decoder::default();
     let (seen, skipped) = run(&mut d, &[&s]);
-    assert_eq!(seen, vec![Seen::Ack, Seen::T(a0()), Seen::Nak, Seen::T(b0(181, 500))]);
+    assert_eq!(
+        seen,
+        vec![Seen::Ack, Seen::T(a0()), Seen::Nak, Seen::T(b0(181, 500))]
+    );
     assert_eq!(skipped, 3);
     assert_eq!(d.stats().telegrams, 2);
     assert_eq!(d.stats().skipped_bytes, 3);
@@ -104,7 +113,10 @@ fn truncated_frame_followed_by_a_real_one_inside_its_length() {
     s.extend(&full);
     let mut d = Decoder::default();
     let (seen, skipped) = run(&mut d, &[&s]);
-    assert_eq!(seen, vec![Seen::Crc, Seen::Ack, Seen::T(a0()), Seen::T(full)]);
+    assert_eq!(
+        seen,
+        vec![Seen::Crc, Seen::Ack, Seen::T(a0()), Seen::T(full)]
+    );
     assert_eq!(skipped, 11);
 }
 
@@ -137,7 +149,10 @@ fn false_headers_are_rejected_early() {
     assert!(seen.is_empty());
     assert!(!d.has_partial());
     // Wrong LMS address when one is expected.
-    let mut d = Decoder::new(DecoderConfig { direction: Direction::Reply, lms_address: Some(1) });
+    let mut d = Decoder::new(DecoderConfig {
+        direction: Direction::Reply,
+        lms_address: Some(1),
+    });
     let (seen, _) = run(&mut d, &[&a0()]);
     assert!(seen.is_empty());
 }

@@ -18,14 +18,22 @@ fn source() -> FnSource<impl FnMut(&mut [u16]) + Send> {
 
 fn emu(faults: FaultConfig) -> PtyEmulator {
     PtyEmulator::spawn(
-        EmulatorConfig { power_on_delay: Duration::from_millis(50), faults, ..EmulatorConfig::default() },
+        EmulatorConfig {
+            power_on_delay: Duration::from_millis(50),
+            faults,
+            ..EmulatorConfig::default()
+        },
         source(),
     )
     .expect("pseudo-terminal")
 }
 
 /// Polls until `n` measurements, returning them and whether a Ready/Reconnected came.
-fn scans(d: &mut Driver, n: usize, timeout: Duration) -> Result<(usize, Vec<DriverEvent>), DriverError> {
+fn scans(
+    d: &mut Driver,
+    n: usize,
+    timeout: Duration,
+) -> Result<(usize, Vec<DriverEvent>), DriverError> {
     let end = Instant::now() + timeout;
     let mut got = 0;
     let mut other = Vec::new();
@@ -45,13 +53,26 @@ fn scans(d: &mut Driver, n: usize, timeout: Duration) -> Result<(usize, Vec<Driv
 
 #[test]
 fn driver_over_a_pty_streams_at_500k_with_faults() {
-    let e = emu(FaultConfig { corrupt: 0.03, drop_byte: 0.02, nak: 0.05, drop_ack: 0.05, ..FaultConfig::default() });
+    let e = emu(FaultConfig {
+        corrupt: 0.03,
+        drop_byte: 0.02,
+        nak: 0.05,
+        drop_ack: 0.05,
+        ..FaultConfig::default()
+    });
     let mut cfg = DriverConfig::new(e.path());
-    cfg.session = SessionConfig { target_baud: Baud::B500000, ..SessionConfig::default() };
+    cfg.session = SessionConfig {
+        target_baud: Baud::B500000,
+        ..SessionConfig::default()
+    };
     let mut d = Driver::open(cfg).expect("open pty");
     let (n, other) = scans(&mut d, 100, Duration::from_secs(20)).expect("no driver error");
     assert_eq!(n, 100, "events: {other:?}");
-    assert!(other.contains(&DriverEvent::Session(SessionEvent::BaudChanged(Baud::B500000))));
+    assert!(
+        other.contains(&DriverEvent::Session(SessionEvent::BaudChanged(
+            Baud::B500000
+        )))
+    );
     assert!(e.stats().scans >= 100);
     // One-shot faults while streaming: the stream goes on.
     e.inject(lms200::emulator::Fault::CorruptNext);
@@ -70,7 +91,10 @@ fn driver_reconnects_after_unplug_and_replug() {
     let e1 = emu(FaultConfig::default());
     std::os::unix::fs::symlink(e1.path(), &link).unwrap();
     let mut cfg = DriverConfig::new(link.to_string_lossy());
-    cfg.session = SessionConfig { target_baud: Baud::B500000, ..SessionConfig::default() };
+    cfg.session = SessionConfig {
+        target_baud: Baud::B500000,
+        ..SessionConfig::default()
+    };
     cfg.reconnect_interval = Duration::from_millis(200);
     let mut d = Driver::open(cfg).unwrap();
     assert_eq!(scans(&mut d, 10, Duration::from_secs(20)).unwrap().0, 10);

@@ -7,7 +7,9 @@ use core::time::Duration;
 use lms200::command::{Baud, Command, ModeRequest};
 use lms200::config::{Config, MeasuringMode};
 use lms200::emulator::{EmulatorConfig, EmulatorCore, FaultConfig, FnSource, ScanSource};
-use lms200::session::{ConfigPatch, Session, SessionConfig, SessionError, SessionEvent, State, Transmit};
+use lms200::session::{
+    ConfigPatch, Session, SessionConfig, SessionError, SessionEvent, State, Transmit,
+};
 use lms200::Encoded;
 
 const MS: Duration = Duration::from_millis(1);
@@ -48,7 +50,10 @@ fn events(s: &mut Session) -> Vec<SessionEvent> {
 }
 
 fn reply(code: u8, data: &[u8]) -> Vec<u8> {
-    Encoded::new(0x80, code, data, Some(0x10)).unwrap().as_bytes().to_vec()
+    Encoded::new(0x80, code, data, Some(0x10))
+        .unwrap()
+        .as_bytes()
+        .to_vec()
 }
 
 fn ack_reply(code: u8, data: &[u8]) -> Vec<u8> {
@@ -86,7 +91,9 @@ fn to_ready(s: &mut Session, t: &mut Duration) {
     assert_eq!(s.state(), State::Ready);
     let ev = events(s);
     assert!(ev.contains(&SessionEvent::Ready));
-    assert!(!ev.iter().any(|e| matches!(e, SessionEvent::ConfigWritten(_))));
+    assert!(!ev
+        .iter()
+        .any(|e| matches!(e, SessionEvent::ConfigWritten(_))));
 }
 
 #[test]
@@ -101,8 +108,14 @@ fn nak_is_answered_by_a_resend_after_30_ms() {
     s.handle_timeout(t + 29 * MS);
     assert!(written(&mut s).1.is_empty());
     s.handle_timeout(t + 30 * MS);
-    assert_eq!(written(&mut s).1, vec![Command::SetMode(ModeRequest::OnRequest)]);
-    assert!(events(&mut s).contains(&SessionEvent::Retry { command: 0x20, attempt: 2 }));
+    assert_eq!(
+        written(&mut s).1,
+        vec![Command::SetMode(ModeRequest::OnRequest)]
+    );
+    assert!(events(&mut s).contains(&SessionEvent::Retry {
+        command: 0x20,
+        attempt: 2
+    }));
     assert_eq!(s.stats().naks, 1);
 }
 
@@ -121,13 +134,25 @@ fn missing_ack_retries_then_fails_with_a_timeout() {
     for attempt in 2..=3 {
         let d = s.poll_timeout().unwrap();
         s.handle_timeout(d);
-        assert_eq!(written(&mut s).1, vec![Command::RequestValues(1)], "attempt {attempt}");
+        assert_eq!(
+            written(&mut s).1,
+            vec![Command::RequestValues(1)],
+            "attempt {attempt}"
+        );
     }
     let d = s.poll_timeout().unwrap();
     s.handle_timeout(d);
     let ev = events(&mut s);
-    assert!(ev.contains(&SessionEvent::OperationFailed(SessionError::Timeout { command: 0x30 })));
-    assert_eq!(s.state(), State::Ready, "an owner operation failing keeps the session");
+    assert!(
+        ev.contains(&SessionEvent::OperationFailed(SessionError::Timeout {
+            command: 0x30
+        }))
+    );
+    assert_eq!(
+        s.state(),
+        State::Ready,
+        "an owner operation failing keeps the session"
+    );
 }
 
 #[test]
@@ -149,13 +174,20 @@ fn incorrect_command_is_not_retried() {
     s.handle_input(t, &ack_reply(0x92, &[]));
     assert_eq!(s.state(), State::Failed);
     assert!(written(&mut s).1.is_empty());
-    assert!(events(&mut s).contains(&SessionEvent::Failed(SessionError::IncorrectCommand { command: 0x20 })));
+    assert!(
+        events(&mut s).contains(&SessionEvent::Failed(SessionError::IncorrectCommand {
+            command: 0x20
+        }))
+    );
 }
 
 #[test]
 fn configuration_is_written_only_when_it_differs_and_checked() {
     let cfg = SessionConfig {
-        config: ConfigPatch { measuring_mode: Some(MeasuringMode::Bits14FieldsAb), ..ConfigPatch::default() },
+        config: ConfigPatch {
+            measuring_mode: Some(MeasuringMode::Bits14FieldsAb),
+            ..ConfigPatch::default()
+        },
         ..quick_cfg()
     };
     let mut t = Duration::ZERO;
@@ -167,12 +199,21 @@ fn configuration_is_written_only_when_it_differs_and_checked() {
     let _ = written(&mut s);
     s.handle_input(t, &ack_reply(0xF4, &Config::default().to_bytes()));
     let (_, c) = written(&mut s);
-    assert_eq!(c, vec![Command::SetMode(ModeRequest::Installation { password: *b"SICK_LMS" })]);
+    assert_eq!(
+        c,
+        vec![Command::SetMode(ModeRequest::Installation {
+            password: *b"SICK_LMS"
+        })]
+    );
     // Wrong password: the device refuses.
     t += 50 * MS;
     s.handle_input(t, &ack_reply(0xA0, &[1]));
-    assert!(events(&mut s)
-        .contains(&SessionEvent::Failed(SessionError::ModeRefused { sub: 0, result: 1 })));
+    assert!(
+        events(&mut s).contains(&SessionEvent::Failed(SessionError::ModeRefused {
+            sub: 0,
+            result: 1
+        }))
+    );
 
     // Again, with the password accepted but the F7h echo differing (rejected).
     let mut s = Session::new(cfg, t).unwrap();
@@ -183,10 +224,16 @@ fn configuration_is_written_only_when_it_differs_and_checked() {
     s.handle_input(t, &ack_reply(0xF4, &Config::default().to_bytes()));
     s.handle_input(t, &ack_reply(0xA0, &[0]));
     let (_, c) = written(&mut s);
-    let want = Config { measuring_mode: 4, ..Config::default() };
+    let want = Config {
+        measuring_mode: 4,
+        ..Config::default()
+    };
     assert_eq!(c.last(), Some(&Command::WriteConfig(want)));
     // The 77h reply may take 15 s.
-    assert!(s.poll_timeout().unwrap() < t + 200 * MS, "ACK timeout first");
+    assert!(
+        s.poll_timeout().unwrap() < t + 200 * MS,
+        "ACK timeout first"
+    );
     s.handle_input(t, &[0x06]);
     assert_eq!(s.poll_timeout(), Some(t + Duration::from_secs(15)));
     let mut f7 = vec![0u8];
@@ -210,7 +257,10 @@ fn scans_interleaved_with_a_reply_are_delivered() {
     bytes.extend(reply(0xB0, &data));
     s.handle_input(t, &bytes);
     let ev = events(&mut s);
-    let n = ev.iter().filter(|e| matches!(e, SessionEvent::Measurement(_))).count();
+    let n = ev
+        .iter()
+        .filter(|e| matches!(e, SessionEvent::Measurement(_)))
+        .count();
     assert_eq!(n, 2);
     assert!(ev.contains(&SessionEvent::StreamingStarted));
     assert!(s.is_streaming());
@@ -218,7 +268,10 @@ fn scans_interleaved_with_a_reply_are_delivered() {
 
 #[test]
 fn invalid_settings_are_typed_errors() {
-    let mut c = SessionConfig { lms_address: 200, ..SessionConfig::default() };
+    let mut c = SessionConfig {
+        lms_address: 200,
+        ..SessionConfig::default()
+    };
     assert!(Session::new(c, Duration::ZERO).is_err());
     c.lms_address = 0;
     c.timing.nak_delay = ms(10);
@@ -237,16 +290,24 @@ fn device(cfg: EmulatorConfig) -> EmulatorCore<impl ScanSource> {
 #[test]
 fn full_start_up_from_power_on_at_9600_to_streaming_at_38400() {
     let cfg = SessionConfig {
-        config: ConfigPatch { measuring_mode: Some(MeasuringMode::Bits14FieldsAb), ..ConfigPatch::default() },
+        config: ConfigPatch {
+            measuring_mode: Some(MeasuringMode::Bits14FieldsAb),
+            ..ConfigPatch::default()
+        },
         ..SessionConfig::default()
     };
     let s = Session::new(cfg, Duration::ZERO).unwrap();
     let mut p = Pair::new(s, device(EmulatorConfig::default()), Duration::ZERO);
     assert!(p.run_until_event(Duration::from_secs(20), |e| *e == SessionEvent::Ready));
     let kinds: Vec<_> = p.events.iter().map(|(_, e)| e.clone()).collect();
-    assert!(kinds.contains(&SessionEvent::BaudDetected(Baud::B9600)), "{kinds:?}");
+    assert!(
+        kinds.contains(&SessionEvent::BaudDetected(Baud::B9600)),
+        "{kinds:?}"
+    );
     assert!(kinds.contains(&SessionEvent::BaudChanged(Baud::B38400)));
-    assert!(kinds.iter().any(|e| matches!(e, SessionEvent::ConfigWritten(c) if c.measuring_mode == 4)));
+    assert!(kinds
+        .iter()
+        .any(|e| matches!(e, SessionEvent::ConfigWritten(c) if c.measuring_mode == 4)));
     assert_eq!(p.device.baud(), Baud::B38400);
     assert_eq!(p.device.mode(), 0x24);
     assert_eq!(p.device.stats().config_writes, 1);
@@ -277,7 +338,10 @@ fn full_start_up_from_power_on_at_9600_to_streaming_at_38400() {
     let dev = p.device;
     let mut q = Pair::new(s2, dev, p.now);
     assert!(q.run_until_event(Duration::from_secs(20), |e| *e == SessionEvent::Ready));
-    assert!(q.events.iter().any(|(_, e)| *e == SessionEvent::BaudDetected(Baud::B38400)));
+    assert!(q
+        .events
+        .iter()
+        .any(|(_, e)| *e == SessionEvent::BaudDetected(Baud::B38400)));
     assert_eq!(q.device.stats().config_writes, 1, "no second 77h");
     assert!(q.device.stats().aborted_scans >= 1 || q.device.stats().scans > 0);
 }
@@ -289,10 +353,20 @@ fn baud_detection_finds_19200() {
         send_power_on: false,
         ..EmulatorConfig::default()
     });
-    let cfg = SessionConfig { target_baud: Baud::B19200, ..quick_cfg() };
+    let cfg = SessionConfig {
+        target_baud: Baud::B19200,
+        ..quick_cfg()
+    };
     // Target 38400, device at 19200: 38400 and 9600 fail first.
-    let cfg = SessionConfig { target_baud: Baud::B38400, ..cfg };
-    let mut p = Pair::new(Session::new(cfg, Duration::ZERO).unwrap(), dev, Duration::ZERO);
+    let cfg = SessionConfig {
+        target_baud: Baud::B38400,
+        ..cfg
+    };
+    let mut p = Pair::new(
+        Session::new(cfg, Duration::ZERO).unwrap(),
+        dev,
+        Duration::ZERO,
+    );
     assert!(p.run_until_event(Duration::from_secs(20), |e| *e == SessionEvent::Ready));
     let det: Vec<_> = p
         .events
@@ -309,18 +383,37 @@ fn baud_detection_finds_19200() {
 #[test]
 fn no_device_gives_no_answer_at_any_baud() {
     let dev = device(EmulatorConfig::default());
-    let mut p = Pair::new(Session::new(quick_cfg(), Duration::ZERO).unwrap(), dev, Duration::ZERO);
+    let mut p = Pair::new(
+        Session::new(quick_cfg(), Duration::ZERO).unwrap(),
+        dev,
+        Duration::ZERO,
+    );
     p.connected = false;
-    assert!(p.run_until_event(Duration::from_secs(30), |e| matches!(e, SessionEvent::Failed(_))));
-    assert!(p.events.iter().any(|(_, e)| *e == SessionEvent::Failed(SessionError::NoAnswer)));
+    assert!(p.run_until_event(Duration::from_secs(30), |e| matches!(
+        e,
+        SessionEvent::Failed(_)
+    )));
+    assert!(p
+        .events
+        .iter()
+        .any(|(_, e)| *e == SessionEvent::Failed(SessionError::NoAnswer)));
     // 4 bauds × 2 attempts × (wire + ACK timeout 100 ms): under a second.
     assert!(p.now < Duration::from_secs(1), "{:?}", p.now);
 }
 
 #[test]
 fn a_device_left_streaming_is_stopped_by_the_probe() {
-    let mut dev = device(EmulatorConfig { power_on_baud: Baud::B38400, send_power_on: false, ..EmulatorConfig::default() });
-    dev.handle_input(Duration::ZERO, Command::SetMode(ModeRequest::StreamAll).encode(0).as_bytes());
+    let mut dev = device(EmulatorConfig {
+        power_on_baud: Baud::B38400,
+        send_power_on: false,
+        ..EmulatorConfig::default()
+    });
+    dev.handle_input(
+        Duration::ZERO,
+        Command::SetMode(ModeRequest::StreamAll)
+            .encode(0)
+            .as_bytes(),
+    );
     // Let it stream a while.
     let mut buf = [0u8; 8192];
     for i in 0..2000 {
@@ -328,11 +421,17 @@ fn a_device_left_streaming_is_stopped_by_the_probe() {
     }
     assert_eq!(dev.mode(), 0x24);
     let now = ms(2000);
-    let cfg = SessionConfig { stream: false, ..SessionConfig::default() };
+    let cfg = SessionConfig {
+        stream: false,
+        ..SessionConfig::default()
+    };
     let mut p = Pair::new(Session::new(cfg, now).unwrap(), dev, now);
     assert!(p.run_until_event(Duration::from_secs(20), |e| *e == SessionEvent::Ready));
     assert_eq!(p.device.mode(), 0x25);
-    assert!(p.events.iter().any(|(_, e)| *e == SessionEvent::BaudDetected(Baud::B38400)));
+    assert!(p
+        .events
+        .iter()
+        .any(|(_, e)| *e == SessionEvent::BaudDetected(Baud::B38400)));
 }
 
 #[test]
@@ -346,19 +445,38 @@ fn recovers_from_injected_faults_and_power_cycles() {
         abort_on_request: true,
         seed: 7,
     };
-    let dev = device(EmulatorConfig { faults, power_on_delay: ms(100), ..EmulatorConfig::default() });
-    let cfg = SessionConfig { target_baud: Baud::B500000, ..SessionConfig::default() };
-    let mut p = Pair::new(Session::new(cfg, Duration::ZERO).unwrap(), dev, Duration::ZERO);
-    assert!(p.run_until_event(Duration::from_secs(60), |e| *e == SessionEvent::Ready), "{:?}", p.events);
+    let dev = device(EmulatorConfig {
+        faults,
+        power_on_delay: ms(100),
+        ..EmulatorConfig::default()
+    });
+    let cfg = SessionConfig {
+        target_baud: Baud::B500000,
+        ..SessionConfig::default()
+    };
+    let mut p = Pair::new(
+        Session::new(cfg, Duration::ZERO).unwrap(),
+        dev,
+        Duration::ZERO,
+    );
+    assert!(
+        p.run_until_event(Duration::from_secs(60), |e| *e == SessionEvent::Ready),
+        "{:?}",
+        p.events
+    );
     // 500 kBd, 0.5°: every scan, 37.5 Hz.
     let before = p.measurements();
     p.run_until(p.now + Duration::from_secs(4));
     let got = p.measurements() - before;
     assert!((120..=150).contains(&got), "{got} scans in 4 s");
-    assert!(p.session.decoder_stats().crc_errors > 0, "faults were injected");
+    assert!(
+        p.session.decoder_stats().crc_errors > 0,
+        "faults were injected"
+    );
     // Streaming off and on, a single scan request, in between.
     p.session.set_streaming(p.now, false).unwrap();
-    assert!(p.run_until_event(Duration::from_secs(10), |e| *e == SessionEvent::StreamingStopped));
+    assert!(p.run_until_event(Duration::from_secs(10), |e| *e
+        == SessionEvent::StreamingStopped));
     p.session.request_scan(p.now).unwrap();
     let n = p.measurements();
     p.run_until(p.now + Duration::from_secs(2));

@@ -84,9 +84,15 @@ impl<S: ScanSource> Pair<S> {
                 }
                 Transmit::Write(e) => {
                     let bytes = e.as_bytes().to_vec();
-                    let start = self.in_flight.back().map_or(self.now, |x| x.0.max(self.now));
+                    let start = self
+                        .in_flight
+                        .back()
+                        .map_or(self.now, |x| x.0.max(self.now));
                     let t = start
-                        + Duration::from_micros(wire_time_us(bytes.len(), self.host_baud.bits_per_second()));
+                        + Duration::from_micros(wire_time_us(
+                            bytes.len(),
+                            self.host_baud.bits_per_second(),
+                        ));
                     self.in_flight.push_back((t, bytes));
                 }
             }
@@ -134,7 +140,11 @@ impl<S: ScanSource> Pair<S> {
     }
 
     /// Runs until `pred` holds for an event, or `timeout` passes; returns whether it held.
-    pub fn run_until_event(&mut self, timeout: Duration, pred: impl Fn(&SessionEvent) -> bool) -> bool {
+    pub fn run_until_event(
+        &mut self,
+        timeout: Duration,
+        pred: impl Fn(&SessionEvent) -> bool,
+    ) -> bool {
         let end = self.now + timeout;
         let mut seen = self.events.len();
         while self.now < end {
