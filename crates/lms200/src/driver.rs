@@ -144,6 +144,8 @@ impl DriverConfig {
 }
 
 /// What the driver reports.
+// Inline like `SessionEvent` (no allocation per scan).
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum DriverEvent {
     /// An event of the session.
