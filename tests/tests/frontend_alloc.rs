@@ -1,0 +1,72 @@
+//! Zero allocation: after construction and a warm-up, FSG update + clustering + IEPF + fit of
+//! a scan allocate nothing (a counting global allocator, on `corridor-people` scans with people
+//! and mixed pixels, in both the FSG and the baseline configuration).
+
+mod frontend_common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use fsg_core::grid::{FuzzyGrid, GridConfig};
+use fsg_core::{Extractor, ExtractorConfig, Pose2, Scan, SegmentBuffer};
+use fsg_sim::Scenario;
+use frontend_common::SimScans;
+
+struct Counting;
+
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn fsg_update_clustering_and_extraction_allocate_nothing_per_scan() {
+    let scenario = Scenario::preset("corridor-people").expect("preset");
+    let mut scans = SimScans::new(scenario, 7);
+    // Scans from the middle of the run, with people in view, prepared before counting.
+    let mut prepared: Vec<(Scan, Pose2)> = Vec::new();
+    while scans.next() {
+        if scans.frame.index >= 400 && scans.frame.index % 3 == 0 {
+            prepared.push((scans.scan.clone(), scans.frame.true_pose));
+        }
+        if prepared.len() == 120 {
+            break;
+        }
+    }
+    let n = prepared[0].0.capacity();
+    let mut grid = FuzzyGrid::new(GridConfig::default()).unwrap();
+    let mut with = Extractor::new(ExtractorConfig::default(), n).unwrap();
+    let mut without = Extractor::new(ExtractorConfig::baseline(), n).unwrap();
+    let mut out = SegmentBuffer::with_capacity(64);
+    let mut segments = 0;
+    let mut process = |scans: &[(Scan, Pose2)], segments: &mut usize| {
+        for (scan, pose) in scans {
+            grid.update(scan, pose).unwrap();
+            with.extract(scan, Some((&grid, pose)), &mut out).unwrap();
+            *segments += out.len();
+            without.extract(scan, None, &mut out).unwrap();
+            *segments += out.len();
+        }
+    };
+    process(&prepared[..20], &mut segments);
+    let before = ALLOCS.load(Ordering::SeqCst);
+    process(&prepared[20..], &mut segments);
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert!(before > 0, "the counter counts (construction allocated)");
+    assert!(segments > 500, "the scans give segments: {segments}");
+    assert_eq!(after - before, 0, "allocations during {} scans", prepared.len() - 20);
+}
