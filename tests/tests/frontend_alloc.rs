@@ -7,10 +7,10 @@ mod frontend_common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use frontend_common::SimScans;
 use fsg_core::grid::{FuzzyGrid, GridConfig};
 use fsg_core::{Extractor, ExtractorConfig, Pose2, Scan, SegmentBuffer};
 use fsg_sim::Scenario;
-use frontend_common::SimScans;
 
 struct Counting;
 
@@ -68,5 +68,10 @@ fn fsg_update_clustering_and_extraction_allocate_nothing_per_scan() {
     let after = ALLOCS.load(Ordering::SeqCst);
     assert!(before > 0, "the counter counts (construction allocated)");
     assert!(segments > 500, "the scans give segments: {segments}");
-    assert_eq!(after - before, 0, "allocations during {} scans", prepared.len() - 20);
+    assert_eq!(
+        after - before,
+        0,
+        "allocations during {} scans",
+        prepared.len() - 20
+    );
 }

@@ -3,10 +3,10 @@
 
 mod frontend_common;
 
+use frontend_common::SimScans;
 use fsg_core::cluster::{range_factors, ClusterConfig, RangeClustering, RangePoint};
 use fsg_sim::people::ray_circle;
 use fsg_sim::{BeamLabel, Scenario, Target};
-use frontend_common::SimScans;
 use nalgebra::Vector2;
 
 #[test]
@@ -42,7 +42,11 @@ fn clustering_breaks_at_every_depth_discontinuity_and_not_inside_walls() {
         points.clear();
         for (i, b) in scan.beams().iter().enumerate() {
             if b.is_valid() {
-                points.push(RangePoint { beam: i as u32, range: b.range, sigma_r: b.sigma_r });
+                points.push(RangePoint {
+                    beam: i as u32,
+                    range: b.range,
+                    sigma_r: b.sigma_r,
+                });
             }
         }
         clustering.cluster(&points, step, &mut groups);
@@ -84,11 +88,13 @@ fn clustering_breaks_at_every_depth_discontinuity_and_not_inside_walls() {
             if b.beam != a.beam + 1 {
                 continue;
             }
-            let (Some((ta, ra, ia)), Some((tb, rb, ib))) = (truth(a.beam as usize), truth(b.beam as usize))
+            let (Some((ta, ra, ia)), Some((tb, rb, ib))) =
+                (truth(a.beam as usize), truth(b.beam as usize))
             else {
                 continue;
             };
-            let same = group_of[a.beam as usize] == group_of[b.beam as usize] && group_of[a.beam as usize] != usize::MAX;
+            let same = group_of[a.beam as usize] == group_of[b.beam as usize]
+                && group_of[a.beam as usize] != usize::MAX;
             // A true discontinuity: different objects, and a jump beyond the band with a margin of
             // 4 standard deviations of the difference of two noisy ranges.
             let margin = (3.0 + 4.0 * 2f64.sqrt()) * a.sigma_r;
@@ -120,10 +126,19 @@ fn clustering_breaks_at_every_depth_discontinuity_and_not_inside_walls() {
         "jumps {broken_jumps}/{jumps} broken; wall pairs below 65°: {broken_low}/{low} broken; \
          65–70°: {broken_high}/{high} broken"
     );
-    assert!(jumps > 200 && low > 10_000 && high > 100, "enough cases: {jumps} {low} {high}");
-    assert_eq!(broken_jumps, jumps, "every true depth discontinuity starts a new group");
+    assert!(
+        jumps > 200 && low > 10_000 && high > 100,
+        "enough cases: {jumps} {low} {high}"
+    );
+    assert_eq!(
+        broken_jumps, jumps,
+        "every true depth discontinuity starts a new group"
+    );
     assert_eq!(broken_low, 0, "no break inside a wall seen below 65°");
     // Between 65° and 70° the ratio approaches k_max and only the 3σ band separates it from
     // a break: noise splits a few pairs, as the paper's rule implies.
-    assert!((broken_high as f64) < 0.03 * high as f64, "{broken_high}/{high}");
+    assert!(
+        (broken_high as f64) < 0.03 * high as f64,
+        "{broken_high}/{high}"
+    );
 }

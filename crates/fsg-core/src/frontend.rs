@@ -27,8 +27,8 @@ pub struct ExtractorConfig {
     /// Keep only points in cells of high support (the paper's method). Default true.
     pub use_support: bool,
     /// Support threshold τ_S (dimensionless). Default 0.6: with the default grid one reading
-    /// gives μ_S ≤ 0.25 and the hits of four consecutive poses about 0.62, while the emptiness
-    /// must stay below 0.4 (μ_S ≤ 1 − μ_A); a wall seen at every scan settles near 0.9.
+    /// gives μ_S ≤ 0.04 and about 16 consecutive hits are needed, while the emptiness must stay
+    /// below 0.4 (μ_S ≤ 1 − μ_A); a wall seen at every scan settles near 0.86.
     pub support_threshold: f64,
     /// RANGECLUSTERING.
     pub cluster: ClusterConfig,

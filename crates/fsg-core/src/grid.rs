@@ -75,8 +75,11 @@ pub struct GridConfig {
     pub half_extent_m: f64,
     /// Dombi union parameter λ (dimensionless, > 0). Default 1 (see the module docs).
     pub lambda: f64,
-    /// Height k_O of one reading's occupancy (dimensionless, in (0, 1)). Default 0.5: one
-    /// reading gives `μ_S ≤ 0.25`, so a point needs the hits of several poses to be supported.
+    /// Height k_O of one reading's occupancy (dimensionless, in (0, 1)). Default 0.2: one
+    /// reading gives `μ_S ≤ 0.04`, and with the default decay about 16 consecutive hits are
+    /// needed for `μ_S ≥ 0.6`. That is longer than a walking person's leg stays in one 5 cm cell
+    /// (at most ~0.45 s, at the slow phase of the swing, in the simulator's gait model) and
+    /// short enough for a wall to be supported half a second after it comes into view.
     pub k_occupied: f64,
     /// Height k_E of one reading's emptiness (dimensionless, in (0, 1)). Default 0.4: emptiness
     /// is seen by many beams and poses; k_E < k_O as in the reconstruction (§4.1).
@@ -92,10 +95,12 @@ pub struct GridConfig {
     /// Range up to which a no-return beam marks cells empty (m). Default 4 m: half the 8 m mode's
     /// range, where dark surfaces still return.
     pub no_return_range_m: f64,
-    /// Factor applied to all evidence at every update (dimensionless, in (0, 1]). Default 0.95:
-    /// a time constant of 20 updates, about 0.5 s at the LMS 200's 37.5 Hz (0.5°), long enough for
-    /// a wall to pile up support over several poses, short enough for a place a person left to
-    /// become empty again within a second or two.
+    /// Factor applied to all evidence at every update (dimensionless, in (0, 1]). Default 0.98:
+    /// a time constant of 50 updates, 1.3 s at the LMS 200's 37.5 Hz (0.5°). A wall seen at every
+    /// scan settles at `z = z(k_O)/(1 − decay)` = 12.5 (μ_O = 0.93); a place a person left loses
+    /// its support at once (its E rises) and its O falls below 0.5 after `ln z/−ln decay` ≈ 125
+    /// updates (about 3 s). The evidence model is per update: at other scan rates scale both
+    /// k_O and decay.
     pub decay: f64,
 }
 
@@ -105,13 +110,13 @@ impl Default for GridConfig {
             cell_size_m: 0.05,
             half_extent_m: 8.5,
             lambda: 1.0,
-            k_occupied: 0.5,
+            k_occupied: 0.2,
             k_empty: 0.4,
             sigma_band: 3.0,
             phi_i_max_deg: 70.0,
             beam_width_factor: 1.0,
             no_return_range_m: 4.0,
-            decay: 0.95,
+            decay: 0.98,
         }
     }
 }
@@ -775,8 +780,8 @@ mod tests {
         let model = SensorModel::default();
         let mut grid = FuzzyGrid::new(GridConfig::default()).unwrap();
         let mut scan = Scan::with_capacity(361);
-        for k in 0..15 {
-            let pose = Pose2::new(0.03 * k as f64, 0.0, std::f64::consts::FRAC_PI_2);
+        for k in 0..40 {
+            let pose = Pose2::new(0.01 * k as f64, 0.0, std::f64::consts::FRAC_PI_2);
             wall_scan(&model, &pose, 2.0, &mut scan);
             grid.update(&scan, &pose).unwrap();
         }
@@ -803,7 +808,7 @@ mod tests {
         let mut grid = FuzzyGrid::new(cfg).unwrap();
         let mut scan = Scan::with_capacity(361);
         let pose = Pose2::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
-        for _ in 0..5 {
+        for _ in 0..20 {
             wall_scan(&model, &pose, 2.0, &mut scan);
             grid.update(&scan, &pose).unwrap();
         }
