@@ -124,7 +124,32 @@ impl Default for GridConfig {
 /// Largest window side (cells), to bound the memory of a configuration.
 pub const MAX_CELLS_PER_SIDE: usize = 4096;
 
+/// The scan rate the default evidence parameters are set for (Hz): the LMS 200 at 0.5°.
+pub const REFERENCE_RATE_HZ: f64 = 37.54;
+
 impl GridConfig {
+    /// The same evidence per second at another update rate `rate_hz` (Hz): the decay becomes
+    /// `decay^(r₀/r)` (the same time constant) and each reading's Dombi generator is multiplied by
+    /// `r₀/r` (the same evidence piled up per second), `r₀` = [`REFERENCE_RATE_HZ`]. A non-finite
+    /// or non-positive rate returns the configuration unchanged.
+    pub fn scaled_to_rate(&self, rate_hz: f64) -> GridConfig {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return *self;
+        }
+        let f = REFERENCE_RATE_HZ / rate_hz;
+        let scale = |k: f64| {
+            let z = (k / (1.0 - k)).powf(self.lambda) * f;
+            let odds = z.powf(1.0 / self.lambda);
+            (odds / (1.0 + odds)).min(0.999)
+        };
+        GridConfig {
+            k_occupied: scale(self.k_occupied),
+            k_empty: scale(self.k_empty),
+            decay: self.decay.powf(f),
+            ..*self
+        }
+    }
+
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
@@ -848,6 +873,23 @@ mod tests {
         let c = view.cell_center(60, 60).unwrap();
         assert!((c - Vector2::new(2.025, 0.025)).norm() < 1e-9, "{c}");
         assert!(view.sets(120, 0).is_none());
+    }
+
+    #[test]
+    fn rate_scaling_keeps_the_evidence_per_second() {
+        let d = GridConfig::default();
+        let same = d.scaled_to_rate(REFERENCE_RATE_HZ);
+        assert!(
+            (same.k_occupied - d.k_occupied).abs() < 1e-12 && (same.decay - d.decay).abs() < 1e-12
+        );
+        let slow = d.scaled_to_rate(REFERENCE_RATE_HZ / 4.0);
+        // Four times fewer updates: each carries four times the generator, and decays as much
+        // as four reference updates.
+        let z = |k: f64| k / (1.0 - k);
+        assert!((z(slow.k_occupied) - 4.0 * z(d.k_occupied)).abs() < 1e-9);
+        assert!((slow.decay - d.decay.powi(4)).abs() < 1e-12);
+        assert!(slow.validate().is_ok());
+        assert_eq!(d.scaled_to_rate(f64::NAN), d);
     }
 
     #[test]
