@@ -32,7 +32,9 @@
 //! ## Aggregation (eq. (5), §4.2) and forgetting
 //! * Readings of one pose: `O^k = max_i O_i^k` (the standard union). Near the sensor one cell is
 //!   crossed by tens of beams of the same scan; those are not independent evidence, and a Dombi
-//!   union would empty every cell near the robot at every scan. `E^k` is then restricted to
+//!   union would empty every cell near the robot at every scan. The per-pose memberships are
+//!   held quantised to 1/255 (one byte each), so that the per-scan working set stays in cache,
+//!   and their Dombi generators come from a table. `E^k` is then restricted to
 //!   `E^k ∩ ¬O^k` (min t-norm): within one pose, a cell that a beam hits is not declared empty by a
 //!   neighbouring beam that grazes its corner.
 //! * Across poses: `O ← O ∪ O^k`, `E ← E ∪ E^k` with the **Dombi union** of parameter λ. It is
@@ -290,19 +292,22 @@ pub struct FuzzyGrid {
     inv_cell: f64,
     /// World cell index of the window's first column and row; `None` before the first update.
     origin: Option<[i64; 2]>,
-    /// Stored Dombi generators of E and O; the true value is `stored × scale`.
-    z_empty: Vec<f32>,
-    z_occupied: Vec<f32>,
+    /// `origin mod n`: the ring slot of the window's first column and row.
+    ring: [usize; 2],
+    /// Stored Dombi generators `[E, O]` of every cell (interleaved: one cache line per cell
+    /// visit); the true value is `stored × scale`.
+    z: Vec<[f32; 2]>,
     scale: f64,
-    /// Memberships E^k and O^k of the current pose, and the cells they touch.
-    pose_empty: Vec<f32>,
-    pose_occupied: Vec<f32>,
+    /// Memberships `[E^k, O^k]` of the current pose, quantised to 1/255, and the cells they touch.
+    pose: Vec<[u8; 2]>,
     touched: Vec<u32>,
     lambda_is_one: bool,
-    z_k_empty: f64,
+    /// The Dombi generator of each quantised membership.
+    lut: [f64; 256],
     updates: u64,
 }
 
+thread_local! { #[allow(missing_docs)] pub static VISITS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) }; }
 /// Renormalise the lazy decay before the stored values grow past this factor.
 const MIN_SCALE: f64 = 1e-20;
 
@@ -313,21 +318,24 @@ impl FuzzyGrid {
         let n = config.cells_per_side();
         let cells = n * n;
         let lambda_is_one = config.lambda == 1.0;
-        let z_k_empty = (config.k_empty / (1.0 - config.k_empty)).powf(config.lambda);
+        let mut lut = [0.0; 256];
+        for (q, z) in lut.iter_mut().enumerate().skip(1) {
+            let mu = (q as f64 / 255.0).min(254.0 / 255.0);
+            *z = (mu / (1.0 - mu)).powf(config.lambda);
+        }
         Ok(FuzzyGrid {
             config,
             n,
             cell: config.cell_size_m,
             inv_cell: 1.0 / config.cell_size_m,
             origin: None,
-            z_empty: vec![0.0; cells],
-            z_occupied: vec![0.0; cells],
+            ring: [0; 2],
+            z: vec![[0.0; 2]; cells],
             scale: 1.0,
-            pose_empty: vec![0.0; cells],
-            pose_occupied: vec![0.0; cells],
+            pose: vec![[0; 2]; cells],
             touched: Vec::with_capacity(cells),
             lambda_is_one,
-            z_k_empty,
+            lut,
             updates: 0,
         })
     }
@@ -344,22 +352,21 @@ impl FuzzyGrid {
 
     /// Forgets everything.
     pub fn clear(&mut self) {
-        self.z_empty.fill(0.0);
-        self.z_occupied.fill(0.0);
+        self.z.fill([0.0; 2]);
         self.scale = 1.0;
         self.origin = None;
     }
 
-    #[inline]
+    /// The Dombi generator `z(μ) = (μ/(1 − μ))^λ`.
+    #[cfg(test)]
     fn generator(&self, mu: f64) -> f64 {
-        let odds = mu / (1.0 - mu);
-        if self.lambda_is_one {
-            odds
-        } else if mu == self.config.k_empty {
-            self.z_k_empty
-        } else {
-            odds.powf(self.config.lambda)
-        }
+        (mu / (1.0 - mu)).powf(self.config.lambda)
+    }
+
+    /// A membership quantised to 1/255 (at most 254/255, so that its generator is finite).
+    #[inline]
+    fn quantise(mu: f64) -> u8 {
+        (mu * 255.0 + 0.5).clamp(0.0, 254.0) as u8
     }
 
     #[inline]
@@ -396,7 +403,18 @@ impl FuzzyGrid {
         if ix < org[0] || iy < org[1] || ix >= org[0] + n || iy >= org[1] + n {
             return None;
         }
-        Some(self.slot_of(ix, iy))
+        // Window-relative index plus the ring offset, without an integer division.
+        let col = (ix - org[0]) as usize + self.ring[0];
+        let row = (iy - org[1]) as usize + self.ring[1];
+        let col = if col >= self.n { col - self.n } else { col };
+        let row = if row >= self.n { row - self.n } else { row };
+        Some(row * self.n + col)
+    }
+
+    fn set_origin(&mut self, org: [i64; 2]) {
+        let n = self.n as i64;
+        self.origin = Some(org);
+        self.ring = [org[0].rem_euclid(n) as usize, org[1].rem_euclid(n) as usize];
     }
 
     /// The memberships of the cell holding world point `p`; a point outside the window has no
@@ -404,8 +422,8 @@ impl FuzzyGrid {
     pub fn sets_at(&self, p: &Vector2<f64>) -> CellSets {
         match self.slot_at(p) {
             Some(s) => CellSets::from_memberships(
-                self.membership(self.z_empty[s]),
-                self.membership(self.z_occupied[s]),
+                self.membership(self.z[s][0]),
+                self.membership(self.z[s][1]),
             ),
             None => CellSets::from_memberships(0.0, 0.0),
         }
@@ -431,13 +449,12 @@ impl FuzzyGrid {
             (p.y * self.inv_cell).floor() as i64 - n / 2,
         ];
         let Some(org) = self.origin else {
-            self.origin = Some(want);
+            self.set_origin(want);
             return;
         };
         if (want[0] - org[0]).abs() >= n || (want[1] - org[1]).abs() >= n {
-            self.z_empty.fill(0.0);
-            self.z_occupied.fill(0.0);
-            self.origin = Some(want);
+            self.z.fill([0.0; 2]);
+            self.set_origin(want);
             return;
         }
         for axis in 0..2 {
@@ -452,38 +469,26 @@ impl FuzzyGrid {
                 let s = w.rem_euclid(n) as usize;
                 if axis == 0 {
                     for row in 0..self.n {
-                        self.z_empty[row * self.n + s] = 0.0;
-                        self.z_occupied[row * self.n + s] = 0.0;
+                        self.z[row * self.n + s] = [0.0; 2];
                     }
                 } else {
                     let r = s * self.n..(s + 1) * self.n;
-                    self.z_empty[r.clone()].fill(0.0);
-                    self.z_occupied[r].fill(0.0);
+                    self.z[r].fill([0.0; 2]);
                 }
             }
         }
-        self.origin = Some(want);
+        self.set_origin(want);
     }
 
+    /// `X^k ← max(X^k, q)` for set `set` (0 = E, 1 = O) of cell `slot`.
     #[inline]
-    fn mark_empty(&mut self, slot: usize, mu: f32) {
-        let cur = self.pose_empty[slot];
-        if mu > cur {
-            if cur == 0.0 && self.pose_occupied[slot] == 0.0 {
+    fn mark(&mut self, slot: usize, set: usize, q: u8) {
+        let cell = &mut self.pose[slot];
+        if q > cell[set] {
+            if cell[0] == 0 && cell[1] == 0 {
                 self.touched.push(slot as u32);
             }
-            self.pose_empty[slot] = mu;
-        }
-    }
-
-    #[inline]
-    fn mark_occupied(&mut self, slot: usize, mu: f32) {
-        let cur = self.pose_occupied[slot];
-        if mu > cur {
-            if cur == 0.0 && self.pose_empty[slot] == 0.0 {
-                self.touched.push(slot as u32);
-            }
-            self.pose_occupied[slot] = mu;
+            cell[set] = q;
         }
     }
 
@@ -506,98 +511,117 @@ impl FuzzyGrid {
 
     /// The empty part of a beam: DDA from `o` along unit `u`; cells leaving the beam at
     /// `ρ_out ≤ end − taper` get k_E, then a quadratic taper to 0 at `end`.
-    fn cast_empty(&mut self, o: &Vector2<f64>, u: &Vector2<f64>, end: f64, taper: f64) {
+    fn cast_empty(&mut self, o: &Vector2<f64>, u: &Vector2<f64>, start: f64, end: f64, taper: f64) {
         let limit = end.min(self.exit_distance(o, u) * (1.0 - 1e-12));
-        if limit.is_nan() || limit <= 0.0 {
+        if limit.is_nan() || limit <= start {
             return;
         }
         let c = self.cell;
         let n = self.n;
-        let ix = (o.x * self.inv_cell).floor() as i64;
-        let iy = (o.y * self.inv_cell).floor() as i64;
+        let p0 = o + u * start;
+        let ix = (p0.x * self.inv_cell).floor() as i64;
+        let iy = (p0.y * self.inv_cell).floor() as i64;
         let axis = |u: f64, o: f64, i: i64| -> (i64, f64, f64) {
             if u > 0.0 {
-                (1, c / u, ((i + 1) as f64 * c - o) / u)
+                (1, c / u, start + ((i + 1) as f64 * c - o) / u)
             } else if u < 0.0 {
-                (-1, -c / u, (i as f64 * c - o) / u)
+                (-1, -c / u, start + (i as f64 * c - o) / u)
             } else {
                 (0, f64::INFINITY, f64::INFINITY)
             }
         };
-        let (stx, tdx, mut tmx) = axis(u.x, o.x, ix);
-        let (sty, tdy, mut tmy) = axis(u.y, o.y, iy);
+        let (stx, tdx, mut tmx) = axis(u.x, p0.x, ix);
+        let (sty, tdy, mut tmy) = axis(u.y, p0.y, iy);
         let mut sx = ix.rem_euclid(n as i64) as usize;
         let mut sy = iy.rem_euclid(n as i64) as usize;
         let k_e = self.config.k_empty;
+        let q_full = Self::quantise(k_e);
         let full = end - taper;
-        let mut t_in = 0.0;
+        // Slot steps with wrap-around, written so that the step choice compiles to selects.
+        let (dx_fwd, dy_fwd) = (stx > 0, sty > 0);
+        let mut t_in = start;
         while t_in < limit {
-            let t_out = tmx.min(tmy);
-            let g = if t_out <= full {
-                1.0
+            let step_x = tmx < tmy;
+            let t_out = if step_x { tmx } else { tmy };
+            let q = if t_out <= full {
+                q_full
             } else if t_out < end {
-                let q = (end - t_out) / taper;
-                q * q
+                let x = (end - t_out) / taper;
+                Self::quantise(k_e * x * x)
             } else {
-                0.0
+                0
             };
-            if g > 0.0 {
-                self.mark_empty(sy * n + sx, (k_e * g) as f32);
+            if q > 0 {
+                self.mark(sy * n + sx, 0, q);
             }
-            if tmx < tmy {
-                sx = if stx > 0 {
-                    if sx + 1 == n {
-                        0
-                    } else {
-                        sx + 1
-                    }
-                } else if sx == 0 {
-                    n - 1
+            let nx = if dx_fwd {
+                if sx + 1 == n {
+                    0
                 } else {
-                    sx - 1
-                };
-                tmx += tdx;
+                    sx + 1
+                }
+            } else if sx == 0 {
+                n - 1
             } else {
-                sy = if sty > 0 {
-                    if sy + 1 == n {
-                        0
-                    } else {
-                        sy + 1
-                    }
-                } else if sy == 0 {
-                    n - 1
+                sx - 1
+            };
+            let ny = if dy_fwd {
+                if sy + 1 == n {
+                    0
                 } else {
-                    sy - 1
-                };
-                tmy += tdy;
-            }
+                    sy + 1
+                }
+            } else if sy == 0 {
+                n - 1
+            } else {
+                sy - 1
+            };
+            sx = if step_x { nx } else { sx };
+            sy = if step_x { sy } else { ny };
+            tmx += if step_x { tdx } else { 0.0 };
+            tmy += if step_x { 0.0 } else { tdy };
             t_in = t_out;
         }
     }
 
     /// The occupied footprint of a hit at range `r` along `theta` (world) from `o`.
-    fn cast_occupied(&mut self, o: &Vector2<f64>, theta: f64, r: f64, half_width: f64, width: f64) {
+    fn cast_occupied(
+        &mut self,
+        o: &Vector2<f64>,
+        u: &Vector2<f64>,
+        r: f64,
+        half_width: f64,
+        width: f64,
+    ) {
         let h = 0.5 * self.cell;
         let radial = ((2.0 * half_width / h).ceil() as usize).max(1) + 1;
+        let inv_radial = 1.0 / radial as f64;
         let lateral = ((r * width / h).ceil() as usize).clamp(1, 64);
         let k_o = self.config.k_occupied;
+        let normal = Vector2::new(-u.y, u.x);
         for l in 0..lateral {
-            let th = if lateral == 1 {
-                theta
+            // The footprint's directions, by a rotation of u through the small angle δ
+            // (|δ| ≤ w/2; the series is exact to 1e-15 for w below a degree).
+            let d = if lateral == 1 {
+                0.0
             } else {
-                theta + width * ((l as f64 + 0.5) / lateral as f64 - 0.5)
+                width * ((l as f64 + 0.5) / lateral as f64 - 0.5)
             };
-            let (s, c) = th.sin_cos();
+            let (s, c) = (
+                d - d * d * d / 6.0,
+                1.0 - 0.5 * d * d + d * d * d * d / 24.0,
+            );
+            let dir = u * c + normal * s;
             for j in 1..radial {
-                let rho = r - half_width + 2.0 * half_width * j as f64 / radial as f64;
-                let q = (rho - r) / half_width;
-                let g = 1.0 - q * q;
-                if g <= 0.0 {
+                let x = 2.0 * j as f64 * inv_radial - 1.0; // (ρ − r)/Δ_O
+                let g = 1.0 - x * x;
+                let q = Self::quantise(k_o * g);
+                if q == 0 {
                     continue;
                 }
-                let p = Vector2::new(o.x + rho * c, o.y + rho * s);
+                let p = o + dir * (r + half_width * x);
                 if let Some(slot) = self.slot_at(&p) {
-                    self.mark_occupied(slot, (k_o * g) as f32);
+                    self.mark(slot, 1, q);
                 }
             }
         }
@@ -619,30 +643,51 @@ impl FuzzyGrid {
         self.scale *= self.config.decay;
         if self.scale < MIN_SCALE {
             let s = self.scale as f32;
-            self.z_empty.iter_mut().for_each(|z| *z *= s);
-            self.z_occupied.iter_mut().for_each(|z| *z *= s);
+            self.z.iter_mut().for_each(|z| {
+                z[0] *= s;
+                z[1] *= s;
+            });
             self.scale = 1.0;
         }
         let cfg = self.config;
         let c = self.cell;
         let cos_max = cfg.phi_i_max_deg.to_radians().cos();
         let width = cfg.beam_width_factor * scan.angle_increment.abs();
-        for beam in scan.beams() {
+        // Near the sensor the beams are denser than the cells: beam i starts its empty ray at
+        // `0.7 c/(2^(tz(i)+1) Δφ)` (tz: trailing zeros of i), so that the active beams are never
+        // more than 0.7 cells apart. A cell (of width ≥ c in every direction) lying between two
+        // of them is still crossed by one, with far fewer visits.
+        let dense = 0.35 * c / scan.angle_increment.abs().max(1e-9);
+        let step_cs = scan.angle_increment.sin_cos();
+        let mut prev: Option<(f64, Vector2<f64>)> = None;
+        for (i, beam) in scan.beams().iter().enumerate() {
+            let start = dense / f64::from(1u32 << (i as u32).trailing_zeros().min(20));
             let theta = sensor.phi + beam.bearing;
             if !theta.is_finite() {
                 continue;
             }
-            let u = Vector2::new(theta.cos(), theta.sin());
+            // Consecutive beams are one angular step apart: rotate the previous direction
+            // instead of a sine and cosine per beam (drift ~1e-16 per step).
+            let u = match prev {
+                Some((pt, pu)) if (beam.bearing - pt - scan.angle_increment).abs() < 1e-12 => {
+                    Vector2::new(
+                        pu.x * step_cs.1 - pu.y * step_cs.0,
+                        pu.x * step_cs.0 + pu.y * step_cs.1,
+                    )
+                }
+                _ => Vector2::new(theta.cos(), theta.sin()),
+            };
+            prev = Some((beam.bearing, u));
             match beam.status {
                 Ok(()) => {
                     let r = beam.range;
                     let band = cfg.sigma_band * beam.sigma_r;
                     let stand_off = (band + SQRT_2 * c) / cos_max;
-                    self.cast_empty(&o, &u, r - stand_off, c);
-                    self.cast_occupied(&o, theta, r, band + 0.5 * c, width);
+                    self.cast_empty(&o, &u, start, r - stand_off, c);
+                    self.cast_occupied(&o, &u, r, band + 0.5 * c, width);
                 }
                 Err(e) if e.is_no_return() => {
-                    self.cast_empty(&o, &u, cfg.no_return_range_m, 0.0);
+                    self.cast_empty(&o, &u, start, cfg.no_return_range_m, 0.0);
                 }
                 Err(_) => {}
             }
@@ -651,16 +696,12 @@ impl FuzzyGrid {
         let inv_scale = 1.0 / self.scale;
         for i in 0..self.touched.len() {
             let slot = self.touched[i] as usize;
-            let occ = f64::from(self.pose_occupied[slot]);
-            let emp = f64::from(self.pose_empty[slot]).min(1.0 - occ);
-            if occ > 0.0 {
-                self.z_occupied[slot] += (self.generator(occ) * inv_scale) as f32;
-            }
-            if emp > 0.0 {
-                self.z_empty[slot] += (self.generator(emp) * inv_scale) as f32;
-            }
-            self.pose_occupied[slot] = 0.0;
-            self.pose_empty[slot] = 0.0;
+            let [e, o] = self.pose[slot];
+            let e = e.min(255 - o);
+            let z = &mut self.z[slot];
+            z[0] += (self.lut[e as usize] * inv_scale) as f32;
+            z[1] += (self.lut[o as usize] * inv_scale) as f32;
+            self.pose[slot] = [0; 2];
         }
         self.touched.clear();
         self.updates += 1;
@@ -707,8 +748,8 @@ impl GridView<'_> {
         }
         let s = self.grid.slot_of(org[0] + col as i64, org[1] + row as i64);
         Some(CellSets::from_memberships(
-            self.grid.membership(self.grid.z_empty[s]),
-            self.grid.membership(self.grid.z_occupied[s]),
+            self.grid.membership(self.grid.z[s][0]),
+            self.grid.membership(self.grid.z[s][1]),
         ))
     }
 }

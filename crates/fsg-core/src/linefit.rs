@@ -30,7 +30,8 @@ pub struct FitConfig {
     /// Maximum reweighting iterations (count). Default 10: the normal moves by less than 1e-12 rad
     /// after 2–3 iterations on scanner data; 10 bounds the work on degenerate input.
     pub max_iterations: u32,
-    /// Convergence tolerance on the change of α between iterations (rad). Default 1e-12.
+    /// Convergence tolerance on the change of α between iterations (rad). Default 1e-10: six
+    /// orders of magnitude below the angular standard deviation of any segment of the LMS 200.
     pub tolerance_rad: f64,
 }
 
@@ -38,7 +39,7 @@ impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
             max_iterations: 10,
-            tolerance_rad: 1e-12,
+            tolerance_rad: 1e-10,
         }
     }
 }
@@ -151,29 +152,33 @@ pub fn normal_variance(c: &Matrix2<f64>, n: &Vector2<f64>) -> f64 {
     (c * n).dot(n)
 }
 
-/// Weighted scatter: weighted centroid and `(S_xx, S_yy, S_xy)`.
+/// Weighted scatter: weighted centroid, `Σw` and `(S_xx, S_yy, S_xy)`, in one pass (moments
+/// about the first point, which keeps the cancellation small for points a few metres apart).
 #[inline]
 fn scatter<W: FnMut(usize) -> f64>(
     points: &[Vector2<f64>],
     mut w: W,
 ) -> (Vector2<f64>, f64, f64, f64, f64) {
-    let mut sw = 0.0;
-    let mut c = Vector2::zeros();
+    let o = points[0];
+    let (mut sw, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for (k, p) in points.iter().enumerate() {
         let wk = w(k);
+        let (dx, dy) = (p.x - o.x, p.y - o.y);
         sw += wk;
-        c += p * wk;
+        sx += wk * dx;
+        sy += wk * dy;
+        sxx += wk * dx * dx;
+        syy += wk * dy * dy;
+        sxy += wk * dx * dy;
     }
-    c /= sw;
-    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
-    for (k, p) in points.iter().enumerate() {
-        let wk = w(k);
-        let d = p - c;
-        sxx += wk * d.x * d.x;
-        syy += wk * d.y * d.y;
-        sxy += wk * d.x * d.y;
-    }
-    (c, sw, sxx, syy, sxy)
+    let (mx, my) = (sx / sw, sy / sw);
+    (
+        Vector2::new(o.x + mx, o.y + my),
+        sw,
+        sxx - sw * mx * mx,
+        syy - sw * my * my,
+        sxy - sw * mx * my,
+    )
 }
 
 /// Weighted TLS line in the Cartesian closed form of §7.2:
