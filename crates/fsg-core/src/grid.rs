@@ -435,6 +435,20 @@ impl FuzzyGrid {
         self.sets_at(p).support
     }
 
+    /// True when `μ_S ≥ tau` at world point `p` (the same as `support_at(p) >= tau`, with an
+    /// early exit on `μ_O² < tau`, the common case for rejected points).
+    #[inline]
+    pub fn supports(&self, p: &Vector2<f64>, tau: f64) -> bool {
+        let Some(s) = self.slot_at(p) else {
+            return tau <= 0.0;
+        };
+        let o = self.membership(self.z[s][1]);
+        if o * o < tau {
+            return false;
+        }
+        CellSets::from_memberships(self.membership(self.z[s][0]), o).support >= tau
+    }
+
     /// A read-only view of the window for output and plots.
     pub fn view(&self) -> GridView<'_> {
         GridView { grid: self }
@@ -861,6 +875,17 @@ mod tests {
         assert!(grid.sets_at(&Vector2::new(0.0, 2.5)).indeterminate > 0.99);
         // Outside the window, no evidence.
         assert_eq!(grid.support_at(&Vector2::new(100.0, 0.0)), 0.0);
+        // The fast test agrees with the full computation everywhere.
+        for i in 0..400 {
+            let p = Vector2::new(-3.0 + 0.015 * i as f64, 1.9 + 0.0005 * i as f64);
+            for tau in [0.0, 0.3, 0.6, 0.9] {
+                assert_eq!(
+                    grid.supports(&p, tau),
+                    grid.support_at(&p) >= tau,
+                    "{p} {tau}"
+                );
+            }
+        }
     }
 
     #[test]

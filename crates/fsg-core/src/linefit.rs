@@ -30,8 +30,9 @@ pub struct FitConfig {
     /// Maximum reweighting iterations (count). Default 10: the normal moves by less than 1e-12 rad
     /// after 2–3 iterations on scanner data; 10 bounds the work on degenerate input.
     pub max_iterations: u32,
-    /// Convergence tolerance on the change of α between iterations (rad). Default 1e-10: six
-    /// orders of magnitude below the angular standard deviation of any segment of the LMS 200.
+    /// Convergence tolerance on the change of α between iterations (rad). Default 1e-8: four
+    /// orders of magnitude below the angular standard deviation of any segment of the LMS 200
+    /// (3e-4 rad for a 3 m wall of 300 points at 2 m).
     pub tolerance_rad: f64,
 }
 
@@ -39,7 +40,7 @@ impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
             max_iterations: 10,
-            tolerance_rad: 1e-10,
+            tolerance_rad: 1e-8,
         }
     }
 }
@@ -100,8 +101,6 @@ pub struct LineFit {
     pub s_min: f64,
     /// Largest `s_k − s̄` (m).
     pub s_max: f64,
-    /// Largest normalised normal residual `|n·p_k − r| / √P_k` (dimensionless).
-    pub max_normalised_residual: f64,
     /// Number of points.
     pub points: usize,
 }
@@ -309,38 +308,38 @@ pub fn fit_line(
             break;
         }
     }
-    let mut n = Vector2::new(alpha.cos(), alpha.sin());
-    let (mut sw, mut cen) = (0.0, Vector2::zeros());
+    // One pass at the final normal: information, centroid, and the abscissae s_k = t·p_k
+    // (about the first point, for precision).
+    let n = Vector2::new(alpha.cos(), alpha.sin());
+    let t = Vector2::new(-n.y, n.x);
+    let o = points[0];
+    let (mut sw, mut cen, mut ws, mut wss) = (0.0, Vector2::zeros(), 0.0, 0.0);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for (p, c) in points.iter().zip(covariances) {
         let w = 1.0 / normal_variance(c, &n);
+        let d = p - o;
+        let sk = t.dot(&d);
         sw += w;
-        cen += p * w;
+        cen += d * w;
+        ws += w * sk;
+        wss += w * sk * sk;
+        lo = lo.min(sk);
+        hi = hi.max(sk);
     }
-    cen /= sw;
-    let mut r = n.dot(&cen);
-    // Orientation: the sensor sees the line from its free side, which is −n.
+    let rel = ws / sw;
+    let info_phi = wss - sw * rel * rel;
+    let mut r = n.dot(&(o + cen / sw));
+    let mut s_bar = t.dot(&o) + rel;
+    let (mut s_min, mut s_max) = (lo - rel, hi - rel);
+    // Orientation: the sensor sees the line from its free side, which is −n. Flipping n also
+    // flips t, hence the abscissae.
     if n.dot(viewpoint) > r {
         alpha += PI;
         r = -r;
-        n = -n;
+        s_bar = -s_bar;
+        (s_min, s_max) = (-s_max, -s_min);
     }
     let alpha = wrap_angle(alpha);
-    let t = Vector2::new(-n.y, n.x);
-    let mut s_bar = 0.0;
-    for (p, c) in points.iter().zip(covariances) {
-        s_bar += t.dot(p) / normal_variance(c, &n);
-    }
-    s_bar /= sw;
-    let (mut info_phi, mut s_min, mut s_max, mut worst) =
-        (0.0, f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
-    for (p, c) in points.iter().zip(covariances) {
-        let pk = normal_variance(c, &n);
-        let ds = t.dot(p) - s_bar;
-        info_phi += ds * ds / pk;
-        s_min = s_min.min(ds);
-        s_max = s_max.max(ds);
-        worst = worst.max((n.dot(p) - r).abs() / pk.sqrt());
-    }
     if !(info_phi > 0.0 && info_phi.is_finite() && sw.is_finite()) {
         return Err(FitError::Degenerate);
     }
@@ -352,7 +351,6 @@ pub fn fit_line(
         info_phi,
         s_min,
         s_max,
-        max_normalised_residual: worst,
         points: np,
     })
 }
