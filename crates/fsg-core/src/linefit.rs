@@ -30,7 +30,9 @@ pub struct FitConfig {
     /// Maximum reweighting iterations (count). Default 10: the normal moves by less than 1e-12 rad
     /// after 2–3 iterations on scanner data; 10 bounds the work on degenerate input.
     pub max_iterations: u32,
-    /// Convergence tolerance on the change of α between iterations (rad). Default 1e-12.
+    /// Convergence tolerance on the change of α between iterations (rad). Default 1e-8: four
+    /// orders of magnitude below the angular standard deviation of any segment of the LMS 200
+    /// (3e-4 rad for a 3 m wall of 300 points at 2 m).
     pub tolerance_rad: f64,
 }
 
@@ -38,7 +40,7 @@ impl Default for FitConfig {
     fn default() -> Self {
         FitConfig {
             max_iterations: 10,
-            tolerance_rad: 1e-12,
+            tolerance_rad: 1e-8,
         }
     }
 }
@@ -99,8 +101,6 @@ pub struct LineFit {
     pub s_min: f64,
     /// Largest `s_k − s̄` (m).
     pub s_max: f64,
-    /// Largest normalised normal residual `|n·p_k − r| / √P_k` (dimensionless).
-    pub max_normalised_residual: f64,
     /// Number of points.
     pub points: usize,
 }
@@ -151,29 +151,33 @@ pub fn normal_variance(c: &Matrix2<f64>, n: &Vector2<f64>) -> f64 {
     (c * n).dot(n)
 }
 
-/// Weighted scatter: weighted centroid and `(S_xx, S_yy, S_xy)`.
+/// Weighted scatter: weighted centroid, `Σw` and `(S_xx, S_yy, S_xy)`, in one pass (moments
+/// about the first point, which keeps the cancellation small for points a few metres apart).
 #[inline]
 fn scatter<W: FnMut(usize) -> f64>(
     points: &[Vector2<f64>],
     mut w: W,
 ) -> (Vector2<f64>, f64, f64, f64, f64) {
-    let mut sw = 0.0;
-    let mut c = Vector2::zeros();
+    let o = points[0];
+    let (mut sw, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for (k, p) in points.iter().enumerate() {
         let wk = w(k);
+        let (dx, dy) = (p.x - o.x, p.y - o.y);
         sw += wk;
-        c += p * wk;
+        sx += wk * dx;
+        sy += wk * dy;
+        sxx += wk * dx * dx;
+        syy += wk * dy * dy;
+        sxy += wk * dx * dy;
     }
-    c /= sw;
-    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
-    for (k, p) in points.iter().enumerate() {
-        let wk = w(k);
-        let d = p - c;
-        sxx += wk * d.x * d.x;
-        syy += wk * d.y * d.y;
-        sxy += wk * d.x * d.y;
-    }
-    (c, sw, sxx, syy, sxy)
+    let (mx, my) = (sx / sw, sy / sw);
+    (
+        Vector2::new(o.x + mx, o.y + my),
+        sw,
+        sxx - sw * mx * mx,
+        syy - sw * my * my,
+        sxy - sw * mx * my,
+    )
 }
 
 /// Weighted TLS line in the Cartesian closed form of §7.2:
@@ -304,38 +308,38 @@ pub fn fit_line(
             break;
         }
     }
-    let mut n = Vector2::new(alpha.cos(), alpha.sin());
-    let (mut sw, mut cen) = (0.0, Vector2::zeros());
+    // One pass at the final normal: information, centroid, and the abscissae s_k = t·p_k
+    // (about the first point, for precision).
+    let n = Vector2::new(alpha.cos(), alpha.sin());
+    let t = Vector2::new(-n.y, n.x);
+    let o = points[0];
+    let (mut sw, mut cen, mut ws, mut wss) = (0.0, Vector2::zeros(), 0.0, 0.0);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for (p, c) in points.iter().zip(covariances) {
         let w = 1.0 / normal_variance(c, &n);
+        let d = p - o;
+        let sk = t.dot(&d);
         sw += w;
-        cen += p * w;
+        cen += d * w;
+        ws += w * sk;
+        wss += w * sk * sk;
+        lo = lo.min(sk);
+        hi = hi.max(sk);
     }
-    cen /= sw;
-    let mut r = n.dot(&cen);
-    // Orientation: the sensor sees the line from its free side, which is −n.
+    let rel = ws / sw;
+    let info_phi = wss - sw * rel * rel;
+    let mut r = n.dot(&(o + cen / sw));
+    let mut s_bar = t.dot(&o) + rel;
+    let (mut s_min, mut s_max) = (lo - rel, hi - rel);
+    // Orientation: the sensor sees the line from its free side, which is −n. Flipping n also
+    // flips t, hence the abscissae.
     if n.dot(viewpoint) > r {
         alpha += PI;
         r = -r;
-        n = -n;
+        s_bar = -s_bar;
+        (s_min, s_max) = (-s_max, -s_min);
     }
     let alpha = wrap_angle(alpha);
-    let t = Vector2::new(-n.y, n.x);
-    let mut s_bar = 0.0;
-    for (p, c) in points.iter().zip(covariances) {
-        s_bar += t.dot(p) / normal_variance(c, &n);
-    }
-    s_bar /= sw;
-    let (mut info_phi, mut s_min, mut s_max, mut worst) =
-        (0.0, f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
-    for (p, c) in points.iter().zip(covariances) {
-        let pk = normal_variance(c, &n);
-        let ds = t.dot(p) - s_bar;
-        info_phi += ds * ds / pk;
-        s_min = s_min.min(ds);
-        s_max = s_max.max(ds);
-        worst = worst.max((n.dot(p) - r).abs() / pk.sqrt());
-    }
     if !(info_phi > 0.0 && info_phi.is_finite() && sw.is_finite()) {
         return Err(FitError::Degenerate);
     }
@@ -347,7 +351,6 @@ pub fn fit_line(
         info_phi,
         s_min,
         s_max,
-        max_normalised_residual: worst,
         points: np,
     })
 }
