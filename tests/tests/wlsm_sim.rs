@@ -173,3 +173,22 @@ fn featureless_corridor_is_degenerate_along_its_axis() {
     println!("featureless-corridor: {flagged} of {n} matches flagged degenerate");
     assert!(n > 20 && flagged * 10 >= n * 9, "{flagged} of {n}");
 }
+
+#[test]
+fn lms200_beam_times_agree_with_the_simulator_timing() {
+    let s = Scenario::preset("poor-odometry-loop").unwrap();
+    let variant = s.sensor.variant;
+    let mut ours = Vec::new();
+    fsg_core::wlsm::lms200_beam_times(variant, &mut ours);
+    let mut checked = false;
+    run(s, 4, |_, _, times| {
+        if !checked {
+            assert_eq!(ours.len(), times.len());
+            for (a, b) in ours.iter().zip(times) {
+                assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+            }
+            checked = true;
+        }
+    });
+    assert!(checked);
+}

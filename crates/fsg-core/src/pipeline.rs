@@ -334,6 +334,16 @@ impl Pipeline {
     pub fn new(config: PipelineConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         let model = SensorModel::new(config.sensor)?;
+        let mut altodom = AltOdometry::new(config.altodom, config.wlsm, config.max_beams)?;
+        // The LMS 200 sweeps its beams over R mirror revolutions: correct the scans for the
+        // robot's motion during the sweep (crate::wlsm::lms200_beam_times).
+        let mut times = Vec::new();
+        crate::wlsm::lms200_beam_times(config.sensor.variant, &mut times);
+        if times.len() <= config.max_beams {
+            altodom.set_beam_times(&times).map_err(|_| {
+                ConfigError::new("pipeline.max_beams", "below the sensor's beam count")
+            })?;
+        }
         Ok(Pipeline {
             model,
             scan: Scan::with_capacity(config.max_beams),
@@ -341,7 +351,7 @@ impl Pipeline {
             grid: FuzzyGrid::new(config.grid)?,
             extractor: Extractor::new(config.extractor, config.max_beams)?,
             segments: SegmentBuffer::with_capacity(config.max_segments),
-            altodom: AltOdometry::new(config.altodom, config.wlsm, config.max_beams)?,
+            altodom,
             ekf: EkfSlam::new(config.ekf.clone())?,
             index: 0,
             last_stamp: None,

@@ -435,6 +435,31 @@ pub struct Matcher {
     pairs: Vec<Pair>,
 }
 
+/// Beam times of an LMS 200 scan relative to its stamp (s), for [`Matcher::set_beam_times`],
+/// written into `out` (cleared first; one entry per beam of `variant`). The mirror turns once
+/// per 13.32 ms; at a resolution of 1/R degrees the scan takes R revolutions, beam `i` (LMS
+/// angle `a_i`, 0…180° from the right) in revolution `i mod R`, at `(i mod R + a_i/360°)·13.32 ms`
+/// after the scan start (`lms200-protocol.md` §7.2, §8.1). The stamp is taken as the midpoint of
+/// the first and last beam instants (the simulator's convention); a driver that stamps
+/// differently must shift the times by the difference.
+pub fn lms200_beam_times(variant: crate::sensor::Variant, out: &mut Vec<f64>) {
+    use crate::sensor::MIRROR_PERIOD_S;
+    out.clear();
+    let r = variant.resolution.revolutions() as usize;
+    let n = variant.beam_count();
+    let t = |i: usize| {
+        let lms_deg = variant.bearing_rad(i).to_degrees() + 90.0;
+        (i % r) as f64 * MIRROR_PERIOD_S + lms_deg / 360.0 * MIRROR_PERIOD_S
+    };
+    let (mut first, mut last) = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..n {
+        first = first.min(t(i));
+        last = last.max(t(i));
+    }
+    let mid = 0.5 * (first + last);
+    out.extend((0..n).map(|i| t(i) - mid));
+}
+
 /// SE(2) exponential of a twist `(v_x, v_y, ω)` (m, m, rad): the pose reached by moving
 /// with that constant body velocity for unit time.
 pub fn se2_exp(u: &Vector3<f64>) -> Pose2 {
