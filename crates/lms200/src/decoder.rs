@@ -245,7 +245,7 @@ impl Decoder {
         if c.len() >= 2 {
             let a = c[1];
             let ok = if reply {
-                a & 0x80 != 0 && self.config.lms_address.map_or(true, |x| x == a & 0x7F)
+                a & 0x80 != 0 && self.config.lms_address.is_none_or(|x| x == a & 0x7F)
             } else {
                 a < 0x80
             };

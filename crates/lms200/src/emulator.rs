@@ -367,7 +367,7 @@ impl<S: ScanSource> EmulatorCore<S> {
 
     fn line_ok(&self) -> bool {
         self.host_baud
-            .map_or(true, |b| b == self.baud.bits_per_second())
+            .is_none_or(|b| b == self.baud.bits_per_second())
     }
 
     fn rand(&mut self) -> u64 {

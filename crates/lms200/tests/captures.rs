@@ -140,7 +140,7 @@ fn single_telegram_files() {
     let mut n = 0;
     for entry in std::fs::read_dir(dir).unwrap() {
         let p = entry.unwrap().path();
-        if p.extension().map_or(true, |e| e != "bin") {
+        if p.extension().is_none_or(|e| e != "bin") {
             continue;
         }
         let name = p.file_name().unwrap().to_string_lossy().into_owned();
