@@ -25,6 +25,10 @@
 //!   within a cell diagonal of the surface over that distance, so nearer cells may contain the
 //!   surface itself. Before the stand-off, `g_E` tapers quadratically to 0 over one cell (the
 //!   shape of the reconstruction), and is 1 before that.
+//! * Near the sensor consecutive beams are closer than a cell: beam i starts its empty ray at
+//!   `0.7 c / (2^(tz(i)+1) Δφ)` (tz = trailing zeros of i), so that the active rays are never
+//!   more than 0.7 cells apart; every cell between two of them is still crossed (a cell is at
+//!   least c wide in every direction), with far fewer visits.
 //! * **No return** (no echo / out of range): E only, up to `no_return_range_m` (a dark surface
 //!   may not return at long range), with `g_E = 1` on the cells wholly inside it.
 //! * Other invalid readings (dazzle, too close, not finite) carry no information.
@@ -671,7 +675,8 @@ impl FuzzyGrid {
         // `0.7 c/(2^(tz(i)+1) Δφ)` (tz: trailing zeros of i), so that the active beams are never
         // more than 0.7 cells apart. A cell (of width ≥ c in every direction) lying between two
         // of them is still crossed by one, with far fewer visits.
-        let dense = 0.35 * c / scan.angle_increment.abs().max(1e-9);
+        let inc = scan.angle_increment.abs();
+        let dense = if inc > 0.0 { 0.35 * c / inc } else { 0.0 };
         let step_cs = scan.angle_increment.sin_cos();
         let mut prev: Option<(f64, Vector2<f64>)> = None;
         for (i, beam) in scan.beams().iter().enumerate() {
@@ -886,6 +891,39 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn one_scan_marks_every_cell_in_front_of_a_wall_empty() {
+        // The multi-resolution start of the empty rays leaves no hole: one scan of a wall 3 m
+        // ahead marks every cell wholly inside the field of view, short of the stand-off, empty.
+        let model = SensorModel::default();
+        let mut grid = FuzzyGrid::new(GridConfig {
+            decay: 1.0,
+            ..GridConfig::default()
+        })
+        .unwrap();
+        let mut scan = Scan::with_capacity(361);
+        let pose = Pose2::new(0.013, -0.007, std::f64::consts::FRAC_PI_2);
+        wall_scan(&model, &pose, 3.0, &mut scan);
+        grid.update(&scan, &pose).unwrap();
+        let c = 0.05;
+        let mut checked = 0;
+        for i in -50..50 {
+            for j in 0..60 {
+                let centre = Vector2::new((i as f64 + 0.5) * c, (j as f64 + 0.5) * c);
+                let d = centre - pose.translation();
+                // On beams that reach the wall within 8 m (the others carry no reading here),
+                // beyond the first cell, and short of the empty region's end (3 m minus the
+                // stand-off and the taper).
+                if d.y < 0.45 * d.norm() || d.norm() < 2.0 * c || centre.y > 3.0 - 0.25 - 2.0 * c {
+                    continue;
+                }
+                checked += 1;
+                assert!(grid.sets_at(&centre).empty > 0.3, "hole at {centre}");
+            }
+        }
+        assert!(checked > 4000, "{checked}");
     }
 
     #[test]
