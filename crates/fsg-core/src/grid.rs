@@ -305,6 +305,7 @@ pub struct FuzzyGrid {
     /// Memberships `[E^k, O^k]` of the current pose, quantised to 1/255, and the cells they touch.
     pose: Vec<[u8; 2]>,
     touched: Vec<u32>,
+    touched_len: usize,
     lambda_is_one: bool,
     /// The Dombi generator of each quantised membership.
     lut: [f64; 256],
@@ -337,7 +338,9 @@ impl FuzzyGrid {
             z: vec![[0.0; 2]; cells],
             scale: 1.0,
             pose: vec![[0; 2]; cells],
-            touched: Vec::with_capacity(cells),
+            // One spare entry: `mark` writes one past the touched cells.
+            touched: vec![0; cells + 1],
+            touched_len: 0,
             lambda_is_one,
             lut,
             updates: 0,
@@ -498,16 +501,16 @@ impl FuzzyGrid {
         self.set_origin(want);
     }
 
-    /// `X^k ← max(X^k, q)` for set `set` (0 = E, 1 = O) of cell `slot`.
+    /// `X^k ← max(X^k, q)` for set `set` (0 = E, 1 = O) of cell `slot`. Branch-free: whether a
+    /// cell is touched for the first time in this pose is unpredictable near the sensor, so the
+    /// slot is always written at the end of the touched list, which only grows on a first touch.
     #[inline]
     fn mark(&mut self, slot: usize, set: usize, q: u8) {
         let cell = &mut self.pose[slot];
-        if q > cell[set] {
-            if cell[0] == 0 && cell[1] == 0 {
-                self.touched.push(slot as u32);
-            }
-            cell[set] = q;
-        }
+        let first = (cell[0] | cell[1]) == 0 && q > 0;
+        cell[set] = cell[set].max(q);
+        self.touched[self.touched_len] = slot as u32;
+        self.touched_len += usize::from(first);
     }
 
     /// Distance along direction `u` from `o` (inside the window) to the window's border (m).
@@ -713,7 +716,7 @@ impl FuzzyGrid {
         }
         // O ← O ∪ O^k, E ← E ∪ (E^k ∩ ¬O^k), in the Dombi generator domain.
         let inv_scale = 1.0 / self.scale;
-        for i in 0..self.touched.len() {
+        for i in 0..self.touched_len {
             let slot = self.touched[i] as usize;
             let [e, o] = self.pose[slot];
             let e = e.min(255 - o);
@@ -722,7 +725,7 @@ impl FuzzyGrid {
             z[1] += (self.lut[o as usize] * inv_scale) as f32;
             self.pose[slot] = [0; 2];
         }
-        self.touched.clear();
+        self.touched_len = 0;
         self.updates += 1;
         Ok(())
     }
