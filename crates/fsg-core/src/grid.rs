@@ -313,6 +313,21 @@ pub struct FuzzyGrid {
 }
 
 thread_local! { #[allow(missing_docs)] pub static VISITS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) }; }
+/// `⌊x⌋` for |x| < 2⁶³ without a libm call (the baseline x86-64 target has no rounding
+/// instruction, and this runs for every footprint sample).
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    i - i64::from((i as f64) > x)
+}
+
+/// `⌈x⌉` for 0 ≤ x < 2⁶⁴ (saturating; NaN gives 0).
+#[inline]
+fn ceil_usize(x: f64) -> usize {
+    let i = x as usize;
+    i + usize::from((i as f64) < x)
+}
+
 /// Renormalise the lazy decay before the stored values grow past this factor.
 const MIN_SCALE: f64 = 1e-20;
 
@@ -400,12 +415,12 @@ impl FuzzyGrid {
     #[inline]
     fn slot_at(&self, p: &Vector2<f64>) -> Option<usize> {
         let org = self.origin?;
-        let ix = (p.x * self.inv_cell).floor();
-        let iy = (p.y * self.inv_cell).floor();
-        if !(ix.is_finite() && iy.is_finite()) {
+        let (fx, fy) = (p.x * self.inv_cell, p.y * self.inv_cell);
+        // Finite and far inside the i64 range (beyond ±1e15 cells it is outside any window).
+        if !(fx.abs() < 1e15 && fy.abs() < 1e15) {
             return None;
         }
-        let (ix, iy) = (ix as i64, iy as i64);
+        let (ix, iy) = (floor_i64(fx), floor_i64(fy));
         let n = self.n as i64;
         if ix < org[0] || iy < org[1] || ix >= org[0] + n || iy >= org[1] + n {
             return None;
@@ -540,8 +555,8 @@ impl FuzzyGrid {
         let c = self.cell;
         let n = self.n;
         let p0 = o + u * start;
-        let ix = (p0.x * self.inv_cell).floor() as i64;
-        let iy = (p0.y * self.inv_cell).floor() as i64;
+        let ix = floor_i64(p0.x * self.inv_cell);
+        let iy = floor_i64(p0.y * self.inv_cell);
         let axis = |u: f64, o: f64, i: i64| -> (i64, f64, f64) {
             if u > 0.0 {
                 (1, c / u, start + ((i + 1) as f64 * c - o) / u)
@@ -615,9 +630,9 @@ impl FuzzyGrid {
         width: f64,
     ) {
         let h = 0.5 * self.cell;
-        let radial = ((2.0 * half_width / h).ceil() as usize).max(1) + 1;
+        let radial = ceil_usize(2.0 * half_width / h).max(1) + 1;
         let inv_radial = 1.0 / radial as f64;
-        let lateral = ((r * width / h).ceil() as usize).clamp(1, 64);
+        let lateral = ceil_usize(r * width / h).clamp(1, 64);
         let k_o = self.config.k_occupied;
         let normal = Vector2::new(-u.y, u.x);
         for l in 0..lateral {
@@ -826,6 +841,18 @@ mod tests {
             let z = g.generator(a) + g.generator(b);
             let q = z.powf(1.0 / lambda);
             assert!((q / (1.0 + q) - dombi_union(a, b, lambda)).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn fast_floor_and_ceil_agree_with_libm() {
+        for x in [
+            -3.5, -3.0, -2.999, -0.2, -0.0, 0.0, 0.2, 1.0, 1.5, 7.9999, 123456.7,
+        ] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+            if x >= 0.0 {
+                assert_eq!(ceil_usize(x), x.ceil() as usize, "{x}");
+            }
         }
     }
 
