@@ -25,6 +25,10 @@
 //!   within a cell diagonal of the surface over that distance, so nearer cells may contain the
 //!   surface itself. Before the stand-off, `g_E` tapers quadratically to 0 over one cell (the
 //!   shape of the reconstruction), and is 1 before that.
+//! * Near the sensor consecutive beams are closer than a cell: beam i starts its empty ray at
+//!   `0.7 c / (2^(tz(i)+1) Δφ)` (tz = trailing zeros of i), so that the active rays are never
+//!   more than 0.7 cells apart; every cell between two of them is still crossed (a cell is at
+//!   least c wide in every direction), with far fewer visits.
 //! * **No return** (no echo / out of range): E only, up to `no_return_range_m` (a dark surface
 //!   may not return at long range), with `g_E = 1` on the cells wholly inside it.
 //! * Other invalid readings (dazzle, too close, not finite) carry no information.
@@ -301,6 +305,7 @@ pub struct FuzzyGrid {
     /// Memberships `[E^k, O^k]` of the current pose, quantised to 1/255, and the cells they touch.
     pose: Vec<[u8; 2]>,
     touched: Vec<u32>,
+    touched_len: usize,
     lambda_is_one: bool,
     /// The Dombi generator of each quantised membership.
     lut: [f64; 256],
@@ -308,6 +313,21 @@ pub struct FuzzyGrid {
 }
 
 thread_local! { #[allow(missing_docs)] pub static VISITS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) }; }
+/// `⌊x⌋` for |x| < 2⁶³ without a libm call (the baseline x86-64 target has no rounding
+/// instruction, and this runs for every footprint sample).
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    i - i64::from((i as f64) > x)
+}
+
+/// `⌈x⌉` for 0 ≤ x < 2⁶⁴ (saturating; NaN gives 0).
+#[inline]
+fn ceil_usize(x: f64) -> usize {
+    let i = x as usize;
+    i + usize::from((i as f64) < x)
+}
+
 /// Renormalise the lazy decay before the stored values grow past this factor.
 const MIN_SCALE: f64 = 1e-20;
 
@@ -333,7 +353,9 @@ impl FuzzyGrid {
             z: vec![[0.0; 2]; cells],
             scale: 1.0,
             pose: vec![[0; 2]; cells],
-            touched: Vec::with_capacity(cells),
+            // One spare entry: `mark` writes one past the touched cells.
+            touched: vec![0; cells + 1],
+            touched_len: 0,
             lambda_is_one,
             lut,
             updates: 0,
@@ -393,12 +415,12 @@ impl FuzzyGrid {
     #[inline]
     fn slot_at(&self, p: &Vector2<f64>) -> Option<usize> {
         let org = self.origin?;
-        let ix = (p.x * self.inv_cell).floor();
-        let iy = (p.y * self.inv_cell).floor();
-        if !(ix.is_finite() && iy.is_finite()) {
+        let (fx, fy) = (p.x * self.inv_cell, p.y * self.inv_cell);
+        // Finite and far inside the i64 range (beyond ±1e15 cells it is outside any window).
+        if !(fx.abs() < 1e15 && fy.abs() < 1e15) {
             return None;
         }
-        let (ix, iy) = (ix as i64, iy as i64);
+        let (ix, iy) = (floor_i64(fx), floor_i64(fy));
         let n = self.n as i64;
         if ix < org[0] || iy < org[1] || ix >= org[0] + n || iy >= org[1] + n {
             return None;
@@ -494,16 +516,16 @@ impl FuzzyGrid {
         self.set_origin(want);
     }
 
-    /// `X^k ← max(X^k, q)` for set `set` (0 = E, 1 = O) of cell `slot`.
+    /// `X^k ← max(X^k, q)` for set `set` (0 = E, 1 = O) of cell `slot`. Branch-free: whether a
+    /// cell is touched for the first time in this pose is unpredictable near the sensor, so the
+    /// slot is always written at the end of the touched list, which only grows on a first touch.
     #[inline]
     fn mark(&mut self, slot: usize, set: usize, q: u8) {
         let cell = &mut self.pose[slot];
-        if q > cell[set] {
-            if cell[0] == 0 && cell[1] == 0 {
-                self.touched.push(slot as u32);
-            }
-            cell[set] = q;
-        }
+        let first = (cell[0] | cell[1]) == 0 && q > 0;
+        cell[set] = cell[set].max(q);
+        self.touched[self.touched_len] = slot as u32;
+        self.touched_len += usize::from(first);
     }
 
     /// Distance along direction `u` from `o` (inside the window) to the window's border (m).
@@ -533,8 +555,8 @@ impl FuzzyGrid {
         let c = self.cell;
         let n = self.n;
         let p0 = o + u * start;
-        let ix = (p0.x * self.inv_cell).floor() as i64;
-        let iy = (p0.y * self.inv_cell).floor() as i64;
+        let ix = floor_i64(p0.x * self.inv_cell);
+        let iy = floor_i64(p0.y * self.inv_cell);
         let axis = |u: f64, o: f64, i: i64| -> (i64, f64, f64) {
             if u > 0.0 {
                 (1, c / u, start + ((i + 1) as f64 * c - o) / u)
@@ -608,9 +630,9 @@ impl FuzzyGrid {
         width: f64,
     ) {
         let h = 0.5 * self.cell;
-        let radial = ((2.0 * half_width / h).ceil() as usize).max(1) + 1;
+        let radial = ceil_usize(2.0 * half_width / h).max(1) + 1;
         let inv_radial = 1.0 / radial as f64;
-        let lateral = ((r * width / h).ceil() as usize).clamp(1, 64);
+        let lateral = ceil_usize(r * width / h).clamp(1, 64);
         let k_o = self.config.k_occupied;
         let normal = Vector2::new(-u.y, u.x);
         for l in 0..lateral {
@@ -671,7 +693,8 @@ impl FuzzyGrid {
         // `0.7 c/(2^(tz(i)+1) Δφ)` (tz: trailing zeros of i), so that the active beams are never
         // more than 0.7 cells apart. A cell (of width ≥ c in every direction) lying between two
         // of them is still crossed by one, with far fewer visits.
-        let dense = 0.35 * c / scan.angle_increment.abs().max(1e-9);
+        let inc = scan.angle_increment.abs();
+        let dense = if inc > 0.0 { 0.35 * c / inc } else { 0.0 };
         let step_cs = scan.angle_increment.sin_cos();
         let mut prev: Option<(f64, Vector2<f64>)> = None;
         for (i, beam) in scan.beams().iter().enumerate() {
@@ -708,7 +731,7 @@ impl FuzzyGrid {
         }
         // O ← O ∪ O^k, E ← E ∪ (E^k ∩ ¬O^k), in the Dombi generator domain.
         let inv_scale = 1.0 / self.scale;
-        for i in 0..self.touched.len() {
+        for i in 0..self.touched_len {
             let slot = self.touched[i] as usize;
             let [e, o] = self.pose[slot];
             let e = e.min(255 - o);
@@ -717,7 +740,7 @@ impl FuzzyGrid {
             z[1] += (self.lut[o as usize] * inv_scale) as f32;
             self.pose[slot] = [0; 2];
         }
-        self.touched.clear();
+        self.touched_len = 0;
         self.updates += 1;
         Ok(())
     }
@@ -822,6 +845,18 @@ mod tests {
     }
 
     #[test]
+    fn fast_floor_and_ceil_agree_with_libm() {
+        for x in [
+            -3.5, -3.0, -2.999, -0.2, -0.0, 0.0, 0.2, 1.0, 1.5, 7.9999, 123456.7,
+        ] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+            if x >= 0.0 {
+                assert_eq!(ceil_usize(x), x.ceil() as usize, "{x}");
+            }
+        }
+    }
+
+    #[test]
     fn derived_sets_follow_eqs_5_and_6() {
         let s = CellSets::from_memberships(0.2, 0.9);
         assert!((s.ambiguous - 0.2).abs() < 1e-15);
@@ -886,6 +921,39 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn one_scan_marks_every_cell_in_front_of_a_wall_empty() {
+        // The multi-resolution start of the empty rays leaves no hole: one scan of a wall 3 m
+        // ahead marks every cell wholly inside the field of view, short of the stand-off, empty.
+        let model = SensorModel::default();
+        let mut grid = FuzzyGrid::new(GridConfig {
+            decay: 1.0,
+            ..GridConfig::default()
+        })
+        .unwrap();
+        let mut scan = Scan::with_capacity(361);
+        let pose = Pose2::new(0.013, -0.007, std::f64::consts::FRAC_PI_2);
+        wall_scan(&model, &pose, 3.0, &mut scan);
+        grid.update(&scan, &pose).unwrap();
+        let c = 0.05;
+        let mut checked = 0;
+        for i in -50..50 {
+            for j in 0..60 {
+                let centre = Vector2::new((i as f64 + 0.5) * c, (j as f64 + 0.5) * c);
+                let d = centre - pose.translation();
+                // On beams that reach the wall within 8 m (the others carry no reading here),
+                // beyond the first cell, and short of the empty region's end (3 m minus the
+                // stand-off and the taper).
+                if d.y < 0.45 * d.norm() || d.norm() < 2.0 * c || centre.y > 3.0 - 0.25 - 2.0 * c {
+                    continue;
+                }
+                checked += 1;
+                assert!(grid.sets_at(&centre).empty > 0.3, "hole at {centre}");
+            }
+        }
+        assert!(checked > 4000, "{checked}");
     }
 
     #[test]
