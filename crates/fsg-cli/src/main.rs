@@ -166,11 +166,26 @@ fn replay(
         RangeModeArg::Cm80 => RangeMode::Cm80,
     };
     config.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(feature_every);
+    // The first scans give the log's scan rate, to which the grid's per-update evidence is scaled.
+    let mut records = reader.by_ref().filter_map(|rec| match rec {
+        Ok(LogRecord::Scan(scan)) => Some(Ok(scan)),
+        Ok(_) => None,
+        Err(e) => Some(Err(e)),
+    });
+    let mut head = Vec::new();
+    for rec in records.by_ref() {
+        head.push(rec);
+        if head.len() >= RATE_PROBE_SCANS {
+            break;
+        }
+    }
+    let rate = scan_rate_hz(head.iter().filter_map(|r| r.as_ref().ok()).map(|s| s.stamp));
+    config.grid = config.grid.scaled_to_rate(rate);
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
     let t0 = std::time::Instant::now();
-    while let Some(rec) = reader.next_record() {
-        let rec = match rec {
+    for rec in head.into_iter().chain(records) {
+        let scan = match rec {
             Ok(r) => r,
             Err(e) => {
                 bad_records += 1;
@@ -180,7 +195,6 @@ fn replay(
                 continue;
             }
         };
-        let LogRecord::Scan(scan) = rec else { continue };
         let r = match runner.as_mut() {
             Some(r) => r,
             None => {
@@ -233,6 +247,24 @@ fn replay(
         out.display()
     );
     Ok(())
+}
+
+/// Scans read ahead to measure a log's scan rate.
+const RATE_PROBE_SCANS: usize = 50;
+
+/// Median scan rate (Hz) of a sequence of stamps (s); NaN when it cannot be told.
+fn scan_rate_hz(stamps: impl Iterator<Item = f64>) -> f64 {
+    let stamps: Vec<f64> = stamps.collect();
+    let mut dt: Vec<f64> = stamps
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if dt.is_empty() {
+        return f64::NAN;
+    }
+    dt.sort_by(f64::total_cmp);
+    1.0 / dt[dt.len() / 2]
 }
 
 /// The relations metric of the estimate and of the odometry.

@@ -232,11 +232,19 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String
     write_json(&dir.join("map.json"), &map_json(&r.map))?;
     let s = summary(r);
     write_json(&dir.join("summary.json"), &s)?;
+    let sigma_of = |index: u64| {
+        r.estimates.iter().find(|e| e.index == index).map(|e| {
+            let c = e.covariance;
+            [c[(0, 0)].sqrt(), c[(1, 1)].sqrt(), c[(2, 2)].sqrt()]
+        })
+    };
     let steps: Vec<Value> = r
         .ekf_steps
         .iter()
         .map(|e| {
             json!({
+                "pose_sigma": sigma_of(e.index),
+                "wlsm_increments": e.wlsm_increments, "fallback_increments": e.fallback_increments,
                 "scan": e.index, "stamp": e.stamp,
                 "observations": e.update.observations, "matched": e.update.matched,
                 "matching_ratio": e.update.matching_ratio, "map_size": e.update.map_size,

@@ -161,6 +161,11 @@ pub fn run_simulation(
     config.sensor = scenario.sensor;
     config.mount = scenario.mount;
     config.odometry = scenario.nominal_odometry;
+    // The grid's evidence parameters are per update: keep the evidence per second of the
+    // default (set for the LMS 200's 37.5 Hz) at the scenario's delivered rate.
+    config.grid = config
+        .grid
+        .scaled_to_rate(scenario.effective_scan_rate_hz());
     let mut runner = Runner::new(config, &scenario.name)?;
     let mut frame = Frame::with_capacity(scenario.sensor.variant.beam_count());
     let mut truth = Truth::default();
