@@ -2,38 +2,14 @@
 
 mod ekf_world;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use ekf_world::*;
 use fsg_core::ekf::{EkfConfig, EkfSlam, FeatureValidation};
 use fsg_core::Segment;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: fsg_tests::CountingAllocator = fsg_tests::CountingAllocator;
 
 #[test]
 fn predict_and_update_allocate_nothing_after_construction() {
@@ -56,7 +32,7 @@ fn predict_and_update_allocate_nothing_after_construction() {
         let mut obs: Vec<Segment> = Vec::with_capacity(64);
         let (mut matched, mut added) = (0, 0);
         // Counted from the very first step: augmentation, JCBB, update, pruning included.
-        let before = ALLOCS.load(Ordering::SeqCst);
+        let before = fsg_tests::allocations();
         for k in 0..2 * PER_LOOP {
             let x = true_pose(k, PER_LOOP);
             if k > 0 {
@@ -69,7 +45,7 @@ fn predict_and_update_allocate_nothing_after_construction() {
             matched += r.matched;
             added += r.added;
         }
-        let n = ALLOCS.load(Ordering::SeqCst) - before;
+        let n = fsg_tests::allocations() - before;
         assert_eq!(n, 0, "{n} allocations in 120 EKF steps ({validation:?})");
         assert!(matched > 400 && added >= 9, "{matched} {added}");
     }

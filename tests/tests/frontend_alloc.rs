@@ -4,34 +4,13 @@
 
 mod frontend_common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use frontend_common::SimScans;
 use fsg_core::grid::{FuzzyGrid, GridConfig};
 use fsg_core::{Extractor, ExtractorConfig, Pose2, Scan, SegmentBuffer};
 use fsg_sim::Scenario;
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: fsg_tests::CountingAllocator = fsg_tests::CountingAllocator;
 
 #[test]
 fn fsg_update_clustering_and_extraction_allocate_nothing_per_scan() {
@@ -63,9 +42,9 @@ fn fsg_update_clustering_and_extraction_allocate_nothing_per_scan() {
         }
     };
     process(&prepared[..20], &mut segments);
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = fsg_tests::allocations();
     process(&prepared[20..], &mut segments);
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = fsg_tests::allocations();
     assert!(before > 0, "the counter counts (construction allocated)");
     assert!(segments > 500, "the scans give segments: {segments}");
     assert_eq!(

@@ -1,39 +1,13 @@
 //! The whole per-scan path allocates nothing after construction: sensor conversion, the FSG,
 //! WLSM and the alternative odometry, extraction and the EKF step.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use fsg_core::{Pipeline, PipelineConfig};
 use fsg_sim::{Frame, Scenario, Simulator};
 
-struct Counting;
-
-thread_local! {
-    // Per thread: the tests run in parallel and only this thread's allocations count.
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.with(|n| n.set(n.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.with(|n| n.set(n.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: fsg_tests::CountingAllocator = fsg_tests::CountingAllocator;
+
+use fsg_tests::allocations;
 
 fn check(config: PipelineConfig, lidar_only: bool) {
     let scenario = Scenario::preset("corridor-people").unwrap();

@@ -1,12 +1,31 @@
 //! `next_frame` allocates nothing after the first frame (counting global allocator).
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 
 use fsg_sim::{Frame, Scenario, Simulator};
 
 struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+/// Allocations of this thread only: the test harness allocates in its own threads meanwhile.
+struct ThreadCount;
+
+thread_local! {
+    static THREAD_ALLOCS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+impl ThreadCount {
+    fn fetch_add(&self, n: usize, _: Ordering) {
+        THREAD_ALLOCS.with(|c| c.set(c.get() + n));
+    }
+    fn load(&self, _: Ordering) -> usize {
+        THREAD_ALLOCS.with(std::cell::Cell::get)
+    }
+    fn store(&self, v: usize, _: Ordering) {
+        THREAD_ALLOCS.with(|c| c.set(v));
+    }
+}
+
+static ALLOCS: ThreadCount = ThreadCount;
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
