@@ -129,3 +129,24 @@ fn same_input_same_bits() {
         assert_eq!(p.phi.to_bits(), q.phi.to_bits());
     }
 }
+
+#[test]
+fn the_grid_keeps_walking_people_out_of_scan_matching() {
+    // People walking along the corridor would drag the matched translation with them; the
+    // free-space veto leaves their returns out of WLSM.
+    let with_veto = run("corridor-people", 1, PipelineConfig::paper());
+    let without = run(
+        "corridor-people",
+        1,
+        PipelineConfig {
+            free_space_veto: 2.0,
+            ..PipelineConfig::paper()
+        },
+    );
+    eprintln!(
+        "rms with the veto {:.3} m, without {:.3} m",
+        with_veto.rms_translation_m, without.rms_translation_m
+    );
+    assert!(with_veto.rms_translation_m < 0.5 * without.rms_translation_m);
+    assert!(with_veto.rms_translation_m < 0.4);
+}

@@ -99,6 +99,15 @@ pub struct PipelineConfig {
     pub wlsm: WlsmConfig,
     /// Alternative odometry (paper mode).
     pub altodom: AltOdomConfig,
+    /// Scan matching leaves out the beams whose end point falls in a cell that the support grid
+    /// holds as empty with μ_E at least this (dimensionless; > 1 disables). The paper's FSG rejects
+    /// dynamic objects from the features; the same grid keeps them out of WLSM (`algorithms.md`
+    /// §4.4, item 3): a return from space seen free before comes from something that moved in.
+    /// Without it, people walking along a corridor drag the matched translation with them (the
+    /// `corridor-people` scenario: 1 m of drift over 23 m, against 1 cm without people).
+    /// Default 0.5: half way to certainty; static surfaces never get empty evidence, because
+    /// the grid's empty region stops short of every hit by its stand-off.
+    pub free_space_veto: f64,
     /// EKF-SLAM.
     pub ekf: EkfConfig,
 }
@@ -117,6 +126,7 @@ impl Default for PipelineConfig {
             extractor: ExtractorConfig::default(),
             wlsm: WlsmConfig::default(),
             altodom: AltOdomConfig::default(),
+            free_space_veto: 0.5,
             ekf: EkfConfig::default(),
         }
     }
@@ -183,6 +193,12 @@ impl PipelineConfig {
         self.extractor.validate()?;
         self.wlsm.validate()?;
         self.altodom.validate()?;
+        if !(self.free_space_veto.is_finite() && self.free_space_veto > 0.0) {
+            return Err(ConfigError::new(
+                "pipeline.free_space_veto",
+                "must be finite and > 0 (above 1 disables it)",
+            ));
+        }
         self.ekf.validate()?;
         if self.mode == Mode::Baseline && self.extractor.use_support {
             return Err(ConfigError::new(
@@ -308,6 +324,8 @@ pub struct Pipeline {
     model: SensorModel,
     scan: Scan,
     feature_scan: Scan,
+    /// The current scan without the beams that end in free space, for scan matching.
+    match_scan: Scan,
     grid: FuzzyGrid,
     extractor: Extractor,
     segments: SegmentBuffer,
@@ -325,8 +343,10 @@ pub struct Pipeline {
     wheel_chain: (Pose2, Matrix3<f64>),
     /// Travel schedule: motion since the last feature scan, by the best increments (m, rad).
     travel: (f64, f64),
-    /// Pose of the previous scan in W (for the travel schedule and the lidar-only extrapolation).
+    /// Pose of the previous scan in W (for the travel schedule and the free-space veto).
     last_pose: Pose2,
+    /// Motion between the two previous scans (the free-space veto's guess without odometry).
+    last_step: Pose2,
 }
 
 impl Pipeline {
@@ -348,6 +368,7 @@ impl Pipeline {
             model,
             scan: Scan::with_capacity(config.max_beams),
             feature_scan: Scan::with_capacity(config.max_beams),
+            match_scan: Scan::with_capacity(config.max_beams),
             grid: FuzzyGrid::new(config.grid)?,
             extractor: Extractor::new(config.extractor, config.max_beams)?,
             segments: SegmentBuffer::with_capacity(config.max_segments),
@@ -362,6 +383,7 @@ impl Pipeline {
             wheel_chain: (Pose2::IDENTITY, Matrix3::zeros()),
             travel: (0.0, 0.0),
             last_pose: Pose2::IDENTITY,
+            last_step: Pose2::IDENTITY,
             config,
         })
     }
@@ -549,9 +571,31 @@ impl Pipeline {
 
     fn note_motion(&mut self, pose: &Pose2) {
         let d = self.last_pose.between(pose);
+        self.last_step = d;
         self.travel.0 += d.translation().norm();
         self.travel.1 += d.phi.abs();
         self.last_pose = *pose;
+    }
+
+    /// Copies the scan for matching, leaving out the beams that end in cells the grid holds as
+    /// empty. The scan is placed at the previous scan's pose moved by the wheel increment, or by
+    /// the last motion when there is no odometry: the grid's stand-off in front of surfaces
+    /// (decimetres) is far larger than the error of that guess.
+    fn veto_free_space(&mut self, wheel: Option<Pose2>) {
+        self.match_scan.copy_from(&self.scan);
+        if self.config.free_space_veto > 1.0 || self.grid.updates() == 0 {
+            return;
+        }
+        let pose = self.last_pose.compose(&wheel.unwrap_or(self.last_step));
+        for (i, b) in self.scan.beams().iter().enumerate() {
+            if b.is_valid()
+                && self.grid.sets_at(&pose.transform_point(&b.point)).empty
+                    >= self.config.free_space_veto
+            {
+                self.match_scan
+                    .invalidate(i, crate::sensor::InvalidReading::InFreeSpace);
+            }
+        }
     }
 
     fn process_paper(
@@ -560,9 +604,10 @@ impl Pipeline {
         wheel: Option<(Pose2, Matrix3<f64>)>,
     ) -> Result<StepOutput, PipelineError> {
         let mut out = StepOutput::default();
+        self.veto_free_space(wheel.map(|w| w.0));
         let report = self
             .altodom
-            .push(&self.scan, role, wheel)
+            .push(&self.match_scan, role, wheel)
             .map_err(PipelineError::AltOdom)?;
         out.increment_source = report.source;
         if role == ScanRole::Feature {

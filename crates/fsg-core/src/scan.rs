@@ -164,6 +164,27 @@ impl Scan {
         Ok(())
     }
 
+    /// Makes this scan a copy of `other` without allocating when the capacity suffices (it
+    /// grows otherwise, as `Vec::extend_from_slice` does).
+    pub fn copy_from(&mut self, other: &Scan) {
+        self.stamp = other.stamp;
+        self.angle_increment = other.angle_increment;
+        self.mount = other.mount;
+        self.valid = other.valid;
+        self.beams.clear();
+        self.beams.extend_from_slice(&other.beams);
+    }
+
+    /// Marks beam `i` invalid for `reason` (no effect on an invalid beam or an index past the end).
+    pub fn invalidate(&mut self, i: usize, reason: InvalidReading) {
+        if let Some(b) = self.beams.get_mut(i) {
+            if b.status.is_ok() {
+                b.status = Err(reason);
+                self.valid -= 1;
+            }
+        }
+    }
+
     fn begin(&mut self, n: usize, stamp: f64, increment: f64) -> Result<(), ScanError> {
         if n == 0 {
             return Err(ScanError::Empty);
@@ -242,6 +263,32 @@ mod tests {
             scan.fill_from_words(&model, &mount, &[0u16; 400], 0.0),
             Err(ScanError::TooManyBeams { .. })
         ));
+    }
+
+    #[test]
+    fn copies_and_invalidation_keep_the_count() {
+        let model = SensorModel::default();
+        let mut a = Scan::with_capacity(3);
+        a.fill_from_ranges(
+            &model,
+            &Pose2::IDENTITY,
+            &[1.0f64, 2.0, f64::NAN],
+            0.0,
+            0.1,
+            4.0,
+        )
+        .unwrap();
+        let mut b = Scan::with_capacity(3);
+        b.copy_from(&a);
+        assert_eq!(b.beams(), a.beams());
+        assert_eq!((b.valid_count(), b.stamp), (2, 4.0));
+        b.invalidate(0, InvalidReading::InFreeSpace);
+        b.invalidate(0, InvalidReading::InFreeSpace);
+        b.invalidate(2, InvalidReading::InFreeSpace);
+        b.invalidate(9, InvalidReading::InFreeSpace);
+        assert_eq!(b.valid_count(), 1);
+        assert_eq!(b.beams()[0].status, Err(InvalidReading::InFreeSpace));
+        assert_eq!(b.beams()[2].status, Err(InvalidReading::NotFinite));
     }
 
     #[test]

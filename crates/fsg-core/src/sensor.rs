@@ -105,6 +105,10 @@ pub enum InvalidReading {
     NotFinite,
     /// A range below the configured minimum (the front screen, dirt).
     TooClose,
+    /// A range that ends in space the support grid holds as free: something that moved in, a
+    /// person or a mixed pixel. Set by the pipeline on the copy of a scan it matches
+    /// ([`crate::pipeline::PipelineConfig::free_space_veto`]), never by the sensor model.
+    InFreeSpace,
 }
 
 impl InvalidReading {
