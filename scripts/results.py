@@ -45,7 +45,7 @@ def svg_plot(series, title, ylabel, path):
            f'<text x="{m}" y="20" font-family="sans-serif" font-size="14">{title}</text>',
            f'<line x1="{m}" y1="{h-m}" x2="{w-m}" y2="{h-m}" stroke="black"/>',
            f'<line x1="{m}" y1="{m}" x2="{m}" y2="{h-m}" stroke="black"/>',
-           f'<text x="{m}" y="{h-m+30}" font-family="sans-serif" font-size="11">EKF step (scan index {x0:.0} to {x1:.0})</text>',
+           f'<text x="{m}" y="{h-m+30}" font-family="sans-serif" font-size="11">EKF step (scan index {x0:.0f} to {x1:.0f})</text>',
            f'<text x="5" y="{m-8}" font-family="sans-serif" font-size="11">{ylabel} (max {y1:.3g})</text>']
     for i, (label, colour, pts) in enumerate(series):
         d = " ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y in pts)
@@ -120,6 +120,19 @@ def main():
                   "| published: scan matching | about 0.220 | |", ""]
     else:
         lines += ["The Intel log was not found beside the repository (../shared/data/intel): skipped.", ""]
+    lines += ["## Reading these results", "",
+              "* The paper's Fig. 6 claim holds when \"dyn. obs.\" is 0 for the paper's system and not for the baseline: "
+              "with the FSG no observed (hence no map) segment comes from people or mixed pixels.",
+              "* Figs. 7–8 (poor odometry): compare matching ratio, map segments and trajectory error of the two systems on "
+              "`poor-odometry-loop`; `tests/tests/pipeline_paper_claims.rs` asserts them.",
+              "* Where the wheel odometry is good (`corridor-people`), the baseline's translation along the corridor is better "
+              "than the scan matcher's: WLSM is weakly constrained along a corridor, and the remaining error comes from a "
+              "few EKF steps with a wrong pairing of door jambs. Heading is better with WLSM everywhere.",
+              "* Not yet done: the Monte Carlo NEES of the pose over whole runs (the EKF tests show consistency early in a "
+              "run and over-confidence later, the known EKF-SLAM behaviour of Bailey et al. 2006).",
+              "* The Intel log is far from the published figures: the map fills its capacity of 1000 segments in the "
+              "cluttered lab, and long loops are not closed. Lidar-only operation diverges on this log (5 Hz scans, fast "
+              "turns).", ""]
     (DOCS / "results.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'results.md'}")
 
