@@ -1,0 +1,42 @@
+//! The whole pipeline per scan (sensor model, FSG, free-space veto, WLSM and the alternative
+//! odometry, extraction and the EKF step every 10th scan), averaged over whole simulated runs:
+//! one iteration is a complete run, its throughput the number of scans.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
+use fsg_core::{Pipeline, PipelineConfig};
+use fsg_sim::{Frame, Scenario, Simulator};
+
+fn frames(name: &str) -> (Scenario, Vec<Frame>) {
+    let scenario = Scenario::preset(name).unwrap();
+    let frames = Simulator::new(scenario.clone(), 1).run_all();
+    (scenario, frames)
+}
+
+fn pipeline(c: &mut Criterion) {
+    let mut g = c.benchmark_group("pipeline");
+    g.sample_size(10);
+    for name in ["corridor-people", "poor-odometry-loop"] {
+        let (scenario, frames) = frames(name);
+        g.throughput(Throughput::Elements(frames.len() as u64));
+        for (mode, base) in [("paper", PipelineConfig::paper()), ("baseline", PipelineConfig::baseline())] {
+            let mut config = base;
+            config.sensor = scenario.sensor;
+            config.mount = scenario.mount;
+            config.odometry = scenario.nominal_odometry;
+            config.grid = config.grid.scaled_to_rate(scenario.effective_scan_rate_hz());
+            g.bench_function(format!("{name}/{mode}"), |b| {
+                b.iter(|| {
+                    let mut p = Pipeline::new(config.clone()).unwrap();
+                    for f in &frames {
+                        black_box(p.step_words(&f.words, f.stamp, Some(f.odometry)).unwrap());
+                    }
+                    black_box(p.finish())
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, pipeline);
+criterion_main!(benches);
