@@ -18,12 +18,11 @@ fn pipeline(c: &mut Criterion) {
     for name in ["corridor-people", "poor-odometry-loop"] {
         let (scenario, frames) = frames(name);
         g.throughput(Throughput::Elements(frames.len() as u64));
-        for (mode, base) in [("paper", PipelineConfig::paper()), ("baseline", PipelineConfig::baseline())] {
-            let mut config = base;
-            config.sensor = scenario.sensor;
-            config.mount = scenario.mount;
-            config.odometry = scenario.nominal_odometry;
-            config.grid = config.grid.scaled_to_rate(scenario.effective_scan_rate_hz());
+        for (mode, base) in [
+            ("paper", PipelineConfig::paper()),
+            ("baseline", PipelineConfig::baseline()),
+        ] {
+            let config = scenario.configure(base);
             g.bench_function(format!("{name}/{mode}"), |b| {
                 b.iter(|| {
                     let mut p = Pipeline::new(config.clone()).unwrap();

@@ -11,9 +11,7 @@ use fsg_tests::allocations;
 
 fn check(config: PipelineConfig, lidar_only: bool) {
     let scenario = Scenario::preset("corridor-people").unwrap();
-    let mut config = config;
-    config.sensor = scenario.sensor;
-    config.mount = scenario.mount;
+    let config = scenario.configure(config);
     let mut sim = Simulator::new(scenario, 7);
     // Frames are generated up front: only the pipeline is measured.
     let mut frames = Vec::new();

@@ -10,13 +10,7 @@ use fsg_sim::{Frame, Scenario, Simulator};
 /// above the 99% χ²₃ bound.
 fn run_nees(seed: u64, base: PipelineConfig) -> (f64, f64) {
     let scenario = Scenario::preset("poor-odometry-loop").unwrap();
-    let mut config = base;
-    config.sensor = scenario.sensor;
-    config.mount = scenario.mount;
-    config.odometry = scenario.nominal_odometry;
-    config.grid = config
-        .grid
-        .scaled_to_rate(scenario.effective_scan_rate_hz());
+    let config = scenario.configure(base);
     let mut pipeline = Pipeline::new(config).unwrap();
     let mut sim = Simulator::new(scenario, seed);
     let mut frame = Frame::default();

@@ -14,11 +14,9 @@ struct Outcome {
 }
 
 /// Runs a preset through a pipeline and scores it against the simulator's truth.
-fn run(preset: &str, seed: u64, mut config: PipelineConfig) -> Outcome {
+fn run(preset: &str, seed: u64, config: PipelineConfig) -> Outcome {
     let scenario = Scenario::preset(preset).unwrap();
-    config.sensor = scenario.sensor;
-    config.mount = scenario.mount;
-    config.odometry = scenario.nominal_odometry;
+    let config = scenario.configure(config);
     let mut pipeline = Pipeline::new(config).unwrap();
     let mut sim = Simulator::new(scenario, seed);
     let mut frame = Frame::default();

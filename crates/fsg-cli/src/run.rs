@@ -154,18 +154,11 @@ impl Runner {
 /// `keep_odometry_model`).
 pub fn run_simulation(
     mut sim: Simulator,
-    mut config: PipelineConfig,
+    config: PipelineConfig,
     use_odometry: bool,
 ) -> Result<RunResult, String> {
     let scenario = sim.scenario().clone();
-    config.sensor = scenario.sensor;
-    config.mount = scenario.mount;
-    config.odometry = scenario.nominal_odometry;
-    // The grid's evidence parameters are per update: keep the evidence per second of the
-    // default (set for the LMS 200's 37.5 Hz) at the scenario's delivered rate.
-    config.grid = config
-        .grid
-        .scaled_to_rate(scenario.effective_scan_rate_hz());
+    let config = scenario.configure(config);
     let mut runner = Runner::new(config, &scenario.name)?;
     let mut frame = Frame::with_capacity(scenario.sensor.variant.beam_count());
     let mut truth = Truth::default();

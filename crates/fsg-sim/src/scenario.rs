@@ -3,7 +3,7 @@
 
 use fsg_core::odometry::{OdometryNoise, SystematicErrors};
 use fsg_core::sensor::MIRROR_PERIOD_S;
-use fsg_core::{ConfigError, Pose2, SensorConfig};
+use fsg_core::{ConfigError, PipelineConfig, Pose2, SensorConfig};
 
 use crate::people::Person;
 use crate::trajectory::Path;
@@ -183,5 +183,18 @@ impl Scenario {
     pub fn effective_scan_rate_hz(&self) -> f64 {
         native_scan_rate_hz(self.sensor.variant.resolution.revolutions())
             / f64::from(self.decimation())
+    }
+
+    /// `config` set up for this scenario: its scanner, mount and nominal odometry model, and the
+    /// grid's evidence scaled to the delivered scan rate (the grid defaults are per update at
+    /// 37.5 Hz).
+    pub fn configure(&self, config: PipelineConfig) -> PipelineConfig {
+        PipelineConfig {
+            sensor: self.sensor,
+            mount: self.mount,
+            odometry: self.nominal_odometry,
+            grid: config.grid.scaled_to_rate(self.effective_scan_rate_hz()),
+            ..config
+        }
     }
 }
