@@ -1,0 +1,60 @@
+//! Command-line values shared by several subcommands.
+
+use fsg_core::sensor::RangeMode;
+use fsg_core::PipelineConfig;
+
+/// Which system runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModeArg {
+    /// The paper's system: FSG-supported extraction and WLSM odometry.
+    Paper,
+    /// The baseline: split-and-merge on raw scans and wheel odometry.
+    Baseline,
+}
+
+/// Range mode of a scanner, as on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RangeModeArg {
+    /// 8 m, mm.
+    #[value(name = "8m")]
+    Mm8,
+    /// 16 m, mm.
+    #[value(name = "16m")]
+    Mm16,
+    /// 32 m, mm.
+    #[value(name = "32m")]
+    Mm32,
+    /// 80 m, cm.
+    #[value(name = "80m")]
+    Cm80,
+}
+
+impl RangeModeArg {
+    /// The sensor model's range mode.
+    pub fn range_mode(self) -> RangeMode {
+        match self {
+            RangeModeArg::Mm8 => RangeMode::Mm8,
+            RangeModeArg::Mm16 => RangeMode::Mm16,
+            RangeModeArg::Mm32 => RangeMode::Mm32,
+            RangeModeArg::Cm80 => RangeMode::Cm80,
+        }
+    }
+}
+
+/// The pipeline configuration of a system.
+pub fn base_config(mode: ModeArg) -> PipelineConfig {
+    match mode {
+        ModeArg::Paper => PipelineConfig::paper(),
+        ModeArg::Baseline => PipelineConfig::baseline(),
+    }
+}
+
+/// Refuses the baseline without odometry.
+pub fn check_lidar_only(mode: ModeArg, lidar_only: bool) -> Result<(), String> {
+    if lidar_only && mode == ModeArg::Baseline {
+        return Err(
+            "the baseline needs wheel odometry: --lidar-only goes with --mode paper".into(),
+        );
+    }
+    Ok(())
+}

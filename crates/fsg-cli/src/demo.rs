@@ -1,0 +1,42 @@
+//! `fsg-cli demo`: full SLAM on a built-in simulator scenario.
+
+use std::path::Path;
+
+use crate::args::{base_config, check_lidar_only, ModeArg};
+use crate::{output, run};
+use fsg_sim::{Scenario, Simulator};
+
+/// The preset called `name`, or an error listing the presets.
+pub fn preset(name: &str) -> Result<Scenario, String> {
+    Scenario::preset(name).ok_or_else(|| {
+        format!(
+            "unknown scenario {name:?}; known: {}",
+            fsg_sim::SCENARIOS.join(", ")
+        )
+    })
+}
+
+/// Runs the demo and writes the results folder.
+pub fn demo(
+    scenario: &str,
+    seed: u64,
+    mode: ModeArg,
+    lidar_only: bool,
+    out: &Path,
+) -> Result<(), String> {
+    let sc = preset(scenario)?;
+    check_lidar_only(mode, lidar_only)?;
+    let sim = Simulator::try_new(sc, seed).map_err(|e| e.to_string())?;
+    let result = run::run_simulation(sim, base_config(mode), !lidar_only)?;
+    let title = format!("fsgslam: {scenario} (seed {seed})");
+    let s = output::write_all(out, &result, &title)?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
+    );
+    println!(
+        "results in {}/ (trajectory.tum, map.json, map.svg, map.png, summary.json)",
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,194 @@
+//! `fsg-cli replay LOG`: SLAM offline on a log; writes the results folder.
+
+use std::path::{Path, PathBuf};
+
+use crate::args::{base_config, check_lidar_only, ModeArg, RangeModeArg};
+use crate::{output, run};
+use fsg_core::Pose2;
+use fsg_io::record::LogRecord;
+
+/// Arguments of `fsg-cli replay`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ReplayArgs {
+    /// The log: CARMEN (.clf, .clf.bz2, .clf.gz) or MCAP (.mcap: a `fsg-cli run --record`
+    /// recording of raw LMS 200 telegrams, or a ROS 2 log with LaserScan and Odometry/TF).
+    pub log: PathBuf,
+    /// Results folder.
+    #[arg(long, default_value = "out/replay")]
+    pub out: PathBuf,
+    /// Which system.
+    #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
+    pub mode: ModeArg,
+    /// Ignore the log's odometry (lidar-only; paper mode only).
+    #[arg(long)]
+    pub lidar_only: bool,
+    /// Range mode of the scanner that recorded the log: the error codes it marks as
+    /// invalid. Classic CARMEN logs of an LMS in cm mode carry 81.83 m for "no return".
+    /// (Raw telegram recordings carry their own.)
+    #[arg(long, value_enum, default_value_t = RangeModeArg::Cm80)]
+    pub range_mode: RangeModeArg,
+    /// Extract features every N scans.
+    #[arg(long, default_value_t = 10)]
+    pub feature_every: u32,
+    /// Ground-truth relations (Kümmerle et al. 2009) to evaluate the trajectory against;
+    /// by default `LOG`'s name with `.relations` in place of `.clf[.bz2|.gz]`, when it exists.
+    #[arg(long)]
+    pub relations: Option<PathBuf>,
+    /// LaserScan topic of a ROS 2 MCAP log (default: the only one).
+    #[arg(long)]
+    pub scan_topic: Option<String>,
+    /// Odometry topic of a ROS 2 MCAP log (default: the only nav_msgs/Odometry one, else /tf).
+    #[arg(long)]
+    pub odom_topic: Option<String>,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs `replay`.
+pub fn replay(a: &ReplayArgs) -> Result<(), String> {
+    check_lidar_only(a.mode, a.lidar_only)?;
+    replay_log(a)
+}
+
+fn replay_log(a: &ReplayArgs) -> Result<(), String> {
+    let log = &a.log;
+    let mut reader =
+        fsg_io::open_log(log, &fsg_io::OpenOptions::default()).map_err(|e| e.to_string())?;
+    let mut config = base_config(a.mode);
+    config.sensor.range_mode = a.range_mode.range_mode();
+    config.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(a.feature_every);
+    // The first scans give the log's scan rate, to which the grid's per-update evidence is scaled.
+    let mut records = reader.by_ref().filter_map(|rec| match rec {
+        Ok(LogRecord::Scan(scan)) => Some(Ok(scan)),
+        Ok(_) => None,
+        Err(e) => Some(Err(e)),
+    });
+    let mut head = Vec::new();
+    for rec in records.by_ref() {
+        head.push(rec);
+        if head.len() >= RATE_PROBE_SCANS {
+            break;
+        }
+    }
+    let rate = scan_rate_hz(head.iter().filter_map(|r| r.as_ref().ok()).map(|s| s.stamp));
+    config.grid = config.grid.scaled_to_rate(rate);
+    let mut runner: Option<run::Runner> = None;
+    let mut bad_records = 0usize;
+    let t0 = std::time::Instant::now();
+    for rec in head.into_iter().chain(records) {
+        let scan = match rec {
+            Ok(r) => r,
+            Err(e) => {
+                bad_records += 1;
+                if bad_records <= 5 {
+                    eprintln!("warning: {e}");
+                }
+                continue;
+            }
+        };
+        let r = match runner.as_mut() {
+            Some(r) => r,
+            None => {
+                // The laser offset of the log is the sensor mount.
+                config.mount = scan.laser_offset;
+                runner.insert(run::Runner::new(
+                    config.clone(),
+                    &log.display().to_string(),
+                )?)
+            }
+        };
+        let odo: Option<Pose2> = if a.lidar_only { None } else { scan.odom };
+        r.ranges(
+            &scan.ranges,
+            scan.angle_min,
+            scan.angle_increment,
+            scan.stamp,
+            odo,
+        );
+        let n = r.result.estimates.len();
+        if !a.quiet && n % 500 == 0 && n > 0 {
+            let el = t0.elapsed().as_secs_f64();
+            eprint!(
+                "\r{n} scans, {:.0} scans/s, map {} segments   ",
+                n as f64 / el,
+                r.pipeline.ekf().map().len()
+            );
+        }
+    }
+    if !a.quiet {
+        eprintln!();
+    }
+    let runner = runner.ok_or_else(|| format!("{}: no laser scan in the log", log.display()))?;
+    finish(runner, a, t0)
+}
+
+/// Finishes a replay: results folder, relations, summary on stdout.
+fn finish(runner: run::Runner, a: &ReplayArgs, t0: std::time::Instant) -> Result<(), String> {
+    let result = runner.finish();
+    let title = format!("fsgslam: {}", a.log.display());
+    let mut s = output::write_all(&a.out, &result, &title)?;
+    if let Some(path) = a.relations.clone().or_else(|| default_relations(&a.log)) {
+        s["relations"] = evaluate_relations(&path, &result)?;
+        let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
+        std::fs::write(a.out.join("summary.json"), text).map_err(|e| e.to_string())?;
+    }
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
+    );
+    eprintln!(
+        "{} scans in {:.1} s; results in {}/",
+        result.estimates.len(),
+        t0.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Scans read ahead to measure a log's scan rate.
+pub const RATE_PROBE_SCANS: usize = 50;
+
+/// Median scan rate (Hz) of a sequence of stamps (s); NaN when it cannot be told.
+pub fn scan_rate_hz(stamps: impl Iterator<Item = f64>) -> f64 {
+    let stamps: Vec<f64> = stamps.collect();
+    let mut dt: Vec<f64> = stamps
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if dt.is_empty() {
+        return f64::NAN;
+    }
+    dt.sort_by(f64::total_cmp);
+    1.0 / dt[dt.len() / 2]
+}
+
+/// The relations metric of the estimate and of the odometry.
+fn evaluate_relations(path: &Path, result: &run::RunResult) -> Result<serde_json::Value, String> {
+    use fsg_io::relations::{evaluate, read_relations, RelationsConfig, RelationsReport};
+    let rel = read_relations(path).map_err(|e| e.to_string())?;
+    let config = RelationsConfig::default();
+    let est = evaluate(&rel, &output::trajectory(result), &config).map_err(|e| e.to_string())?;
+    let odo = evaluate(&rel, &result.odometry, &config).map_err(|e| e.to_string())?;
+    eprintln!("relations, estimate: {est}");
+    eprintln!("relations, odometry: {odo}");
+    let js = |r: &RelationsReport| {
+        serde_json::json!({
+            "relations": r.errors.len(), "unmatched": r.unmatched.len(),
+            "translation_m": {"mean": r.translation_m.mean, "std": r.translation_m.std},
+            "rotation_deg": {"mean": r.rotation_deg.mean, "std": r.rotation_deg.std},
+        })
+    };
+    Ok(
+        serde_json::json!({ "file": path.display().to_string(), "estimate": js(&est), "odometry": js(&odo) }),
+    )
+}
+
+/// `intel.clf.bz2` → `intel.relations`, when that file exists.
+fn default_relations(log: &Path) -> Option<PathBuf> {
+    let name = log.file_name()?.to_str()?;
+    let stem = name.split(".clf").next()?;
+    let p = log.with_file_name(format!("{stem}.relations"));
+    p.exists().then_some(p)
+}
