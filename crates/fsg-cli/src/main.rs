@@ -4,12 +4,14 @@ mod args;
 mod decode;
 mod demo;
 mod emulate;
+mod live;
 mod lmsformat;
 mod output;
 mod picture;
 mod replay;
 mod run;
 mod sim_source;
+mod telegrams;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -53,6 +55,8 @@ enum Command {
     Scenarios,
     /// SLAM offline on a log (CARMEN .clf[.bz2|.gz], or .mcap); writes the results folder.
     Replay(replay::ReplayArgs),
+    /// SLAM live on an LMS 200 (or `fsg-cli emulate`); writes the results folder.
+    Run(live::RunArgs),
     /// Decodes a raw LMS 200 byte capture into JSON lines.
     Decode(decode::DecodeArgs),
     /// An emulated LMS 200 on a pseudo-terminal, scanning a simulator scenario.
@@ -86,6 +90,7 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Replay(a) => replay::replay(&a),
+        Command::Run(a) => live::run(&a),
         Command::Decode(a) => decode::run(&a).map_err(|e| e.to_string()),
         Command::Emulate {
             world,

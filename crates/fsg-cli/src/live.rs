@@ -1,0 +1,440 @@
+//! `fsg-cli run --port PATH`: SLAM live on an LMS 200 (or `fsg-cli emulate`).
+//!
+//! The `lms200` session (baud detection, target baud, variant, mm units, streaming) runs over
+//! the serial port in a loop like `lms200::driver::Driver`'s, with one addition: every byte
+//! read is also given to a second decoder, the *tap*, whose CRC-valid telegrams are what the
+//! pipeline is fed and what `--record` writes (see [`crate::telegrams`]). Feeding from the tap
+//! rather than from the session's measurement events is what makes a replay of the recording
+//! reproduce the run exactly: both apply [`telegrams::scan_words`] to the same telegram bytes
+//! with the same receive times. The pipeline is built when the session is ready (the device's
+//! measuring mode, hence the range mode, is then known); only telegrams after that are fed.
+//!
+//! Stamps: the receive time of a telegram, i.e. the host's monotonic clock since the run
+//! started, read when the port read that completed the telegram returned (resolution: one read,
+//! ≤ 10 ms of blocking). The LMS 200 has no clock of its own to stamp scans with.
+//!
+//! The port is not reopened if it vanishes (the run finishes and writes its results); the
+//! `lms200` driver's reconnection cannot be used because it does not expose the bytes.
+
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crate::args::{base_config, ModeArg};
+use crate::lmsformat::{core_variant, range_mode, range_mode_name};
+use crate::telegrams::{self, stamp_of, TelegramWriter};
+use crate::{output, run};
+use fsg_core::sensor::RangeMode;
+use fsg_core::PipelineConfig;
+use lms200::decoder::{Decoder, DecoderConfig, Event};
+use lms200::session::{Session, SessionConfig, SessionError, SessionEvent, Transmit, MAX_VALUES};
+use lms200::{Baud, Variant};
+
+/// Arguments of `fsg-cli run`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Serial port of the LMS 200 (e.g. /dev/ttyUSB0, or the path `fsg-cli emulate` prints).
+    #[arg(long)]
+    pub port: PathBuf,
+    /// Line rate to run at: 38400 (RS-232's fastest) or 500000 (RS-422). 9600 and 19200 work too.
+    #[arg(long, default_value_t = 38400)]
+    pub baud: u32,
+    /// Variant to set, ANGLE/RESOLUTION in degrees.
+    #[arg(long, default_value = "180/0.5")]
+    pub variant: Variant,
+    /// Which system (lidar-only either way: the LMS gives no odometry; the baseline then has
+    /// no motion prediction).
+    #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
+    pub mode: ModeArg,
+    /// Record every received telegram to this MCAP file (replay it with `fsg-cli replay`).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Results folder.
+    #[arg(long, default_value = "out/live")]
+    pub out: PathBuf,
+    /// Stop after this many scans fed to the pipeline.
+    #[arg(long)]
+    pub max_scans: Option<u64>,
+    /// Stop after this many seconds from the start.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// No status line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Scans per second the LMS delivers in continuous mode at a baud (one B0h every N scan
+/// periods, N = ⌈wire time / scan period⌉, `lms200-protocol.md` §8.3): the rate the grid's
+/// per-update evidence is scaled to.
+pub fn delivered_rate_hz(baud_bps: u32, variant: fsg_core::sensor::Variant) -> f64 {
+    let bytes = 2 * variant.beam_count() + 10; // STX, address, length 2, B0h, info 2, values, status, CRC 2
+    let wire_s = bytes as f64 * 10.0 / f64::from(baud_bps.max(1));
+    let period = variant.scan_period_s();
+    let n = (wire_s / period).ceil().max(1.0);
+    1.0 / (n * period)
+}
+
+/// The pipeline configuration of a live run (and of the replay of its recording).
+pub fn live_config(
+    mode: ModeArg,
+    variant: Variant,
+    range: RangeMode,
+    baud_bps: u32,
+) -> PipelineConfig {
+    let mut c = base_config(mode);
+    c.sensor.variant = core_variant(variant);
+    c.sensor.range_mode = range;
+    c.grid = c
+        .grid
+        .scaled_to_rate(delivered_rate_hz(baud_bps, c.sensor.variant));
+    c
+}
+
+/// Telegrams kept before the session is ready, to be recorded once the channel exists (the
+/// set-up takes a few seconds: a few dozen telegrams); beyond this they are not recorded.
+const MAX_SETUP_TELEGRAMS: usize = 4096;
+
+/// What the tap does with telegrams.
+struct Tap {
+    decoder: Decoder,
+    rec: Option<TelegramWriter>,
+    setup: Vec<(u64, Vec<u8>)>,
+    setup_dropped: u64,
+    runner: Option<run::Runner>,
+    beams: usize,
+    words: [u16; MAX_VALUES],
+    fed: u64,
+    not_scans: u64,
+    error: Option<String>,
+}
+
+impl Tap {
+    fn feed(&mut self, now: Duration, bytes: &[u8]) {
+        let ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
+        let Tap {
+            decoder,
+            rec,
+            setup,
+            setup_dropped,
+            runner,
+            beams,
+            words,
+            fed,
+            not_scans,
+            error,
+        } = self;
+        decoder.feed(bytes, |ev| {
+            let Event::Telegram(t) = ev else { return };
+            if let Some(w) = rec.as_mut() {
+                let r = if runner.is_some() {
+                    w.write(ns, t.as_bytes())
+                } else {
+                    if setup.len() < MAX_SETUP_TELEGRAMS {
+                        setup.push((ns, t.as_bytes().to_vec()));
+                    } else {
+                        *setup_dropped += 1;
+                    }
+                    Ok(())
+                };
+                if let Err(e) = r {
+                    error.get_or_insert(e);
+                }
+            }
+            if let Some(r) = runner.as_mut() {
+                match telegrams::scan_words(&t, *beams, words) {
+                    Some(w) => {
+                        r.words(w, stamp_of(ns), None);
+                        *fed += 1;
+                    }
+                    None => *not_scans += 1,
+                }
+            }
+        });
+    }
+}
+
+fn no_answer(port: &str) -> String {
+    format!(
+        "no answer from an LMS on {port} at 9600, 19200, 38400 or 500000 Bd (check power, cable, \
+         the RS-232/RS-422 jumper, and that pins 2/3 are not double-crossed)"
+    )
+}
+
+/// Runs `run`.
+pub fn run(a: &RunArgs) -> Result<(), String> {
+    let baud = Baud::from_bits_per_second(a.baud).ok_or_else(|| {
+        format!(
+            "unsupported baud {}: use 9600, 19200, 38400 or 500000",
+            a.baud
+        )
+    })?;
+    if let Some(d) = a.duration {
+        if !d.is_finite() || d <= 0.0 {
+            return Err(format!("invalid duration {d}"));
+        }
+    }
+    let port_name = a
+        .port
+        .to_str()
+        .ok_or_else(|| format!("port path {} is not UTF-8", a.port.display()))?
+        .to_owned();
+    let scfg = SessionConfig {
+        target_baud: baud,
+        variant: Some(a.variant),
+        stream: true,
+        ..SessionConfig::default()
+    };
+    scfg.validate().map_err(|e| e.to_string())?;
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))?;
+    }
+    let mut port =
+        lms200::driver::open_port(&port_name, scfg.probe_order()[0]).map_err(|e| e.to_string())?;
+    let rec = match &a.record {
+        Some(p) => Some(TelegramWriter::create(p)?),
+        None => None,
+    };
+    let epoch = Instant::now();
+    let mut session = Session::new(scfg, Duration::ZERO).map_err(|e| e.to_string())?;
+    let beams = core_variant(a.variant).beam_count();
+    let mut tap = Tap {
+        decoder: Decoder::new(DecoderConfig::default()),
+        rec,
+        setup: Vec::new(),
+        setup_dropped: 0,
+        runner: None,
+        beams,
+        words: [0; MAX_VALUES],
+        fed: 0,
+        not_scans: 0,
+        error: None,
+    };
+    let mut buf = [0u8; 1024];
+    let mut status_at = Duration::ZERO;
+    let mut status_fed = 0u64;
+    let mut end_reason = "ctrl-c";
+    let mut failure: Option<String> = None;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        if a.max_scans.is_some_and(|m| tap.fed >= m) {
+            end_reason = "max-scans";
+            break;
+        }
+        if a.duration
+            .is_some_and(|d| epoch.elapsed().as_secs_f64() >= d)
+        {
+            end_reason = "duration";
+            break;
+        }
+        if let Some(e) = tap.error.take() {
+            failure = Some(e);
+            break;
+        }
+        // Line output the session asks for.
+        let mut port_error = None;
+        while let Some(t) = session.poll_transmit() {
+            let r = match t {
+                Transmit::SetBaud(b) => {
+                    tap.decoder.clear();
+                    port.set_baud_rate(b.bits_per_second())
+                        .and_then(|_| port.clear(serialport::ClearBuffer::Input))
+                        .map_err(std::io::Error::from)
+                }
+                Transmit::Write(e) => port.write_all(e.as_bytes()).and_then(|_| port.flush()),
+            };
+            if let Err(e) = r {
+                port_error = Some(e);
+                break;
+            }
+        }
+        let now = epoch.elapsed();
+        let wait = session
+            .poll_timeout()
+            .map_or(Duration::from_millis(10), |t| t.saturating_sub(now))
+            .clamp(Duration::from_millis(1), Duration::from_millis(10));
+        if port_error.is_none() {
+            let _ = port.set_timeout(wait);
+            match port.read(&mut buf) {
+                Ok(0) => {}
+                Ok(n) => {
+                    let now = epoch.elapsed();
+                    session.handle_input(now, &buf[..n]);
+                    if let Err(e) = drain(&mut session, &mut tap, a, &port_name) {
+                        failure = Some(e);
+                        break;
+                    }
+                    tap.feed(now, &buf[..n]);
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut
+                            | std::io::ErrorKind::WouldBlock
+                            | std::io::ErrorKind::Interrupted
+                    ) => {}
+                Err(e) => port_error = Some(e),
+            }
+        }
+        if let Some(e) = port_error {
+            failure = Some(format!("{port_name}: {e}"));
+            break;
+        }
+        session.handle_timeout(epoch.elapsed());
+        if let Err(e) = drain(&mut session, &mut tap, a, &port_name) {
+            failure = Some(e);
+            break;
+        }
+        let now = epoch.elapsed();
+        if !a.quiet && now >= status_at + Duration::from_millis(500) {
+            let dt = (now - status_at).as_secs_f64();
+            let d = session.decoder_stats();
+            eprint!(
+                "\r{} scans, {:.1} Hz, CRC errors {}, skipped {} B, map {} segments   ",
+                tap.fed,
+                (tap.fed - status_fed) as f64 / dt,
+                d.crc_errors,
+                d.skipped_bytes,
+                tap.runner
+                    .as_ref()
+                    .map_or(0, |r| r.pipeline.ekf().map().len())
+            );
+            status_at = now;
+            status_fed = tap.fed;
+        }
+    }
+    if !a.quiet {
+        eprintln!();
+    }
+    let elapsed = epoch.elapsed().as_secs_f64();
+    let d = session.decoder_stats();
+    let st = session.stats();
+    if let Some(w) = tap.rec.take() {
+        w.finish()?;
+    }
+    let Some(runner) = tap.runner.take() else {
+        return Err(failure.unwrap_or_else(|| {
+            format!("{port_name}: the session never became ready; no scan was processed")
+        }));
+    };
+    let result = runner.finish();
+    let title = format!("fsgslam live: {port_name}");
+    let mut s = output::write_all(&a.out, &result, &title)?;
+    s["live"] = serde_json::json!({
+        "port": port_name,
+        "end": if failure.is_some() { "error" } else { end_reason },
+        "error": failure,
+        "seconds": elapsed,
+        "scans_fed": tap.fed,
+        "other_telegrams": tap.not_scans,
+        "telegrams": d.telegrams,
+        "crc_errors": d.crc_errors,
+        "skipped_bytes": d.skipped_bytes,
+        "rejected_headers": d.rejected_headers,
+        "inter_byte_timeouts": d.timeouts,
+        "requests": st.requests,
+        "retries": st.retries,
+        "naks": st.naks,
+        "measurements": st.measurements,
+        "setup_telegrams_not_recorded": tap.setup_dropped,
+        "record": a.record.as_ref().map(|p| p.display().to_string()),
+    });
+    let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
+    std::fs::write(a.out.join("summary.json"), &text).map_err(|e| e.to_string())?;
+    println!("{text}");
+    eprintln!(
+        "{} scans in {elapsed:.1} s; results in {}/",
+        tap.fed,
+        a.out.display()
+    );
+    match failure {
+        // The results of what was read are written; the failure is still an error.
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Handles the session's events; builds the pipeline (and opens the recording's channel) when
+/// the session becomes ready.
+fn drain(session: &mut Session, tap: &mut Tap, a: &RunArgs, port: &str) -> Result<(), String> {
+    while let Some(e) = session.poll_event() {
+        match e {
+            SessionEvent::Failed(SessionError::NoAnswer) => return Err(no_answer(port)),
+            SessionEvent::Failed(e) => return Err(format!("{port}: {e}")),
+            SessionEvent::Ready if tap.runner.is_none() => {
+                let cfg = session
+                    .device_config()
+                    .ok_or_else(|| format!("{port}: ready without a device configuration"))?;
+                let units = cfg.unit().unwrap_or(lms200::Units::Millimetres);
+                let mode = cfg
+                    .mode()
+                    .unwrap_or(lms200::MeasuringMode::Bits13FieldsAbDazzle);
+                let range = range_mode(units, mode).ok_or_else(|| {
+                    format!(
+                        "{port}: measuring mode {:#04x} in {units:?} is not a range mode the \
+                         sensor model knows",
+                        mode.code()
+                    )
+                })?;
+                let baud = session.baud().bits_per_second();
+                let config = live_config(a.mode, a.variant, range, baud);
+                tap.runner = Some(run::Runner::new(config, port)?);
+                if let Some(w) = tap.rec.as_mut() {
+                    let fed_from = u64::from(w.sequence()) + tap.setup.len() as u64;
+                    let meta: BTreeMap<String, String> = [
+                        ("port", port.to_owned()),
+                        ("baud", baud.to_string()),
+                        ("variant", a.variant.to_string()),
+                        (
+                            "units",
+                            match units {
+                                lms200::Units::Millimetres => "mm",
+                                lms200::Units::Centimetres => "cm",
+                            }
+                            .to_owned(),
+                        ),
+                        ("measuring_mode", mode.code().to_string()),
+                        ("range_mode", range_mode_name(range).to_owned()),
+                        (
+                            "pipeline_mode",
+                            match a.mode {
+                                ModeArg::Paper => "paper",
+                                ModeArg::Baseline => "baseline",
+                            }
+                            .to_owned(),
+                        ),
+                        ("fed_from_sequence", fed_from.to_string()),
+                    ]
+                    .into_iter()
+                    .map(|(k, v)| (k.to_owned(), v))
+                    .collect();
+                    w.open_channel(&meta)?;
+                    for (ns, b) in std::mem::take(&mut tap.setup) {
+                        w.write(ns, &b)?;
+                    }
+                }
+                if !a.quiet {
+                    eprintln!(
+                        "ready: {port} at {baud} Bd, {} in {units:?}, measuring mode {:#04x}",
+                        a.variant,
+                        mode.code()
+                    );
+                }
+            }
+            SessionEvent::PowerOn if !a.quiet => eprintln!("\nLMS power-on: set-up restarts"),
+            SessionEvent::DeviceFault(s) if !a.quiet => {
+                eprintln!("\nLMS status reports a fault: {:02x}h", s.0)
+            }
+            SessionEvent::OperationFailed(e) if !a.quiet => eprintln!("\n{e}"),
+            _ => {}
+        }
+    }
+    Ok(())
+}
