@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::args::{base_config, check_lidar_only, ModeArg, RangeModeArg};
-use crate::{output, run};
+use crate::{output, run, telegrams};
 use fsg_core::Pose2;
 use fsg_io::record::LogRecord;
 
@@ -48,13 +48,113 @@ pub struct ReplayArgs {
 /// Runs `replay`.
 pub fn replay(a: &ReplayArgs) -> Result<(), String> {
     check_lidar_only(a.mode, a.lidar_only)?;
+    if telegrams::has_telegram_channel(&a.log) {
+        return replay_telegrams(a);
+    }
     replay_log(a)
+}
+
+/// Replays a `fsg-cli run --record` recording: the same telegrams, through the same rule, with
+/// the same stamps and configuration as the live run (taken from the channel's metadata), so
+/// the trajectory is the live run's bit for bit. A read error (truncated file) ends the replay
+/// after writing the results of what was read, and is returned.
+fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
+    let t0 = std::time::Instant::now();
+    let mut reader = telegrams::TelegramReader::open(&a.log)?;
+    let mut runner: Option<run::Runner> = None;
+    let mut words = [0u16; lms200::session::MAX_VALUES];
+    let mut beams = 0usize;
+    let mut fed_from = 0u32;
+    let mut failure = None;
+    let mut fed = 0u64;
+    while let Some(rec) = reader.next() {
+        let rec = match rec {
+            Ok(r) => r,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        };
+        if runner.is_none() {
+            let (config, from) = telegram_config(&reader.metadata, a)?;
+            beams = config.sensor.variant.beam_count();
+            fed_from = from;
+            runner = Some(run::Runner::new(config, &a.log.display().to_string())?);
+        }
+        let r = runner.as_mut().expect("made above");
+        if rec.sequence < fed_from {
+            continue;
+        }
+        let Some(t) = telegrams::parse_reply(&rec.bytes) else {
+            continue;
+        };
+        if let Some(w) = telegrams::scan_words(&t, beams, &mut words) {
+            r.words(w, telegrams::stamp_of(rec.receive_time_ns), None);
+            fed += 1;
+            if !a.quiet && fed % 500 == 0 {
+                eprint!(
+                    "\r{fed} scans, {:.0} scans/s, map {} segments   ",
+                    fed as f64 / t0.elapsed().as_secs_f64(),
+                    r.pipeline.ekf().map().len()
+                );
+            }
+        }
+    }
+    if !a.quiet && fed >= 500 {
+        eprintln!();
+    }
+    let runner = match runner {
+        Some(r) => r,
+        None => {
+            return Err(failure
+                .unwrap_or_else(|| format!("{}: no telegram in the recording", a.log.display())))
+        }
+    };
+    finish(runner, a, t0)?;
+    match failure {
+        Some(e) => Err(format!("{e} (results written for the {fed} scans read)")),
+        None => Ok(()),
+    }
+}
+
+/// The live run's configuration from the channel metadata, and the first fed sequence number.
+fn telegram_config(
+    meta: &std::collections::BTreeMap<String, String>,
+    a: &ReplayArgs,
+) -> Result<(fsg_core::PipelineConfig, u32), String> {
+    let get = |k: &str| {
+        meta.get(k).ok_or_else(|| {
+            format!(
+                "{}: telegram channel without metadata {k:?}",
+                a.log.display()
+            )
+        })
+    };
+    let bad = |k: &str, v: &str| format!("{}: bad metadata {k} = {v:?}", a.log.display());
+    let variant: lms200::Variant = get("variant")?
+        .parse()
+        .map_err(|_| bad("variant", get("variant").map_or("", |s| s)))?;
+    let rm = get("range_mode")?;
+    let range = crate::lmsformat::range_mode_from_name(rm).ok_or_else(|| bad("range_mode", rm))?;
+    let b = get("baud")?;
+    let baud: u32 = b.parse().map_err(|_| bad("baud", b))?;
+    let pm = get("pipeline_mode")?;
+    let mode = match pm.as_str() {
+        "paper" => ModeArg::Paper,
+        "baseline" => ModeArg::Baseline,
+        _ => return Err(bad("pipeline_mode", pm)),
+    };
+    let f = get("fed_from_sequence")?;
+    let from: u32 = f.parse().map_err(|_| bad("fed_from_sequence", f))?;
+    Ok((crate::live::live_config(mode, variant, range, baud), from))
 }
 
 fn replay_log(a: &ReplayArgs) -> Result<(), String> {
     let log = &a.log;
-    let mut reader =
-        fsg_io::open_log(log, &fsg_io::OpenOptions::default()).map_err(|e| e.to_string())?;
+    let mut options = fsg_io::OpenOptions::default();
+    options.mcap.scan_topic = a.scan_topic.clone();
+    options.mcap.odom_topic = a.odom_topic.clone();
+    let mut reader = fsg_io::open_log(log, &options).map_err(|e| e.to_string())?;
     let mut config = base_config(a.mode);
     config.sensor.range_mode = a.range_mode.range_mode();
     config.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(a.feature_every);
