@@ -6,6 +6,7 @@ mod demo;
 mod emulate;
 mod live;
 mod lmsformat;
+mod odomsync;
 mod output;
 mod picture;
 mod replay;

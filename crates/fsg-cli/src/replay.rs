@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 use crate::args::{base_config, check_lidar_only, ModeArg, RangeModeArg};
 use crate::{output, run, telegrams};
 use fsg_core::Pose2;
-use fsg_io::record::LogRecord;
 
 /// Arguments of `fsg-cli replay`.
 #[derive(clap::Args, Debug, Clone)]
@@ -112,7 +111,9 @@ fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
     };
     finish(runner, a, t0)?;
     match failure {
-        Some(e) => Err(format!("{e} (results written for the {fed} scans read)")),
+        Some(e) => Err(format!(
+            "{e} (results written for the {fed} scans read before)"
+        )),
         None => Ok(()),
     }
 }
@@ -159,11 +160,8 @@ fn replay_log(a: &ReplayArgs) -> Result<(), String> {
     config.sensor.range_mode = a.range_mode.range_mode();
     config.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(a.feature_every);
     // The first scans give the log's scan rate, to which the grid's per-update evidence is scaled.
-    let mut records = reader.by_ref().filter_map(|rec| match rec {
-        Ok(LogRecord::Scan(scan)) => Some(Ok(scan)),
-        Ok(_) => None,
-        Err(e) => Some(Err(e)),
-    });
+    // Scans with their odometry (interpolated when the log has it as separate records).
+    let mut records = crate::odomsync::OdomSync::new(reader.by_ref());
     let mut head = Vec::new();
     for rec in records.by_ref() {
         head.push(rec);
@@ -175,10 +173,17 @@ fn replay_log(a: &ReplayArgs) -> Result<(), String> {
     config.grid = config.grid.scaled_to_rate(rate);
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
+    let mut fatal = None;
     let t0 = std::time::Instant::now();
     for rec in head.into_iter().chain(records) {
         let scan = match rec {
             Ok(r) => r,
+            Err(e) if is_fatal(&e) => {
+                // A truncated or unreadable file: nothing follows; the results of what was
+                // read are still written, then the error is reported.
+                fatal = Some(e.to_string());
+                continue;
+            }
             Err(e) => {
                 bad_records += 1;
                 if bad_records <= 5 {
@@ -219,8 +224,27 @@ fn replay_log(a: &ReplayArgs) -> Result<(), String> {
     if !a.quiet {
         eprintln!();
     }
-    let runner = runner.ok_or_else(|| format!("{}: no laser scan in the log", log.display()))?;
-    finish(runner, a, t0)
+    let Some(runner) = runner else {
+        return Err(fatal.unwrap_or_else(|| format!("{}: no laser scan in the log", log.display())));
+    };
+    finish(runner, a, t0)?;
+    match fatal {
+        Some(e) => Err(format!("{e} (results written for what was read before)")),
+        None => Ok(()),
+    }
+}
+
+/// Whether a reader error ends the log (the file is truncated, corrupt or unreadable) rather
+/// than spoiling one record.
+fn is_fatal(e: &fsg_io::LogError) -> bool {
+    use fsg_io::carmen::CarmenErrorKind;
+    use fsg_io::mcap::McapErrorKind;
+    match e {
+        fsg_io::LogError::Mcap(m) => {
+            matches!(m.kind, McapErrorKind::Format { .. } | McapErrorKind::Io(..))
+        }
+        fsg_io::LogError::Carmen(c) => matches!(c.kind, CarmenErrorKind::Io(..)),
+    }
 }
 
 /// Finishes a replay: results folder, relations, summary on stdout.

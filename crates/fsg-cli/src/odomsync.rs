@@ -1,0 +1,181 @@
+//! Odometry for the scans of a log whose odometry comes as separate records (ROS 2 MCAP:
+//! nav_msgs/Odometry or /tf): each scan gets the odometry pose interpolated at its stamp between
+//! the two odometry records around it (x, y linearly, the heading along the shorter arc).
+//! Scans that carry their own odometry (CARMEN) pass through untouched.
+//!
+//! Records come in log-time order, so a scan waits until the first odometry record at or
+//! after its stamp arrives. The wait is bounded ([`MAX_PENDING`] scans); past it, or at the
+//! end of the log, a scan takes the last odometry pose when that is at most [`HOLD_S`] older,
+//! else none (the pipeline then runs lidar-only for that scan).
+
+use std::collections::VecDeque;
+
+use fsg_core::geometry::wrap_angle;
+use fsg_core::Pose2;
+use fsg_io::record::{LogRecord, ScanRecord};
+use fsg_io::LogError;
+
+/// Scans held waiting for odometry: 1000, about 25 s at the LMS 200's 37.5 Hz, far more
+/// than the latency between a scan and the next odometry message of any log seen.
+pub const MAX_PENDING: usize = 1000;
+/// Largest age of the last odometry pose given to a scan with no later odometry (s): 0.5 s,
+/// a few odometry periods at the usual 10…50 Hz.
+pub const HOLD_S: f64 = 0.5;
+
+/// The pose at `t` between `(ta, a)` and `(tb, b)`, `ta ≤ t ≤ tb`.
+pub fn interpolate(ta: f64, a: &Pose2, tb: f64, b: &Pose2, t: f64) -> Pose2 {
+    let span = tb - ta;
+    let u = if span > 0.0 {
+        ((t - ta) / span).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    Pose2::new(
+        a.x + u * (b.x - a.x),
+        a.y + u * (b.y - a.y),
+        wrap_angle(a.phi + u * wrap_angle(b.phi - a.phi)),
+    )
+}
+
+/// Scans with odometry, from the records of a log reader.
+pub struct OdomSync<I> {
+    records: I,
+    last: Option<(f64, Pose2)>,
+    pending: VecDeque<ScanRecord>,
+    ready: VecDeque<Result<ScanRecord, LogError>>,
+    done: bool,
+}
+
+impl<I: Iterator<Item = Result<LogRecord, LogError>>> OdomSync<I> {
+    /// Wraps the records.
+    pub fn new(records: I) -> Self {
+        OdomSync {
+            records,
+            last: None,
+            pending: VecDeque::new(),
+            ready: VecDeque::new(),
+            done: false,
+        }
+    }
+
+    fn hold(&self, mut s: ScanRecord) -> ScanRecord {
+        s.odom = self
+            .last
+            .filter(|(t, _)| (s.stamp - t).abs() <= HOLD_S)
+            .map(|(_, p)| p);
+        s
+    }
+
+    fn odometry(&mut self, t: f64, pose: Pose2) {
+        while self.pending.front().is_some_and(|s| s.stamp <= t) {
+            let mut s = self.pending.pop_front().expect("front exists");
+            s.odom = match self.last {
+                Some((ta, a)) if ta <= s.stamp => Some(interpolate(ta, &a, t, &pose, s.stamp)),
+                // Before the first odometry record: the first pose when it is close enough.
+                _ => ((t - s.stamp) <= HOLD_S).then_some(pose),
+            };
+            self.ready.push_back(Ok(s));
+        }
+        self.last = Some((t, pose));
+    }
+}
+
+impl<I: Iterator<Item = Result<LogRecord, LogError>>> Iterator for OdomSync<I> {
+    type Item = Result<ScanRecord, LogError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if let Some(r) = self.ready.pop_front() {
+                return Some(r);
+            }
+            if self.done {
+                let s = self.pending.pop_front()?;
+                return Some(Ok(self.hold(s)));
+            }
+            match self.records.next() {
+                None => self.done = true,
+                Some(Err(e)) => {
+                    // Keep the order: scans before the error go first (held odometry).
+                    while let Some(s) = self.pending.pop_front() {
+                        let s = self.hold(s);
+                        self.ready.push_back(Ok(s));
+                    }
+                    self.ready.push_back(Err(e));
+                }
+                Some(Ok(LogRecord::Scan(s))) if s.odom.is_some() => self.ready.push_back(Ok(s)),
+                Some(Ok(LogRecord::Scan(s))) => {
+                    self.pending.push_back(s);
+                    if self.pending.len() > MAX_PENDING {
+                        let s = self.pending.pop_front().expect("non-empty");
+                        let s = self.hold(s);
+                        self.ready.push_back(Ok(s));
+                    }
+                }
+                Some(Ok(LogRecord::Odometry(o))) => self.odometry(o.stamp, o.pose),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fsg_io::record::{OdomRecord, ScanSource};
+
+    fn scan(t: f64) -> LogRecord {
+        LogRecord::Scan(ScanRecord {
+            stamp: t,
+            logger_stamp: None,
+            source: ScanSource::McapChannel(0),
+            angle_min: 0.0,
+            angle_increment: 0.01,
+            range_min: 0.0,
+            range_max: 8.0,
+            ranges: vec![1.0],
+            intensities: Vec::new(),
+            laser_offset: Pose2::IDENTITY,
+            odom: None,
+            logged_pose: None,
+        })
+    }
+
+    fn odo(t: f64, p: Pose2) -> LogRecord {
+        LogRecord::Odometry(OdomRecord {
+            stamp: t,
+            logger_stamp: None,
+            pose: p,
+            tv: None,
+            rv: None,
+            covariance: None,
+        })
+    }
+
+    #[test]
+    fn scans_get_interpolated_odometry_in_order() {
+        let recs = vec![
+            odo(0.0, Pose2::new(0.0, 0.0, 3.0)),
+            scan(0.25),
+            scan(0.5),
+            odo(1.0, Pose2::new(2.0, -1.0, -3.0)),
+            scan(1.2),
+            scan(9.0),
+        ];
+        let out: Vec<ScanRecord> = OdomSync::new(recs.into_iter().map(Ok))
+            .map(|r| r.unwrap())
+            .collect();
+        assert_eq!(out.len(), 4);
+        let a = out[0].odom.unwrap();
+        assert!((a.x - 0.5).abs() < 1e-12 && (a.y + 0.25).abs() < 1e-12);
+        // 3 → −3 rad the short way (through π): a quarter of 2π − 6 past 3.
+        let want = wrap_angle(3.0 + 0.25 * (2.0 * std::f64::consts::PI - 6.0));
+        assert!((a.phi - want).abs() < 1e-12, "{} vs {want}", a.phi);
+        assert_eq!(out[1].odom.unwrap().x, 1.0);
+        // After the last odometry: held within 0.5 s, none beyond.
+        assert_eq!(out[2].odom.unwrap().x, 2.0);
+        assert_eq!(out[3].odom, None);
+        assert_eq!(
+            out.iter().map(|s| s.stamp).collect::<Vec<_>>(),
+            [0.25, 0.5, 1.2, 9.0]
+        );
+    }
+}
