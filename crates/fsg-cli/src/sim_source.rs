@@ -79,3 +79,42 @@ impl ScanSource for SimSource {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lms200::{MeasuringMode, Units};
+
+    #[test]
+    fn words_follow_the_simulator_and_its_format_changes() {
+        let sc = Scenario::preset("corridor-people").unwrap();
+        let mut src = SimSource::new(sc.clone(), 5).unwrap();
+        let mut w = vec![0u16; 361];
+        src.next_scan(&mut w);
+        let mut sim = Simulator::try_new(sc.clone(), 5).unwrap();
+        let mut f = Frame::with_capacity(361);
+        assert!(sim.next_frame(&mut f));
+        assert_eq!(w, f.words);
+
+        // 100°/1° in cm: the simulator is rebuilt with that sensor.
+        let variant: lms200::Variant = "100/1".parse().unwrap();
+        src.format_changed(ScanFormat {
+            units: Units::Centimetres,
+            mode: MeasuringMode::Bits13FieldsAbDazzle,
+            variant,
+        });
+        let mut w = vec![0u16; 101];
+        src.next_scan(&mut w);
+        let mut sc2 = sc;
+        sc2.sensor.variant = core_variant(variant);
+        sc2.sensor.range_mode = fsg_core::sensor::RangeMode::Cm80;
+        let mut sim = Simulator::try_new(sc2, 5).unwrap();
+        let mut f = Frame::with_capacity(101);
+        assert!(sim.next_frame(&mut f));
+        assert_eq!(f.words.len(), 101);
+        assert_eq!(w, f.words);
+        // Centimetres: the corridor's walls are 1…8 m away, i.e. 100…800 units for most beams.
+        let valid = w.iter().filter(|&&x| x < 0x1FF7).count();
+        assert!(valid > 50, "{valid} valid beams");
+    }
+}
