@@ -61,6 +61,10 @@ pub struct RunArgs {
     /// Stop after this many seconds from the start.
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Keep probing the baud rates for this long (s) when the LMS does not answer at first:
+    /// an LMS 200 switched on with the host needs about 30 s of self-test before it answers.
+    #[arg(long, default_value_t = 40.0)]
+    pub connect_timeout: f64,
     /// No status line.
     #[arg(long)]
     pub quiet: bool,
@@ -176,6 +180,9 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             return Err(format!("invalid duration {d}"));
         }
     }
+    if !a.connect_timeout.is_finite() || a.connect_timeout < 0.0 {
+        return Err(format!("invalid connect timeout {}", a.connect_timeout));
+    }
     let port_name = a
         .port
         .to_str()
@@ -267,7 +274,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
                 Ok(n) => {
                     let now = epoch.elapsed();
                     session.handle_input(now, &buf[..n]);
-                    if let Err(e) = drain(&mut session, &mut tap, a, &port_name) {
+                    if let Err(e) = drain(&mut session, &mut tap, a, &port_name, epoch.elapsed()) {
                         failure = Some(e);
                         break;
                     }
@@ -288,7 +295,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             break;
         }
         session.handle_timeout(epoch.elapsed());
-        if let Err(e) = drain(&mut session, &mut tap, a, &port_name) {
+        if let Err(e) = drain(&mut session, &mut tap, a, &port_name, epoch.elapsed()) {
             failure = Some(e);
             break;
         }
@@ -363,9 +370,21 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
 
 /// Handles the session's events; builds the pipeline (and opens the recording's channel) when
 /// the session becomes ready.
-fn drain(session: &mut Session, tap: &mut Tap, a: &RunArgs, port: &str) -> Result<(), String> {
+fn drain(
+    session: &mut Session,
+    tap: &mut Tap,
+    a: &RunArgs,
+    port: &str,
+    now: Duration,
+) -> Result<(), String> {
     while let Some(e) = session.poll_event() {
         match e {
+            SessionEvent::Failed(SessionError::NoAnswer)
+                if tap.runner.is_none() && now.as_secs_f64() < a.connect_timeout =>
+            {
+                // Not answering yet (still booting): probe again.
+                session.restart(now);
+            }
             SessionEvent::Failed(SessionError::NoAnswer) => return Err(no_answer(port)),
             SessionEvent::Failed(e) => return Err(format!("{port}: {e}")),
             SessionEvent::Ready if tap.runner.is_none() => {

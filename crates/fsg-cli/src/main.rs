@@ -10,6 +10,7 @@ mod odomsync;
 mod output;
 mod picture;
 mod replay;
+mod results_mcap;
 mod run;
 mod sim_source;
 mod telegrams;

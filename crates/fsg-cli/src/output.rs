@@ -261,5 +261,6 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String
     let pic = picture(r, title);
     std::fs::write(dir.join("map.svg"), pic.to_svg()).map_err(|e| e.to_string())?;
     pic.save_png(&dir.join("map.png"))?;
+    crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r)?;
     Ok(s)
 }

@@ -20,6 +20,26 @@ pub struct Truth {
     pub observations: usize,
 }
 
+/// One processed scan as the results MCAP shows it.
+#[derive(Debug, Clone, Default)]
+pub struct ScanTrace {
+    /// Pipeline index of the scan.
+    pub index: u64,
+    /// The scan's own stamp (s).
+    pub stamp: f64,
+    /// Bearing of the first beam in the sensor frame (rad).
+    pub angle_min: f64,
+    /// Bearing step (rad).
+    pub angle_increment: f64,
+    /// Ranges as the sensor model read them (m, bias-corrected); NaN for invalid beams.
+    pub ranges: Vec<f32>,
+    /// Wheel odometry of the scan relative to the first (m, m, rad), when it had some.
+    pub odometry: Option<Pose2>,
+    /// Feature scans: the beams of the extracted segments (the points the FSG kept and the
+    /// extraction used), ascending.
+    pub kept: Option<Vec<u32>>,
+}
+
 /// Everything a run produced.
 #[derive(Debug, Clone, Default)]
 pub struct RunResult {
@@ -37,6 +57,10 @@ pub struct RunResult {
     pub map: Vec<Segment>,
     /// Ground truth (simulator only).
     pub truth: Option<Truth>,
+    /// Every processed scan, for the results MCAP.
+    pub scans: Vec<ScanTrace>,
+    /// Sensor mount x_RS (m, m, rad).
+    pub mount: Pose2,
 }
 
 /// Drives a pipeline, keeping results.
@@ -57,9 +81,10 @@ impl Runner {
     /// A runner for a configuration.
     pub fn new(config: PipelineConfig, input: &str) -> Result<Self, String> {
         Ok(Runner {
-            pipeline: Pipeline::new(config).map_err(|e| e.to_string())?,
+            pipeline: Pipeline::new(config.clone()).map_err(|e| e.to_string())?,
             result: RunResult {
                 input: input.to_string(),
+                mount: config.mount,
                 ..RunResult::default()
             },
             odometry_origin: None,
@@ -69,12 +94,60 @@ impl Runner {
         })
     }
 
-    fn note_odometry(&mut self, stamp: f64, odometry: Option<Pose2>) {
-        if let Some(o) = odometry {
-            let origin = *self.odometry_origin.get_or_insert(o);
-            self.result
-                .odometry
-                .push(StampedPose::new(stamp, origin.between(&o)));
+    fn note_odometry(&mut self, stamp: f64, odometry: Option<Pose2>) -> Option<Pose2> {
+        let o = odometry?;
+        let origin = *self.odometry_origin.get_or_insert(o);
+        let rel = origin.between(&o);
+        self.result.odometry.push(StampedPose::new(stamp, rel));
+        Some(rel)
+    }
+
+    /// Keeps the scan just processed (and the kept beams of a finished feature scan).
+    fn trace(
+        &mut self,
+        stamp: f64,
+        angle_min: f64,
+        angle_increment: f64,
+        odometry: Option<Pose2>,
+        ekf: Option<&EkfStep>,
+    ) {
+        let ranges = self
+            .pipeline
+            .last_scan()
+            .beams()
+            .iter()
+            .map(|b| {
+                if b.is_valid() {
+                    b.range as f32
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect();
+        self.result.scans.push(ScanTrace {
+            index: self.scans - 1,
+            stamp,
+            angle_min,
+            angle_increment,
+            ranges,
+            odometry,
+            kept: None,
+        });
+        if let Some(step) = ekf {
+            let mut kept: Vec<u32> = (0..self.pipeline.last_segments().len())
+                .flat_map(|s| self.pipeline.extractor().segment_beams(s).iter().copied())
+                .collect();
+            kept.sort_unstable();
+            kept.dedup();
+            if let Some(t) = self
+                .result
+                .scans
+                .iter_mut()
+                .rev()
+                .find(|t| t.index == step.index)
+            {
+                t.kept = Some(kept);
+            }
         }
     }
 
@@ -114,10 +187,22 @@ impl Runner {
 
     /// One scan of LMS 200 words.
     pub fn words(&mut self, words: &[u16], stamp: f64, odometry: Option<Pose2>) -> Option<EkfStep> {
-        self.note_odometry(stamp, odometry);
+        let rel = self.note_odometry(stamp, odometry);
         let fed = self.feed_stamp(stamp);
         let out = self.pipeline.step_words(words, fed, odometry);
-        self.collect(out)
+        let ok = out.is_ok();
+        let step = self.collect(out);
+        if ok {
+            let v = self.pipeline.config().sensor.variant;
+            self.trace(
+                stamp,
+                v.angle_min_rad(),
+                v.resolution.step_rad(),
+                rel,
+                step.as_ref(),
+            );
+        }
+        step
     }
 
     /// One scan of ranges in metres.
@@ -129,12 +214,17 @@ impl Runner {
         stamp: f64,
         odometry: Option<Pose2>,
     ) -> Option<EkfStep> {
-        self.note_odometry(stamp, odometry);
+        let rel = self.note_odometry(stamp, odometry);
         let fed = self.feed_stamp(stamp);
         let out = self
             .pipeline
             .step_ranges(ranges, angle_min, angle_increment, fed, odometry);
-        self.collect(out)
+        let ok = out.is_ok();
+        let step = self.collect(out);
+        if ok {
+            self.trace(stamp, angle_min, angle_increment, rel, step.as_ref());
+        }
+        step
     }
 
     /// Closes the run: the pending feature scan, and the final map.

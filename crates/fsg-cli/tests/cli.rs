@@ -363,6 +363,23 @@ fn replay_of_a_ros2_mcap_follows_the_truth_and_survives_truncation() {
         e < 0.25 * travelled,
         "paper: final error {e} m after {travelled} m"
     );
+    // The results MCAP: every topic, with the expected message counts.
+    let topics = fsg_io::mcap::list_topics(&out_dir.join("results.mcap")).unwrap();
+    let count = |name: &str| {
+        topics
+            .iter()
+            .find(|t| t.topic == name)
+            .and_then(|t| t.messages)
+            .unwrap_or_else(|| panic!("no {name} in {topics:?}"))
+    };
+    assert_eq!(count("/scan"), 400);
+    assert_eq!(count("/slam/pose"), 400);
+    assert_eq!(count("/odom"), 400);
+    assert_eq!(count("/tf"), 400);
+    assert_eq!(count("/tf_static"), 1);
+    assert_eq!(count("/slam/path"), 1);
+    assert_eq!(count("/map_segments"), 1);
+    assert_eq!(count("/scan_filtered"), s["ekf_steps"].as_u64().unwrap());
     let base = d.join("base");
     let out = run_bounded(
         &[

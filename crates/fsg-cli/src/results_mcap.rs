@@ -1,0 +1,155 @@
+//! `results.mcap` of the results folder: a ros2-profile MCAP (`formats.md` §4) that Foxglove,
+//! rosbags and evo open. Written from the run's results alone, so it is deterministic.
+//!
+//! | topic | type | frame | content |
+//! | --- | --- | --- | --- |
+//! | `/scan` | LaserScan | `laser` | every processed scan (ranges as the sensor model read them, bias-corrected; invalid NaN) |
+//! | `/scan_filtered` | LaserScan | `laser` | feature scans: only the beams of the extracted segments, the others NaN |
+//! | `/slam/pose` | Odometry | `map` → `base_link` | the estimate of every scan with its 3×3 covariance |
+//! | `/odom` | Odometry | `odom` → `base_link` | the wheel odometry, when the input had some |
+//! | `/slam/path` | Path | `map` | the whole trajectory, once, at the last stamp |
+//! | `/map_segments` | MarkerArray | `map` | the final map, one LINE_LIST, at the last stamp |
+//! | `/tf` | TFMessage | | `map → odom` and `odom → base_link` per scan (without odometry: `odom = map`, the estimate as `odom → base_link`) |
+//! | `/tf_static` | TFMessage | | `base_link → laser` (the mount) |
+//!
+//! `scan_time` and `time_increment` are 0 (unknown; interlaced LMS scans have no single
+//! `time_increment`, `formats.md` §5.1).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use fsg_core::{Pose2, ScanEstimate};
+use fsg_io::mcap::msgs::{
+    Header, LaserScan, LineListMarker, MarkerArray, Odometry, Path as PathMsg, Time, Transform,
+};
+use fsg_io::mcap::{McapWriter, WriterOptions};
+use fsg_io::record::StampedPose;
+use nalgebra::{Matrix3, Vector2};
+
+use crate::run::{RunResult, ScanTrace};
+
+fn header(stamp: f64, frame: &str) -> Header {
+    Header {
+        stamp: Time::from_secs(stamp),
+        frame_id: frame.to_owned(),
+    }
+}
+
+fn tf(stamp: f64, parent: &str, child: &str, pose: Pose2) -> Transform {
+    Transform {
+        header: header(stamp, parent),
+        child_frame_id: child.to_owned(),
+        pose,
+    }
+}
+
+fn laser_scan(t: &ScanTrace, ranges: Vec<f32>) -> LaserScan {
+    let n = ranges.len();
+    LaserScan {
+        header: header(t.stamp, "laser"),
+        angle_min: t.angle_min as f32,
+        angle_max: (t.angle_min + n.saturating_sub(1) as f64 * t.angle_increment) as f32,
+        angle_increment: t.angle_increment as f32,
+        time_increment: 0.0,
+        scan_time: 0.0,
+        range_min: 0.0,
+        range_max: f32::MAX,
+        ranges,
+        intensities: Vec::new(),
+    }
+}
+
+/// Writes `results.mcap` into `path`.
+pub fn write_results_mcap(path: &Path, r: &RunResult) -> Result<(), String> {
+    let e = |e: fsg_io::mcap::McapError| e.to_string();
+    let mut w = McapWriter::create(path, &WriterOptions::default()).map_err(e)?;
+    let estimates: BTreeMap<u64, &ScanEstimate> =
+        r.estimates.iter().map(|x| (x.index, x)).collect();
+    let first = r.scans.first().map_or(0.0, |t| t.stamp);
+    w.write_tf(&[tf(first, "base_link", "laser", r.mount)], true)
+        .map_err(e)?;
+    for t in &r.scans {
+        if let Some(est) = estimates.get(&t.index) {
+            let (map_odom, odom_base) = match t.odometry {
+                Some(o) => (est.pose.compose(&o.inverse()), o),
+                None => (Pose2::IDENTITY, est.pose),
+            };
+            w.write_tf(
+                &[
+                    tf(t.stamp, "map", "odom", map_odom),
+                    tf(t.stamp, "odom", "base_link", odom_base),
+                ],
+                false,
+            )
+            .map_err(e)?;
+            w.write_odometry(
+                "/slam/pose",
+                &Odometry {
+                    header: header(t.stamp, "map"),
+                    child_frame_id: "base_link".into(),
+                    pose: est.pose,
+                    covariance: est.covariance,
+                    twist: [0.0; 3],
+                    twist_covariance: Matrix3::zeros(),
+                },
+            )
+            .map_err(e)?;
+        }
+        if let Some(o) = t.odometry {
+            w.write_odometry(
+                "/odom",
+                &Odometry {
+                    header: header(t.stamp, "odom"),
+                    child_frame_id: "base_link".into(),
+                    pose: o,
+                    covariance: Matrix3::zeros(),
+                    twist: [0.0; 3],
+                    twist_covariance: Matrix3::zeros(),
+                },
+            )
+            .map_err(e)?;
+        }
+        w.write_scan("/scan", &laser_scan(t, t.ranges.clone()))
+            .map_err(e)?;
+        if let Some(kept) = &t.kept {
+            let mut ranges = vec![f32::NAN; t.ranges.len()];
+            for &b in kept {
+                if let Some(x) = ranges.get_mut(b as usize) {
+                    *x = t.ranges[b as usize];
+                }
+            }
+            w.write_scan("/scan_filtered", &laser_scan(t, ranges))
+                .map_err(e)?;
+        }
+    }
+    let last = r.scans.last().map_or(0.0, |t| t.stamp);
+    w.write_path(
+        "/slam/path",
+        &PathMsg {
+            header: header(last, "map"),
+            poses: r
+                .estimates
+                .iter()
+                .map(|x| StampedPose::new(x.stamp, x.pose))
+                .collect(),
+        },
+    )
+    .map_err(e)?;
+    let segments: Vec<(Vector2<f64>, Vector2<f64>)> = r.map.iter().map(|s| s.endpoints()).collect();
+    w.write_markers(
+        "/map_segments",
+        &MarkerArray {
+            header: header(last, "map"),
+            markers: vec![LineListMarker {
+                ns: "segments".into(),
+                id: 0,
+                delete_all: false,
+                width: 0.05,
+                color: [0.1, 0.3, 0.9, 1.0],
+                segments,
+            }],
+        },
+    )
+    .map_err(e)?;
+    w.finish().map_err(e)
+}
