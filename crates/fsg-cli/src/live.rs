@@ -457,3 +457,20 @@ fn drain(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn delivered_rate_follows_the_wire_time() {
+        let v = core_variant("180/0.5".parse().unwrap());
+        // 732 bytes: 14.6 ms at 500 kBd < one 26.64 ms scan period → every scan.
+        assert!((delivered_rate_hz(500_000, v) - 1.0 / 0.026_64).abs() < 1e-9);
+        // 190.6 ms at 38400 Bd → every 8th scan, 213.1 ms (formats.md §5.1).
+        assert!((1.0 / delivered_rate_hz(38_400, v) - 8.0 * 0.026_64).abs() < 1e-9);
+        let v = core_variant("100/1".parse().unwrap());
+        // 212 bytes at 9600 Bd: 220.8 ms over 13.32 ms periods → 17 periods.
+        assert!((1.0 / delivered_rate_hz(9_600, v) - 17.0 * 0.013_32).abs() < 1e-9);
+    }
+}

@@ -60,6 +60,11 @@ pub fn replay(a: &ReplayArgs) -> Result<(), String> {
 fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
     let t0 = std::time::Instant::now();
     let mut reader = telegrams::TelegramReader::open(&a.log)?;
+    // Every telegram counts towards the total (most are scans once streaming).
+    let mut progress = Progress::new(
+        a.quiet,
+        mcap_total(&a.log, |t| t.schema == telegrams::SCHEMA_NAME),
+    );
     let mut runner: Option<run::Runner> = None;
     let mut words = [0u16; lms200::session::MAX_VALUES];
     let mut beams = 0usize;
@@ -90,18 +95,10 @@ fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
         if let Some(w) = telegrams::scan_words(&t, beams, &mut words) {
             r.words(w, telegrams::stamp_of(rec.receive_time_ns), None);
             fed += 1;
-            if !a.quiet && fed % 500 == 0 {
-                eprint!(
-                    "\r{fed} scans, {:.0} scans/s, map {} segments   ",
-                    fed as f64 / t0.elapsed().as_secs_f64(),
-                    r.pipeline.ekf().map().len()
-                );
-            }
+            progress.tick(fed, r.pipeline.ekf().map().len());
         }
     }
-    if !a.quiet && fed >= 500 {
-        eprintln!();
-    }
+    progress.done();
     let runner = match runner {
         Some(r) => r,
         None => {
@@ -174,6 +171,13 @@ fn replay_log(a: &ReplayArgs) -> Result<(), String> {
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
     let mut fatal = None;
+    let mut progress = Progress::new(
+        a.quiet,
+        mcap_total(log, |t| match &a.scan_topic {
+            Some(name) => &t.topic == name,
+            None => t.schema.ends_with("LaserScan"),
+        }),
+    );
     let t0 = std::time::Instant::now();
     for rec in head.into_iter().chain(records) {
         let scan = match rec {
@@ -211,19 +215,9 @@ fn replay_log(a: &ReplayArgs) -> Result<(), String> {
             scan.stamp,
             odo,
         );
-        let n = r.result.estimates.len();
-        if !a.quiet && n % 500 == 0 && n > 0 {
-            let el = t0.elapsed().as_secs_f64();
-            eprint!(
-                "\r{n} scans, {:.0} scans/s, map {} segments   ",
-                n as f64 / el,
-                r.pipeline.ekf().map().len()
-            );
-        }
+        progress.tick(r.result.scans.len() as u64, r.pipeline.ekf().map().len());
     }
-    if !a.quiet {
-        eprintln!();
-    }
+    progress.done();
     let Some(runner) = runner else {
         return Err(fatal.unwrap_or_else(|| format!("{}: no laser scan in the log", log.display())));
     };
@@ -315,4 +309,74 @@ fn default_relations(log: &Path) -> Option<PathBuf> {
     let stem = name.split(".clf").next()?;
     let p = log.with_file_name(format!("{stem}.relations"));
     p.exists().then_some(p)
+}
+
+/// Messages of the topics `pick` selects in an MCAP file, when its statistics say (the total
+/// of the progress line); `None` for other files.
+fn mcap_total(path: &Path, pick: impl Fn(&fsg_io::mcap::TopicInfo) -> bool) -> Option<u64> {
+    let is_mcap = std::fs::File::open(path)
+        .and_then(|mut f| {
+            let mut magic = [0u8; 8];
+            std::io::Read::read_exact(&mut f, &mut magic).map(|()| magic)
+        })
+        .is_ok_and(|m| m == *b"\x89MCAP0\r\n");
+    if !is_mcap {
+        return None;
+    }
+    let topics = fsg_io::mcap::list_topics(path).ok()?;
+    let picked: Vec<_> = topics.iter().filter(|t| pick(t)).collect();
+    if picked.len() != 1 {
+        return None;
+    }
+    picked[0].messages
+}
+
+/// The progress line of a replay on stderr: scans, rate, and with a known total the share
+/// done and the ETA; refreshed twice a second (wall clock: display only, never in results).
+struct Progress {
+    quiet: bool,
+    total: Option<u64>,
+    start: std::time::Instant,
+    next: std::time::Duration,
+    shown: bool,
+}
+
+impl Progress {
+    fn new(quiet: bool, total: Option<u64>) -> Self {
+        Progress {
+            quiet,
+            total,
+            start: std::time::Instant::now(),
+            next: std::time::Duration::from_millis(500),
+            shown: false,
+        }
+    }
+
+    fn tick(&mut self, n: u64, map: usize) {
+        if self.quiet {
+            return;
+        }
+        let el = self.start.elapsed();
+        if el < self.next {
+            return;
+        }
+        self.next = el + std::time::Duration::from_millis(500);
+        let rate = n as f64 / el.as_secs_f64().max(1e-9);
+        let eta = match self.total {
+            Some(t) if t >= n && rate > 0.0 => format!(
+                "/{t} ({:.0} %), ETA {:.0} s",
+                100.0 * n as f64 / t.max(1) as f64,
+                (t - n) as f64 / rate
+            ),
+            _ => String::new(),
+        };
+        eprint!("\r{n}{eta} scans, {rate:.0} scans/s, map {map} segments   ");
+        self.shown = true;
+    }
+
+    fn done(&self) {
+        if self.shown {
+            eprintln!();
+        }
+    }
 }
