@@ -219,10 +219,28 @@ fn write_tum(path: &Path, poses: &[StampedPose]) -> Result<(), String> {
         .map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// The trajectory in KITTI form (`trajectory.kitti`, 3×4 row-major per line) with its stamps
+/// (`trajectory.times`), for evo's `kitti` input.
+fn write_kitti(dir: &Path, poses: &[StampedPose]) -> Result<(), String> {
+    let open = |name: &str| {
+        let p = dir.join(name);
+        File::create(&p)
+            .map(BufWriter::new)
+            .map_err(|e| format!("{}: {e}", p.display()))
+    };
+    fsg_io::kitti::write_kitti(open("trajectory.kitti")?, poses)
+        .map_err(|e| format!("trajectory.kitti: {e}"))?;
+    fsg_io::kitti::write_times(open("trajectory.times")?, poses)
+        .map_err(|e| format!("trajectory.times: {e}"))?;
+    Ok(())
+}
+
 /// Writes the results folder.
 pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    write_tum(&dir.join("trajectory.tum"), &trajectory(r))?;
+    let est = trajectory(r);
+    write_tum(&dir.join("trajectory.tum"), &est)?;
+    write_kitti(dir, &est)?;
     if !r.odometry.is_empty() {
         write_tum(&dir.join("odometry.tum"), &r.odometry)?;
     }
