@@ -436,16 +436,9 @@ impl Pipeline {
         stamp: f64,
         odometry: Option<Pose2>,
     ) -> Result<StepOutput, PipelineError> {
-        let r = self.check_stamp(stamp).and_then(|()| {
-            let mount = self.config.mount;
-            self.scan
-                .fill_from_words(&self.model, &mount, words, stamp)
-                .map_err(PipelineError::Scan)?;
-            self.process(odometry)
-        });
-        // Every input scan has an index, refused or not.
-        self.index += 1;
-        r
+        self.step_with(stamp, odometry, |scan, model, mount| {
+            scan.fill_from_words(model, mount, words, stamp)
+        })
     }
 
     /// One step with ranges in metres (a log): NaN, ±inf and values at or above the range
@@ -458,18 +451,21 @@ impl Pipeline {
         stamp: f64,
         odometry: Option<Pose2>,
     ) -> Result<StepOutput, PipelineError> {
+        self.step_with(stamp, odometry, |scan, model, mount| {
+            scan.fill_from_ranges(model, mount, ranges, angle_min, angle_increment, stamp)
+        })
+    }
+
+    /// Checks the stamp, fills the scan buffer with `fill`, and processes it. Every input scan
+    /// gets an index, refused or not.
+    fn step_with(
+        &mut self,
+        stamp: f64,
+        odometry: Option<Pose2>,
+        fill: impl FnOnce(&mut Scan, &SensorModel, &Pose2) -> Result<(), ScanError>,
+    ) -> Result<StepOutput, PipelineError> {
         let r = self.check_stamp(stamp).and_then(|()| {
-            let mount = self.config.mount;
-            self.scan
-                .fill_from_ranges(
-                    &self.model,
-                    &mount,
-                    ranges,
-                    angle_min,
-                    angle_increment,
-                    stamp,
-                )
-                .map_err(PipelineError::Scan)?;
+            fill(&mut self.scan, &self.model, &self.config.mount).map_err(PipelineError::Scan)?;
             self.process(odometry)
         });
         self.index += 1;
