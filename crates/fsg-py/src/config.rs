@@ -1,0 +1,626 @@
+//! Configuration objects mirroring the Rust ones field by field: `#[pyclass]`es with a getter
+//! and a setter per field, keyword construction, `validate()` and `to_dict()`. The Rust struct
+//! literal in each `to_rust` lists every field, so a field added in fsg-core fails to compile
+//! here until it is mirrored.
+
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+use pyo3::IntoPyObjectExt;
+
+use fsg_core::altodom::{AltOdomConfig, LidarOnlyGuess};
+use fsg_core::cluster::ClusterConfig;
+use fsg_core::ekf::{EkfConfig, FeatureValidation};
+use fsg_core::frontend::ExtractorConfig;
+use fsg_core::grid::GridConfig;
+use fsg_core::iepf::{SplitConfig, SplitMethod};
+use fsg_core::linefit::FitConfig;
+use fsg_core::odometry::OdometryNoise;
+use fsg_core::pipeline::{FeatureSchedule, Mode, PipelineConfig};
+use fsg_core::sensor::{BiasCorrection, FieldOfView, RangeMode, Resolution, SensorConfig, Variant};
+use fsg_core::wlsm::{CorrespondenceModel, WlsmConfig};
+use fsg_core::Pose2;
+
+use crate::errors::config_err;
+
+/// A Rust configuration value and its Python form.
+pub(crate) trait Mirror: Sized {
+    /// The Python-side type stored in the pyclass field.
+    type Py;
+    /// Rust → Python.
+    fn to_py(&self, py: Python<'_>) -> PyResult<Self::Py>;
+    /// Python → Rust, with a ValueError for a value that has no Rust form.
+    fn from_py(p: &Self::Py, py: Python<'_>) -> PyResult<Self>;
+    /// The value in `to_dict()` (nested configurations become dicts).
+    fn dict_value(p: &Self::Py, py: Python<'_>) -> PyResult<PyObject>;
+}
+
+macro_rules! plain_mirror {
+    ($($t:ty),*) => {$(
+        impl Mirror for $t {
+            type Py = $t;
+            fn to_py(&self, _py: Python<'_>) -> PyResult<$t> {
+                Ok(*self)
+            }
+            fn from_py(p: &$t, _py: Python<'_>) -> PyResult<$t> {
+                Ok(*p)
+            }
+            fn dict_value(p: &$t, py: Python<'_>) -> PyResult<PyObject> {
+                p.into_py_any(py)
+            }
+        }
+    )*};
+}
+plain_mirror!(f64, u32, u64, usize, bool);
+
+/// Enums without data, as strings.
+macro_rules! str_mirror {
+    ($t:ty, $field:literal { $($v:path => $s:literal),* $(,)? }) => {
+        impl Mirror for $t {
+            type Py = String;
+            fn to_py(&self, _py: Python<'_>) -> PyResult<String> {
+                Ok(match self { $($v => $s,)* }.to_string())
+            }
+            fn from_py(p: &String, _py: Python<'_>) -> PyResult<$t> {
+                match p.as_str() {
+                    $($s => Ok($v),)*
+                    other => Err(PyValueError::new_err(format!(
+                        concat!($field, " must be one of ", $("'", $s, "' ",)* "not {:?}"),
+                        other
+                    ))),
+                }
+            }
+            fn dict_value(p: &String, py: Python<'_>) -> PyResult<PyObject> {
+                p.into_py_any(py)
+            }
+        }
+    };
+}
+str_mirror!(RangeMode, "range_mode" {
+    RangeMode::Mm8 => "8m", RangeMode::Mm16 => "16m", RangeMode::Mm32 => "32m", RangeMode::Cm80 => "80m",
+});
+str_mirror!(BiasCorrection, "bias" { BiasCorrection::Paper => "paper", BiasCorrection::None => "none" });
+str_mirror!(SplitMethod, "method" { SplitMethod::Iepf => "iepf", SplitMethod::SplitAndMerge => "split-and-merge" });
+str_mirror!(CorrespondenceModel, "model" {
+    CorrespondenceModel::PointToLine => "point-to-line", CorrespondenceModel::Uniform => "uniform",
+});
+str_mirror!(LidarOnlyGuess, "lidar_only_guess" {
+    LidarOnlyGuess::ConstantVelocity => "constant-velocity", LidarOnlyGuess::Identity => "identity",
+});
+str_mirror!(Mode, "mode" { Mode::Paper => "paper", Mode::Baseline => "baseline" });
+
+impl Mirror for FieldOfView {
+    type Py = u32;
+    fn to_py(&self, _py: Python<'_>) -> PyResult<u32> {
+        Ok(match self {
+            FieldOfView::Deg100 => 100,
+            FieldOfView::Deg180 => 180,
+        })
+    }
+    fn from_py(p: &u32, _py: Python<'_>) -> PyResult<Self> {
+        match p {
+            100 => Ok(FieldOfView::Deg100),
+            180 => Ok(FieldOfView::Deg180),
+            _ => Err(PyValueError::new_err(format!(
+                "field_of_view must be 100 or 180 (deg), not {p}"
+            ))),
+        }
+    }
+    fn dict_value(p: &u32, py: Python<'_>) -> PyResult<PyObject> {
+        p.into_py_any(py)
+    }
+}
+
+impl Mirror for Resolution {
+    type Py = f64;
+    fn to_py(&self, _py: Python<'_>) -> PyResult<f64> {
+        Ok(match self {
+            Resolution::Deg1 => 1.0,
+            Resolution::Deg0_5 => 0.5,
+            Resolution::Deg0_25 => 0.25,
+        })
+    }
+    fn from_py(p: &f64, _py: Python<'_>) -> PyResult<Self> {
+        if *p == 1.0 {
+            Ok(Resolution::Deg1)
+        } else if *p == 0.5 {
+            Ok(Resolution::Deg0_5)
+        } else if *p == 0.25 {
+            Ok(Resolution::Deg0_25)
+        } else {
+            Err(PyValueError::new_err(format!(
+                "resolution must be 1, 0.5 or 0.25 (deg), not {p}"
+            )))
+        }
+    }
+    fn dict_value(p: &f64, py: Python<'_>) -> PyResult<PyObject> {
+        p.into_py_any(py)
+    }
+}
+
+/// A pose as an `(x, y, phi)` tuple (m, m, rad).
+impl Mirror for Pose2 {
+    type Py = (f64, f64, f64);
+    fn to_py(&self, _py: Python<'_>) -> PyResult<(f64, f64, f64)> {
+        Ok((self.x, self.y, self.phi))
+    }
+    fn from_py(p: &(f64, f64, f64), _py: Python<'_>) -> PyResult<Self> {
+        Ok(Pose2::new(p.0, p.1, p.2))
+    }
+    fn dict_value(p: &(f64, f64, f64), py: Python<'_>) -> PyResult<PyObject> {
+        p.into_py_any(py)
+    }
+}
+
+/// `("every", n)`, `("interval", seconds)` or `("travel", metres, radians)`.
+impl Mirror for FeatureSchedule {
+    type Py = PyObject;
+    fn to_py(&self, py: Python<'_>) -> PyResult<PyObject> {
+        match *self {
+            FeatureSchedule::EveryScans(n) => ("every", n).into_py_any(py),
+            FeatureSchedule::Interval(s) => ("interval", s).into_py_any(py),
+            FeatureSchedule::Travel { metres, radians } => {
+                ("travel", metres, radians).into_py_any(py)
+            }
+        }
+    }
+    fn from_py(p: &PyObject, py: Python<'_>) -> PyResult<Self> {
+        let bad = || {
+            PyValueError::new_err(
+                "schedule must be ('every', n), ('interval', seconds) or ('travel', metres, radians)",
+            )
+        };
+        let t = p.bind(py).downcast::<PyTuple>().map_err(|_| bad())?;
+        let kind: String = t.get_item(0).and_then(|k| k.extract()).map_err(|_| bad())?;
+        match (kind.as_str(), t.len()) {
+            ("every", 2) => Ok(FeatureSchedule::EveryScans(t.get_item(1)?.extract()?)),
+            ("interval", 2) => Ok(FeatureSchedule::Interval(t.get_item(1)?.extract()?)),
+            ("travel", 3) => Ok(FeatureSchedule::Travel {
+                metres: t.get_item(1)?.extract()?,
+                radians: t.get_item(2)?.extract()?,
+            }),
+            _ => Err(bad()),
+        }
+    }
+    fn dict_value(p: &PyObject, py: Python<'_>) -> PyResult<PyObject> {
+        Ok(p.clone_ref(py))
+    }
+}
+
+/// `"off"` or `("tentative", confirm_after, max_age)`.
+impl Mirror for FeatureValidation {
+    type Py = PyObject;
+    fn to_py(&self, py: Python<'_>) -> PyResult<PyObject> {
+        match *self {
+            FeatureValidation::Off => "off".into_py_any(py),
+            FeatureValidation::Tentative {
+                confirm_after,
+                max_age,
+            } => ("tentative", confirm_after, max_age).into_py_any(py),
+        }
+    }
+    fn from_py(p: &PyObject, py: Python<'_>) -> PyResult<Self> {
+        let b = p.bind(py);
+        if b.extract::<String>().is_ok_and(|s| s == "off") {
+            return Ok(FeatureValidation::Off);
+        }
+        match b.extract::<(String, u32, u32)>() {
+            Ok((k, confirm_after, max_age)) if k == "tentative" => {
+                Ok(FeatureValidation::Tentative {
+                    confirm_after,
+                    max_age,
+                })
+            }
+            _ => Err(PyValueError::new_err(
+                "validation must be 'off' or ('tentative', confirm_after, max_age)",
+            )),
+        }
+    }
+    fn dict_value(p: &PyObject, py: Python<'_>) -> PyResult<PyObject> {
+        Ok(p.clone_ref(py))
+    }
+}
+
+/// A configuration pyclass mirroring a Rust struct. `validate` is an expression of the Rust
+/// value `$v` returning `Result<(), fsg_core::ConfigError>`.
+macro_rules! config_class {
+    (
+        $(#[doc = $doc:literal])*
+        $py:ident = $name:literal mirrors $rust:ident, validate |$v:ident| $validate:expr;
+        { $( $(#[doc = $fdoc:literal])* $f:ident : $rt:ty ),* $(,)? }
+        $($extra:tt)*
+    ) => {
+        $(#[doc = $doc])*
+        #[pyclass(name = $name, module = "fsgslam._native")]
+        pub struct $py {
+            $( $(#[doc = $fdoc])* #[pyo3(get, set)] pub(crate) $f: <$rt as Mirror>::Py, )*
+        }
+
+        impl $py {
+            /// The Python form of a Rust value.
+            pub(crate) fn from_rust(py: Python<'_>, r: &$rust) -> PyResult<Self> {
+                Ok($py { $( $f: Mirror::to_py(&r.$f, py)?, )* })
+            }
+            /// The Rust value (not validated).
+            pub(crate) fn to_rust(&self, py: Python<'_>) -> PyResult<$rust> {
+                Ok($rust { $( $f: <$rt as Mirror>::from_py(&self.$f, py)?, )* })
+            }
+            /// The Rust value, validated.
+            pub(crate) fn to_valid(&self, py: Python<'_>) -> PyResult<$rust> {
+                let $v = self.to_rust(py)?;
+                $validate.map_err(config_err)?;
+                Ok($v)
+            }
+            const FIELDS: &'static [&'static str] = &[$(stringify!($f)),*];
+        }
+
+        impl Mirror for $rust {
+            type Py = Py<$py>;
+            fn to_py(&self, py: Python<'_>) -> PyResult<Py<$py>> {
+                Py::new(py, $py::from_rust(py, self)?)
+            }
+            fn from_py(p: &Py<$py>, py: Python<'_>) -> PyResult<Self> {
+                p.borrow(py).to_rust(py)
+            }
+            fn dict_value(p: &Py<$py>, py: Python<'_>) -> PyResult<PyObject> {
+                Ok(p.borrow(py).to_dict(py)?.into_any().unbind())
+            }
+        }
+
+        #[pymethods]
+        impl $py {
+            /// The defaults, with any field given by keyword; validated.
+            #[new]
+            #[pyo3(signature = (**kwargs))]
+            fn py_new(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+                let obj = Bound::new(py, $py::from_rust(py, &<$rust>::default())?)?;
+                if let Some(kw) = kwargs {
+                    for (k, v) in kw.iter() {
+                        let key: String = k.extract()?;
+                        if !Self::FIELDS.contains(&key.as_str()) {
+                            return Err(PyTypeError::new_err(format!(
+                                concat!($name, "() has no field {:?}"), key
+                            )));
+                        }
+                        obj.setattr(key.as_str(), v)?;
+                    }
+                }
+                obj.borrow().to_valid(py)?;
+                let r = obj.borrow().to_rust(py)?;
+                $py::from_rust(py, &r)
+            }
+
+            /// Checks every field; raises ConfigError (or ValueError for a value with no Rust
+            /// form).
+            fn validate(&self, py: Python<'_>) -> PyResult<()> {
+                self.to_valid(py).map(|_| ())
+            }
+
+            /// Every field, nested configurations as dicts.
+            fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+                let d = PyDict::new(py);
+                $( d.set_item(stringify!($f), <$rt as Mirror>::dict_value(&self.$f, py)?)?; )*
+                Ok(d)
+            }
+
+            fn __eq__(&self, py: Python<'_>, other: PyRef<'_, Self>) -> PyResult<bool> {
+                Ok(self.to_rust(py)? == other.to_rust(py)?)
+            }
+
+            fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+                let d = self.to_dict(py)?;
+                let parts: Vec<String> = d
+                    .iter()
+                    .map(|(k, v)| Ok(format!("{}={}", k, v.repr()?)))
+                    .collect::<PyResult<_>>()?;
+                Ok(format!(concat!($name, "({})"), parts.join(", ")))
+            }
+
+            $($extra)*
+        }
+    };
+}
+
+config_class! {
+    /// The LMS 200 variant: field of view (deg) and angular resolution (deg).
+    PyVariant = "Variant" mirrors Variant, validate |v| Ok::<(), fsg_core::ConfigError>({ let _ = v; });
+    {
+        /// Field of view: 100 or 180 (deg).
+        field_of_view: FieldOfView,
+        /// Angular resolution: 1, 0.5 or 0.25 (deg).
+        resolution: Resolution,
+    }
+}
+
+config_class! {
+    /// Sensor model parameters (paper §II; `fsg_core::sensor::SensorConfig`).
+    PySensorConfig = "SensorConfig" mirrors SensorConfig, validate |v| v.validate();
+    {
+        /// Range mode: '8m', '16m', '32m' (mm units) or '80m' (cm units).
+        range_mode: RangeMode,
+        /// Field of view and resolution.
+        variant: Variant,
+        /// Range bias correction of eq. (1): 'paper' or 'none'.
+        bias: BiasCorrection,
+        /// Bearing standard deviation σ_φ (deg).
+        sigma_phi_deg: f64,
+        /// Shortest valid range (m).
+        min_range_m: f64,
+        /// Scale of the range standard deviation of eq. (3) (dimensionless).
+        sigma_r_scale: f64,
+    }
+}
+
+config_class! {
+    /// Wheel-odometry noise (`fsg_core::odometry::OdometryNoise`).
+    PyOdometryNoise = "OdometryNoise" mirrors OdometryNoise, validate |v| v.validate();
+    {
+        /// Right-wheel travel variance per metre travelled (m²/m).
+        k_r: f64,
+        /// Left-wheel travel variance per metre travelled (m²/m).
+        k_l: f64,
+        /// Nominal wheelbase (m).
+        wheelbase_m: f64,
+    }
+}
+
+config_class! {
+    /// Fuzzy support grid (`fsg_core::grid::GridConfig`, paper §III).
+    PyGridConfig = "GridConfig" mirrors GridConfig, validate |v| v.validate();
+    {
+        /// Cell size (m).
+        cell_size_m: f64,
+        /// Half the side of the square window around the sensor (m).
+        half_extent_m: f64,
+        /// Dombi union parameter λ (dimensionless).
+        lambda: f64,
+        /// Height k_O of one reading's occupancy, per update (dimensionless, in (0, 1)).
+        k_occupied: f64,
+        /// Height k_E of one reading's emptiness, per update (dimensionless, in (0, 1)).
+        k_empty: f64,
+        /// Band b of the range uncertainty (in σ_r; dimensionless).
+        sigma_band: f64,
+        /// Largest incidence angle φ_i (deg).
+        phi_i_max_deg: f64,
+        /// Beam footprint width as a multiple of the scan's angular step (dimensionless).
+        beam_width_factor: f64,
+        /// Range up to which a no-return beam marks cells empty (m).
+        no_return_range_m: f64,
+        /// Decay factor of the stored evidence per update (dimensionless, in (0, 1]).
+        decay: f64,
+    }
+
+    /// The configuration with its per-update evidence scaled from 37.54 Hz to `rate_hz` (Hz).
+    fn scaled_to_rate(&self, py: Python<'_>, rate_hz: f64) -> PyResult<Self> {
+        PyGridConfig::from_rust(py, &self.to_rust(py)?.scaled_to_rate(rate_hz))
+    }
+}
+
+config_class! {
+    /// Clustering of the supported points (`fsg_core::cluster::ClusterConfig`).
+    PyClusterConfig = "ClusterConfig" mirrors ClusterConfig, validate |v| v.validate();
+    {
+        /// Largest incidence angle of a valid reading φ_i,max (deg).
+        phi_i_max_deg: f64,
+        /// Width of the range band (in σ_r; dimensionless).
+        sigma_band: f64,
+        /// Smallest group kept (points).
+        min_points: usize,
+        /// Most removed beams between two retained neighbours that the band bridges (beams).
+        max_skipped: usize,
+    }
+}
+
+config_class! {
+    /// Splitting of clusters into lines (`fsg_core::iepf::SplitConfig`).
+    PySplitConfig = "SplitConfig" mirrors SplitConfig, validate |v| v.validate();
+    {
+        /// 'iepf' (the paper's) or 'split-and-merge' (the baseline's).
+        method: SplitMethod,
+        /// Split threshold in normal standard deviations of the farthest point (dimensionless).
+        k_sigma: f64,
+        /// Floor of the split threshold d_min (m).
+        min_distance_m: f64,
+        /// Probability of the χ² merge gate, 2 dof (dimensionless).
+        merge_probability: f64,
+        /// Smallest segment kept (points).
+        min_points: usize,
+        /// Shortest segment kept (m).
+        min_length_m: f64,
+    }
+}
+
+config_class! {
+    /// Weighted line fit (`fsg_core::linefit::FitConfig`).
+    PyFitConfig = "FitConfig" mirrors FitConfig, validate |v| v.validate();
+    {
+        /// Most reweighting iterations (count).
+        max_iterations: u32,
+        /// Convergence tolerance on the change of the normal angle α (rad).
+        tolerance_rad: f64,
+    }
+}
+
+config_class! {
+    /// Segment extraction (`fsg_core::frontend::ExtractorConfig`).
+    PyExtractorConfig = "ExtractorConfig" mirrors ExtractorConfig, validate |v| v.validate();
+    {
+        /// Keep only points supported by the grid (paper mode).
+        use_support: bool,
+        /// Support threshold τ on μ_S (dimensionless, in [0, 1]).
+        support_threshold: f64,
+        /// Clustering.
+        cluster: ClusterConfig,
+        /// Splitting.
+        split: SplitConfig,
+        /// Line fit.
+        fit: FitConfig,
+    }
+
+    /// The baseline's extraction (split-and-merge on raw scans).
+    #[staticmethod]
+    fn baseline(py: Python<'_>) -> PyResult<Self> {
+        PyExtractorConfig::from_rust(py, &ExtractorConfig::baseline())
+    }
+}
+
+config_class! {
+    /// WLSM scan matching (`fsg_core::wlsm::WlsmConfig`, paper §IV).
+    PyWlsmConfig = "WlsmConfig" mirrors WlsmConfig, validate |v| v.validate();
+    {
+        /// Correspondence weights: 'point-to-line' or 'uniform'.
+        model: CorrespondenceModel,
+        /// Most Gauss–Newton iterations (count).
+        max_iterations: u32,
+        /// Convergence threshold on the translation step (m).
+        tolerance_translation_m: f64,
+        /// Convergence threshold on the rotation step (rad).
+        tolerance_rotation_rad: f64,
+        /// Convergence threshold on the Mahalanobis length of the step (standard deviations).
+        tolerance_mahalanobis: f64,
+        /// Iterations at the final gate after which the pairs are frozen (count).
+        freeze_after: u32,
+        /// Initial correspondence gate (m).
+        gate_initial_m: f64,
+        /// Final correspondence gate (m).
+        gate_final_m: f64,
+        /// Factor by which the gate shrinks per iteration, in (0, 1] (dimensionless).
+        gate_shrink: f64,
+        /// Use every n-th current point while the gate shrinks (count).
+        coarse_stride: usize,
+        /// Probability of the χ² gate on a pair's normalised residual; 0 disables it (dimensionless).
+        chi2_gate_probability: f64,
+        /// Absolute part of the largest gap joined into a reference polyline (m).
+        gap_absolute_m: f64,
+        /// Range-proportional part of the gap, in point spacings r·δθ (dimensionless).
+        gap_relative: f64,
+        /// Arc length over which the surface tangent is fitted; 0 uses the segment (m).
+        tangent_window_m: f64,
+        /// Smallest number of valid points in either scan (count).
+        min_points: usize,
+        /// Smallest number of accepted pairs (count).
+        min_pairs: usize,
+        /// Factor applied to the match covariance (dimensionless).
+        covariance_inflation: f64,
+        /// Ratio λ_min/λ_max below which a direction is unobservable (dimensionless).
+        degeneracy_ratio: f64,
+        /// Smallest standard deviation along an unobservable direction (m).
+        degenerate_sigma_m: f64,
+    }
+}
+
+config_class! {
+    /// Alternative odometry (`fsg_core::altodom::AltOdomConfig`).
+    PyAltOdomConfig = "AltOdomConfig" mirrors AltOdomConfig, validate |v| v.validate();
+    {
+        /// Fuse WLSM with wheel odometry when both exist.
+        fuse_wheel: bool,
+        /// Smallest ratio of pairs to valid current points of a usable match (dimensionless).
+        min_overlap: f64,
+        /// Largest mean χ² per degree of freedom of a usable match (dimensionless).
+        max_mean_chi2: f64,
+        /// Probability of the WLSM–wheel consistency gate; 0 disables it (dimensionless).
+        wheel_gate_probability: f64,
+        /// Largest speed trusted for the motion correction (m/s).
+        deskew_max_speed_m_s: f64,
+        /// Largest turn rate trusted for the motion correction (rad/s).
+        deskew_max_rate_rad_s: f64,
+        /// Initial guess without wheel odometry: 'constant-velocity' or 'identity'.
+        lidar_only_guess: LidarOnlyGuess,
+        /// Standard deviation of the lidar-only prior per translation component (m).
+        prior_sigma_m: f64,
+        /// Standard deviation of the lidar-only prior on the rotation (rad).
+        prior_sigma_rad: f64,
+        /// RMS acceleration of the feature-scan bridge (m/s²).
+        bridge_accel_m_s2: f64,
+        /// RMS angular acceleration of the bridge (rad/s²).
+        bridge_accel_rad_s2: f64,
+    }
+}
+
+config_class! {
+    /// EKF-SLAM (`fsg_core::ekf::EkfConfig`, paper §V).
+    PyEkfConfig = "EkfConfig" mirrors EkfConfig, validate |v| v.validate();
+    {
+        /// Most map features (count).
+        capacity: usize,
+        /// Most observed segments per update (count).
+        max_observations: usize,
+        /// Probability of the individual-compatibility χ²₂ gate (dimensionless).
+        ic_probability: f64,
+        /// Probability of the joint-compatibility gate (dimensionless).
+        jc_probability: f64,
+        /// Tolerance of the extent overlap test (m).
+        overlap_tolerance_m: f64,
+        /// Largest relative orientation of a compatible pair (rad).
+        max_relative_angle_rad: f64,
+        /// IC candidates kept per observation (count).
+        max_candidates: usize,
+        /// JCBB node budget per update (count).
+        jcbb_node_budget: u64,
+        /// New features: 'off' or ('tentative', confirm_after, max_age) (EKF steps).
+        validation: FeatureValidation,
+        /// Whether an ambiguous observation (IC-compatible, left unpaired) becomes a new feature.
+        augment_ambiguous: bool,
+    }
+}
+
+config_class! {
+    /// The whole pipeline (`fsg_core::pipeline::PipelineConfig`).
+    PyPipelineConfig = "PipelineConfig" mirrors PipelineConfig, validate |v| v.validate();
+    {
+        /// 'paper' or 'baseline'.
+        mode: Mode,
+        /// Sensor model.
+        sensor: SensorConfig,
+        /// Scanner pose in the robot frame (x m, y m, phi rad).
+        mount: Pose2,
+        /// Largest number of beams in a scan.
+        max_beams: usize,
+        /// Largest number of segments from one scan.
+        max_segments: usize,
+        /// Feature scans: ('every', n), ('interval', s) or ('travel', m, rad).
+        schedule: FeatureSchedule,
+        /// Wheel-odometry noise.
+        odometry: OdometryNoise,
+        /// Fuzzy support grid.
+        grid: GridConfig,
+        /// Segment extraction.
+        extractor: ExtractorConfig,
+        /// WLSM matcher.
+        wlsm: WlsmConfig,
+        /// Alternative odometry.
+        altodom: AltOdomConfig,
+        /// EKF-SLAM.
+        ekf: EkfConfig,
+    }
+
+    /// The paper's system with the defaults.
+    #[staticmethod]
+    fn paper(py: Python<'_>) -> PyResult<Self> {
+        PyPipelineConfig::from_rust(py, &PipelineConfig::paper())
+    }
+
+    /// The baseline: split-and-merge on raw scans and wheel odometry.
+    #[staticmethod]
+    fn baseline(py: Python<'_>) -> PyResult<Self> {
+        PyPipelineConfig::from_rust(py, &PipelineConfig::baseline())
+    }
+}
+
+/// Registers the configuration classes.
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyVariant>()?;
+    m.add_class::<PySensorConfig>()?;
+    m.add_class::<PyOdometryNoise>()?;
+    m.add_class::<PyGridConfig>()?;
+    m.add_class::<PyClusterConfig>()?;
+    m.add_class::<PySplitConfig>()?;
+    m.add_class::<PyFitConfig>()?;
+    m.add_class::<PyExtractorConfig>()?;
+    m.add_class::<PyWlsmConfig>()?;
+    m.add_class::<PyAltOdomConfig>()?;
+    m.add_class::<PyEkfConfig>()?;
+    m.add_class::<PyPipelineConfig>()?;
+    Ok(())
+}

@@ -1,0 +1,42 @@
+//! The exception hierarchy: `FsgError` ⊃ `ConfigError` (a parameter out of its domain),
+//! `InputError` (data refused: a scan, a stamp, a file). Wrong shapes and dtypes of numpy
+//! arguments raise the built-in `ValueError`.
+
+use pyo3::prelude::*;
+
+pyo3::create_exception!(
+    _native,
+    FsgError,
+    pyo3::exceptions::PyException,
+    "Base class of fsgslam errors."
+);
+pyo3::create_exception!(
+    _native,
+    ConfigError,
+    FsgError,
+    "A parameter out of its domain."
+);
+pyo3::create_exception!(
+    _native,
+    InputError,
+    FsgError,
+    "Input data refused: a scan, a time stamp, a pose, a log or relations file."
+);
+
+/// A configuration error of fsg-core.
+pub(crate) fn config_err(e: fsg_core::ConfigError) -> PyErr {
+    ConfigError::new_err(e.to_string())
+}
+
+/// Any refused input.
+pub(crate) fn input_err(e: impl std::fmt::Display) -> PyErr {
+    InputError::new_err(e.to_string())
+}
+
+/// Registers the exceptions.
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("FsgError", m.py().get_type::<FsgError>())?;
+    m.add("ConfigError", m.py().get_type::<ConfigError>())?;
+    m.add("InputError", m.py().get_type::<InputError>())?;
+    Ok(())
+}
