@@ -221,19 +221,29 @@ impl Mirror for FeatureValidation {
     }
 }
 
+/// The Python name of a field: its Rust name, or the alias of a Python keyword.
+macro_rules! py_name {
+    ($f:ident) => {
+        stringify!($f)
+    };
+    ($f:ident, $alias:literal) => {
+        $alias
+    };
+}
+
 /// A configuration pyclass mirroring a Rust struct. `validate` is an expression of the Rust
 /// value `$v` returning `Result<(), fsg_core::ConfigError>`.
 macro_rules! config_class {
     (
         $(#[doc = $doc:literal])*
         $py:ident = $name:literal mirrors $rust:ident, validate |$v:ident| $validate:expr;
-        { $( $(#[doc = $fdoc:literal])* $f:ident : $rt:ty ),* $(,)? }
+        { $( $(#[doc = $fdoc:literal])* $f:ident $(as $alias:literal)? : $rt:ty ),* $(,)? }
         $($extra:tt)*
     ) => {
         $(#[doc = $doc])*
         #[pyclass(name = $name, module = "fsgslam._native")]
         pub struct $py {
-            $( $(#[doc = $fdoc])* #[pyo3(get, set)] pub(crate) $f: <$rt as Mirror>::Py, )*
+            $( $(#[doc = $fdoc])* #[pyo3(get, set $(, name = $alias)?)] pub(crate) $f: <$rt as Mirror>::Py, )*
         }
 
         impl $py {
@@ -251,7 +261,7 @@ macro_rules! config_class {
                 $validate.map_err(config_err)?;
                 Ok($v)
             }
-            const FIELDS: &'static [&'static str] = &[$(stringify!($f)),*];
+            const FIELDS: &'static [&'static str] = &[$(py_name!($f $(, $alias)?)),*];
         }
 
         impl Mirror for $rust {
@@ -299,7 +309,7 @@ macro_rules! config_class {
             /// Every field, nested configurations as dicts.
             fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
                 let d = PyDict::new(py);
-                $( d.set_item(stringify!($f), <$rt as Mirror>::dict_value(&self.$f, py)?)?; )*
+                $( d.set_item(py_name!($f $(, $alias)?), <$rt as Mirror>::dict_value(&self.$f, py)?)?; )*
                 Ok(d)
             }
 
@@ -372,8 +382,8 @@ config_class! {
         cell_size_m: f64,
         /// Half the side of the square window around the sensor (m).
         half_extent_m: f64,
-        /// Dombi union parameter λ (dimensionless).
-        lambda: f64,
+        /// Dombi union parameter λ (dimensionless); `lambda_` in Python (a keyword).
+        lambda as "lambda_": f64,
         /// Height k_O of one reading's occupancy, per update (dimensionless, in (0, 1)).
         k_occupied: f64,
         /// Height k_E of one reading's emptiness, per update (dimensionless, in (0, 1)).

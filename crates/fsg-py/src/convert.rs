@@ -6,7 +6,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use fsg_core::{Pose2, Segment};
-use nalgebra::{Matrix2, Matrix3};
+use nalgebra::Matrix3;
 
 /// A 1-D float range array, read in place when contiguous.
 pub(crate) enum Ranges<'py> {
@@ -83,11 +83,6 @@ pub(crate) fn pose_array<'py>(py: Python<'py>, p: &Pose2) -> Bound<'py, PyArray1
 /// A 3×3 matrix as a (3, 3) array.
 pub(crate) fn mat3_array<'py>(py: Python<'py>, m: &Matrix3<f64>) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((3, 3), |(i, j)| m[(i, j)]).into_pyarray(py)
-}
-
-/// A 2×2 matrix as a (2, 2) array.
-pub(crate) fn mat2_array<'py>(py: Python<'py>, m: &Matrix2<f64>) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_fn((2, 2), |(i, j)| m[(i, j)]).into_pyarray(py)
 }
 
 /// Endpoints (N, 4) `[x0, y0, x1, y1]` (m) and covariances (N, 2, 2) of `(d_y, d_φ)` (m², m·rad,

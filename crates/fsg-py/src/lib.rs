@@ -9,8 +9,11 @@ mod config;
 mod convert;
 mod errors;
 mod grid;
+mod io;
 mod pipeline;
 mod sensor;
+mod sim;
+mod stages;
 
 /// The native module.
 #[pymodule]
@@ -20,6 +23,20 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sensor::PySensorModel>()?;
     m.add_class::<grid::PyFuzzyGrid>()?;
     pipeline::register(m)?;
+    m.add_class::<stages::PyMatch>()?;
+    m.add_function(wrap_pyfunction!(stages::extract_segments, m)?)?;
+    m.add_function(wrap_pyfunction!(stages::match_scans, m)?)?;
+    m.add_class::<io::PyScanRecord>()?;
+    m.add_class::<io::PyOdomRecord>()?;
+    m.add_class::<io::PyLogReader>()?;
+    m.add_function(wrap_pyfunction!(io::read_log, m)?)?;
+    m.add_function(wrap_pyfunction!(io::relations_error, m)?)?;
+    m.add_function(wrap_pyfunction!(io::write_tum, m)?)?;
+    m.add_function(wrap_pyfunction!(io::read_tum, m)?)?;
+    m.add_class::<sim::PyFrame>()?;
+    m.add_class::<sim::PySimulation>()?;
+    m.add_function(wrap_pyfunction!(sim::scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

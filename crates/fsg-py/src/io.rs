@@ -1,0 +1,299 @@
+//! Readers and writers (`fsg_io`): logs (CARMEN, MCAP) as numpy records, the relations metric,
+//! TUM trajectories.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use fsg_core::Pose2;
+use fsg_io::record::{LogReader, LogRecord, OdomRecord, ScanRecord, StampedPose};
+use fsg_io::relations::{evaluate, read_relations, RelationsConfig, Stats};
+
+use crate::convert::pose_array;
+use crate::errors::{config_err, input_err};
+
+/// One laser scan of a log.
+#[pyclass(name = "ScanRecord", module = "fsgslam._native", frozen)]
+pub struct PyScanRecord {
+    inner: ScanRecord,
+}
+
+#[pymethods]
+impl PyScanRecord {
+    /// Time stamp (s).
+    #[getter]
+    fn stamp(&self) -> f64 {
+        self.inner.stamp
+    }
+    /// Ranges (m), float32, shape (N,).
+    #[getter]
+    fn ranges<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.inner.ranges)
+    }
+    /// Intensities (sensor units), float32, shape (N,) or (0,).
+    #[getter]
+    fn intensities<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.inner.intensities)
+    }
+    /// Bearing of the first beam (rad).
+    #[getter]
+    fn angle_min(&self) -> f64 {
+        self.inner.angle_min
+    }
+    /// Bearing step (rad).
+    #[getter]
+    fn angle_increment(&self) -> f64 {
+        self.inner.angle_increment
+    }
+    /// Shortest valid range (m).
+    #[getter]
+    fn range_min(&self) -> f64 {
+        self.inner.range_min
+    }
+    /// Longest valid range (m).
+    #[getter]
+    fn range_max(&self) -> f64 {
+        self.inner.range_max
+    }
+    /// Scanner pose in the robot frame `[x, y, phi]` (m, m, rad).
+    #[getter]
+    fn laser_offset<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        pose_array(py, &self.inner.laser_offset)
+    }
+    /// Cumulative wheel-odometry pose at the scan `[x, y, phi]` (m, m, rad), or None.
+    #[getter]
+    fn odometry<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.inner.odom.map(|p| pose_array(py, &p))
+    }
+    /// Pose the logger recorded (e.g. a CARMEN robot_laser pose) (m, m, rad), or None.
+    #[getter]
+    fn logged_pose<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.inner.logged_pose.map(|p| pose_array(py, &p))
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "ScanRecord(stamp={}, beams={})",
+            self.inner.stamp,
+            self.inner.ranges.len()
+        )
+    }
+}
+
+/// One odometry record of a log.
+#[pyclass(name = "OdomRecord", module = "fsgslam._native", frozen)]
+pub struct PyOdomRecord {
+    inner: OdomRecord,
+}
+
+#[pymethods]
+impl PyOdomRecord {
+    /// Time stamp (s).
+    #[getter]
+    fn stamp(&self) -> f64 {
+        self.inner.stamp
+    }
+    /// Cumulative odometry pose `[x, y, phi]` (m, m, rad).
+    #[getter]
+    fn pose<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        pose_array(py, &self.inner.pose)
+    }
+    /// Translational velocity (m/s), or None.
+    #[getter]
+    fn tv(&self) -> Option<f64> {
+        self.inner.tv
+    }
+    /// Rotational velocity (rad/s), or None.
+    #[getter]
+    fn rv(&self) -> Option<f64> {
+        self.inner.rv
+    }
+    fn __repr__(&self) -> String {
+        format!("OdomRecord(stamp={})", self.inner.stamp)
+    }
+}
+
+/// An iterator over the records of a log: ScanRecord and OdomRecord, in file order.
+#[pyclass(name = "LogReader", module = "fsgslam._native")]
+pub struct PyLogReader {
+    reader: Mutex<Box<dyn LogReader + Send>>,
+    skip_errors: bool,
+    skipped: u64,
+}
+
+#[pymethods]
+impl PyLogReader {
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<PyObject>> {
+        loop {
+            let reader = self
+                .reader
+                .get_mut()
+                .map_err(|_| input_err("reader poisoned"))?;
+            let rec = py.allow_threads(|| reader.next_record());
+            match rec {
+                None => return Ok(None),
+                Some(Ok(LogRecord::Scan(s))) => {
+                    return Ok(Some(Py::new(py, PyScanRecord { inner: s })?.into_any()))
+                }
+                Some(Ok(LogRecord::Odometry(o))) => {
+                    return Ok(Some(Py::new(py, PyOdomRecord { inner: o })?.into_any()))
+                }
+                Some(Err(e)) if self.skip_errors => {
+                    let _ = e;
+                    self.skipped += 1;
+                }
+                Some(Err(e)) => return Err(input_err(e)),
+            }
+        }
+    }
+
+    /// Records refused so far (with `skip_errors=True`) (count).
+    #[getter]
+    fn skipped(&self) -> u64 {
+        self.skipped
+    }
+
+    /// The reader's counts so far: scans, odometry, errors, and skipped records by kind.
+    fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self
+            .reader
+            .lock()
+            .map_err(|_| input_err("reader poisoned"))?
+            .summary();
+        let d = PyDict::new(py);
+        d.set_item("scans", s.scans)?;
+        d.set_item("odometry", s.odometry)?;
+        d.set_item("errors", s.errors)?;
+        d.set_item("skipped", s.skipped.into_iter().collect::<Vec<_>>())?;
+        d.set_item("notes", s.notes)?;
+        Ok(d)
+    }
+}
+
+/// Opens a log (CARMEN .clf/.clf.bz2/.clf.gz, or MCAP) and iterates its scan and odometry
+/// records. Bad records are skipped (counted in `skipped`) unless `skip_errors=False`, which
+/// raises InputError at the first. A file that cannot be opened raises InputError.
+#[pyfunction]
+#[pyo3(signature = (path, skip_errors = true))]
+pub(crate) fn read_log(path: PathBuf, skip_errors: bool) -> PyResult<PyLogReader> {
+    if !path.exists() {
+        return Err(pyo3::exceptions::PyFileNotFoundError::new_err(format!(
+            "{}: no such file",
+            path.display()
+        )));
+    }
+    let reader = fsg_io::open_log(&path, &fsg_io::OpenOptions::default()).map_err(input_err)?;
+    Ok(PyLogReader {
+        reader: Mutex::new(reader),
+        skip_errors,
+        skipped: 0,
+    })
+}
+
+/// Stamps (N,) (s) and poses (N, 3) (m, m, rad) as a trajectory.
+fn trajectory(stamps: &Bound<'_, PyAny>, poses: &Bound<'_, PyAny>) -> PyResult<Vec<StampedPose>> {
+    let bad = |what: &str| PyValueError::new_err(what.to_string());
+    let t: PyReadonlyArray1<'_, f64> = stamps
+        .extract()
+        .map_err(|_| bad("stamps must be a 1-D float64 array (s)"))?;
+    let p: PyReadonlyArray2<'_, f64> = poses
+        .extract()
+        .map_err(|_| bad("poses must be an (N, 3) float64 array (x m, y m, phi rad)"))?;
+    let (t, p) = (t.as_array(), p.as_array());
+    if p.ncols() != 3 || p.nrows() != t.len() {
+        return Err(PyValueError::new_err(format!(
+            "poses must have shape ({}, 3) to match stamps, not {:?}",
+            t.len(),
+            p.shape()
+        )));
+    }
+    Ok((0..t.len())
+        .map(|i| StampedPose::new(t[i], Pose2::new(p[[i, 0]], p[[i, 1]], p[[i, 2]])))
+        .collect())
+}
+
+fn stats<'py>(py: Python<'py>, s: &Stats) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("count", s.count)?;
+    d.set_item("mean", s.mean)?;
+    d.set_item("std", s.std)?;
+    d.set_item("max", s.max)?;
+    Ok(d)
+}
+
+/// The relations metric (Kümmerle et al. 2009) of a trajectory: stamps (N,) (s) and poses
+/// (N, 3) against a relations file. Returns a dict: 'relations', 'unmatched' (counts),
+/// 'translation_m' and 'rotation_deg' ({'count', 'mean', 'std', 'max'}), and the per-relation
+/// errors 'errors_translation_m', 'errors_rotation_deg' (arrays).
+#[pyfunction]
+#[pyo3(signature = (relations_path, stamps, poses, tolerance_s = 1e-3))]
+pub(crate) fn relations_error<'py>(
+    py: Python<'py>,
+    relations_path: PathBuf,
+    stamps: &Bound<'py, PyAny>,
+    poses: &Bound<'py, PyAny>,
+    tolerance_s: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let traj = trajectory(stamps, poses)?;
+    if !relations_path.exists() {
+        return Err(pyo3::exceptions::PyFileNotFoundError::new_err(format!(
+            "{}: no such file",
+            relations_path.display()
+        )));
+    }
+    let rel = read_relations(&relations_path).map_err(input_err)?;
+    let config = RelationsConfig { tolerance_s };
+    let r = py
+        .allow_threads(|| evaluate(&rel, &traj, &config))
+        .map_err(config_err)?;
+    let d = PyDict::new(py);
+    d.set_item("relations", r.errors.len())?;
+    d.set_item("unmatched", r.unmatched.len())?;
+    d.set_item("translation_m", stats(py, &r.translation_m)?)?;
+    d.set_item("rotation_deg", stats(py, &r.rotation_deg)?)?;
+    let tr: Vec<f64> = r.errors.iter().map(|e| e.translation_m).collect();
+    let ro: Vec<f64> = r.errors.iter().map(|e| e.rotation_deg).collect();
+    d.set_item("errors_translation_m", PyArray1::from_vec(py, tr))?;
+    d.set_item("errors_rotation_deg", PyArray1::from_vec(py, ro))?;
+    Ok(d)
+}
+
+/// Writes a trajectory, stamps (N,) (s) and poses (N, 3) (m, m, rad), as a TUM file.
+#[pyfunction]
+pub(crate) fn write_tum(
+    path: PathBuf,
+    stamps: &Bound<'_, PyAny>,
+    poses: &Bound<'_, PyAny>,
+) -> PyResult<()> {
+    let traj = trajectory(stamps, poses)?;
+    let f = std::fs::File::create(&path)?;
+    fsg_io::tum::write_tum(std::io::BufWriter::new(f), &traj).map_err(input_err)?;
+    Ok(())
+}
+
+/// Reads a TUM trajectory: stamps (N,) (s) and poses (N, 3) (m, m, rad).
+#[pyfunction]
+pub(crate) fn read_tum<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, numpy::PyArray2<f64>>)> {
+    let f = std::fs::File::open(&path)?;
+    let traj = fsg_io::tum::read_tum(std::io::BufReader::new(f))
+        .map_err(|e| input_err(e.in_file(&path)))?;
+    let t: Vec<f64> = traj.iter().map(|s| s.stamp).collect();
+    let p = numpy::ndarray::Array2::from_shape_fn((traj.len(), 3), |(i, j)| {
+        let q = traj[i].pose;
+        [q.x, q.y, q.phi][j]
+    });
+    Ok((
+        PyArray1::from_vec(py, t),
+        numpy::IntoPyArray::into_pyarray(p, py),
+    ))
+}

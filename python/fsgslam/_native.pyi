@@ -1,0 +1,631 @@
+"""Type stubs of the native module ``fsgslam._native`` (checked with ``mypy.stubtest``)."""
+
+from collections.abc import Iterator, Sequence
+from os import PathLike
+from typing import Any, Optional, Union, final
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = [
+    "FsgError",
+    "ConfigError",
+    "InputError",
+    "Variant",
+    "SensorConfig",
+    "OdometryNoise",
+    "GridConfig",
+    "ClusterConfig",
+    "SplitConfig",
+    "FitConfig",
+    "ExtractorConfig",
+    "WlsmConfig",
+    "AltOdomConfig",
+    "EkfConfig",
+    "PipelineConfig",
+    "SensorModel",
+    "FuzzyGrid",
+    "Estimate",
+    "EkfStep",
+    "StepResult",
+    "Pipeline",
+    "Match",
+    "extract_segments",
+    "match_scans",
+    "ScanRecord",
+    "OdomRecord",
+    "LogReader",
+    "read_log",
+    "relations_error",
+    "write_tum",
+    "read_tum",
+    "Frame",
+    "Simulation",
+    "scenarios",
+    "simulate",
+    "__version__",
+]
+
+__version__: str
+
+_F64 = npt.NDArray[np.float64]
+_Ranges = Union[npt.NDArray[np.float64], npt.NDArray[np.float32]]
+_Pose = Union[Sequence[float], npt.NDArray[np.float64]]
+_Path = Union[str, PathLike[str]]
+
+class FsgError(Exception):
+    """Base class of fsgslam errors."""
+
+class ConfigError(FsgError):
+    """A parameter out of its domain."""
+
+class InputError(FsgError):
+    """Input data refused: a scan, a time stamp, a pose, a log or relations file."""
+
+@final
+class Variant:
+    """The LMS 200 variant: field of view (deg) and angular resolution (deg)."""
+
+    field_of_view: int
+    """Field of view: 100 or 180 (deg)."""
+    resolution: float
+    """Angular resolution: 1, 0.5 or 0.25 (deg)."""
+    def __new__(cls, *, field_of_view: int = ..., resolution: float = ...) -> Variant: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class SensorConfig:
+    """Sensor model parameters (paper §II; `fsg_core::sensor::SensorConfig`)."""
+
+    range_mode: str
+    """Range mode: '8m', '16m', '32m' (mm units) or '80m' (cm units)."""
+    variant: Variant
+    """Field of view and resolution."""
+    bias: str
+    """Range bias correction of eq. (1): 'paper' or 'none'."""
+    sigma_phi_deg: float
+    """Bearing standard deviation σ_φ (deg)."""
+    min_range_m: float
+    """Shortest valid range (m)."""
+    sigma_r_scale: float
+    """Scale of the range standard deviation of eq. (3) (dimensionless)."""
+    def __new__(cls, *, range_mode: str = ..., variant: Variant = ..., bias: str = ..., sigma_phi_deg: float = ..., min_range_m: float = ..., sigma_r_scale: float = ...) -> SensorConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class OdometryNoise:
+    """Wheel-odometry noise (`fsg_core::odometry::OdometryNoise`)."""
+
+    k_r: float
+    """Right-wheel travel variance per metre travelled (m²/m)."""
+    k_l: float
+    """Left-wheel travel variance per metre travelled (m²/m)."""
+    wheelbase_m: float
+    """Nominal wheelbase (m)."""
+    def __new__(cls, *, k_r: float = ..., k_l: float = ..., wheelbase_m: float = ...) -> OdometryNoise: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class GridConfig:
+    """Fuzzy support grid (`fsg_core::grid::GridConfig`, paper §III)."""
+
+    cell_size_m: float
+    """Cell size (m)."""
+    half_extent_m: float
+    """Half the side of the square window around the sensor (m)."""
+    lambda_: float
+    """Dombi union parameter λ (dimensionless)."""
+    k_occupied: float
+    """Height k_O of one reading's occupancy, per update (dimensionless, in (0, 1))."""
+    k_empty: float
+    """Height k_E of one reading's emptiness, per update (dimensionless, in (0, 1))."""
+    sigma_band: float
+    """Band b of the range uncertainty (in σ_r; dimensionless)."""
+    phi_i_max_deg: float
+    """Largest incidence angle φ_i (deg)."""
+    beam_width_factor: float
+    """Beam footprint width as a multiple of the scan's angular step (dimensionless)."""
+    no_return_range_m: float
+    """Range up to which a no-return beam marks cells empty (m)."""
+    decay: float
+    """Decay factor of the stored evidence per update (dimensionless, in (0, 1])."""
+    def __new__(cls, *, cell_size_m: float = ..., half_extent_m: float = ..., lambda_: float = ..., k_occupied: float = ..., k_empty: float = ..., sigma_band: float = ..., phi_i_max_deg: float = ..., beam_width_factor: float = ..., no_return_range_m: float = ..., decay: float = ...) -> GridConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+    def scaled_to_rate(self, rate_hz: float) -> GridConfig: ...
+
+@final
+class ClusterConfig:
+    """Clustering of the supported points (`fsg_core::cluster::ClusterConfig`)."""
+
+    phi_i_max_deg: float
+    """Largest incidence angle of a valid reading φ_i,max (deg)."""
+    sigma_band: float
+    """Width of the range band (in σ_r; dimensionless)."""
+    min_points: int
+    """Smallest group kept (points)."""
+    max_skipped: int
+    """Most removed beams between two retained neighbours that the band bridges (beams)."""
+    def __new__(cls, *, phi_i_max_deg: float = ..., sigma_band: float = ..., min_points: int = ..., max_skipped: int = ...) -> ClusterConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class SplitConfig:
+    """Splitting of clusters into lines (`fsg_core::iepf::SplitConfig`)."""
+
+    method: str
+    """'iepf' (the paper's) or 'split-and-merge' (the baseline's)."""
+    k_sigma: float
+    """Split threshold in normal standard deviations of the farthest point (dimensionless)."""
+    min_distance_m: float
+    """Floor of the split threshold d_min (m)."""
+    merge_probability: float
+    """Probability of the χ² merge gate, 2 dof (dimensionless)."""
+    min_points: int
+    """Smallest segment kept (points)."""
+    min_length_m: float
+    """Shortest segment kept (m)."""
+    def __new__(cls, *, method: str = ..., k_sigma: float = ..., min_distance_m: float = ..., merge_probability: float = ..., min_points: int = ..., min_length_m: float = ...) -> SplitConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class FitConfig:
+    """Weighted line fit (`fsg_core::linefit::FitConfig`)."""
+
+    max_iterations: int
+    """Most reweighting iterations (count)."""
+    tolerance_rad: float
+    """Convergence tolerance on the change of the normal angle α (rad)."""
+    def __new__(cls, *, max_iterations: int = ..., tolerance_rad: float = ...) -> FitConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class ExtractorConfig:
+    """Segment extraction (`fsg_core::frontend::ExtractorConfig`)."""
+
+    use_support: bool
+    """Keep only points supported by the grid (paper mode)."""
+    support_threshold: float
+    """Support threshold τ on μ_S (dimensionless, in [0, 1])."""
+    cluster: ClusterConfig
+    """Clustering."""
+    split: SplitConfig
+    """Splitting."""
+    fit: FitConfig
+    """Line fit."""
+    def __new__(cls, *, use_support: bool = ..., support_threshold: float = ..., cluster: ClusterConfig = ..., split: SplitConfig = ..., fit: FitConfig = ...) -> ExtractorConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+    @staticmethod
+    def baseline() -> ExtractorConfig: ...
+
+@final
+class WlsmConfig:
+    """WLSM scan matching (`fsg_core::wlsm::WlsmConfig`, paper §IV)."""
+
+    model: str
+    """Correspondence weights: 'point-to-line' or 'uniform'."""
+    max_iterations: int
+    """Most Gauss–Newton iterations (count)."""
+    tolerance_translation_m: float
+    """Convergence threshold on the translation step (m)."""
+    tolerance_rotation_rad: float
+    """Convergence threshold on the rotation step (rad)."""
+    tolerance_mahalanobis: float
+    """Convergence threshold on the Mahalanobis length of the step (standard deviations)."""
+    freeze_after: int
+    """Iterations at the final gate after which the pairs are frozen (count)."""
+    gate_initial_m: float
+    """Initial correspondence gate (m)."""
+    gate_final_m: float
+    """Final correspondence gate (m)."""
+    gate_shrink: float
+    """Factor by which the gate shrinks per iteration, in (0, 1] (dimensionless)."""
+    coarse_stride: int
+    """Use every n-th current point while the gate shrinks (count)."""
+    chi2_gate_probability: float
+    """Probability of the χ² gate on a pair's normalised residual; 0 disables it (dimensionless)."""
+    gap_absolute_m: float
+    """Absolute part of the largest gap joined into a reference polyline (m)."""
+    gap_relative: float
+    """Range-proportional part of the gap, in point spacings r·δθ (dimensionless)."""
+    tangent_window_m: float
+    """Arc length over which the surface tangent is fitted; 0 uses the segment (m)."""
+    min_points: int
+    """Smallest number of valid points in either scan (count)."""
+    min_pairs: int
+    """Smallest number of accepted pairs (count)."""
+    covariance_inflation: float
+    """Factor applied to the match covariance (dimensionless)."""
+    degeneracy_ratio: float
+    """Ratio λ_min/λ_max below which a direction is unobservable (dimensionless)."""
+    degenerate_sigma_m: float
+    """Smallest standard deviation along an unobservable direction (m)."""
+    def __new__(cls, *, model: str = ..., max_iterations: int = ..., tolerance_translation_m: float = ..., tolerance_rotation_rad: float = ..., tolerance_mahalanobis: float = ..., freeze_after: int = ..., gate_initial_m: float = ..., gate_final_m: float = ..., gate_shrink: float = ..., coarse_stride: int = ..., chi2_gate_probability: float = ..., gap_absolute_m: float = ..., gap_relative: float = ..., tangent_window_m: float = ..., min_points: int = ..., min_pairs: int = ..., covariance_inflation: float = ..., degeneracy_ratio: float = ..., degenerate_sigma_m: float = ...) -> WlsmConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class AltOdomConfig:
+    """Alternative odometry (`fsg_core::altodom::AltOdomConfig`)."""
+
+    fuse_wheel: bool
+    """Fuse WLSM with wheel odometry when both exist."""
+    min_overlap: float
+    """Smallest ratio of pairs to valid current points of a usable match (dimensionless)."""
+    max_mean_chi2: float
+    """Largest mean χ² per degree of freedom of a usable match (dimensionless)."""
+    wheel_gate_probability: float
+    """Probability of the WLSM–wheel consistency gate; 0 disables it (dimensionless)."""
+    deskew_max_speed_m_s: float
+    """Largest speed trusted for the motion correction (m/s)."""
+    deskew_max_rate_rad_s: float
+    """Largest turn rate trusted for the motion correction (rad/s)."""
+    lidar_only_guess: str
+    """Initial guess without wheel odometry: 'constant-velocity' or 'identity'."""
+    prior_sigma_m: float
+    """Standard deviation of the lidar-only prior per translation component (m)."""
+    prior_sigma_rad: float
+    """Standard deviation of the lidar-only prior on the rotation (rad)."""
+    bridge_accel_m_s2: float
+    """RMS acceleration of the feature-scan bridge (m/s²)."""
+    bridge_accel_rad_s2: float
+    """RMS angular acceleration of the bridge (rad/s²)."""
+    def __new__(cls, *, fuse_wheel: bool = ..., min_overlap: float = ..., max_mean_chi2: float = ..., wheel_gate_probability: float = ..., deskew_max_speed_m_s: float = ..., deskew_max_rate_rad_s: float = ..., lidar_only_guess: str = ..., prior_sigma_m: float = ..., prior_sigma_rad: float = ..., bridge_accel_m_s2: float = ..., bridge_accel_rad_s2: float = ...) -> AltOdomConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class EkfConfig:
+    """EKF-SLAM (`fsg_core::ekf::EkfConfig`, paper §V)."""
+
+    capacity: int
+    """Most map features (count)."""
+    max_observations: int
+    """Most observed segments per update (count)."""
+    ic_probability: float
+    """Probability of the individual-compatibility χ²₂ gate (dimensionless)."""
+    jc_probability: float
+    """Probability of the joint-compatibility gate (dimensionless)."""
+    overlap_tolerance_m: float
+    """Tolerance of the extent overlap test (m)."""
+    max_relative_angle_rad: float
+    """Largest relative orientation of a compatible pair (rad)."""
+    max_candidates: int
+    """IC candidates kept per observation (count)."""
+    jcbb_node_budget: int
+    """JCBB node budget per update (count)."""
+    validation: str | tuple[str, int, int]
+    """New features: 'off' or ('tentative', confirm_after, max_age) (EKF steps)."""
+    augment_ambiguous: bool
+    """Whether an ambiguous observation (IC-compatible, left unpaired) becomes a new feature."""
+    def __new__(cls, *, capacity: int = ..., max_observations: int = ..., ic_probability: float = ..., jc_probability: float = ..., overlap_tolerance_m: float = ..., max_relative_angle_rad: float = ..., max_candidates: int = ..., jcbb_node_budget: int = ..., validation: str | tuple[str, int, int] = ..., augment_ambiguous: bool = ...) -> EkfConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class PipelineConfig:
+    """The whole pipeline (`fsg_core::pipeline::PipelineConfig`)."""
+
+    mode: str
+    """'paper' or 'baseline'."""
+    sensor: SensorConfig
+    """Sensor model."""
+    mount: tuple[float, float, float]
+    """Scanner pose in the robot frame (x m, y m, phi rad)."""
+    max_beams: int
+    """Largest number of beams in a scan."""
+    max_segments: int
+    """Largest number of segments from one scan."""
+    schedule: tuple[str, int] | tuple[str, float] | tuple[str, float, float]
+    """Feature scans: ('every', n), ('interval', s) or ('travel', m, rad)."""
+    odometry: OdometryNoise
+    """Wheel-odometry noise."""
+    grid: GridConfig
+    """Fuzzy support grid."""
+    extractor: ExtractorConfig
+    """Segment extraction."""
+    wlsm: WlsmConfig
+    """WLSM matcher."""
+    altodom: AltOdomConfig
+    """Alternative odometry."""
+    ekf: EkfConfig
+    """EKF-SLAM."""
+    def __new__(cls, *, mode: str = ..., sensor: SensorConfig = ..., mount: tuple[float, float, float] = ..., max_beams: int = ..., max_segments: int = ..., schedule: tuple[str, int] | tuple[str, float] | tuple[str, float, float] = ..., odometry: OdometryNoise = ..., grid: GridConfig = ..., extractor: ExtractorConfig = ..., wlsm: WlsmConfig = ..., altodom: AltOdomConfig = ..., ekf: EkfConfig = ...) -> PipelineConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+    @staticmethod
+    def paper() -> PipelineConfig: ...
+    @staticmethod
+    def baseline() -> PipelineConfig: ...
+
+@final
+class SensorModel:
+    """The LMS 200 uncertainty model of the paper, section II."""
+
+    def __new__(
+        cls,
+        range_mode: str = "8m",
+        field_of_view: int = 180,
+        resolution: float = 0.5,
+        bias_correction: bool = True,
+        sigma_phi_deg: float = 0.0083,
+        min_range_m: float = 0.05,
+        sigma_r_scale: float = 1.0,
+    ) -> SensorModel: ...
+    @staticmethod
+    def from_config(config: SensorConfig) -> SensorModel: ...
+    @property
+    def config(self) -> SensorConfig: ...
+    def bias_m(self, raw_m: float) -> float: ...
+    def sigma_r_m(self, raw_m: float) -> float: ...
+    @property
+    def sigma_phi_rad(self) -> float: ...
+    @property
+    def beam_count(self) -> int: ...
+    def convert(
+        self, ranges: npt.NDArray[np.float64], angle_min: float, angle_increment: float
+    ) -> tuple[_F64, _F64, npt.NDArray[np.bool_]]: ...
+
+@final
+class FuzzyGrid:
+    """The local fuzzy support grid: sets E, O, A, I and S over a window that follows the sensor."""
+
+    def __new__(cls, config: Optional[GridConfig] = None) -> FuzzyGrid: ...
+    def update(
+        self,
+        ranges: _Ranges,
+        angle_min: float,
+        angle_increment: float,
+        pose: _Pose,
+        sensor: Optional[SensorModel] = None,
+    ) -> None: ...
+    def sets(self) -> dict[str, _F64]: ...
+    @property
+    def origin(self) -> Optional[tuple[float, float]]: ...
+    @property
+    def cell_size(self) -> float: ...
+    @property
+    def cells_per_side(self) -> int: ...
+    @property
+    def updates(self) -> int: ...
+    def support_at(self, x: float, y: float) -> float: ...
+    @property
+    def config(self) -> GridConfig: ...
+    def clear(self) -> None: ...
+
+@final
+class Estimate:
+    """The estimate of the robot at one scan."""
+
+    @property
+    def index(self) -> int: ...
+    @property
+    def stamp(self) -> float: ...
+    @property
+    def feature(self) -> bool: ...
+    @property
+    def pose(self) -> _F64: ...
+    @property
+    def covariance(self) -> _F64: ...
+
+@final
+class EkfStep:
+    """What the EKF step of a feature scan did."""
+
+    @property
+    def index(self) -> int: ...
+    @property
+    def stamp(self) -> float: ...
+    @property
+    def estimation_time_s(self) -> float: ...
+    @property
+    def wlsm_increments(self) -> int: ...
+    @property
+    def fallback_increments(self) -> int: ...
+    @property
+    def extraction(self) -> dict[str, int]: ...
+    @property
+    def update(self) -> dict[str, Any]: ...
+
+@final
+class StepResult:
+    """The result of one step."""
+
+    @property
+    def estimates(self) -> list[Estimate]: ...
+    @property
+    def ekf(self) -> Optional[EkfStep]: ...
+    @property
+    def increment_source(self) -> Optional[str]: ...
+    def __len__(self) -> int: ...
+
+@final
+class Pipeline:
+    """The whole SLAM pipeline of the paper (or the baseline)."""
+
+    def __new__(
+        cls, config: Optional[PipelineConfig] = None, mode: Optional[str] = None
+    ) -> Pipeline: ...
+    def step(
+        self,
+        ranges: _Ranges,
+        angle_min: float,
+        angle_increment: float,
+        stamp: float,
+        odometry: Optional[_Pose] = None,
+    ) -> StepResult: ...
+    def step_words(
+        self, words: npt.NDArray[np.uint16], stamp: float, odometry: Optional[_Pose] = None
+    ) -> StepResult: ...
+    def finish(self) -> Optional[Estimate]: ...
+    def map_segments(self) -> tuple[_F64, _F64]: ...
+    def last_segments(self) -> tuple[_F64, _F64]: ...
+    @property
+    def robot(self) -> _F64: ...
+    @property
+    def scans(self) -> int: ...
+    @property
+    def config(self) -> PipelineConfig: ...
+    def grid(self) -> FuzzyGrid: ...
+
+@final
+class Match:
+    """The result of a WLSM match."""
+
+    @property
+    def displacement(self) -> _F64: ...
+    @property
+    def covariance(self) -> _F64: ...
+    @property
+    def raw_covariance(self) -> _F64: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def pairs(self) -> int: ...
+    @property
+    def current_points(self) -> int: ...
+    @property
+    def mean_chi2(self) -> float: ...
+    @property
+    def residual_rms_m(self) -> float: ...
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def degenerate(self) -> bool: ...
+    @property
+    def information_ratio(self) -> float: ...
+
+def extract_segments(
+    ranges: _Ranges,
+    angle_min: float,
+    angle_increment: float,
+    config: Optional[ExtractorConfig] = None,
+    sensor: Optional[SensorModel] = None,
+    grid: Optional[FuzzyGrid] = None,
+    pose: Optional[_Pose] = None,
+) -> tuple[_F64, _F64]: ...
+def match_scans(
+    reference: _Ranges,
+    current: _Ranges,
+    angle_min: float,
+    angle_increment: float,
+    initial_guess: Optional[_Pose] = None,
+    config: Optional[WlsmConfig] = None,
+    sensor: Optional[SensorModel] = None,
+) -> Match: ...
+
+@final
+class ScanRecord:
+    """One laser scan of a log."""
+
+    @property
+    def stamp(self) -> float: ...
+    @property
+    def ranges(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def intensities(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def angle_min(self) -> float: ...
+    @property
+    def angle_increment(self) -> float: ...
+    @property
+    def range_min(self) -> float: ...
+    @property
+    def range_max(self) -> float: ...
+    @property
+    def laser_offset(self) -> _F64: ...
+    @property
+    def odometry(self) -> Optional[_F64]: ...
+    @property
+    def logged_pose(self) -> Optional[_F64]: ...
+
+@final
+class OdomRecord:
+    """One odometry record of a log."""
+
+    @property
+    def stamp(self) -> float: ...
+    @property
+    def pose(self) -> _F64: ...
+    @property
+    def tv(self) -> Optional[float]: ...
+    @property
+    def rv(self) -> Optional[float]: ...
+
+@final
+class LogReader:
+    """An iterator over the records of a log: ScanRecord and OdomRecord, in file order."""
+
+    def __iter__(self) -> Iterator[Union[ScanRecord, OdomRecord]]: ...
+    def __next__(self) -> Union[ScanRecord, OdomRecord]: ...
+    @property
+    def skipped(self) -> int: ...
+    def summary(self) -> dict[str, Any]: ...
+
+def read_log(path: _Path, skip_errors: bool = True) -> LogReader: ...
+def relations_error(
+    relations_path: _Path,
+    stamps: npt.NDArray[np.float64],
+    poses: npt.NDArray[np.float64],
+    tolerance_s: float = 0.001,
+) -> dict[str, Any]: ...
+def write_tum(path: _Path, stamps: npt.NDArray[np.float64], poses: npt.NDArray[np.float64]) -> None: ...
+def read_tum(path: _Path) -> tuple[_F64, _F64]: ...
+
+@final
+class Frame:
+    """One simulated scan with its ground truth."""
+
+    @property
+    def index(self) -> int: ...
+    @property
+    def stamp(self) -> float: ...
+    @property
+    def words(self) -> npt.NDArray[np.uint16]: ...
+    @property
+    def true_pose(self) -> _F64: ...
+    @property
+    def odometry(self) -> _F64: ...
+    @property
+    def labels(self) -> npt.NDArray[np.int8]: ...
+
+@final
+class Simulation:
+    """A deterministic simulation of a preset scenario; iterate it for its frames."""
+
+    def __iter__(self) -> Iterator[Frame]: ...
+    def __next__(self) -> Frame: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def description(self) -> str: ...
+    @property
+    def frame_count(self) -> int: ...
+    @property
+    def scan_rate_hz(self) -> float: ...
+    @property
+    def sensor(self) -> SensorConfig: ...
+    def walls(self) -> _F64: ...
+    def pipeline_config(self, mode: str = "paper") -> PipelineConfig: ...
+
+def scenarios() -> list[str]: ...
+def simulate(scenario: str, seed: int = 1) -> Simulation: ...
