@@ -44,8 +44,13 @@ from ._native import (
     write_tum,
     __version__,
 )
+from .runs import Run, replay_log, run_scenario, scan_rate_hz
 
 __all__ = [
+    "Run",
+    "replay_log",
+    "run_scenario",
+    "scan_rate_hz",
     "AltOdomConfig",
     "ClusterConfig",
     "ConfigError",

@@ -1,0 +1,165 @@
+"""Whole runs: a simulator scenario or a log through the pipeline, driven as ``fsg-cli demo`` and
+``fsg-cli replay`` drive it, with the results collected as numpy arrays.
+
+Only the driving is here (which configuration, which stamps, which records); every algorithm
+runs in the native pipeline.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Optional, Union
+
+import numpy as np
+import numpy.typing as npt
+
+from ._native import EkfStep, Estimate, InputError, Pipeline, PipelineConfig, ScanRecord, read_log, simulate
+
+#: Scans read ahead to measure a log's scan rate (as ``fsg-cli replay``).
+RATE_PROBE_SCANS = 50
+
+
+@dataclass
+class Run:
+    """Everything a run produced, one row per scan that got an estimate, in scan order."""
+
+    #: Name of the input (scenario or file).
+    input: str
+    #: The pipeline after the run (its map, grid and configuration).
+    pipeline: Pipeline
+    #: Time stamps (N,) (s): each scan's own.
+    stamps: npt.NDArray[np.float64]
+    #: Robot poses (N, 3) ``[x, y, phi]`` in the frame of the first pose (m, m, rad).
+    poses: npt.NDArray[np.float64]
+    #: Additive pose covariances (N, 3, 3) (m², m·rad, rad²).
+    covariances: npt.NDArray[np.float64]
+    #: True for feature scans (N,).
+    features: npt.NDArray[np.bool_]
+    #: Scan indices (N,) of the input.
+    indices: npt.NDArray[np.int64]
+    #: The EKF steps.
+    ekf_steps: list[EkfStep] = field(default_factory=list)
+    #: Scans the pipeline refused: (index, reason).
+    skipped: list[tuple[int, str]] = field(default_factory=list)
+    #: True poses (N, 3) in the frame of the first true pose (simulator only).
+    truth: Optional[npt.NDArray[np.float64]] = None
+
+
+class _Collector:
+    """Feeds a pipeline a non-decreasing time (logs whose stamps go back, the Intel one among
+    them), keeps each scan's own stamp for the outputs."""
+
+    def __init__(self, pipeline: Pipeline) -> None:
+        self.pipeline = pipeline
+        self.stamps: list[float] = []
+        self.last_fed = -np.inf
+        self.estimates: list[Estimate] = []
+        self.ekf: list[EkfStep] = []
+        self.skipped: list[tuple[int, str]] = []
+
+    def feed(self, stamp: float) -> float:
+        self.stamps.append(stamp)
+        if np.isfinite(stamp):
+            self.last_fed = max(self.last_fed, stamp)
+        return self.last_fed
+
+    def collect(self, step) -> None:  # type: ignore[no-untyped-def]
+        try:
+            out = step()
+        except InputError as e:
+            self.skipped.append((len(self.stamps) - 1, str(e)))
+            return
+        self.estimates.extend(out.estimates)
+        if out.ekf is not None:
+            self.ekf.append(out.ekf)
+
+    def finish(self, name: str) -> Run:
+        last = self.pipeline.finish()
+        if last is not None:
+            self.estimates.append(last)
+        n = len(self.estimates)
+        idx = np.array([e.index for e in self.estimates], dtype=np.int64)
+        stamps = np.array([self.stamps[i] for i in idx], dtype=np.float64)
+        poses = np.array([e.pose for e in self.estimates]).reshape(n, 3)
+        covs = np.array([e.covariance for e in self.estimates]).reshape(n, 3, 3)
+        feats = np.array([e.feature for e in self.estimates], dtype=bool)
+        return Run(name, self.pipeline, stamps, poses, covs, feats, idx, self.ekf, self.skipped)
+
+
+def _relative(poses: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Poses in the frame of the first."""
+    if len(poses) == 0:
+        return poses
+    x0, y0, p0 = poses[0]
+    c, s = np.cos(p0), np.sin(p0)
+    dx, dy = poses[:, 0] - x0, poses[:, 1] - y0
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, poses[:, 2] - p0], axis=1)
+
+
+def run_scenario(scenario: str, seed: int = 1, mode: str = "paper", lidar_only: bool = False) -> Run:
+    """Full SLAM on a simulator scenario, as ``fsg-cli demo --scenario S --seed N``."""
+    if lidar_only and mode == "baseline":
+        raise ValueError("the baseline needs wheel odometry: lidar_only goes with mode='paper'")
+    sim = simulate(scenario, seed)
+    c = _Collector(Pipeline(sim.pipeline_config(mode)))
+    truth = []
+    for f in sim:
+        truth.append(f.true_pose)
+        fed = c.feed(f.stamp)
+        odo = None if lidar_only else f.odometry
+        c.collect(lambda: c.pipeline.step_words(f.words, fed, odo))
+    run = c.finish(scenario)
+    t = _relative(np.array(truth).reshape(-1, 3))
+    run.truth = t[run.indices] if len(t) else t
+    return run
+
+
+def scan_rate_hz(stamps: npt.NDArray[np.float64]) -> float:
+    """Median scan rate (Hz) of a sequence of stamps (s); NaN when it cannot be told."""
+    dt = np.diff(np.asarray(stamps, dtype=np.float64))
+    dt = np.sort(dt[np.isfinite(dt) & (dt > 0.0)])
+    return float("nan") if len(dt) == 0 else float(1.0 / dt[len(dt) // 2])
+
+
+def replay_log(
+    path: Union[str, os.PathLike[str]],
+    mode: str = "paper",
+    lidar_only: bool = False,
+    range_mode: str = "80m",
+    feature_every: int = 10,
+    max_scans: Optional[int] = None,
+) -> Run:
+    """SLAM offline on a log, as ``fsg-cli replay LOG``: the grid's evidence scaled to the log's
+    scan rate (from its first 50 scans), the first scan's laser offset as the mount."""
+    if lidar_only and mode == "baseline":
+        raise ValueError("the baseline needs wheel odometry: lidar_only goes with mode='paper'")
+    scans = (r for r in read_log(path) if isinstance(r, ScanRecord))
+    head: list[ScanRecord] = []
+    for s in scans:
+        head.append(s)
+        if len(head) >= RATE_PROBE_SCANS:
+            break
+    if not head:
+        raise InputError(f"{os.fspath(path)}: no laser scan in the log")
+    config = PipelineConfig.baseline() if mode == "baseline" else PipelineConfig.paper()
+    config.sensor.range_mode = range_mode
+    config.schedule = ("every", feature_every)
+    config.grid = config.grid.scaled_to_rate(scan_rate_hz(np.array([s.stamp for s in head])))
+    off = head[0].laser_offset
+    config.mount = (float(off[0]), float(off[1]), float(off[2]))
+    c = _Collector(Pipeline(config))
+    n = 0
+    for s in _chain(head, scans):
+        if max_scans is not None and n >= max_scans:
+            break
+        n += 1
+        fed = c.feed(s.stamp)
+        odo = None if lidar_only else s.odometry
+        c.collect(lambda: c.pipeline.step(s.ranges, s.angle_min, s.angle_increment, fed, odo))
+    return c.finish(os.fspath(path))
+
+
+def _chain(head, rest):  # type: ignore[no-untyped-def]
+    yield from head
+    yield from rest

@@ -1,0 +1,39 @@
+"""The same input gives the same trajectory, byte for byte, from Python and from fsg-cli."""
+
+import subprocess
+
+import numpy as np
+
+import fsgslam
+
+
+def test_demo_trajectory_equals_fsg_cli(fsg_cli, tmp_path):
+    out = tmp_path / "demo"
+    subprocess.run(
+        [fsg_cli, "demo", "--scenario", "featureless-corridor", "--seed", "3", "--out", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    run = fsgslam.run_scenario("featureless-corridor", seed=3)
+    assert len(run.stamps) == fsgslam.simulate("featureless-corridor", 3).frame_count
+    mine = tmp_path / "py.tum"
+    fsgslam.write_tum(mine, run.stamps, run.poses)
+    assert mine.read_text() == (out / "trajectory.tum").read_text()
+    # and the estimate is a real one: close to the truth
+    assert np.max(np.hypot(*(run.poses[:, :2] - run.truth[:, :2]).T)) < 0.5
+
+
+def test_replay_trajectory_equals_fsg_cli(fsg_cli, intel_head, tmp_path):
+    out = tmp_path / "replay"
+    subprocess.run(
+        [fsg_cli, "replay", str(intel_head), "--out", str(out), "--quiet"],
+        check=True,
+        capture_output=True,
+    )
+    run = fsgslam.replay_log(intel_head)
+    assert len(run.stamps) == 400
+    mine = tmp_path / "py.tum"
+    fsgslam.write_tum(mine, run.stamps, run.poses)
+    assert mine.read_text() == (out / "trajectory.tum").read_text()
+    t, p = fsgslam.read_tum(mine)
+    assert np.array_equal(t, run.stamps) and np.allclose(p, run.poses, atol=1e-12)
