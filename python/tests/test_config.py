@@ -1,0 +1,98 @@
+import pytest
+
+import fsgslam
+
+CLASSES = [
+    fsgslam.Variant,
+    fsgslam.SensorConfig,
+    fsgslam.OdometryNoise,
+    fsgslam.GridConfig,
+    fsgslam.ClusterConfig,
+    fsgslam.SplitConfig,
+    fsgslam.FitConfig,
+    fsgslam.ExtractorConfig,
+    fsgslam.WlsmConfig,
+    fsgslam.AltOdomConfig,
+    fsgslam.EkfConfig,
+    fsgslam.PipelineConfig,
+]
+
+
+def flat(d, prefix=""):
+    for k, v in d.items():
+        if isinstance(v, dict):
+            yield from flat(v, prefix + k + ".")
+        else:
+            yield prefix + k, v
+
+
+@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
+def test_config_round_trips_through_its_dict(cls):
+    c = cls()
+    c.validate()
+    d = c.to_dict()
+    assert d and all(hasattr(c, k) for k in d)
+    # keyword construction from the dict (nested ones as objects) gives an equal object
+    kw = {k: getattr(c, k) for k in d}
+    assert cls(**kw) == c
+    assert repr(c).startswith(cls.__name__ + "(")
+    with pytest.raises(TypeError):
+        cls(no_such_field=1)
+
+
+def test_pipeline_config_mirrors_the_paper_defaults():
+    c = fsgslam.PipelineConfig()
+    assert c == fsgslam.PipelineConfig.paper() != fsgslam.PipelineConfig.baseline()
+    d = dict(flat(c.to_dict()))
+    assert d["mode"] == "paper"
+    assert d["schedule"] == ("every", 10)  # the paper: features every ten FSG cycles
+    assert d["sensor.range_mode"] == "8m" and d["sensor.variant.resolution"] == 0.5
+    assert d["grid.lambda_"] == c.grid.lambda_
+    assert d["ekf.validation"] == "off"
+    assert d["extractor.split.method"] == "iepf"
+    assert fsgslam.PipelineConfig.baseline().extractor.split.method == "split-and-merge"
+    assert fsgslam.ExtractorConfig.baseline() == fsgslam.PipelineConfig.baseline().extractor
+    g = c.grid.scaled_to_rate(5.0)
+    assert isinstance(g, fsgslam.GridConfig) and g != c.grid
+
+
+def test_bad_values_raise_typed_errors():
+    with pytest.raises(fsgslam.ConfigError):
+        fsgslam.GridConfig(cell_size_m=-1.0)
+    with pytest.raises(fsgslam.ConfigError):
+        fsgslam.WlsmConfig(gate_shrink=0.0)
+    with pytest.raises(fsgslam.ConfigError):
+        fsgslam.PipelineConfig(schedule=("every", 1))
+    with pytest.raises(ValueError):
+        fsgslam.PipelineConfig(schedule=("sometimes", 1))
+    with pytest.raises(ValueError):
+        fsgslam.SensorConfig(range_mode="9m")
+    with pytest.raises(ValueError):
+        fsgslam.Variant(field_of_view=270)
+    with pytest.raises(ValueError):
+        fsgslam.EkfConfig(validation="maybe")
+    with pytest.raises(TypeError):
+        fsgslam.GridConfig(cell_size_m="big")
+    assert issubclass(fsgslam.ConfigError, fsgslam.FsgError)
+    assert issubclass(fsgslam.InputError, fsgslam.FsgError)
+    # a field set after construction is checked by validate() and by the consumer
+    c = fsgslam.PipelineConfig()
+    c.grid.decay = 2.0
+    with pytest.raises(fsgslam.ConfigError):
+        c.validate()
+    with pytest.raises(fsgslam.ConfigError):
+        fsgslam.Pipeline(c)
+    c.grid.decay = 0.99
+    c.ekf.validation = ("tentative", 2, 5)
+    c.validate()
+    assert c.to_dict()["ekf"]["validation"] == ("tentative", 2, 5)
+    c.schedule = ("travel", 0.5, 0.3)
+    fsgslam.Pipeline(c)
+
+
+def test_sensor_model_from_config():
+    c = fsgslam.SensorConfig(range_mode="32m")
+    m = fsgslam.SensorModel.from_config(c)
+    assert m.config == c
+    with pytest.raises(fsgslam.ConfigError):
+        fsgslam.SensorModel.from_config(fsgslam.SensorConfig(sigma_r_scale=-1.0))
