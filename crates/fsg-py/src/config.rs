@@ -331,9 +331,14 @@ macro_rules! config_class {
     };
 }
 
+/// Every value of a configuration whose fields are all enums is valid.
+fn always_valid<T>(_: &T) -> Result<(), fsg_core::ConfigError> {
+    Ok(())
+}
+
 config_class! {
     /// The LMS 200 variant: field of view (deg) and angular resolution (deg).
-    PyVariant = "Variant" mirrors Variant, validate |v| Ok::<(), fsg_core::ConfigError>({ let _ = v; });
+    PyVariant = "Variant" mirrors Variant, validate |v| always_valid(&v);
     {
         /// Field of view: 100 or 180 (deg).
         field_of_view: FieldOfView,

@@ -278,12 +278,12 @@ pub(crate) fn write_tum(
     Ok(())
 }
 
+/// Stamps (N,) (s) and poses (N, 3) (m, m, rad).
+type TrajectoryArrays<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, numpy::PyArray2<f64>>);
+
 /// Reads a TUM trajectory: stamps (N,) (s) and poses (N, 3) (m, m, rad).
 #[pyfunction]
-pub(crate) fn read_tum<'py>(
-    py: Python<'py>,
-    path: PathBuf,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, numpy::PyArray2<f64>>)> {
+pub(crate) fn read_tum<'py>(py: Python<'py>, path: PathBuf) -> PyResult<TrajectoryArrays<'py>> {
     let f = std::fs::File::open(&path)?;
     let traj = fsg_io::tum::read_tum(std::io::BufReader::new(f))
         .map_err(|e| input_err(e.in_file(&path)))?;
