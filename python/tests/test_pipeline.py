@@ -118,3 +118,35 @@ def test_pipeline_modes_and_configs():
         fsgslam.PipelineConfig(max_beams=0)
     c = fsgslam.PipelineConfig(schedule=("every", 5))
     assert fsgslam.Pipeline(c).config.schedule == ("every", 5)
+
+
+def test_step_many_equals_step_by_step():
+    poses = trajectory(40)
+    scans = np.stack([ranges_in_box(p) for p in poses])
+    stamps = 0.1 * np.arange(40)
+    a = fsgslam.Pipeline()
+    one = [e for k in range(40) for e in a.step(scans[k], ANGLE_MIN, ANGLE_INC, stamps[k], poses[k]).estimates]
+    b = fsgslam.Pipeline()
+    idx, st, p, skipped = b.step_many(scans, stamps, poses, ANGLE_MIN, ANGLE_INC)
+    assert skipped == 0 and idx.tolist() == [e.index for e in one]
+    assert np.array_equal(p, np.array([e.pose for e in one])) and np.array_equal(st, stamps[idx])
+    # float32 rows, strided rows, words and refused scans
+    c = fsgslam.Pipeline()
+    _, _, p32, _ = c.step_many(scans.astype(np.float32)[:, ::1], stamps, None, ANGLE_MIN, ANGLE_INC)
+    assert p32.shape[1] == 3
+    d = fsgslam.Pipeline()
+    bad = stamps.copy()
+    bad[5] = np.nan
+    idx, _, _, skipped = d.step_many(np.asfortranarray(scans), bad, poses, ANGLE_MIN, ANGLE_INC)
+    assert skipped == 1 and 5 not in idx.tolist()
+    with pytest.raises(ValueError):
+        d.step_many(scans[:, :, None], stamps)
+    with pytest.raises(ValueError):
+        d.step_many(scans[:10], stamps)
+    with pytest.raises(ValueError):
+        d.step_many(scans, stamps, poses[:, :2])
+    with pytest.raises(ValueError):
+        d.step_many(scans.astype(np.int64), stamps)
+    w = fsgslam.Pipeline()
+    _, _, _, skipped = w.step_many(np.full((3, 361), 1000, dtype=np.uint16), np.arange(3.0))
+    assert skipped == 0

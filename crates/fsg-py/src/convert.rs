@@ -60,6 +60,13 @@ pub(crate) fn pose_arg(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<O
     if o.is_none() {
         return Ok(None);
     }
+    // Fast path: a float64 array of 3 (what the readers and the simulator give).
+    if let Ok(a) = o.extract::<PyReadonlyArray1<'_, f64>>() {
+        let a = a.as_array();
+        if a.len() == 3 {
+            return Ok(Some(Pose2::new(a[0], a[1], a[2])));
+        }
+    }
     let v: Vec<f64> = o.extract().map_err(|_| {
         PyValueError::new_err(format!(
             "{name} must be a sequence (x, y, phi) of 3 floats, got {}",

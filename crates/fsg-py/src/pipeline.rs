@@ -196,6 +196,14 @@ fn step_result(py: Python<'_>, out: StepOutput) -> PyResult<PyStepResult> {
     })
 }
 
+/// Indices (K,), stamps (K,) (s), poses (K, 3) (m, m, rad) and the count of refused scans.
+type ManyArrays<'py> = (
+    Bound<'py, PyArray1<u64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    usize,
+);
+
 /// The whole SLAM pipeline of the paper (or the baseline).
 #[pyclass(name = "Pipeline", module = "fsgslam._native")]
 pub struct PyPipeline {
@@ -299,6 +307,110 @@ impl PyPipeline {
             .allow_threads(|| inner.step_words(&w, stamp, odometry))
             .map_err(input_err)?;
         step_result(py, out)
+    }
+
+    /// Many scans in one call, without a Python round trip per scan: `scans` (M, N) of ranges
+    /// (m, float64/float32, bearings from `angle_min` by `angle_increment` (rad)) or of LMS 200
+    /// words (uint16), stamps (M,) (s), cumulative odometry (M, 3) (m, m, rad) or None.
+    /// Refused scans are skipped (counted in the returned `skipped`). Returns
+    /// `(indices (K,), stamps (K,), poses (K, 3), skipped)` of the estimates that became final.
+    #[pyo3(signature = (scans, stamps, odometry = None, angle_min = 0.0, angle_increment = 0.0))]
+    fn step_many<'py>(
+        &mut self,
+        py: Python<'py>,
+        scans: &Bound<'py, PyAny>,
+        stamps: PyReadonlyArray1<'py, f64>,
+        odometry: Option<numpy::PyReadonlyArray2<'py, f64>>,
+        angle_min: f64,
+        angle_increment: f64,
+    ) -> PyResult<ManyArrays<'py>> {
+        let stamps = stamps.as_array();
+        let m = stamps.len();
+        let odo = odometry.as_ref().map(|o| o.as_array());
+        if let Some(o) = &odo {
+            if o.shape() != [m, 3] {
+                return Err(PyValueError::new_err(format!(
+                    "odometry must have shape ({m}, 3), not {:?}",
+                    o.shape()
+                )));
+            }
+        }
+        let pose_at = |i: usize| {
+            odo.as_ref()
+                .map(|o| fsg_core::Pose2::new(o[[i, 0]], o[[i, 1]], o[[i, 2]]))
+        };
+        let shape_err = |what: &str| {
+            PyValueError::new_err(format!(
+                "scans must be an ({m}, N) array of float64, float32 or uint16, got {what}"
+            ))
+        };
+        let inner = &mut self.inner;
+        let mut done: Vec<ScanEstimate> = Vec::with_capacity(m);
+        let mut skipped = 0usize;
+        let mut take = |r: Result<StepOutput, _>| match r {
+            Ok(out) => done.extend(out.finished().copied()),
+            Err(_) => skipped += 1,
+        };
+        macro_rules! run {
+            ($t:ty, $step:expr) => {{
+                let a: numpy::PyReadonlyArray2<'py, $t> = scans.extract()?;
+                let a = a.as_array();
+                if a.nrows() != m {
+                    return Err(shape_err(&describe(scans)));
+                }
+                py.allow_threads(|| {
+                    let mut row = Vec::with_capacity(a.ncols());
+                    for i in 0..m {
+                        let r = a.row(i);
+                        // C-contiguous rows are read in place.
+                        let r = match r.as_slice() {
+                            Some(r) => r,
+                            None => {
+                                row.clear();
+                                row.extend(r.iter().copied());
+                                &row[..]
+                            }
+                        };
+                        #[allow(clippy::redundant_closure_call)]
+                        take(($step)(&mut *inner, r, stamps[i], pose_at(i)));
+                    }
+                })
+            }};
+        }
+        if scans.extract::<numpy::PyReadonlyArray2<'py, f64>>().is_ok() {
+            run!(f64, |p: &mut Pipeline, r: &[f64], t, o| p.step_ranges(
+                r,
+                angle_min,
+                angle_increment,
+                t,
+                o
+            ));
+        } else if scans.extract::<numpy::PyReadonlyArray2<'py, f32>>().is_ok() {
+            run!(f32, |p: &mut Pipeline, r: &[f32], t, o| p.step_ranges(
+                r,
+                angle_min,
+                angle_increment,
+                t,
+                o
+            ));
+        } else if scans.extract::<numpy::PyReadonlyArray2<'py, u16>>().is_ok() {
+            run!(u16, |p: &mut Pipeline, r: &[u16], t, o| p
+                .step_words(r, t, o));
+        } else {
+            return Err(shape_err(&describe(scans)));
+        }
+        let idx: Vec<u64> = done.iter().map(|e| e.index).collect();
+        let st: Vec<f64> = done.iter().map(|e| e.stamp).collect();
+        let poses = numpy::ndarray::Array2::from_shape_fn((done.len(), 3), |(i, j)| {
+            let p = done[i].pose;
+            [p.x, p.y, p.phi][j]
+        });
+        Ok((
+            PyArray1::from_vec(py, idx),
+            PyArray1::from_vec(py, st),
+            numpy::IntoPyArray::into_pyarray(poses, py),
+            skipped,
+        ))
     }
 
     /// Closes a feature scan still waiting at the end of the input; its estimate, or None.
