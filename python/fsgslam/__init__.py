@@ -41,6 +41,7 @@ from ._native import (
     StepResult,
     Variant,
     WlsmConfig,
+    write_mcap_scans,
     write_tum,
     __version__,
 )
@@ -85,6 +86,7 @@ __all__ = [
     "StepResult",
     "Variant",
     "WlsmConfig",
+    "write_mcap_scans",
     "write_tum",
     "__version__",
 ]

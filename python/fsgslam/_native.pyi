@@ -39,6 +39,7 @@ __all__ = [
     "relations_error",
     "write_tum",
     "read_tum",
+    "write_mcap_scans",
     "Frame",
     "Simulation",
     "scenarios",
@@ -598,6 +599,9 @@ def relations_error(
 ) -> dict[str, Any]: ...
 def write_tum(path: _Path, stamps: npt.NDArray[np.float64], poses: npt.NDArray[np.float64]) -> None: ...
 def read_tum(path: _Path) -> tuple[_F64, _F64]: ...
+def write_mcap_scans(
+    path: _Path, scans: Sequence[ScanRecord], topic: str = "/scan", frame_id: str = "laser"
+) -> None: ...
 
 @final
 class Frame:

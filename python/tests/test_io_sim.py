@@ -130,3 +130,22 @@ def test_tum_round_trip_and_refusals(tmp_path):
     (tmp_path / "bad.tum").write_text("1 2 3\n")
     with pytest.raises(fsgslam.InputError):
         fsgslam.read_tum(tmp_path / "bad.tum")
+
+
+def test_mcap_round_trip_and_replay(intel_head, tmp_path):
+    scans = [r for r in fsgslam.read_log(intel_head) if isinstance(r, fsgslam.ScanRecord)][:150]
+    f = tmp_path / "scans.mcap"
+    fsgslam.write_mcap_scans(f, scans)
+    back = [r for r in fsgslam.read_log(f) if isinstance(r, fsgslam.ScanRecord)]
+    assert len(back) == len(scans)
+    # MCAP messages are read in log-time order; the Intel stamps go back now and then
+    by_time = sorted(scans, key=lambda r: r.stamp)
+    for a, b in zip(by_time, back):
+        assert b.stamp == pytest.approx(a.stamp, abs=1e-6)
+        assert np.array_equal(a.ranges, b.ranges)
+        assert b.angle_increment == pytest.approx(a.angle_increment, rel=1e-6)
+    run = fsgslam.replay_log(f)
+    assert len(run.stamps) == 150 and not run.skipped
+    assert run.pipeline.config.mount == (0.0, 0.0, 0.0)
+    with pytest.raises(fsgslam.InputError):
+        fsgslam.write_mcap_scans(tmp_path / "no" / "dir.mcap", scans)

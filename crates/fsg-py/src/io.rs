@@ -297,3 +297,29 @@ pub(crate) fn read_tum<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Trajecto
         numpy::IntoPyArray::into_pyarray(p, py),
     ))
 }
+
+/// Writes scan records (as `read_log` gives them) to a ros2-profile MCAP file as
+/// sensor_msgs/LaserScan messages on `topic`, in frame `frame_id` (zstd-compressed chunks).
+#[pyfunction]
+#[pyo3(signature = (path, scans, topic = "/scan", frame_id = "laser"))]
+pub(crate) fn write_mcap_scans(
+    py: Python<'_>,
+    path: PathBuf,
+    scans: Vec<PyRef<'_, PyScanRecord>>,
+    topic: &str,
+    frame_id: &str,
+) -> PyResult<()> {
+    use fsg_io::mcap::{msgs::LaserScan, McapWriter, WriterOptions};
+    let msgs: Vec<LaserScan> = scans
+        .iter()
+        .map(|s| LaserScan::from_record(&s.inner, frame_id))
+        .collect();
+    py.allow_threads(|| {
+        let mut w = McapWriter::create(&path, &WriterOptions::default())?;
+        for m in &msgs {
+            w.write_scan(topic, m)?;
+        }
+        w.finish()
+    })
+    .map_err(input_err)
+}

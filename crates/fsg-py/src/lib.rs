@@ -33,6 +33,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(io::relations_error, m)?)?;
     m.add_function(wrap_pyfunction!(io::write_tum, m)?)?;
     m.add_function(wrap_pyfunction!(io::read_tum, m)?)?;
+    m.add_function(wrap_pyfunction!(io::write_mcap_scans, m)?)?;
     m.add_class::<sim::PyFrame>()?;
     m.add_class::<sim::PySimulation>()?;
     m.add_function(wrap_pyfunction!(sim::scenarios, m)?)?;
