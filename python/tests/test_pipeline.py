@@ -150,3 +150,34 @@ def test_step_many_equals_step_by_step():
     w = fsgslam.Pipeline()
     _, _, _, skipped = w.step_many(np.full((3, 361), 1000, dtype=np.uint16), np.arange(3.0))
     assert skipped == 0
+
+
+def test_long_calls_release_the_gil():
+    import threading
+    import time
+
+    poses = trajectory(200)
+    scans = np.stack([ranges_in_box(p) for p in poses])
+    stamps = 0.1 * np.arange(200)
+    pl = fsgslam.Pipeline()
+    started = threading.Event()
+    span = {}
+
+    def work():
+        started.set()
+        t0 = time.perf_counter()
+        pl.step_many(scans, stamps, poses, ANGLE_MIN, ANGLE_INC)
+        span["call"] = (t0, time.perf_counter())
+
+    t = threading.Thread(target=work)
+    t.start()
+    started.wait()
+    ticks = []
+    while t.is_alive():
+        ticks.append(time.perf_counter())  # only while the native loop does not hold the GIL
+    t.join()
+    assert pl.scans == 200
+    c0, c1 = span["call"]
+    inside = [x for x in ticks if c0 <= x <= c1]
+    # the main thread ran during most of the call (a call holding the GIL leaves no tick in it)
+    assert inside and inside[-1] - inside[0] > 0.5 * (c1 - c0)
