@@ -66,6 +66,10 @@ def test_read_log_iterates_scans_and_odometry(intel_head):
     assert s.laser_offset.shape == (3,) and s.odometry is not None
     assert s.range_max > s.range_min >= 0.0
     assert odo[0].pose.shape == (3,)
+    assert s.intensities.dtype == np.float32 and s.intensities.shape in ((0,), (180,))
+    assert s.logged_pose is None or s.logged_pose.shape == (3,)
+    assert all(isinstance(o.tv, float) and isinstance(o.rv, float) for o in odo[:5])
+    assert repr(s).startswith("ScanRecord(") and repr(odo[0]).startswith("OdomRecord(")
     r = fsgslam.read_log(intel_head)
     for _ in r:
         pass

@@ -181,3 +181,31 @@ def test_long_calls_release_the_gil():
     inside = [x for x in ticks if c0 <= x <= c1]
     # the main thread ran during most of the call (a call holding the GIL leaves no tick in it)
     assert inside and inside[-1] - inside[0] > 0.5 * (c1 - c0)
+
+
+def test_diagnostics_and_accessors():
+    poses = trajectory(40)
+    pl = fsgslam.Pipeline()
+    rng = np.random.default_rng(1)
+    outs = [
+        pl.step(ranges_in_box(p, noise=0.003, rng=rng), ANGLE_MIN, ANGLE_INC, 0.1 * k, p)
+        for k, p in enumerate(poses)
+    ]
+    assert [len(o) for o in outs[:3]] == [1, 1, 1] and repr(outs[0]).startswith("StepResult(")
+    # None for the feature scans: they are never matched (the independence rule)
+    assert {o.increment_source for o in outs[1:]} <= {"wlsm", "fused", "wheel", "prior", None}
+    assert "wlsm" in {o.increment_source for o in outs}
+    steps = [o.ekf for o in outs if o.ekf is not None]
+    s = steps[-1]
+    assert s.index % 10 == 9 and s.stamp == pytest.approx(0.1 * s.index)
+    assert s.estimation_time_s >= 0.0 and s.wlsm_increments + s.fallback_increments >= 9
+    assert set(s.extraction) == {"valid", "kept", "groups", "segments", "lost"}
+    assert s.update["map_size"] == len(pl.map_segments()[0]) and "nis" in s.update
+    # the feature scan's estimate arrives one scan later, flagged
+    feat = [e for o in outs for e in o.estimates if e.feature]
+    assert [e.index for e in feat] == [x.index for x in steps]
+    assert all(e.stamp == pytest.approx(0.1 * e.index) for e in feat)
+    assert repr(feat[0]).startswith("Estimate(index=")
+    ends, covs = pl.last_segments()
+    assert len(ends) == s.extraction["segments"] and covs.shape == (len(ends), 2, 2)
+    assert pl.robot.shape == (3,) and np.allclose(pl.robot, feat[-1].pose)
