@@ -35,8 +35,15 @@ pub(crate) fn input_err(e: impl std::fmt::Display) -> PyErr {
 
 /// Registers the exceptions.
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add("FsgError", m.py().get_type::<FsgError>())?;
-    m.add("ConfigError", m.py().get_type::<ConfigError>())?;
-    m.add("InputError", m.py().get_type::<InputError>())?;
+    let py = m.py();
+    for (name, t) in [
+        ("FsgError", py.get_type::<FsgError>()),
+        ("ConfigError", py.get_type::<ConfigError>()),
+        ("InputError", py.get_type::<InputError>()),
+    ] {
+        // Tracebacks name the module the user imports, not the crate's `_native`.
+        t.setattr("__module__", "fsgslam")?;
+        m.add(name, t)?;
+    }
     Ok(())
 }
