@@ -1,0 +1,382 @@
+//! `fsg-cli replay LOG`: SLAM offline on a log; writes the results folder.
+
+use std::path::{Path, PathBuf};
+
+use crate::args::{base_config, check_lidar_only, ModeArg, RangeModeArg};
+use crate::{output, run, telegrams};
+use fsg_core::Pose2;
+
+/// Arguments of `fsg-cli replay`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ReplayArgs {
+    /// The log: CARMEN (.clf, .clf.bz2, .clf.gz) or MCAP (.mcap: a `fsg-cli run --record`
+    /// recording of raw LMS 200 telegrams, or a ROS 2 log with LaserScan and Odometry/TF).
+    pub log: PathBuf,
+    /// Results folder.
+    #[arg(long, default_value = "out/replay")]
+    pub out: PathBuf,
+    /// Which system.
+    #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
+    pub mode: ModeArg,
+    /// Ignore the log's odometry (lidar-only; paper mode only).
+    #[arg(long)]
+    pub lidar_only: bool,
+    /// Range mode of the scanner that recorded the log: the error codes it marks as
+    /// invalid. Classic CARMEN logs of an LMS in cm mode carry 81.83 m for "no return".
+    /// (Raw telegram recordings carry their own.)
+    #[arg(long, value_enum, default_value_t = RangeModeArg::Cm80)]
+    pub range_mode: RangeModeArg,
+    /// Extract features every N scans.
+    #[arg(long, default_value_t = 10)]
+    pub feature_every: u32,
+    /// Ground-truth relations (Kümmerle et al. 2009) to evaluate the trajectory against;
+    /// by default `LOG`'s name with `.relations` in place of `.clf[.bz2|.gz]`, when it exists.
+    #[arg(long)]
+    pub relations: Option<PathBuf>,
+    /// LaserScan topic of a ROS 2 MCAP log (default: the only one).
+    #[arg(long)]
+    pub scan_topic: Option<String>,
+    /// Odometry topic of a ROS 2 MCAP log (default: the only nav_msgs/Odometry one, else /tf).
+    #[arg(long)]
+    pub odom_topic: Option<String>,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs `replay`.
+pub fn replay(a: &ReplayArgs) -> Result<(), String> {
+    check_lidar_only(a.mode, a.lidar_only)?;
+    if telegrams::has_telegram_channel(&a.log) {
+        return replay_telegrams(a);
+    }
+    replay_log(a)
+}
+
+/// Replays a `fsg-cli run --record` recording: the same telegrams, through the same rule, with
+/// the same stamps and configuration as the live run (taken from the channel's metadata), so
+/// the trajectory is the live run's bit for bit. A read error (truncated file) ends the replay
+/// after writing the results of what was read, and is returned.
+fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
+    let t0 = std::time::Instant::now();
+    let mut reader = telegrams::TelegramReader::open(&a.log)?;
+    // Every telegram counts towards the total (most are scans once streaming).
+    let mut progress = Progress::new(
+        a.quiet,
+        mcap_total(&a.log, |t| t.schema == telegrams::SCHEMA_NAME),
+    );
+    let mut runner: Option<run::Runner> = None;
+    let mut words = [0u16; lms200::session::MAX_VALUES];
+    let mut beams = 0usize;
+    let mut fed_from = 0u32;
+    let mut failure = None;
+    let mut fed = 0u64;
+    while let Some(rec) = reader.next() {
+        let rec = match rec {
+            Ok(r) => r,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        };
+        if runner.is_none() {
+            let (config, from) = telegram_config(&reader.metadata, a)?;
+            beams = config.sensor.variant.beam_count();
+            fed_from = from;
+            runner = Some(run::Runner::new(config, &a.log.display().to_string())?);
+        }
+        let r = runner.as_mut().expect("made above");
+        if rec.sequence < fed_from {
+            continue;
+        }
+        let Some(t) = telegrams::parse_reply(&rec.bytes) else {
+            continue;
+        };
+        if let Some(w) = telegrams::scan_words(&t, beams, &mut words) {
+            r.words(w, telegrams::stamp_of(rec.receive_time_ns), None);
+            fed += 1;
+            progress.tick(fed, r.pipeline.ekf().map().len());
+        }
+    }
+    progress.done();
+    let runner = match runner {
+        Some(r) => r,
+        None => {
+            return Err(failure
+                .unwrap_or_else(|| format!("{}: no telegram in the recording", a.log.display())))
+        }
+    };
+    finish(runner, a, t0)?;
+    match failure {
+        Some(e) => Err(format!(
+            "{e} (results written for the {fed} scans read before)"
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The live run's configuration from the channel metadata, and the first fed sequence number.
+fn telegram_config(
+    meta: &std::collections::BTreeMap<String, String>,
+    a: &ReplayArgs,
+) -> Result<(fsg_core::PipelineConfig, u32), String> {
+    let get = |k: &str| {
+        meta.get(k).ok_or_else(|| {
+            format!(
+                "{}: telegram channel without metadata {k:?}",
+                a.log.display()
+            )
+        })
+    };
+    let bad = |k: &str, v: &str| format!("{}: bad metadata {k} = {v:?}", a.log.display());
+    let variant: lms200::Variant = get("variant")?
+        .parse()
+        .map_err(|_| bad("variant", get("variant").map_or("", |s| s)))?;
+    let rm = get("range_mode")?;
+    let range = crate::lmsformat::range_mode_from_name(rm).ok_or_else(|| bad("range_mode", rm))?;
+    let b = get("baud")?;
+    let baud: u32 = b.parse().map_err(|_| bad("baud", b))?;
+    let pm = get("pipeline_mode")?;
+    let mode = match pm.as_str() {
+        "paper" => ModeArg::Paper,
+        "baseline" => ModeArg::Baseline,
+        _ => return Err(bad("pipeline_mode", pm)),
+    };
+    let f = get("fed_from_sequence")?;
+    let from: u32 = f.parse().map_err(|_| bad("fed_from_sequence", f))?;
+    Ok((crate::live::live_config(mode, variant, range, baud), from))
+}
+
+fn replay_log(a: &ReplayArgs) -> Result<(), String> {
+    let log = &a.log;
+    let mut options = fsg_io::OpenOptions::default();
+    options.mcap.scan_topic = a.scan_topic.clone();
+    options.mcap.odom_topic = a.odom_topic.clone();
+    let mut reader = fsg_io::open_log(log, &options).map_err(|e| e.to_string())?;
+    let mut config = base_config(a.mode);
+    config.sensor.range_mode = a.range_mode.range_mode();
+    config.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(a.feature_every);
+    // The first scans give the log's scan rate, to which the grid's per-update evidence is scaled.
+    // Scans with their odometry (interpolated when the log has it as separate records).
+    let mut records = crate::odomsync::OdomSync::new(reader.by_ref());
+    let mut head = Vec::new();
+    for rec in records.by_ref() {
+        head.push(rec);
+        if head.len() >= RATE_PROBE_SCANS {
+            break;
+        }
+    }
+    let rate = scan_rate_hz(head.iter().filter_map(|r| r.as_ref().ok()).map(|s| s.stamp));
+    config.grid = config.grid.scaled_to_rate(rate);
+    let mut runner: Option<run::Runner> = None;
+    let mut bad_records = 0usize;
+    let mut fatal = None;
+    let mut progress = Progress::new(
+        a.quiet,
+        mcap_total(log, |t| match &a.scan_topic {
+            Some(name) => &t.topic == name,
+            None => t.schema.ends_with("LaserScan"),
+        }),
+    );
+    let t0 = std::time::Instant::now();
+    for rec in head.into_iter().chain(records) {
+        let scan = match rec {
+            Ok(r) => r,
+            Err(e) if is_fatal(&e) => {
+                // A truncated or unreadable file: nothing follows; the results of what was
+                // read are still written, then the error is reported.
+                fatal = Some(e.to_string());
+                continue;
+            }
+            Err(e) => {
+                bad_records += 1;
+                if bad_records <= 5 {
+                    eprintln!("warning: {e}");
+                }
+                continue;
+            }
+        };
+        let r = match runner.as_mut() {
+            Some(r) => r,
+            None => {
+                // The laser offset of the log is the sensor mount.
+                config.mount = scan.laser_offset;
+                runner.insert(run::Runner::new(
+                    config.clone(),
+                    &log.display().to_string(),
+                )?)
+            }
+        };
+        let odo: Option<Pose2> = if a.lidar_only { None } else { scan.odom };
+        r.ranges(
+            &scan.ranges,
+            scan.angle_min,
+            scan.angle_increment,
+            scan.stamp,
+            odo,
+        );
+        progress.tick(r.result.scans.len() as u64, r.pipeline.ekf().map().len());
+    }
+    progress.done();
+    let Some(runner) = runner else {
+        return Err(fatal.unwrap_or_else(|| format!("{}: no laser scan in the log", log.display())));
+    };
+    finish(runner, a, t0)?;
+    match fatal {
+        Some(e) => Err(format!("{e} (results written for what was read before)")),
+        None => Ok(()),
+    }
+}
+
+/// Whether a reader error ends the log (the file is truncated, corrupt or unreadable) rather
+/// than spoiling one record.
+fn is_fatal(e: &fsg_io::LogError) -> bool {
+    use fsg_io::carmen::CarmenErrorKind;
+    use fsg_io::mcap::McapErrorKind;
+    match e {
+        fsg_io::LogError::Mcap(m) => {
+            matches!(m.kind, McapErrorKind::Format { .. } | McapErrorKind::Io(..))
+        }
+        fsg_io::LogError::Carmen(c) => matches!(c.kind, CarmenErrorKind::Io(..)),
+    }
+}
+
+/// Finishes a replay: results folder, relations, summary on stdout.
+fn finish(runner: run::Runner, a: &ReplayArgs, t0: std::time::Instant) -> Result<(), String> {
+    let result = runner.finish();
+    let title = format!("fsgslam: {}", a.log.display());
+    let mut s = output::write_all(&a.out, &result, &title)?;
+    if let Some(path) = a.relations.clone().or_else(|| default_relations(&a.log)) {
+        s["relations"] = evaluate_relations(&path, &result)?;
+        let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
+        std::fs::write(a.out.join("summary.json"), text).map_err(|e| e.to_string())?;
+    }
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
+    );
+    eprintln!(
+        "{} scans in {:.1} s; results in {}/",
+        result.estimates.len(),
+        t0.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Scans read ahead to measure a log's scan rate.
+pub const RATE_PROBE_SCANS: usize = 50;
+
+/// Median scan rate (Hz) of a sequence of stamps (s); NaN when it cannot be told.
+pub fn scan_rate_hz(stamps: impl Iterator<Item = f64>) -> f64 {
+    let stamps: Vec<f64> = stamps.collect();
+    let mut dt: Vec<f64> = stamps
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if dt.is_empty() {
+        return f64::NAN;
+    }
+    dt.sort_by(f64::total_cmp);
+    1.0 / dt[dt.len() / 2]
+}
+
+/// The relations metric of the estimate and of the odometry.
+fn evaluate_relations(path: &Path, result: &run::RunResult) -> Result<serde_json::Value, String> {
+    use fsg_io::relations::{evaluate, read_relations, RelationsConfig, RelationsReport};
+    let rel = read_relations(path).map_err(|e| e.to_string())?;
+    let config = RelationsConfig::default();
+    let est = evaluate(&rel, &output::trajectory(result), &config).map_err(|e| e.to_string())?;
+    let odo = evaluate(&rel, &result.odometry, &config).map_err(|e| e.to_string())?;
+    eprintln!("relations, estimate: {est}");
+    eprintln!("relations, odometry: {odo}");
+    let js = |r: &RelationsReport| {
+        serde_json::json!({
+            "relations": r.errors.len(), "unmatched": r.unmatched.len(),
+            "translation_m": {"mean": r.translation_m.mean, "std": r.translation_m.std},
+            "rotation_deg": {"mean": r.rotation_deg.mean, "std": r.rotation_deg.std},
+        })
+    };
+    Ok(
+        serde_json::json!({ "file": path.display().to_string(), "estimate": js(&est), "odometry": js(&odo) }),
+    )
+}
+
+/// `intel.clf.bz2` → `intel.relations`, when that file exists.
+fn default_relations(log: &Path) -> Option<PathBuf> {
+    let name = log.file_name()?.to_str()?;
+    let stem = name.split(".clf").next()?;
+    let p = log.with_file_name(format!("{stem}.relations"));
+    p.exists().then_some(p)
+}
+
+/// Messages of the topics `pick` selects in an MCAP file, when its statistics say (the total
+/// of the progress line); `None` for other files.
+fn mcap_total(path: &Path, pick: impl Fn(&fsg_io::mcap::TopicInfo) -> bool) -> Option<u64> {
+    let is_mcap = std::fs::File::open(path)
+        .and_then(|mut f| {
+            let mut magic = [0u8; 8];
+            std::io::Read::read_exact(&mut f, &mut magic).map(|()| magic)
+        })
+        .is_ok_and(|m| m == *b"\x89MCAP0\r\n");
+    if !is_mcap {
+        return None;
+    }
+    let topics = fsg_io::mcap::list_topics(path).ok()?;
+    let picked: Vec<_> = topics.iter().filter(|t| pick(t)).collect();
+    if picked.len() != 1 {
+        return None;
+    }
+    picked[0].messages
+}
+
+/// The progress line of a replay on stderr: scans, rate, and with a known total the share
+/// done and the ETA; refreshed twice a second (wall clock: display only, never in results).
+struct Progress {
+    quiet: bool,
+    total: Option<u64>,
+    start: std::time::Instant,
+    next: std::time::Duration,
+    shown: bool,
+}
+
+impl Progress {
+    fn new(quiet: bool, total: Option<u64>) -> Self {
+        Progress {
+            quiet,
+            total,
+            start: std::time::Instant::now(),
+            next: std::time::Duration::from_millis(500),
+            shown: false,
+        }
+    }
+
+    fn tick(&mut self, n: u64, map: usize) {
+        if self.quiet {
+            return;
+        }
+        let el = self.start.elapsed();
+        if el < self.next {
+            return;
+        }
+        self.next = el + std::time::Duration::from_millis(500);
+        let rate = n as f64 / el.as_secs_f64().max(1e-9);
+        let eta = match self.total {
+            Some(t) if t >= n && rate > 0.0 => format!(
+                "/{t} ({:.0} %), ETA {:.0} s",
+                100.0 * n as f64 / t.max(1) as f64,
+                (t - n) as f64 / rate
+            ),
+            _ => String::new(),
+        };
+        eprint!("\r{n}{eta} scans, {rate:.0} scans/s, map {map} segments   ");
+        self.shown = true;
+    }
+
+    fn done(&self) {
+        if self.shown {
+            eprintln!();
+        }
+    }
+}
