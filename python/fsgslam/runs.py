@@ -131,7 +131,11 @@ def replay_log(
     max_scans: Optional[int] = None,
 ) -> Run:
     """SLAM offline on a log, as ``fsg-cli replay LOG``: the grid's evidence scaled to the log's
-    scan rate (from its first 50 scans), the first scan's laser offset as the mount."""
+    scan rate (from its first 50 scans), the first scan's laser offset as the mount.
+
+    Scans use the odometry they carry (CARMEN). Unlike ``fsg-cli replay``, odometry that comes
+    as separate records (ROS 2 MCAP) is not interpolated to the scans here (that code lives in
+    fsg-cli): such logs run lidar-only."""
     if lidar_only and mode == "baseline":
         raise ValueError("the baseline needs wheel odometry: lidar_only goes with mode='paper'")
     scans = (r for r in read_log(path) if isinstance(r, ScanRecord))

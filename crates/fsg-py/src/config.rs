@@ -606,6 +606,9 @@ config_class! {
         wlsm: WlsmConfig,
         /// Alternative odometry.
         altodom: AltOdomConfig,
+        /// Scan matching leaves out beams ending in cells with μ_E at least this
+        /// (dimensionless; > 1 disables).
+        free_space_veto: f64,
         /// EKF-SLAM.
         ekf: EkfConfig,
     }

@@ -133,7 +133,7 @@ impl PySimulation {
     /// the grid's per-update evidence scaled to the scenario's scan rate.
     #[pyo3(signature = (mode = "paper"))]
     fn pipeline_config(&self, py: Python<'_>, mode: &str) -> PyResult<PyPipelineConfig> {
-        let mut c = match mode {
+        let c = match mode {
             "paper" => PipelineConfig::paper(),
             "baseline" => PipelineConfig::baseline(),
             _ => {
@@ -142,11 +142,7 @@ impl PySimulation {
                 )))
             }
         };
-        let s = self.sim.scenario();
-        c.sensor = s.sensor;
-        c.mount = s.mount;
-        c.odometry = s.nominal_odometry;
-        c.grid = c.grid.scaled_to_rate(s.effective_scan_rate_hz());
+        let c = self.sim.scenario().configure(c);
         PyPipelineConfig::from_rust(py, &c)
     }
 }
