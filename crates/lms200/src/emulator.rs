@@ -308,6 +308,12 @@ impl<S: ScanSource> EmulatorCore<S> {
             .then_some(now + self.cfg.power_on_delay);
     }
 
+    /// Switches the device off and on at `now` (power-on baud, mode 25h, 90h after the delay).
+    pub fn power_cycle(&mut self, now: Duration) {
+        self.power_on(now);
+        self.line_free_at = now;
+    }
+
     /// Queue a one-shot fault.
     pub fn inject(&mut self, f: Fault) {
         if self.one_shot.len() < self.one_shot.capacity() {

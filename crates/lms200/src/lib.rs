@@ -17,6 +17,26 @@
 //!   pseudo-terminal.
 //!
 //! Everything except `driver` is sans-IO: no serial port, no clock, no sleeps.
+//!
+//! ```
+//! use lms200::{Command, Decoder, Event, Reply};
+//!
+//! // Encode a request: `02 00 01 00 31 15 12` (status).
+//! assert_eq!(Command::Status.encode(0).as_bytes(), [0x02, 0x00, 0x01, 0x00, 0x31, 0x15, 0x12]);
+//!
+//! // Decode a reply stream in any chunking: ACK, then A0h "mode change OK".
+//! let line = [0x06, 0x02, 0x80, 0x03, 0x00, 0xA0, 0x00, 0x10, 0x16, 0x0A];
+//! let mut dec = Decoder::default();
+//! let mut seen = Vec::new();
+//! for chunk in line.chunks(3) {
+//!     dec.feed(chunk, |e| match e {
+//!         Event::Telegram(t) => seen.push(Reply::parse(&t).unwrap().reply == Reply::ModeChange { result: 0 }),
+//!         Event::Ack => seen.push(true),
+//!         _ => {}
+//!     });
+//! }
+//! assert_eq!(seen, [true, true]);
+//! ```
 
 #![deny(missing_docs)]
 

@@ -56,6 +56,10 @@ pub struct Timing {
     /// Line silence after which a partial telegram is dropped and rescanned: 50 ms, above the
     /// LMS's 14 ms maximum inter-byte gap (§8.4; [STB] uses 35 ms).
     pub inter_byte_timeout: Duration,
+    /// While streaming, no measurement for this long means the device was lost (power cycle,
+    /// cable): the set-up restarts. 2 s: more than twice the longest scan interval of §8.3
+    /// (852 ms, 100°/0.25° at 9600).
+    pub stream_timeout: Duration,
 }
 
 impl Default for Timing {
@@ -69,6 +73,7 @@ impl Default for Timing {
             baud_settle: Duration::from_millis(250),
             reset_timeout: Duration::from_secs(60),
             inter_byte_timeout: Duration::from_millis(50),
+            stream_timeout: Duration::from_secs(2),
         }
     }
 }
@@ -351,6 +356,8 @@ pub enum SessionEvent {
     },
     /// The device reported power-on (90h); the set-up restarts.
     PowerOn,
+    /// Streaming, but no measurement arrived within `stream_timeout`; the set-up restarts.
+    StreamLost,
     /// The status byte reports an error or fatal condition (§9.5).
     DeviceFault(StatusByte),
     /// The session failed; it stays failed until [`Session::restart`].
@@ -460,6 +467,10 @@ struct Inner {
     events: VecDeque<SessionEvent>,
     stats: SessionStats,
     last_status_fault: bool,
+    /// Bauds probed so far in this round (the round wraps around the probe order).
+    probes_tried: usize,
+    /// Time of the last measurement, or of the start of streaming.
+    last_measurement: Duration,
 }
 
 /// The session state machine. See the module docs for the driving loop.
@@ -505,6 +516,8 @@ impl Session {
                 events: VecDeque::with_capacity(QUEUE),
                 stats: SessionStats::default(),
                 last_status_fault: false,
+                probes_tried: 0,
+                last_measurement: now,
             },
         };
         s.restart(now);
@@ -665,7 +678,9 @@ impl Inner {
         let p = self.pending.as_ref().map(|p| match p.wait {
             Wait::Ack(t) | Wait::Reply(t) | Wait::Resend(t) => t,
         });
-        [p, self.settle_until, self.reset_deadline]
+        let watchdog = (self.streaming && self.state == State::Ready)
+            .then_some(self.last_measurement + self.cfg.timing.stream_timeout);
+        [p, self.settle_until, self.reset_deadline, watchdog]
             .into_iter()
             .flatten()
             .min()
@@ -676,7 +691,13 @@ impl Inner {
         self.tx.push_back(Transmit::SetBaud(b));
     }
 
+    /// Starts a probing round at `idx` of the probe order.
     fn start_probe(&mut self, idx: usize, now: Duration) {
+        self.probes_tried = 0;
+        self.start_probe_at(idx, now);
+    }
+
+    fn start_probe_at(&mut self, idx: usize, now: Duration) {
         self.state = State::Probing(idx);
         let b = self.cfg.probe_order()[idx];
         self.set_baud(b);
@@ -754,8 +775,9 @@ impl Inner {
         if p.attempt >= limit {
             self.pending = None;
             if let State::Probing(i) = self.state {
-                if i + 1 < 4 {
-                    self.start_probe(i + 1, now);
+                if self.probes_tried + 1 < 4 {
+                    self.probes_tried += 1;
+                    self.start_probe_at((i + 1) % 4, now);
                 } else {
                     self.fail(SessionError::NoAnswer);
                 }
@@ -795,6 +817,17 @@ impl Inner {
     }
 
     fn on_timeout(&mut self, now: Duration) {
+        if self.streaming
+            && self.state == State::Ready
+            && self.pending.is_none()
+            && now >= self.last_measurement + self.cfg.timing.stream_timeout
+        {
+            self.event(SessionEvent::StreamLost);
+            self.streaming = false;
+            self.ops.clear();
+            self.start_probe(0, now);
+            return;
+        }
         if let Some(t) = self.settle_until {
             if now >= t {
                 self.settle_until = None;
@@ -871,6 +904,7 @@ impl Inner {
                     .and_then(|c| c.mode())
                     .unwrap_or(MeasuringMode::Bits13FieldsAbDazzle);
                 self.stats.measurements += 1;
+                self.last_measurement = now;
                 self.event(SessionEvent::Measurement(Measurement {
                     received_at: now,
                     info: m.info,
@@ -889,17 +923,21 @@ impl Inner {
                 return;
             }
             Reply::PowerOn(_) => {
-                if self.state == State::Resetting {
-                    self.reset_deadline = None;
-                    self.pending = None;
-                    self.start_probe(0, now);
-                } else {
+                if self.state != State::Resetting {
                     self.event(SessionEvent::PowerOn);
-                    self.pending = None;
-                    self.streaming = false;
                     self.ops.clear();
-                    self.start_probe(0, now);
                 }
+                self.reset_deadline = None;
+                self.pending = None;
+                self.streaming = false;
+                // The 90h arrived at the current host baud: probe there first.
+                let idx = self
+                    .cfg
+                    .probe_order()
+                    .iter()
+                    .position(|b| *b == self.baud)
+                    .unwrap_or(0);
+                self.start_probe(idx, now);
                 return;
             }
             _ => {}
@@ -997,11 +1035,13 @@ impl Inner {
             }
             (Step::StartStream, Reply::ModeChange { result: 0 }) => {
                 self.streaming = true;
+                self.last_measurement = now;
                 self.event(SessionEvent::StreamingStarted);
                 self.become_ready(now);
             }
             (Step::StreamOn, Reply::ModeChange { result: 0 }) => {
                 self.streaming = true;
+                self.last_measurement = now;
                 self.event(SessionEvent::StreamingStarted);
                 self.run_ops(now);
             }

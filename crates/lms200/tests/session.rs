@@ -487,3 +487,43 @@ fn recovers_from_injected_faults_and_power_cycles() {
     assert_eq!(p.session.baud(), Baud::B500000);
     assert!(p.session.stats().retries > 0);
 }
+
+#[test]
+fn a_power_cycle_while_streaming_is_detected_and_recovered() {
+    let cfg = SessionConfig::default();
+    let mut p = Pair::new(
+        Session::new(cfg, Duration::ZERO).unwrap(),
+        device(EmulatorConfig::default()),
+        Duration::ZERO,
+    );
+    assert!(p.run_until_event(Duration::from_secs(20), |e| *e == SessionEvent::Ready));
+    p.run_until(p.now + Duration::from_secs(1));
+    // The device restarts at 9600 while the host listens at 38400: its 90h is garbled.
+    let now = p.now;
+    p.device.power_cycle(now);
+    assert!(p.run_until_event(Duration::from_secs(5), |e| *e == SessionEvent::StreamLost));
+    let lost_at = p.now;
+    assert!(
+        lost_at - now <= Duration::from_millis(2300),
+        "{:?}",
+        lost_at - now
+    );
+    assert!(p.run_until_event(Duration::from_secs(20), |e| *e == SessionEvent::Ready));
+    let n = p.measurements();
+    p.run_until(p.now + Duration::from_secs(2));
+    assert!(p.measurements() >= n + 8);
+    assert_eq!(p.device.baud(), Baud::B38400);
+}
+
+#[test]
+fn power_on_telegram_restarts_probing_at_the_current_baud() {
+    let mut t = Duration::ZERO;
+    let mut s = Session::new(quick_cfg(), t).unwrap();
+    to_ready(&mut s, &mut t);
+    let po = reply(0x90, b"LMS200;S18063;V02.19 ");
+    s.handle_input(t, &po);
+    let (b, c) = written(&mut s);
+    assert_eq!(b, vec![Baud::B9600]);
+    assert_eq!(c, vec![Command::SetMode(ModeRequest::OnRequest)]);
+    assert!(events(&mut s).contains(&SessionEvent::PowerOn));
+}
