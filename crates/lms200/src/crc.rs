@@ -34,11 +34,9 @@ impl Crc16 {
     /// One step of the recurrence with the telegram byte `b`.
     #[inline]
     pub const fn update_byte(self, b: u8) -> Self {
-        let shifted = if self.register & 0x8000 != 0 {
-            (self.register << 1) ^ POLYNOMIAL
-        } else {
-            self.register << 1
-        };
+        // XOR the polynomial in when bit 15 is shifted out (branch-free: the mask is 0 or FFFFh).
+        let carry_mask = 0u16.wrapping_sub(self.register >> 15);
+        let shifted = (self.register << 1) ^ (POLYNOMIAL & carry_mask);
         Crc16 {
             register: shifted ^ (((self.previous as u16) << 8) | b as u16),
             previous: b,

@@ -299,12 +299,11 @@ impl Decoder {
         Some((
             off,
             match raw {
-                Raw::Telegram(s, total) => {
-                    // Checked by `step`; re-borrowing the buffer immutably for the lifetime.
-                    Event::Telegram(
-                        Telegram::parse(&self.buf[s..s + total], self.config.direction).ok()?,
-                    )
-                }
+                // Checked by `step` (framing and CRC); only the borrow is taken here.
+                Raw::Telegram(s, total) => Event::Telegram(Telegram::from_checked(
+                    &self.buf[s..s + total],
+                    self.config.direction,
+                )),
                 Raw::Ack => Event::Ack,
                 Raw::Nak => Event::Nak,
                 Raw::Skipped(n) => Event::Skipped(n),

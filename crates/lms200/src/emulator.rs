@@ -358,8 +358,7 @@ impl<S: ScanSource> EmulatorCore<S> {
         self.stats
     }
 
-    /// Number of 77h writes accepted (EEPROM cycles) is counted by the caller through
-    /// [`EmulatorCore::config`]; this returns the scan format the source is asked for.
+    /// The format the [`ScanSource`] is asked for (from the configuration and variant in force).
     pub fn scan_format(&self) -> ScanFormat {
         ScanFormat {
             units: self.config.unit().unwrap_or(Units::Millimetres),

@@ -125,6 +125,11 @@ impl<'a> Telegram<'a> {
         })
     }
 
+    /// A view of bytes already checked by [`Telegram::parse`] (exact length, valid CRC).
+    pub(crate) fn from_checked(bytes: &'a [u8], direction: Direction) -> Self {
+        Telegram { bytes, direction }
+    }
+
     /// The whole telegram, STX through CRC.
     pub fn as_bytes(&self) -> &'a [u8] {
         self.bytes
