@@ -131,6 +131,9 @@ pub struct SessionConfig {
     pub probe_attempts: u32,
     /// Timeouts.
     pub timing: Timing,
+    /// Also emit every CRC-valid telegram received, with its receive time
+    /// ([`SessionEvent::Telegram`]), for recording. Default false.
+    pub emit_telegrams: bool,
 }
 
 impl Default for SessionConfig {
@@ -148,6 +151,7 @@ impl Default for SessionConfig {
             max_attempts: 3,
             probe_attempts: 2,
             timing: Timing::default(),
+            emit_telegrams: false,
         }
     }
 }
@@ -310,6 +314,29 @@ impl fmt::Debug for Measurement {
 }
 
 impl Measurement {
+    /// Builds a measurement from a decoded B0h, exactly as the session does (use it to replay
+    /// recorded telegrams to the same values).
+    pub fn from_values(
+        m: &crate::reply::MeasuredValues<'_>,
+        status: StatusByte,
+        mode: MeasuringMode,
+        received_at: Duration,
+    ) -> Self {
+        let mut raw = [0u16; MAX_VALUES];
+        let len = m.copy_raw(&mut raw);
+        Measurement {
+            received_at,
+            info: m.info,
+            units: m.units,
+            mode,
+            partial: m.partial,
+            realtime: m.realtime,
+            status,
+            len,
+            raw,
+        }
+    }
+
     /// The raw words.
     pub fn words(&self) -> &[u16] {
         &self.raw[..self.len]
@@ -347,6 +374,13 @@ pub enum SessionEvent {
     StreamingStopped,
     /// A measurement.
     Measurement(Measurement),
+    /// A received telegram, STX…CRC (only with `emit_telegrams`), before its effects.
+    Telegram {
+        /// Receive time (the `now` of the `handle_input` call that completed it).
+        received_at: Duration,
+        /// The bytes.
+        bytes: Encoded,
+    },
     /// A request was resent (NAK, missing ACK or reply).
     Retry {
         /// The command byte.
@@ -877,14 +911,24 @@ impl Inner {
                     self.retry(now, true);
                 }
             }
-            Event::Telegram(t) => match Reply::parse(&t) {
-                Ok(r) => self.on_reply(now, t.code(), r),
-                Err(_) => {
-                    if self.pending.as_ref().map(|p| p.cmd.reply_code()) == Some(t.code()) {
-                        self.fail(SessionError::BadReply { code: t.code() });
+            Event::Telegram(t) => {
+                if self.cfg.emit_telegrams {
+                    if let Ok(bytes) = Encoded::from_raw(t.as_bytes()) {
+                        self.event(SessionEvent::Telegram {
+                            received_at: now,
+                            bytes,
+                        });
                     }
                 }
-            },
+                match Reply::parse(&t) {
+                    Ok(r) => self.on_reply(now, t.code(), r),
+                    Err(_) => {
+                        if self.pending.as_ref().map(|p| p.cmd.reply_code()) == Some(t.code()) {
+                            self.fail(SessionError::BadReply { code: t.code() });
+                        }
+                    }
+                }
+            }
             Event::Skipped(_) | Event::CrcError { .. } => {}
         }
     }
@@ -897,25 +941,15 @@ impl Inner {
         self.last_status_fault = fault;
         match r.reply {
             Reply::Values(m) => {
-                let mut raw = [0u16; MAX_VALUES];
-                let len = m.copy_raw(&mut raw);
                 let mode = self
                     .device_config
                     .and_then(|c| c.mode())
                     .unwrap_or(MeasuringMode::Bits13FieldsAbDazzle);
                 self.stats.measurements += 1;
                 self.last_measurement = now;
-                self.event(SessionEvent::Measurement(Measurement {
-                    received_at: now,
-                    info: m.info,
-                    units: m.units,
-                    mode,
-                    partial: m.partial,
-                    realtime: m.realtime,
-                    status: r.status,
-                    len,
-                    raw,
-                }));
+                self.event(SessionEvent::Measurement(Measurement::from_values(
+                    &m, r.status, mode, now,
+                )));
                 if self.pending.as_ref().map(|p| p.step) == Some(Step::RequestScan) {
                     self.pending = None;
                     self.run_ops(now);

@@ -527,3 +527,60 @@ fn power_on_telegram_restarts_probing_at_the_current_baud() {
     assert_eq!(c, vec![Command::SetMode(ModeRequest::OnRequest)]);
     assert!(events(&mut s).contains(&SessionEvent::PowerOn));
 }
+
+#[test]
+fn recorded_telegrams_replay_to_the_same_measurements() {
+    use lms200::reply::Reply;
+    use lms200::session::Measurement;
+    let cfg = SessionConfig {
+        emit_telegrams: true,
+        target_baud: Baud::B500000,
+        config: ConfigPatch {
+            measuring_mode: Some(MeasuringMode::Bits14FieldsAb),
+            ..ConfigPatch::default()
+        },
+        ..SessionConfig::default()
+    };
+    let dev = device(EmulatorConfig {
+        faults: FaultConfig {
+            corrupt: 0.05,
+            nak: 0.05,
+            ..FaultConfig::default()
+        },
+        ..EmulatorConfig::default()
+    });
+    let mut p = Pair::new(
+        Session::new(cfg, Duration::ZERO).unwrap(),
+        dev,
+        Duration::ZERO,
+    );
+    assert!(p.run_until_event(Duration::from_secs(30), |e| *e == SessionEvent::Ready));
+    p.run_until(p.now + Duration::from_secs(3));
+    let live: Vec<Measurement> = p
+        .events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            SessionEvent::Measurement(m) => Some(m.clone()),
+            _ => None,
+        })
+        .collect();
+    // Replay: only the recorded telegrams and their times.
+    let mut mode = MeasuringMode::Bits13FieldsAbDazzle;
+    let mut replayed = Vec::new();
+    for (_, e) in &p.events {
+        let SessionEvent::Telegram { received_at, bytes } = e else {
+            continue;
+        };
+        let t = lms200::Telegram::parse(bytes.as_bytes(), lms200::Direction::Reply).unwrap();
+        let r = Reply::parse(&t).unwrap();
+        match r.reply {
+            Reply::Config(c) | Reply::ConfigWritten { config: c, .. } => mode = c.mode().unwrap(),
+            Reply::Values(m) => {
+                replayed.push(Measurement::from_values(&m, r.status, mode, *received_at))
+            }
+            _ => {}
+        }
+    }
+    assert!(live.len() > 90, "{}", live.len());
+    assert_eq!(replayed, live);
+}
