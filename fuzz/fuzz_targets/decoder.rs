@@ -50,9 +50,14 @@ fn collect(dec: &mut Decoder, data: &[u8], chunk: usize) -> Vec<Vec<u8>> {
 }
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&first, rest)) = data.split_first() else { return };
+    let Some((&first, rest)) = data.split_first() else {
+        return;
+    };
     for direction in [Direction::Reply, Direction::Request] {
-        let cfg = DecoderConfig { direction, lms_address: None };
+        let cfg = DecoderConfig {
+            direction,
+            lms_address: None,
+        };
         let whole = collect(&mut Decoder::new(cfg), rest, rest.len());
         let parted = collect(&mut Decoder::new(cfg), rest, first as usize % 64 + 1);
         assert_eq!(whole, parted);

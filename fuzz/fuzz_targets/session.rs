@@ -10,7 +10,9 @@ use lms200::session::{Session, SessionConfig, State};
 
 fuzz_target!(|data: &[u8]| {
     let mut now = Duration::ZERO;
-    let Ok(mut s) = Session::new(SessionConfig::default(), now) else { return };
+    let Ok(mut s) = Session::new(SessionConfig::default(), now) else {
+        return;
+    };
     let mut dev = EmulatorCore::new(
         EmulatorConfig::default(),
         FnSource(|w: &mut [u16]| w.fill(1000)),

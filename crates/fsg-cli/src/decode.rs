@@ -30,7 +30,8 @@ pub fn run(args: &DecodeArgs) -> Result<(), Box<dyn Error>> {
         .map_err(|e| format!("cannot read {}: {e}", args.capture.display()))?;
     let mode = match args.measuring_mode {
         Some(m) => Some(
-            MeasuringMode::from_code(m).ok_or_else(|| format!("unknown measuring mode {m:#04x}"))?,
+            MeasuringMode::from_code(m)
+                .ok_or_else(|| format!("unknown measuring mode {m:#04x}"))?,
         ),
         None => None,
     };
@@ -68,7 +69,10 @@ pub fn decode_to_writer<W: Write>(
 }
 
 fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect::<Vec<_>>().join(" ")
+    b.iter()
+        .map(|x| format!("{x:02x}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn ascii(b: &[u8]) -> String {
@@ -161,10 +165,9 @@ fn reply_fields(r: &Reply<'_>, mode: MeasuringMode, values: bool) -> (&'static s
         Reply::PowerOn(s) => ("power_on", json!({"text": ascii(s)})),
         Reply::ResetAck => ("reset_ack", json!({})),
         Reply::IncorrectCommand => ("incorrect_command", json!({})),
-        Reply::ModeChange { result } => (
-            "mode_change",
-            json!({"result": result, "ok": *result == 0}),
-        ),
+        Reply::ModeChange { result } => {
+            ("mode_change", json!({"result": result, "ok": *result == 0}))
+        }
         Reply::Values(m) => {
             let mut f = Map::new();
             f.insert("count".into(), json!(m.len()));
@@ -174,7 +177,10 @@ fn reply_fields(r: &Reply<'_>, mode: MeasuringMode, values: bool) -> (&'static s
                 "partial_deg".into(),
                 json!(m.partial.map(|p| p.offset_deg())),
             );
-            f.insert("realtime".into(), json!(m.realtime.map(|(s, t)| json!({"scan": s, "telegram": t}))));
+            f.insert(
+                "realtime".into(),
+                json!(m.realtime.map(|(s, t)| json!({"scan": s, "telegram": t}))),
+            );
             let vals: Vec<_> = m.values(mode).collect();
             let mut codes = Map::new();
             let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -196,10 +202,16 @@ fn reply_fields(r: &Reply<'_>, mode: MeasuringMode, values: bool) -> (&'static s
                 f.insert("max_m".into(), json!(hi));
             }
             if values {
-                f.insert("raw".into(), json!(vals.iter().map(|v| v.raw).collect::<Vec<_>>()));
+                f.insert(
+                    "raw".into(),
+                    json!(vals.iter().map(|v| v.raw).collect::<Vec<_>>()),
+                );
                 f.insert(
                     "range_m".into(),
-                    json!(vals.iter().map(|v| v.metres(m.units).ok()).collect::<Vec<_>>()),
+                    json!(vals
+                        .iter()
+                        .map(|v| v.metres(m.units).ok())
+                        .collect::<Vec<_>>()),
                 );
             }
             ("measured_values", Value::Object(f))
