@@ -308,6 +308,12 @@ impl<S: ScanSource> EmulatorCore<S> {
             .then_some(now + self.cfg.power_on_delay);
     }
 
+    /// Switches the device off and on at `now` (power-on baud, mode 25h, 90h after the delay).
+    pub fn power_cycle(&mut self, now: Duration) {
+        self.power_on(now);
+        self.line_free_at = now;
+    }
+
     /// Queue a one-shot fault.
     pub fn inject(&mut self, f: Fault) {
         if self.one_shot.len() < self.one_shot.capacity() {
@@ -352,8 +358,7 @@ impl<S: ScanSource> EmulatorCore<S> {
         self.stats
     }
 
-    /// Number of 77h writes accepted (EEPROM cycles) is counted by the caller through
-    /// [`EmulatorCore::config`]; this returns the scan format the source is asked for.
+    /// The format the [`ScanSource`] is asked for (from the configuration and variant in force).
     pub fn scan_format(&self) -> ScanFormat {
         ScanFormat {
             units: self.config.unit().unwrap_or(Units::Millimetres),

@@ -487,3 +487,100 @@ fn recovers_from_injected_faults_and_power_cycles() {
     assert_eq!(p.session.baud(), Baud::B500000);
     assert!(p.session.stats().retries > 0);
 }
+
+#[test]
+fn a_power_cycle_while_streaming_is_detected_and_recovered() {
+    let cfg = SessionConfig::default();
+    let mut p = Pair::new(
+        Session::new(cfg, Duration::ZERO).unwrap(),
+        device(EmulatorConfig::default()),
+        Duration::ZERO,
+    );
+    assert!(p.run_until_event(Duration::from_secs(20), |e| *e == SessionEvent::Ready));
+    p.run_until(p.now + Duration::from_secs(1));
+    // The device restarts at 9600 while the host listens at 38400: its 90h is garbled.
+    let now = p.now;
+    p.device.power_cycle(now);
+    assert!(p.run_until_event(Duration::from_secs(5), |e| *e == SessionEvent::StreamLost));
+    let lost_at = p.now;
+    assert!(
+        lost_at - now <= Duration::from_millis(2300),
+        "{:?}",
+        lost_at - now
+    );
+    assert!(p.run_until_event(Duration::from_secs(20), |e| *e == SessionEvent::Ready));
+    let n = p.measurements();
+    p.run_until(p.now + Duration::from_secs(2));
+    assert!(p.measurements() >= n + 8);
+    assert_eq!(p.device.baud(), Baud::B38400);
+}
+
+#[test]
+fn power_on_telegram_restarts_probing_at_the_current_baud() {
+    let mut t = Duration::ZERO;
+    let mut s = Session::new(quick_cfg(), t).unwrap();
+    to_ready(&mut s, &mut t);
+    let po = reply(0x90, b"LMS200;S18063;V02.19 ");
+    s.handle_input(t, &po);
+    let (b, c) = written(&mut s);
+    assert_eq!(b, vec![Baud::B9600]);
+    assert_eq!(c, vec![Command::SetMode(ModeRequest::OnRequest)]);
+    assert!(events(&mut s).contains(&SessionEvent::PowerOn));
+}
+
+#[test]
+fn recorded_telegrams_replay_to_the_same_measurements() {
+    use lms200::reply::Reply;
+    use lms200::session::Measurement;
+    let cfg = SessionConfig {
+        emit_telegrams: true,
+        target_baud: Baud::B500000,
+        config: ConfigPatch {
+            measuring_mode: Some(MeasuringMode::Bits14FieldsAb),
+            ..ConfigPatch::default()
+        },
+        ..SessionConfig::default()
+    };
+    let dev = device(EmulatorConfig {
+        faults: FaultConfig {
+            corrupt: 0.05,
+            nak: 0.05,
+            ..FaultConfig::default()
+        },
+        ..EmulatorConfig::default()
+    });
+    let mut p = Pair::new(
+        Session::new(cfg, Duration::ZERO).unwrap(),
+        dev,
+        Duration::ZERO,
+    );
+    assert!(p.run_until_event(Duration::from_secs(30), |e| *e == SessionEvent::Ready));
+    p.run_until(p.now + Duration::from_secs(3));
+    let live: Vec<Measurement> = p
+        .events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            SessionEvent::Measurement(m) => Some(m.clone()),
+            _ => None,
+        })
+        .collect();
+    // Replay: only the recorded telegrams and their times.
+    let mut mode = MeasuringMode::Bits13FieldsAbDazzle;
+    let mut replayed = Vec::new();
+    for (_, e) in &p.events {
+        let SessionEvent::Telegram { received_at, bytes } = e else {
+            continue;
+        };
+        let t = lms200::Telegram::parse(bytes.as_bytes(), lms200::Direction::Reply).unwrap();
+        let r = Reply::parse(&t).unwrap();
+        match r.reply {
+            Reply::Config(c) | Reply::ConfigWritten { config: c, .. } => mode = c.mode().unwrap(),
+            Reply::Values(m) => {
+                replayed.push(Measurement::from_values(&m, r.status, mode, *received_at))
+            }
+            _ => {}
+        }
+    }
+    assert!(live.len() > 90, "{}", live.len());
+    assert_eq!(replayed, live);
+}
