@@ -75,6 +75,8 @@ pub enum ScanRole {
 
 /// How the guess (and the lidar-only fallback) is formed without wheel odometry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum LidarOnlyGuess {
     /// The last good increment's velocity times the time since the reference (default: robots
     /// move smoothly at scan rate).
@@ -99,6 +101,8 @@ pub enum IncrementSource {
 
 /// Configuration of the alternative odometry.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct AltOdomConfig {
     /// Fuse good matches with the wheel increment by information weighting (§8.9; not in the
     /// paper, which uses WLSM in place of the encoders). Default false, as in the paper.

@@ -21,6 +21,8 @@ use crate::ConfigError;
 
 /// Configuration of RANGECLUSTERING.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct ClusterConfig {
     /// Largest incidence angle of a valid reading, φ_i,max (deg). Default 70°, the paper's value
     /// for the LMS 200 (§2.1, §5.1).

@@ -23,6 +23,8 @@ use crate::ConfigError;
 
 /// Configuration of the extractor.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct ExtractorConfig {
     /// Keep only points in cells of high support (the paper's method). Default true.
     pub use_support: bool,

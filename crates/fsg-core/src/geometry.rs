@@ -36,6 +36,8 @@ pub fn rot3(phi: f64) -> Matrix3<f64> {
 
 /// A rigid location in the plane: translation in metres, orientation in radians.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct Pose2 {
     /// x coordinate (m).
     pub x: f64,

@@ -70,6 +70,8 @@ use crate::ConfigError;
 
 /// Configuration of the fuzzy support grid.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct GridConfig {
     /// Cell size c (m). Default 0.05 m: an order of magnitude above σ_r of the LMS 200 (4–17 mm)
     /// and below the 0.5° beam spacing up to 5.7 m, so a wall makes a continuous chain of cells;

@@ -29,6 +29,8 @@ use crate::ConfigError;
 
 /// How a group is split.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum SplitMethod {
     /// Iterative end-point fit (§6.1): the paper's method.
     #[default]
@@ -39,6 +41,8 @@ pub enum SplitMethod {
 
 /// Configuration of splitting, merging and segment validation.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct SplitConfig {
     /// The recursion. Default IEPF, as the paper.
     pub method: SplitMethod,

@@ -26,6 +26,8 @@ use crate::ConfigError;
 
 /// Configuration of the weighted refinement.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct FitConfig {
     /// Maximum reweighting iterations (count). Default 10: the normal moves by less than 1e-12 rad
     /// after 2–3 iterations on scanner data; 10 bounds the work on degenerate input.

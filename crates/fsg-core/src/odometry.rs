@@ -93,6 +93,8 @@ pub fn jacobian_wheels(theta: f64, travel: &WheelTravel, b: f64) -> Matrix3x2<f6
 /// wheelbase is `E_b b_n`. An encoder that counts the revolutions of a wheel of actual diameter D
 /// but converts them with the nominal D_n reports `Δs/c` for an actual travel Δs.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct SystematicErrors {
     /// E_d = D_R/D_L, ratio of the actual wheel diameters (dimensionless). Default 1 (calibrated).
     pub e_d: f64,
@@ -183,6 +185,8 @@ impl SystematicErrors {
 /// proportional to the distance each wheel travels, `Σ_Δ = diag(k_R |Δs_R|, k_L |Δs_L|)`
 /// (Chong & Kleeman 1997).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct OdometryNoise {
     /// k_R: variance of the right wheel's travel per metre travelled (m²/m = m). Default 1e-4 m,
     /// i.e. σ = 1 cm after 1 m: a conservative value for a research platform on indoor floors

@@ -38,6 +38,8 @@ use crate::ConfigError;
 
 /// Which system runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Mode {
     /// The paper's system: FSG-supported extraction and WLSM alternative odometry.
     #[default]
@@ -48,6 +50,8 @@ pub enum Mode {
 
 /// When a scan is a feature scan.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum FeatureSchedule {
     /// Every N-th scan (N ≥ 2, so that matching scans lie between feature scans). The paper
     /// extracts features "in average each ten FSG updating cycles".
@@ -73,6 +77,8 @@ impl Default for FeatureSchedule {
 
 /// Configuration of the whole pipeline: one struct per stage.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct PipelineConfig {
     /// The system. Default: the paper's.
     pub mode: Mode,

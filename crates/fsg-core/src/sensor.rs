@@ -20,6 +20,8 @@ pub const SIGMA_PHI_DEG: f64 = 0.0083;
 /// The range mode of the scanner: how many bits carry the distance and in which unit
 /// (77h configuration, blocks D and E; `lms200-protocol.md` §7.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum RangeMode {
     /// 8 m: 13 distance bits in millimetres (the paper's setting).
     #[default]
@@ -121,6 +123,8 @@ impl InvalidReading {
 
 /// Angular field of view of a variant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum FieldOfView {
     /// 100°: values from 40° to 140° of the LMS frame.
     Deg100,
@@ -131,6 +135,8 @@ pub enum FieldOfView {
 
 /// Angular resolution of a variant.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Resolution {
     /// 1° (one mirror revolution per scan).
     Deg1,
@@ -171,6 +177,8 @@ impl Resolution {
 /// 180° at 0.25° is not a standard variant: the device only delivers it as four interlaced
 /// partial scans (721 values), which this model accepts as one scan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct Variant {
     /// Field of view.
     pub field_of_view: FieldOfView,
@@ -213,6 +221,8 @@ impl Variant {
 
 /// How the range bias of eq. (1) is handled.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum BiasCorrection {
     /// Eq. (1) of the paper, evaluated at `min(r_m, 8 m)` beyond its fitted range (extrapolating
     /// the polynomial gives −95 mm at 16 m, which is not credible; `algorithms.md` §2.1).
@@ -224,6 +234,8 @@ pub enum BiasCorrection {
 
 /// Configuration of the sensor model.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct SensorConfig {
     /// Range mode of the scanner. Default: 8 m in mm, as in the paper.
     pub range_mode: RangeMode,

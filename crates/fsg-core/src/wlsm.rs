@@ -60,6 +60,8 @@ use crate::ConfigError;
 
 /// How the error of a correspondence is modelled (§8.4, §8.8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum CorrespondenceModel {
     /// Point-to-line: the residual along the segment normal only (tangent variance → ∞).
     #[default]
@@ -82,6 +84,8 @@ impl CorrespondenceModel {
 
 /// Configuration of the WLSM matcher.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct WlsmConfig {
     /// Correspondence-error model. Default: point-to-line, the most consistent in §8.8.
     pub model: CorrespondenceModel,

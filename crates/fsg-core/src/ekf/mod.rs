@@ -30,6 +30,8 @@ use crate::ConfigError;
 
 /// Optional validation of new features. **Not in the paper**, whose behaviour is [`Self::Off`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum FeatureValidation {
     /// Every unmatched observation becomes a confirmed feature for good (the paper).
     Off,
@@ -47,6 +49,8 @@ pub enum FeatureValidation {
 
 /// Configuration of the EKF stage.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct EkfConfig {
     /// Maximum number of map features. `P` takes `(3 + 2·capacity)²` f64 (32 MB at 1000); 1000
     /// covers the paper's maps (a few hundred segments) and the benchmark range.
