@@ -49,9 +49,33 @@ pub fn base_config(mode: ModeArg) -> PipelineConfig {
     }
 }
 
+/// The base configuration of a run: the file's with `--config` (then `--mode` must not be
+/// given: the file says the mode), else the system `--mode` names (default the paper's).
+pub fn base_from(
+    config: Option<&std::path::Path>,
+    mode: Option<ModeArg>,
+) -> Result<PipelineConfig, String> {
+    match (config, mode) {
+        (Some(_), Some(_)) => Err(
+            "--mode goes without --config: the configuration file says the mode (mode = ...)"
+                .into(),
+        ),
+        (Some(path), None) => crate::config::load(path),
+        (None, m) => Ok(base_config(m.unwrap_or(ModeArg::Paper))),
+    }
+}
+
+/// The name of a pipeline mode, as in the files and metadata.
+pub fn mode_name(mode: fsg_core::Mode) -> &'static str {
+    match mode {
+        fsg_core::Mode::Paper => "paper",
+        fsg_core::Mode::Baseline => "baseline",
+    }
+}
+
 /// Refuses the baseline without odometry.
-pub fn check_lidar_only(mode: ModeArg, lidar_only: bool) -> Result<(), String> {
-    if lidar_only && mode == ModeArg::Baseline {
+pub fn check_lidar_only(mode: fsg_core::Mode, lidar_only: bool) -> Result<(), String> {
+    if lidar_only && mode == fsg_core::Mode::Baseline {
         return Err(
             "the baseline needs wheel odometry: --lidar-only goes with --mode paper".into(),
         );

@@ -2,7 +2,9 @@
 
 use std::path::Path;
 
-use crate::args::{base_config, check_lidar_only, ModeArg};
+use fsg_core::PipelineConfig;
+
+use crate::args::check_lidar_only;
 use crate::{output, run};
 use fsg_sim::{Scenario, Simulator};
 
@@ -20,14 +22,19 @@ pub fn preset(name: &str) -> Result<Scenario, String> {
 pub fn demo(
     scenario: &str,
     seed: u64,
-    mode: ModeArg,
+    base: PipelineConfig,
     lidar_only: bool,
     out: &Path,
 ) -> Result<(), String> {
     let sc = preset(scenario)?;
-    check_lidar_only(mode, lidar_only)?;
+    check_lidar_only(base.mode, lidar_only)?;
     let sim = Simulator::try_new(sc, seed).map_err(|e| e.to_string())?;
-    let result = run::run_simulation(sim, base_config(mode), !lidar_only)?;
+    let mut result = run::run_simulation(sim, base.clone(), !lidar_only)?;
+    result.config = Some(base);
+    result.config_notes = vec![format!(
+        "The scenario {scenario} then sets the sensor, the mount and the odometry noise, and \
+         scales the grid evidence to its scan rate."
+    )];
     let title = format!("fsgslam: {scenario} (seed {seed})");
     let s = output::write_all(out, &result, &title)?;
     println!(
@@ -35,7 +42,7 @@ pub fn demo(
         serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
     );
     println!(
-        "results in {}/ (trajectory.tum, map.json, map.svg, map.png, summary.json)",
+        "results in {}/ (trajectory.tum, map.json, map.svg, map.png, summary.json, config.toml)",
         out.display()
     );
     Ok(())

@@ -23,7 +23,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::args::{base_config, ModeArg};
+use crate::args::{base_from, mode_name, ModeArg};
 use crate::lmsformat::{core_variant, range_mode, range_mode_name};
 use crate::telegrams::{self, stamp_of, TelegramWriter};
 use crate::{output, run};
@@ -47,8 +47,13 @@ pub struct RunArgs {
     pub variant: Variant,
     /// Which system (lidar-only either way: the LMS gives no odometry; the baseline then has
     /// no motion prediction).
-    #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
-    pub mode: ModeArg,
+    /// Default paper; not with --config.
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+    /// Pipeline configuration file (TOML; `fsg-cli config` prints the defaults). The variant,
+    /// range mode and scan rate are the device's.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Record every received telegram to this MCAP file (replay it with `fsg-cli replay`).
     #[arg(long)]
     pub record: Option<PathBuf>,
@@ -83,12 +88,12 @@ pub fn delivered_rate_hz(baud_bps: u32, variant: fsg_core::sensor::Variant) -> f
 
 /// The pipeline configuration of a live run (and of the replay of its recording).
 pub fn live_config(
-    mode: ModeArg,
+    base: PipelineConfig,
     variant: Variant,
     range: RangeMode,
     baud_bps: u32,
 ) -> PipelineConfig {
-    let mut c = base_config(mode);
+    let mut c = base;
     c.sensor.variant = core_variant(variant);
     c.sensor.range_mode = range;
     c.grid = c
@@ -331,7 +336,18 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             format!("{port_name}: the session never became ready; no scan was processed")
         }));
     };
-    let result = runner.finish();
+    let mut result = runner.finish();
+    result.config = a
+        .config
+        .as_deref()
+        .map(crate::config::load)
+        .transpose()?
+        .or_else(|| Some(crate::args::base_config(a.mode.unwrap_or(ModeArg::Paper))));
+    result.config_notes = vec![
+        "The live run then took the variant and range mode from the device and scaled the \
+         grid evidence to the delivered scan rate."
+            .into(),
+    ];
     let title = format!("fsgslam live: {port_name}");
     let mut s = output::write_all(&a.out, &result, &title)?;
     s["live"] = serde_json::json!({
@@ -403,7 +419,8 @@ fn drain(
                     )
                 })?;
                 let baud = session.baud().bits_per_second();
-                let config = live_config(a.mode, a.variant, range, baud);
+                let base = base_from(a.config.as_deref(), a.mode)?;
+                let config = live_config(base.clone(), a.variant, range, baud);
                 tap.runner = Some(run::Runner::new(config, port)?);
                 if let Some(w) = tap.rec.as_mut() {
                     let fed_from = u64::from(w.sequence()) + tap.setup.len() as u64;
@@ -421,13 +438,10 @@ fn drain(
                         ),
                         ("measuring_mode", mode.code().to_string()),
                         ("range_mode", range_mode_name(range).to_owned()),
+                        ("pipeline_mode", mode_name(base.mode).to_owned()),
                         (
-                            "pipeline_mode",
-                            match a.mode {
-                                ModeArg::Paper => "paper",
-                                ModeArg::Baseline => "baseline",
-                            }
-                            .to_owned(),
+                            "pipeline_config",
+                            toml::to_string(&base).map_err(|e| e.to_string())?,
                         ),
                         ("fed_from_sequence", fed_from.to_string()),
                     ]

@@ -1,6 +1,7 @@
 //! `fsg-cli`: the command-line front of fsgslam. This file only parses and dispatches.
 
 mod args;
+mod config;
 mod decode;
 mod demo;
 mod emulate;
@@ -43,15 +44,24 @@ enum Command {
         /// Seed of the simulator.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Which system.
-        #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
-        mode: ModeArg,
+        /// Which system (default paper; not with --config).
+        #[arg(long, value_enum)]
+        mode: Option<ModeArg>,
+        /// Pipeline configuration file (TOML; `fsg-cli config` prints the defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Ignore the wheel odometry (lidar-only; paper mode only).
         #[arg(long)]
         lidar_only: bool,
         /// Results folder.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
+    },
+    /// Prints the default pipeline configuration as commented TOML (for --config).
+    Config {
+        /// The baseline's defaults instead of the paper's.
+        #[arg(long)]
+        baseline: bool,
     },
     /// Lists the simulator scenarios.
     Scenarios,
@@ -81,9 +91,19 @@ fn main() -> ExitCode {
             scenario,
             seed,
             mode,
+            config,
             lidar_only,
             out,
-        } => demo::demo(&scenario, seed, mode, lidar_only, &out),
+        } => args::base_from(config.as_deref(), mode)
+            .and_then(|base| demo::demo(&scenario, seed, base, lidar_only, &out)),
+        Command::Config { baseline } => {
+            let c = if baseline {
+                fsg_core::PipelineConfig::baseline()
+            } else {
+                fsg_core::PipelineConfig::paper()
+            };
+            config::to_toml(&c, &config::defaults_header()).map(|t| println!("{t}"))
+        }
         Command::Scenarios => {
             for name in fsg_sim::SCENARIOS {
                 let s = Scenario::preset(name).expect("listed presets exist");

@@ -248,6 +248,15 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String
         write_tum(&dir.join("truth.tum"), &t.poses)?;
     }
     write_json(&dir.join("map.json"), &map_json(&r.map))?;
+    if let Some(c) = &r.config {
+        let mut header = vec![
+            format!("Configuration of the fsgslam run on {}.", r.input),
+            "Give it back with --config to repeat the run.".to_owned(),
+        ];
+        header.extend(r.config_notes.iter().cloned());
+        let text = crate::config::to_toml(c, &header)?;
+        std::fs::write(dir.join("config.toml"), text + "\n").map_err(|e| e.to_string())?;
+    }
     let s = summary(r);
     write_json(&dir.join("summary.json"), &s)?;
     let sigma_of = |index: u64| {

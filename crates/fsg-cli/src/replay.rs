@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::args::{base_config, check_lidar_only, ModeArg, RangeModeArg};
+use crate::args::{base_config, base_from, check_lidar_only, ModeArg, RangeModeArg};
 use crate::{output, run, telegrams};
 use fsg_core::Pose2;
 
@@ -15,20 +15,24 @@ pub struct ReplayArgs {
     /// Results folder.
     #[arg(long, default_value = "out/replay")]
     pub out: PathBuf,
-    /// Which system.
-    #[arg(long, value_enum, default_value_t = ModeArg::Paper)]
-    pub mode: ModeArg,
+    /// Which system (default paper; not with --config, whose file says it).
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+    /// Pipeline configuration file (TOML; `fsg-cli config` prints the defaults). The flags
+    /// below that are given override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Ignore the log's odometry (lidar-only; paper mode only).
     #[arg(long)]
     pub lidar_only: bool,
     /// Range mode of the scanner that recorded the log: the error codes it marks as
     /// invalid. Classic CARMEN logs of an LMS in cm mode carry 81.83 m for "no return".
-    /// (Raw telegram recordings carry their own.)
-    #[arg(long, value_enum, default_value_t = RangeModeArg::Cm80)]
-    pub range_mode: RangeModeArg,
-    /// Extract features every N scans.
-    #[arg(long, default_value_t = 10)]
-    pub feature_every: u32,
+    /// (Raw telegram recordings carry their own.) Default 80m, or the --config file's.
+    #[arg(long, value_enum)]
+    pub range_mode: Option<RangeModeArg>,
+    /// Extract features every N scans. Default 10, or the --config file's schedule.
+    #[arg(long)]
+    pub feature_every: Option<u32>,
     /// Ground-truth relations (Kümmerle et al. 2009) to evaluate the trajectory against;
     /// by default `LOG`'s name with `.relations` in place of `.clf[.bz2|.gz]`, when it exists.
     #[arg(long)]
@@ -46,11 +50,28 @@ pub struct ReplayArgs {
 
 /// Runs `replay`.
 pub fn replay(a: &ReplayArgs) -> Result<(), String> {
-    check_lidar_only(a.mode, a.lidar_only)?;
     if telegrams::has_telegram_channel(&a.log) {
+        if a.config.is_some() || a.mode.is_some() {
+            return Err(format!(
+                "{}: a telegram recording replays with the live run's configuration \
+                 (from its metadata): no --config or --mode",
+                a.log.display()
+            ));
+        }
         return replay_telegrams(a);
     }
-    replay_log(a)
+    let mut base = base_from(a.config.as_deref(), a.mode)?;
+    check_lidar_only(base.mode, a.lidar_only)?;
+    if let Some(rm) = a.range_mode {
+        base.sensor.range_mode = rm.range_mode();
+    } else if a.config.is_none() {
+        base.sensor.range_mode = fsg_core::sensor::RangeMode::Cm80;
+    }
+    if let Some(n) = a.feature_every {
+        base.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(n);
+    }
+    base.validate().map_err(|e| e.to_string())?;
+    replay_log(a, base)
 }
 
 /// Replays a `fsg-cli run --record` recording: the same telegrams, through the same rule, with
@@ -136,26 +157,31 @@ fn telegram_config(
     let range = crate::lmsformat::range_mode_from_name(rm).ok_or_else(|| bad("range_mode", rm))?;
     let b = get("baud")?;
     let baud: u32 = b.parse().map_err(|_| bad("baud", b))?;
-    let pm = get("pipeline_mode")?;
-    let mode = match pm.as_str() {
-        "paper" => ModeArg::Paper,
-        "baseline" => ModeArg::Baseline,
-        _ => return Err(bad("pipeline_mode", pm)),
+    // Recordings of a run with --config carry the whole base configuration.
+    let base = match meta.get("pipeline_config") {
+        Some(text) => crate::config::from_toml(text)
+            .map_err(|e| format!("{}: metadata pipeline_config: {e}", a.log.display()))?,
+        None => {
+            let pm = get("pipeline_mode")?;
+            match pm.as_str() {
+                "paper" => base_config(ModeArg::Paper),
+                "baseline" => base_config(ModeArg::Baseline),
+                _ => return Err(bad("pipeline_mode", pm)),
+            }
+        }
     };
     let f = get("fed_from_sequence")?;
     let from: u32 = f.parse().map_err(|_| bad("fed_from_sequence", f))?;
-    Ok((crate::live::live_config(mode, variant, range, baud), from))
+    Ok((crate::live::live_config(base, variant, range, baud), from))
 }
 
-fn replay_log(a: &ReplayArgs) -> Result<(), String> {
+fn replay_log(a: &ReplayArgs, base: fsg_core::PipelineConfig) -> Result<(), String> {
     let log = &a.log;
     let mut options = fsg_io::OpenOptions::default();
     options.mcap.scan_topic = a.scan_topic.clone();
     options.mcap.odom_topic = a.odom_topic.clone();
     let mut reader = fsg_io::open_log(log, &options).map_err(|e| e.to_string())?;
-    let mut config = base_config(a.mode);
-    config.sensor.range_mode = a.range_mode.range_mode();
-    config.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(a.feature_every);
+    let mut config = base.clone();
     // The first scans give the log's scan rate, to which the grid's per-update evidence is scaled.
     // Scans with their odometry (interpolated when the log has it as separate records).
     let mut records = crate::odomsync::OdomSync::new(reader.by_ref());
@@ -221,7 +247,12 @@ fn replay_log(a: &ReplayArgs) -> Result<(), String> {
     let Some(runner) = runner else {
         return Err(fatal.unwrap_or_else(|| format!("{}: no laser scan in the log", log.display())));
     };
-    finish(runner, a, t0)?;
+    let notes = vec![format!(
+        "The replay scaled the grid evidence to the log's scan rate ({rate:.3} Hz) and took \
+             the mount from the log's laser offset ({:.4} m, {:.4} m, {:.5} rad).",
+        config.mount.x, config.mount.y, config.mount.phi
+    )];
+    finish_with(runner, a, t0, Some((base, notes)))?;
     match fatal {
         Some(e) => Err(format!("{e} (results written for what was read before)")),
         None => Ok(()),
@@ -243,7 +274,27 @@ fn is_fatal(e: &fsg_io::LogError) -> bool {
 
 /// Finishes a replay: results folder, relations, summary on stdout.
 fn finish(runner: run::Runner, a: &ReplayArgs, t0: std::time::Instant) -> Result<(), String> {
-    let result = runner.finish();
+    finish_with(runner, a, t0, None)
+}
+
+/// [`finish`], with the given configuration and its notes for `config.toml` (else the
+/// pipeline's own).
+fn finish_with(
+    runner: run::Runner,
+    a: &ReplayArgs,
+    t0: std::time::Instant,
+    given: Option<(fsg_core::PipelineConfig, Vec<String>)>,
+) -> Result<(), String> {
+    let own = runner.pipeline.config().clone();
+    let mut result = runner.finish();
+    let (config, notes) = given.unwrap_or_else(|| {
+        (
+            own,
+            vec!["The live run's configuration, rebuilt from the recording's metadata.".into()],
+        )
+    });
+    result.config = Some(config);
+    result.config_notes = notes;
     let title = format!("fsgslam: {}", a.log.display());
     let mut s = output::write_all(&a.out, &result, &title)?;
     if let Some(path) = a.relations.clone().or_else(|| default_relations(&a.log)) {

@@ -61,6 +61,11 @@ pub struct RunResult {
     pub scans: Vec<ScanTrace>,
     /// Sensor mount x_RS (m, m, rad).
     pub mount: Pose2,
+    /// The configuration the run was given (before the per-input adaptations the notes
+    /// name), written to `config.toml`; `--config config.toml` repeats the run.
+    pub config: Option<PipelineConfig>,
+    /// How the run adapted the given configuration to its input (comments of `config.toml`).
+    pub config_notes: Vec<String>,
 }
 
 /// Drives a pipeline, keeping results.

@@ -12,7 +12,7 @@
 //!   since the run started, taken when the read that completed the telegram returned;
 //! * channel metadata (all strings): `port`, `baud` (line rate once configured), `variant`
 //!   (`180/0.5`), `units` (`mm`/`cm`), `measuring_mode` (77h block D, decimal), `range_mode`
-//!   (`8m`…), `pipeline_mode` (`paper`/`baseline`), `fed_from_sequence`: the MCAP sequence
+//!   (`8m`…), `pipeline_mode` (`paper`/`baseline`), `pipeline_config` (the base configuration as TOML; recordings before it have only the mode), `fed_from_sequence`: the MCAP sequence
 //!   number of the first telegram the live run fed to the pipeline (the set-up telegrams before
 //!   the session was ready come first and are not fed).
 //!
