@@ -14,6 +14,7 @@ mod replay;
 mod results_mcap;
 mod run;
 mod sim_source;
+mod simlog;
 mod telegrams;
 
 use std::path::PathBuf;
@@ -69,6 +70,28 @@ enum Command {
     Replay(replay::ReplayArgs),
     /// SLAM live on an LMS 200 (or `fsg-cli emulate`); writes the results folder.
     Run(live::RunArgs),
+    /// Converts a log (CARMEN .clf[.bz2|.gz], or any log `replay` reads) into a ROS 2 MCAP log:
+    /// /scan LaserScan, /odom Odometry, /tf odom→base_link, /tf_static base_link→laser.
+    Convert {
+        /// The input log.
+        input: PathBuf,
+        /// The MCAP file to write.
+        output: PathBuf,
+    },
+    /// Writes a simulator run as a ROS 2 MCAP log (scans, wheel odometry, /tf) with ground
+    /// truth (/ground_truth/odom, /ground_truth/walls); `replay` reads it.
+    Sim {
+        /// Scenario (see `fsg-cli scenarios`).
+        scenario: String,
+        /// The MCAP file to write.
+        output: PathBuf,
+        /// Seed of the simulator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Stop after this many scans (default: the whole scenario).
+        #[arg(long)]
+        scans: Option<u64>,
+    },
     /// Decodes a raw LMS 200 byte capture into JSON lines.
     Decode(decode::DecodeArgs),
     /// An emulated LMS 200 on a pseudo-terminal, scanning a simulator scenario.
@@ -82,6 +105,36 @@ enum Command {
         #[command(flatten)]
         args: emulate::EmulateArgs,
     },
+}
+
+/// `fsg-cli convert`: the MCAP is complete and readable even when the input ends early; that
+/// error is reported after it is written.
+fn convert(input: &std::path::Path, output: &std::path::Path) -> Result<(), String> {
+    let mut reader =
+        fsg_io::open_log(input, &fsg_io::OpenOptions::default()).map_err(|e| e.to_string())?;
+    let s = fsg_io::convert::convert_to_mcap(
+        reader.as_mut(),
+        output,
+        &fsg_io::convert::ConvertOptions::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    for e in &s.first_errors {
+        eprintln!("warning: {e}");
+    }
+    eprintln!(
+        "{}: {} scans, {} odometry messages ({} odometry records left out: the scans carry \
+         their own), {} bad records skipped",
+        output.display(),
+        s.scans,
+        s.odometry,
+        s.odometry_records_left_out,
+        s.bad_records
+    );
+    match s.fatal {
+        Some(e) => Err(format!("{e} (the MCAP holds what was read before)")),
+        None if s.scans == 0 => Err(format!("{}: no laser scan in the log", input.display())),
+        None => Ok(()),
+    }
 }
 
 fn main() -> ExitCode {
@@ -113,6 +166,19 @@ fn main() -> ExitCode {
         }
         Command::Replay(a) => replay::replay(&a),
         Command::Run(a) => live::run(&a),
+        Command::Convert { input, output } => convert(&input, &output),
+        Command::Sim {
+            scenario,
+            output,
+            seed,
+            scans,
+        } => simlog::write_sim_log(&scenario, seed, scans, &output).map(|s| {
+            eprintln!(
+                "{}: {} scans of {scenario} (seed {seed})",
+                output.display(),
+                s.scans
+            )
+        }),
         Command::Decode(a) => decode::run(&a).map_err(|e| e.to_string()),
         Command::Emulate {
             world,

@@ -30,6 +30,14 @@ pub fn interpolate(ta: f64, a: &Pose2, tb: f64, b: &Pose2, t: f64) -> Pose2 {
     } else {
         1.0
     };
+    // At an end, that pose exactly (a + (b − a) need not be b in floating point): a scan and
+    // an odometry message with the same stamp (converted CARMEN logs) get the logged pose.
+    if u == 1.0 {
+        return *b;
+    }
+    if u == 0.0 {
+        return *a;
+    }
     Pose2::new(
         a.x + u * (b.x - a.x),
         a.y + u * (b.y - a.y),

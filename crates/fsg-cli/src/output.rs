@@ -189,20 +189,13 @@ pub fn picture(r: &RunResult, title: &str) -> Picture {
     p
 }
 
-/// The map as JSON: every segment with its endpoints, SPmodel location and covariance.
+/// The map as JSON (`fsg_io::segmap`, loads back with `load_segment_map`): every segment
+/// with its SPmodel location, covariance, extent and endpoints, in the frame `map` (W, the
+/// initial robot pose).
 pub fn map_json(map: &[Segment]) -> Value {
-    json!({
-        "frame": "W (initial robot pose)",
-        "units": "m, rad; covariance of (d_y, d_phi) in m^2, m*rad, rad^2",
-        "segments": map.iter().map(|s| {
-            let (a, b) = s.endpoints();
-            json!({
-                "endpoints": [[a.x, a.y], [b.x, b.y]],
-                "location": [s.location.x, s.location.y, s.location.phi],
-                "extent": [s.s_min, s.s_max],
-                "covariance": [[s.covariance[(0,0)], s.covariance[(0,1)]], [s.covariance[(1,0)], s.covariance[(1,1)]]],
-            })
-        }).collect::<Vec<_>>(),
+    fsg_io::segmap::to_json(&fsg_io::segmap::SegmentMap {
+        frame: "map".into(),
+        segments: map.to_vec(),
     })
 }
 

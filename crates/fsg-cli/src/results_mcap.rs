@@ -9,6 +9,7 @@
 //! | `/odom` | Odometry | `odom` → `base_link` | the wheel odometry, when the input had some |
 //! | `/slam/path` | Path | `map` | the whole trajectory, once, at the last stamp |
 //! | `/map_segments` | MarkerArray | `map` | the final map, one LINE_LIST, at the last stamp |
+//! | `/fsg` | OccupancyGrid | `map` | the support grid S: `round(100·μ_S)`, −1 without evidence, cropped to the cells with evidence; at the first EKF step at least [`crate::run::GRID_PERIOD_S`] after the previous one, and at the end (paper mode) |
 //! | `/tf` | TFMessage | | `map → odom` and `odom → base_link` per scan (without odometry: `odom = map`, the estimate as `odom → base_link`) |
 //! | `/tf_static` | TFMessage | | `base_link → laser` (the mount) |
 //!
@@ -20,7 +21,8 @@ use std::path::Path;
 
 use fsg_core::{Pose2, ScanEstimate};
 use fsg_io::mcap::msgs::{
-    Header, LaserScan, LineListMarker, MarkerArray, Odometry, Path as PathMsg, Time, Transform,
+    Header, LaserScan, LineListMarker, MarkerArray, OccupancyGrid, Odometry, Path as PathMsg, Time,
+    Transform,
 };
 use fsg_io::mcap::{McapWriter, WriterOptions};
 use fsg_io::record::StampedPose;
@@ -59,6 +61,23 @@ fn laser_scan(t: &ScanTrace, ranges: Vec<f32>) -> LaserScan {
     }
 }
 
+fn write_grid(
+    w: &mut McapWriter,
+    g: &crate::run::GridSnapshot,
+) -> Result<(), fsg_io::mcap::McapError> {
+    w.write_grid(
+        "/fsg",
+        &OccupancyGrid {
+            header: header(g.stamp, "map"),
+            resolution: g.resolution as f32,
+            width: g.width,
+            height: g.height,
+            origin: Pose2::new(g.origin[0], g.origin[1], 0.0),
+            data: g.data.clone(),
+        },
+    )
+}
+
 /// Writes `results.mcap` into `path`.
 pub fn write_results_mcap(path: &Path, r: &RunResult) -> Result<(), String> {
     let e = |e: fsg_io::mcap::McapError| e.to_string();
@@ -68,7 +87,11 @@ pub fn write_results_mcap(path: &Path, r: &RunResult) -> Result<(), String> {
     let first = r.scans.first().map_or(0.0, |t| t.stamp);
     w.write_tf(&[tf(first, "base_link", "laser", r.mount)], true)
         .map_err(e)?;
+    let mut grids = r.grids.iter().peekable();
     for t in &r.scans {
+        while let Some(g) = grids.next_if(|g| g.scan <= t.index) {
+            write_grid(&mut w, g).map_err(e)?;
+        }
         if let Some(est) = estimates.get(&t.index) {
             let (map_odom, odom_base) = match t.odometry {
                 Some(o) => (est.pose.compose(&o.inverse()), o),
@@ -121,6 +144,9 @@ pub fn write_results_mcap(path: &Path, r: &RunResult) -> Result<(), String> {
             w.write_scan("/scan_filtered", &laser_scan(t, ranges))
                 .map_err(e)?;
         }
+    }
+    for g in grids {
+        write_grid(&mut w, g).map_err(e)?;
     }
     let last = r.scans.last().map_or(0.0, |t| t.stamp);
     w.write_path(

@@ -40,6 +40,77 @@ pub struct ScanTrace {
     pub kept: Option<Vec<u32>>,
 }
 
+/// The support grid S at one moment, as `nav_msgs/OccupancyGrid` carries it: the window
+/// cropped to the cells with evidence.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GridSnapshot {
+    /// Pipeline index of the scan after which it was taken.
+    pub scan: u64,
+    /// That scan's stamp (s).
+    pub stamp: f64,
+    /// World (map) coordinates of the outer corner of cell (0, 0) (m).
+    pub origin: [f64; 2],
+    /// Cell size (m).
+    pub resolution: f64,
+    /// Cells along x.
+    pub width: u32,
+    /// Cells along y.
+    pub height: u32,
+    /// Row-major from cell (0, 0), rows along y: `round(100·μ_S)`, or −1 for cells with no
+    /// evidence (μ_E and μ_O both below 0.005, 0 % when rounded).
+    pub data: Vec<i8>,
+}
+
+/// Log time between two grid snapshots (s): the grid is kept at the first EKF step at least
+/// this long after the previous snapshot, and at the end. 5 s bounds the memory of a long log
+/// (the Intel log: about 500 snapshots of a few tens of kB) while showing the grid following
+/// the robot.
+pub const GRID_PERIOD_S: f64 = 5.0;
+
+/// The support grid of `grid` now, cropped to its cells with evidence; `None` before the
+/// first update or without evidence.
+pub fn grid_snapshot(grid: &fsg_core::FuzzyGrid, scan: u64, stamp: f64) -> Option<GridSnapshot> {
+    let v = grid.view();
+    let origin = v.origin()?;
+    let n = v.cells_per_side();
+    let evidence = |c: &fsg_core::CellSets| c.empty >= 0.005 || c.occupied >= 0.005;
+    let (mut c0, mut c1, mut r0, mut r1) = (usize::MAX, 0, usize::MAX, 0);
+    for row in 0..n {
+        for col in 0..n {
+            if v.sets(col, row).is_some_and(|c| evidence(&c)) {
+                c0 = c0.min(col);
+                c1 = c1.max(col);
+                r0 = r0.min(row);
+                r1 = r1.max(row);
+            }
+        }
+    }
+    if c0 > c1 {
+        return None;
+    }
+    let mut data = Vec::with_capacity((c1 - c0 + 1) * (r1 - r0 + 1));
+    for row in r0..=r1 {
+        for col in c0..=c1 {
+            let c = v.sets(col, row).unwrap_or_default();
+            data.push(if evidence(&c) {
+                (100.0 * c.support).round().clamp(0.0, 100.0) as i8
+            } else {
+                -1
+            });
+        }
+    }
+    let cell = v.cell_size();
+    Some(GridSnapshot {
+        scan,
+        stamp,
+        origin: [origin.x + c0 as f64 * cell, origin.y + r0 as f64 * cell],
+        resolution: cell,
+        width: (c1 - c0 + 1) as u32,
+        height: (r1 - r0 + 1) as u32,
+        data,
+    })
+}
+
 /// Everything a run produced.
 #[derive(Debug, Clone, Default)]
 pub struct RunResult {
@@ -61,6 +132,8 @@ pub struct RunResult {
     pub scans: Vec<ScanTrace>,
     /// Sensor mount x_RS (m, m, rad).
     pub mount: Pose2,
+    /// The support grid now and then ([`GRID_PERIOD_S`]), for `/fsg` of the results MCAP.
+    pub grids: Vec<GridSnapshot>,
     /// The configuration the run was given (before the per-input adaptations the notes
     /// name), written to `config.toml`; `--config config.toml` repeats the run.
     pub config: Option<PipelineConfig>,
@@ -172,12 +245,30 @@ impl Runner {
                     }));
                 if let Some(e) = o.ekf {
                     self.result.ekf_steps.push(e);
+                    self.snapshot(false);
                 }
                 o.ekf
             }
             Err(e) => {
                 self.result.skipped.push((self.scans - 1, e.to_string()));
                 None
+            }
+        }
+    }
+
+    /// Keeps the grid when [`GRID_PERIOD_S`] has passed since the last snapshot (or `always`).
+    fn snapshot(&mut self, always: bool) {
+        let scan = self.scans.saturating_sub(1);
+        let stamp = self.stamps.last().copied().unwrap_or(0.0);
+        let due = self
+            .result
+            .grids
+            .last()
+            .is_none_or(|g| stamp - g.stamp >= GRID_PERIOD_S || !stamp.is_finite());
+        let fresh = self.result.grids.last().is_none_or(|g| g.scan != scan);
+        if (always || due) && fresh {
+            if let Some(g) = grid_snapshot(self.pipeline.grid(), scan, stamp) {
+                self.result.grids.push(g);
             }
         }
     }
@@ -238,6 +329,7 @@ impl Runner {
             let stamp = self.stamps[e.index as usize];
             self.result.estimates.push(ScanEstimate { stamp, ..e });
         }
+        self.snapshot(true);
         let map = self.pipeline.ekf().map();
         self.result.map = (0..map.len()).map(|j| map.feature_segment(j)).collect();
         self.result

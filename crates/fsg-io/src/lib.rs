@@ -5,7 +5,9 @@
 //! * [`carmen`]: streaming reader of CARMEN logs (`.clf`, `.clf.bz2`, `.clf.gz`);
 //! * [`relations`]: the relations metric of Kümmerle et al. (2009) against a `.relations` file;
 //! * [`tum`] and [`kitti`]: trajectory files that evo reads;
-//! * [`mcap`]: ROS 2 / ROS 1 / Foxglove MCAP logs in, ros2-profile MCAP out.
+//! * [`mcap`]: ROS 2 / ROS 1 / Foxglove MCAP logs in, ros2-profile MCAP out;
+//! * [`convert`]: any readable log (CARMEN) to a ROS 2 MCAP log;
+//! * [`segmap`]: the segment map as a JSON file that loads back.
 //!
 //! Every reader yields the format-independent [`LogRecord`]s of [`record`] through the
 //! [`LogReader`] trait; [`open_log`] picks the reader from the file.
@@ -13,10 +15,12 @@
 #![deny(missing_docs)]
 
 pub mod carmen;
+pub mod convert;
 pub mod kitti;
 pub mod mcap;
 pub mod record;
 pub mod relations;
+pub mod segmap;
 pub mod tum;
 
 use std::fmt;

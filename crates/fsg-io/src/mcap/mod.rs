@@ -708,6 +708,31 @@ fn next_up(x: f64) -> f64 {
     }
 }
 
+/// Angles of the LMS 200 rasters (rad), computed as fsg-core and the CARMEN reader compute
+/// them: the first bearings ±π/2, ±50° and the steps 1°, 0.5°, 0.25°.
+fn lms_angles() -> [f64; 7] {
+    use std::f64::consts::PI;
+    [
+        -PI / 2.0,
+        PI / 2.0,
+        -50f64.to_radians(),
+        50f64.to_radians(),
+        1f64.to_radians(),
+        0.5f64.to_radians(),
+        0.25f64.to_radians(),
+    ]
+}
+
+/// A LaserScan angle (`f32`) as `f64`: the exact LMS raster angle when the `f32` is that angle
+/// rounded to `f32` (the raster is exact; `f32` cannot hold π/360), else the `f32`'s value. A
+/// converted CARMEN log then has the bearings of its source, to the bit.
+pub fn scan_angle(a: f32) -> f64 {
+    lms_angles()
+        .into_iter()
+        .find(|r| *r as f32 == a)
+        .unwrap_or(f64::from(a))
+}
+
 /// A [`ScanRecord`] of a LaserScan. ROS's `range_max` is the largest *valid* value (REP 117),
 /// so [`ScanRecord::range_max`] is the next `f64` above it.
 fn scan_record(s: &LaserScan, channel: u16, offset: Pose2, logger: Option<f64>) -> ScanRecord {
@@ -716,8 +741,8 @@ fn scan_record(s: &LaserScan, channel: u16, offset: Pose2, logger: Option<f64>) 
         stamp: s.header.stamp.as_secs(),
         logger_stamp: logger,
         source: ScanSource::McapChannel(channel),
-        angle_min: f64::from(s.angle_min),
-        angle_increment: f64::from(s.angle_increment),
+        angle_min: scan_angle(s.angle_min),
+        angle_increment: scan_angle(s.angle_increment),
         range_min: f64::from(s.range_min).max(0.0),
         range_max: if rmax.is_nan() || rmax <= 0.0 {
             f64::INFINITY

@@ -203,9 +203,51 @@ fn put_header(w: &mut Writer, h: &Header) {
     w.string(&h.frame_id);
 }
 
+/// The quaternion `(qz, qw)` of a heading `phi` (rad): `(sin φ/2, cos φ/2)`, nudged by at
+/// most [`QUATERNION_NUDGE_ULPS`] ulps in each component (a unit quaternion to 1e-15) to the
+/// first pair whose yaw, as [`crate::tum::quaternion_yaw`] computes it, is `phi` to the bit.
+/// `sin_cos` then `atan2` alone loses an ulp now and then, which a replay of a converted log
+/// would feel; with the nudge an odometry pose reads back as the `f64` it was.
+pub fn planar_quaternion(phi: f64) -> (f64, f64) {
+    let (qz, qw) = (phi / 2.0).sin_cos();
+    let target = Pose2::new(0.0, 0.0, phi).phi;
+    let reads_back = |z: f64, w: f64| {
+        crate::tum::quaternion_yaw(0.0, 0.0, z, w)
+            .is_some_and(|y| Pose2::new(0.0, 0.0, y).phi == target)
+    };
+    if !phi.is_finite() || reads_back(qz, qw) {
+        return (qz, qw);
+    }
+    let step = |x: f64, k: i64| {
+        if x == 0.0 || k == 0 {
+            return x;
+        }
+        // Moving the bit pattern moves the magnitude; either way is a neighbour.
+        f64::from_bits((x.to_bits() as i64 + k) as u64)
+    };
+    let n = QUATERNION_NUDGE_ULPS;
+    for r in 1..=n {
+        for dz in -r..=r {
+            for dw in -r..=r {
+                if dz.abs() != r && dw.abs() != r {
+                    continue; // the ring at distance r only
+                }
+                let (z, w) = (step(qz, dz), step(qw, dw));
+                if reads_back(z, w) {
+                    return (z, w);
+                }
+            }
+        }
+    }
+    (qz, qw)
+}
+
+/// Largest nudge of [`planar_quaternion`] (ulps per component).
+pub const QUATERNION_NUDGE_ULPS: i64 = 4;
+
 /// `geometry_msgs/Pose` of a planar pose.
 fn put_pose(w: &mut Writer, p: &Pose2) {
-    let (qz, qw) = (p.phi / 2.0).sin_cos();
+    let (qz, qw) = planar_quaternion(p.phi);
     for v in [p.x, p.y, 0.0, 0.0, 0.0, qz, qw] {
         w.f64(v);
     }

@@ -29,6 +29,12 @@ pub struct WriterOptions {
     pub zstd: bool,
     /// The header's `library` field. Default `fsgslam <version>`.
     pub library: String,
+    /// `log_time = publish_time = max(header.stamp, the previous message's log_time)` instead
+    /// of the stamp alone. Default false (`formats.md` §4). For converted logs whose stamps go
+    /// back now and then (the Intel CARMEN log): readers that order by log time (this crate's
+    /// reorder window, Foxglove's playback) then keep the file's order, while `header.stamp`
+    /// keeps the logged time.
+    pub monotonic_log_time: bool,
 }
 
 impl Default for WriterOptions {
@@ -36,6 +42,7 @@ impl Default for WriterOptions {
         WriterOptions {
             zstd: true,
             library: format!("fsgslam {}", env!("CARGO_PKG_VERSION")),
+            monotonic_log_time: false,
         }
     }
 }
@@ -56,6 +63,8 @@ pub struct McapWriter {
     schemas: BTreeMap<&'static str, u16>,
     channels: BTreeMap<String, ChannelState>,
     buf: CdrWriter,
+    monotonic: bool,
+    last_log_time: u64,
 }
 
 impl McapWriter {
@@ -78,6 +87,8 @@ impl McapWriter {
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
             buf: CdrWriter::new(),
+            monotonic: options.monotonic_log_time,
+            last_log_time: 0,
         })
     }
 
@@ -140,7 +151,11 @@ impl McapWriter {
         let state = self.channels.get_mut(topic).expect("channel just made");
         let sequence = state.sequence;
         state.sequence = state.sequence.wrapping_add(1);
-        let t = stamp.as_nanos();
+        let mut t = stamp.as_nanos();
+        if self.monotonic {
+            t = t.max(self.last_log_time);
+        }
+        self.last_log_time = t;
         let header = ::mcap::records::MessageHeader {
             channel_id: id,
             sequence,
