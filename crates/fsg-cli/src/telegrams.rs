@@ -177,11 +177,10 @@ impl TelegramReader {
     /// Opens the file.
     pub fn open(path: &Path) -> Result<Self, String> {
         let file = File::open(path).map_err(|e| err(path, e))?;
+        let len = file.metadata().map_err(|e| err(path, e))?.len();
         let stream = mcap::io::MessageReader::new_with_options(
             BufReader::with_capacity(1 << 16, file),
-            mcap::sans_io::LinearReaderOptions::default()
-                .with_validate_chunk_crcs(true)
-                .with_validate_data_section_crc(true),
+            fsg_io::mcap::linear_reader_options(len),
         );
         Ok(TelegramReader {
             path: path.to_path_buf(),

@@ -14,7 +14,8 @@ use fsg_io::mcap::msgs::{
     Path as PathMsg, Time, Transform,
 };
 use fsg_io::mcap::{
-    list_topics, schemas, McapErrorKind, McapOptions, McapReader, McapWriter, WriterOptions,
+    list_topics, scan_angle, schemas, McapErrorKind, McapOptions, McapReader, McapWriter,
+    WriterOptions,
 };
 use fsg_io::{open_log, LogRecord, OpenOptions, ScanRecord, StampedPose};
 use nalgebra::{Matrix3, Vector2};
@@ -272,7 +273,9 @@ fn written_files_read_back() {
     for (g, s) in got_scans.iter().zip(&scans) {
         assert_eq!(g.ranges, s.ranges);
         assert_eq!(g.stamp, s.header.stamp.as_secs());
-        assert_eq!(g.angle_increment, f64::from(s.angle_increment));
+        // An f32 LMS raster step reads as the exact f64 step (scan_angle).
+        assert_eq!(g.angle_increment, scan_angle(s.angle_increment));
+        assert_eq!(g.angle_increment, 0.5f64.to_radians());
         // base_link → laser from /tf_static.
         assert_eq!(g.laser_offset, Pose2::new(0.2, 0.0, 0.0));
         // REP 117: range_max itself is valid, anything above is not.
@@ -429,6 +432,30 @@ fn truncated_and_corrupt_files_yield_what_was_read_then_an_error() {
             Err(e) => assert!(e.to_string().contains(&format!("corrupt{k}.mcap"))),
         }
     }
+    // A damaged record length (u64::MAX) past the middle: the mcap crate panicked on it before
+    // the reader set a record length limit; now it is an error after what was read.
+    let mut pos = 8usize;
+    while pos < bytes.len() / 2 {
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap());
+        pos += 9 + len as usize;
+    }
+    let mut bad = bytes.clone();
+    bad[pos + 1..pos + 9].copy_from_slice(&[0xff; 8]);
+    let p = dir.join("length.mcap");
+    std::fs::write(&p, &bad).unwrap();
+    let res: Vec<_> = McapReader::open(&p, McapOptions::default())
+        .unwrap()
+        .collect();
+    let ok = res.iter().filter(|r| r.is_ok()).count();
+    assert!(ok > 0, "{ok}");
+    let last = res.last().unwrap().as_ref().unwrap_err();
+    assert!(last.to_string().contains("length.mcap"), "{last}");
+    // The footer's summary offsets damaged too: the topic listing falls back, no panic.
+    let n = bad.len();
+    bad[n - 8 - 20..n - 8].copy_from_slice(&[0xff; 20]);
+    std::fs::write(&p, &bad).unwrap();
+    let _ = list_topics(&p);
+
     let e = McapReader::open(&dir.join("missing.mcap"), McapOptions::default())
         .err()
         .unwrap();
@@ -669,4 +696,52 @@ fn python_written_file() {
         }
     }
     assert_eq!(i, 20);
+}
+
+#[test]
+fn planar_poses_read_back_to_the_bit() {
+    use fsg_io::mcap::msgs::planar_quaternion;
+    // Headings over the whole circle, irregularly spaced: every one reads back exactly, with a
+    // quaternion of unit norm to 1e-15.
+    let mut misses = 0;
+    for k in 0..20_000 {
+        let phi =
+            fsg_core::geometry::wrap_angle(-3.2 + k as f64 * 3.2e-4 + (k as f64).sin() * 1e-7);
+        let (qz, qw) = planar_quaternion(phi);
+        assert!((qz * qz + qw * qw - 1.0).abs() < 1e-15);
+        let back = fsg_io::tum::quaternion_yaw(0.0, 0.0, qz, qw).unwrap();
+        if Pose2::new(0.0, 0.0, back).phi != phi {
+            misses += 1;
+        }
+    }
+    assert_eq!(misses, 0);
+    // Through an Odometry message.
+    let pose = Pose2::new(1.0 / 3.0, -2.0 / 7.0, 2.0 / 3.0);
+    let odom = Odometry {
+        header: Header::default(),
+        child_frame_id: "base_link".into(),
+        pose,
+        covariance: Matrix3::zeros(),
+        twist: [0.0; 3],
+        twist_covariance: Matrix3::zeros(),
+    };
+    let mut w = Cdr::new();
+    odom.encode(&mut w);
+    assert_eq!(Odometry::decode(w.bytes(), false).unwrap().pose, pose);
+}
+
+#[test]
+fn lms_raster_angles_survive_f32() {
+    for a in [
+        -std::f64::consts::PI / 2.0,
+        50f64.to_radians(),
+        1f64.to_radians(),
+        0.5f64.to_radians(),
+        0.25f64.to_radians(),
+    ] {
+        assert_eq!(scan_angle(a as f32), a);
+    }
+    // Other angles keep their f32 value.
+    let x = 0.3f32;
+    assert_eq!(scan_angle(x), f64::from(x));
 }

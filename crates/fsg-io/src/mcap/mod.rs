@@ -317,7 +317,11 @@ pub fn list_topics(path: &Path) -> Result<Vec<TopicInfo>, McapError> {
         // No summary: read the file through, counting messages.
         have_stats = true;
         let file = File::open(&path).map_err(ioerr)?;
-        for m in ::mcap::io::MessageReader::new(BufReader::with_capacity(1 << 16, file)) {
+        let len = file.metadata().map_err(ioerr)?.len();
+        for m in ::mcap::io::MessageReader::new_with_options(
+            BufReader::with_capacity(1 << 16, file),
+            linear_reader_options(len),
+        ) {
             let Ok(m) = m else { break };
             *counts.entry(m.channel.id).or_insert(0) += 1;
             channels.entry(m.channel.id).or_insert(m.channel);
@@ -354,10 +358,26 @@ pub fn list_topics(path: &Path) -> Result<Vec<TopicInfo>, McapError> {
     Ok(out)
 }
 
+/// Options of the linear (streaming) reader for a file of `file_len` bytes: chunk and
+/// data-section CRCs checked, and no record longer than the file. The limit matters: without
+/// one, the `mcap` crate (0.26) panics on a damaged record length (`u64::MAX` wraps when the
+/// header size is added) instead of returning an error.
+pub fn linear_reader_options(file_len: u64) -> ::mcap::sans_io::LinearReaderOptions {
+    ::mcap::sans_io::LinearReaderOptions::default()
+        .with_validate_chunk_crcs(true)
+        .with_validate_data_section_crc(true)
+        .with_record_length_limit(usize::try_from(file_len).unwrap_or(usize::MAX))
+}
+
 fn read_summary(file: &mut File) -> ::mcap::McapResult<Option<::mcap::Summary>> {
-    use ::mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
+    use ::mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
     use std::io::{Read, Seek};
-    let mut reader = SummaryReader::new();
+    let len = file.metadata()?.len();
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(len)
+            .with_record_length_limit(usize::try_from(len).unwrap_or(usize::MAX)),
+    );
     while let Some(event) = reader.next_event() {
         match event? {
             SummaryReadEvent::ReadRequest(need) => {
@@ -504,11 +524,13 @@ impl McapReader {
         let file =
             File::open(&file_path).map_err(|e| err(McapErrorKind::Io(e.kind(), e.to_string())))?;
         // Chunk and data-section CRCs are checked, so corrupt bytes are reported, not read.
+        let len = file
+            .metadata()
+            .map_err(|e| err(McapErrorKind::Io(e.kind(), e.to_string())))?
+            .len();
         let stream = ::mcap::io::MessageReader::new_with_options(
             BufReader::with_capacity(1 << 16, file),
-            ::mcap::sans_io::LinearReaderOptions::default()
-                .with_validate_chunk_crcs(true)
-                .with_validate_data_section_crc(true),
+            linear_reader_options(len),
         );
         let mut summary = ReadSummary::default();
         summary.notes.push(format!("scan topic {}", selection.scan));
