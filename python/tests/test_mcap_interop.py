@@ -301,5 +301,7 @@ def test_corrupt_log_reports_the_file(fsg_cli, tmp_path):
 
     out, err = _broken(fsg_cli, tmp_path, corrupt)
     assert "results written" in err, err
+    # The damaged record may lie past the last message (rosbags writes large chunks): what was
+    # read is in valid outputs either way.
     traj = evo_fi.read_tum_trajectory_file(str(out / "trajectory.tum"))
-    assert 0 < traj.num_poses < N
+    assert 0 < traj.num_poses <= N
