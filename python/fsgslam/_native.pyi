@@ -36,6 +36,8 @@ __all__ = [
     "OdomRecord",
     "LogReader",
     "read_log",
+    "ScanReader",
+    "read_scans",
     "relations_error",
     "write_tum",
     "read_tum",
@@ -593,6 +595,20 @@ class LogReader:
     def summary(self) -> dict[str, Any]: ...
 
 def read_log(path: _Path, skip_errors: bool = True) -> LogReader: ...
+
+@final
+class ScanReader:
+    """An iterator over the scans of a log with their odometry: a scan's own (CARMEN), else the
+    odometry records interpolated at its stamp (ROS MCAP: nav_msgs/Odometry or /tf), as
+    `fsg-cli replay` feeds them (`fsg_io::replay::OdomSync`)."""
+
+    def __iter__(self) -> Iterator[ScanRecord]: ...
+    def __next__(self) -> ScanRecord: ...
+    @property
+    def skipped(self) -> int: ...
+
+def read_scans(path: _Path, skip_errors: bool = True) -> ScanReader: ...
+
 def relations_error(
     relations_path: _Path,
     stamps: npt.NDArray[np.float64],

@@ -14,7 +14,7 @@ from typing import Optional, Union
 import numpy as np
 import numpy.typing as npt
 
-from ._native import EkfStep, Estimate, InputError, Pipeline, PipelineConfig, ScanRecord, read_log, simulate
+from ._native import EkfStep, Estimate, InputError, Pipeline, PipelineConfig, ScanRecord, read_scans, simulate
 
 #: Scans read ahead to measure a log's scan rate (as ``fsg-cli replay``).
 RATE_PROBE_SCANS = 50
@@ -133,12 +133,12 @@ def replay_log(
     """SLAM offline on a log, as ``fsg-cli replay LOG``: the grid's evidence scaled to the log's
     scan rate (from its first 50 scans), the first scan's laser offset as the mount.
 
-    Scans use the odometry they carry (CARMEN). Unlike ``fsg-cli replay``, odometry that comes
-    as separate records (ROS 2 MCAP) is not interpolated to the scans here (that code lives in
-    fsg-cli): such logs run lidar-only."""
+    Scans use the odometry they carry (CARMEN), else the log's odometry records (ROS MCAP:
+    nav_msgs/Odometry or /tf) interpolated at their stamps, by the same code as ``fsg-cli
+    replay`` (``read_scans``, ``fsg_io::replay::OdomSync``)."""
     if lidar_only and mode == "baseline":
         raise ValueError("the baseline needs wheel odometry: lidar_only goes with mode='paper'")
-    scans = (r for r in read_log(path) if isinstance(r, ScanRecord))
+    scans = iter(read_scans(path))
     head: list[ScanRecord] = []
     for s in scans:
         head.append(s)

@@ -7,7 +7,6 @@ mod demo;
 mod emulate;
 mod live;
 mod lmsformat;
-mod odomsync;
 mod output;
 mod picture;
 mod replay;

@@ -184,7 +184,7 @@ fn replay_log(a: &ReplayArgs, base: fsg_core::PipelineConfig) -> Result<(), Stri
     let mut config = base.clone();
     // The first scans give the log's scan rate, to which the grid's per-update evidence is scaled.
     // Scans with their odometry (interpolated when the log has it as separate records).
-    let mut records = crate::odomsync::OdomSync::new(reader.by_ref());
+    let mut records = fsg_io::replay::OdomSync::new(reader.by_ref());
     let mut head = Vec::new();
     for rec in records.by_ref() {
         head.push(rec);
@@ -315,23 +315,7 @@ fn finish_with(
     Ok(())
 }
 
-/// Scans read ahead to measure a log's scan rate.
-pub const RATE_PROBE_SCANS: usize = 50;
-
-/// Median scan rate (Hz) of a sequence of stamps (s); NaN when it cannot be told.
-pub fn scan_rate_hz(stamps: impl Iterator<Item = f64>) -> f64 {
-    let stamps: Vec<f64> = stamps.collect();
-    let mut dt: Vec<f64> = stamps
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|d| d.is_finite() && *d > 0.0)
-        .collect();
-    if dt.is_empty() {
-        return f64::NAN;
-    }
-    dt.sort_by(f64::total_cmp);
-    1.0 / dt[dt.len() / 2]
-}
+use fsg_io::replay::{scan_rate_hz, RATE_PROBE_SCANS};
 
 /// The relations metric of the estimate and of the odometry.
 fn evaluate_relations(path: &Path, result: &run::RunResult) -> Result<serde_json::Value, String> {

@@ -7,7 +7,8 @@
 //! * [`tum`] and [`kitti`]: trajectory files that evo reads;
 //! * [`mcap`]: ROS 2 / ROS 1 / Foxglove MCAP logs in, ros2-profile MCAP out;
 //! * [`convert`]: any readable log (CARMEN) to a ROS 2 MCAP log;
-//! * [`segmap`]: the segment map as a JSON file that loads back.
+//! * [`segmap`]: the segment map as a JSON file that loads back;
+//! * [`replay`]: odometry synchronised onto the scans, and the scan-rate probe of a replay.
 //!
 //! Every reader yields the format-independent [`LogRecord`]s of [`record`] through the
 //! [`LogReader`] trait; [`open_log`] picks the reader from the file.
@@ -20,6 +21,7 @@ pub mod kitti;
 pub mod mcap;
 pub mod record;
 pub mod relations;
+pub mod replay;
 pub mod segmap;
 pub mod tum;
 

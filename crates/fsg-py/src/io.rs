@@ -197,6 +197,65 @@ pub(crate) fn read_log(path: PathBuf, skip_errors: bool) -> PyResult<PyLogReader
     })
 }
 
+type Synced = fsg_io::replay::OdomSync<Box<dyn LogReader + Send>>;
+
+/// An iterator over the scans of a log with their odometry: a scan's own (CARMEN), else the
+/// odometry records interpolated at its stamp (ROS MCAP: nav_msgs/Odometry or /tf), as
+/// `fsg-cli replay` feeds them (`fsg_io::replay::OdomSync`).
+#[pyclass(name = "ScanReader", module = "fsgslam._native")]
+pub struct PyScanReader {
+    reader: Mutex<Synced>,
+    skip_errors: bool,
+    skipped: u64,
+}
+
+#[pymethods]
+impl PyScanReader {
+    fn __iter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<PyScanRecord>> {
+        loop {
+            let reader = self
+                .reader
+                .get_mut()
+                .map_err(|_| input_err("reader poisoned"))?;
+            let rec = py.allow_threads(|| reader.next());
+            match rec {
+                None => return Ok(None),
+                Some(Ok(s)) => return Ok(Some(PyScanRecord { inner: s })),
+                Some(Err(_)) if self.skip_errors => self.skipped += 1,
+                Some(Err(e)) => return Err(input_err(e)),
+            }
+        }
+    }
+
+    /// Records refused so far (with `skip_errors=True`) (count).
+    #[getter]
+    fn skipped(&self) -> u64 {
+        self.skipped
+    }
+}
+
+/// Opens a log like `read_log` and iterates its scans only, each with its odometry (its own,
+/// or the log's odometry records interpolated at its stamp; None where there is none within
+/// 0.5 s). Bad records are skipped (counted) unless `skip_errors=False`.
+#[pyfunction]
+#[pyo3(signature = (path, skip_errors = true))]
+pub(crate) fn read_scans(path: PathBuf, skip_errors: bool) -> PyResult<PyScanReader> {
+    let log = read_log(path, skip_errors)?;
+    let reader = log
+        .reader
+        .into_inner()
+        .map_err(|_| input_err("reader poisoned"))?;
+    Ok(PyScanReader {
+        reader: Mutex::new(fsg_io::replay::OdomSync::new(reader)),
+        skip_errors,
+        skipped: 0,
+    })
+}
+
 /// Stamps (N,) (s) and poses (N, 3) (m, m, rad) as a trajectory.
 fn trajectory(stamps: &Bound<'_, PyAny>, poses: &Bound<'_, PyAny>) -> PyResult<Vec<StampedPose>> {
     let bad = |what: &str| PyValueError::new_err(what.to_string());

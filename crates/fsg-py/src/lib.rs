@@ -30,6 +30,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<io::PyOdomRecord>()?;
     m.add_class::<io::PyLogReader>()?;
     m.add_function(wrap_pyfunction!(io::read_log, m)?)?;
+    m.add_class::<io::PyScanReader>()?;
+    m.add_function(wrap_pyfunction!(io::read_scans, m)?)?;
     m.add_function(wrap_pyfunction!(io::relations_error, m)?)?;
     m.add_function(wrap_pyfunction!(io::write_tum, m)?)?;
     m.add_function(wrap_pyfunction!(io::read_tum, m)?)?;

@@ -1,3 +1,6 @@
+//! The set-up of a replay shared by `fsg-cli replay` and the Python `replay_log`: odometry
+//! synchronised onto the scans ([`OdomSync`]) and the scan-rate probe ([`scan_rate_hz`]).
+//!
 //! Odometry for the scans of a log whose odometry comes as separate records (ROS 2 MCAP:
 //! nav_msgs/Odometry or /tf): each scan gets the odometry pose interpolated at its stamp between
 //! the two odometry records around it (x, y linearly, the heading along the shorter arc).
@@ -10,10 +13,10 @@
 
 use std::collections::VecDeque;
 
+use crate::record::{LogRecord, ScanRecord};
+use crate::LogError;
 use fsg_core::geometry::wrap_angle;
 use fsg_core::Pose2;
-use fsg_io::record::{LogRecord, ScanRecord};
-use fsg_io::LogError;
 
 /// Scans held waiting for odometry: 1000, about 25 s at the LMS 200's 37.5 Hz, far more
 /// than the latency between a scan and the next odometry message of any log seen.
@@ -43,6 +46,26 @@ pub fn interpolate(ta: f64, a: &Pose2, tb: f64, b: &Pose2, t: f64) -> Pose2 {
         a.y + u * (b.y - a.y),
         wrap_angle(a.phi + u * wrap_angle(b.phi - a.phi)),
     )
+}
+
+/// Scans read ahead to measure a log's scan rate (`fsg-cli replay`, Python `replay_log`): 50,
+/// over a second at any laser rate, few enough to hold in memory.
+pub const RATE_PROBE_SCANS: usize = 50;
+
+/// Median scan rate (Hz) of a sequence of stamps (s); NaN when it cannot be told. The grid's
+/// per-update evidence is scaled to it (`GridConfig::scaled_to_rate`).
+pub fn scan_rate_hz(stamps: impl Iterator<Item = f64>) -> f64 {
+    let stamps: Vec<f64> = stamps.collect();
+    let mut dt: Vec<f64> = stamps
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if dt.is_empty() {
+        return f64::NAN;
+    }
+    dt.sort_by(f64::total_cmp);
+    1.0 / dt[dt.len() / 2]
 }
 
 /// Scans with odometry, from the records of a log reader.
@@ -128,7 +151,7 @@ impl<I: Iterator<Item = Result<LogRecord, LogError>>> Iterator for OdomSync<I> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fsg_io::record::{OdomRecord, ScanSource};
+    use crate::record::{OdomRecord, ScanSource};
 
     fn scan(t: f64) -> LogRecord {
         LogRecord::Scan(ScanRecord {

@@ -1,0 +1,31 @@
+"""Python's replay_log feeds ROS MCAP logs with their wheel odometry, by the same code as
+``fsg-cli replay`` (fsg_io::replay::OdomSync): the trajectories agree byte for byte."""
+
+import subprocess
+
+import fsgslam
+
+
+def test_replay_log_of_a_ros2_mcap_uses_its_odometry_like_fsg_cli(fsg_cli, tmp_path):
+    log = tmp_path / "sim.mcap"
+    subprocess.run(
+        [fsg_cli, "sim", "corridor-people", str(log), "--scans", "300", "--seed", "4"],
+        check=True,
+        capture_output=True,
+    )
+    out = tmp_path / "cli"
+    subprocess.run(
+        [fsg_cli, "replay", str(log), "--out", str(out), "--range-mode", "8m", "--quiet"],
+        check=True,
+        capture_output=True,
+    )
+    scans = list(fsgslam.read_scans(log))
+    assert len(scans) == 300
+    assert all(s.odometry is not None for s in scans)
+    run = fsgslam.replay_log(log, range_mode="8m")
+    mine = tmp_path / "py.tum"
+    fsgslam.write_tum(mine, run.stamps, run.poses)
+    assert mine.read_text() == (out / "trajectory.tum").read_text()
+    # Without the odometry the run is another one.
+    lidar = fsgslam.replay_log(log, range_mode="8m", lidar_only=True)
+    assert (lidar.poses != run.poses).any()
