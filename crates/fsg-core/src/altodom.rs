@@ -57,8 +57,8 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::geometry::{
-    additive_to_differential, compound, compound_differential, differential_to_additive, rot3,
-    symmetrize3, wrap_angle, Pose2,
+    additive_to_differential, compound, compound_differential, differential_to_additive,
+    inverse_covariance, symmetrize3, wrap_angle, Pose2,
 };
 use crate::scan::Scan;
 use crate::wlsm::{se2_exp, se2_log, Match, MatchError, Matcher, WlsmConfig};
@@ -140,6 +140,21 @@ pub struct AltOdomConfig {
     /// RMS angular acceleration (rad/s²), for the same term in rotation. Default 0.15 rad/s²:
     /// 0.003 rad (0.17°) at 5 Hz.
     pub bridge_accel_rad_s2: f64,
+    /// Distance from the keyframe beyond which the matched scan becomes the next keyframe (m).
+    /// Default 0.5 m, the matcher's initial correspondence gate: the guess of a match is the
+    /// previous scan's pose relative to the keyframe moved by one scan's motion, so the guess
+    /// stays good at any distance; what limits the distance is the change of viewpoint
+    /// (occlusions, a different sampling of the same walls). At 0 every scan is a keyframe:
+    /// plain scan-to-scan matching.
+    pub keyframe_translation_m: f64,
+    /// Rotation from the keyframe beyond which the matched scan becomes the next keyframe
+    /// (rad). Default 0.35 rad (20°): a 180° field of view then still shares ≥ 89 % of its
+    /// bearings with the keyframe's.
+    pub keyframe_rotation_rad: f64,
+    /// Smallest ratio of pairs to valid current points for keeping the keyframe
+    /// (dimensionless). Default 0.6, twice [`AltOdomConfig::min_overlap`]: the keyframe is
+    /// replaced while its matches are still good, long before they become unusable.
+    pub keyframe_min_overlap: f64,
 }
 
 impl Default for AltOdomConfig {
@@ -156,6 +171,9 @@ impl Default for AltOdomConfig {
             prior_sigma_rad: 0.35,
             bridge_accel_m_s2: 0.1,
             bridge_accel_rad_s2: 0.15,
+            keyframe_translation_m: 0.5,
+            keyframe_rotation_rad: 0.35,
+            keyframe_min_overlap: 0.6,
         }
     }
 }
@@ -188,9 +206,22 @@ impl AltOdomConfig {
                 return Err(ConfigError::new(name, "must be finite and > 0"));
             }
         }
+        if !(self.keyframe_min_overlap.is_finite()
+            && (0.0..=1.0).contains(&self.keyframe_min_overlap))
+        {
+            return Err(ConfigError::new(
+                "altodom.keyframe_min_overlap",
+                "must be in [0, 1]",
+            ));
+        }
         for (v, name) in [
             (self.bridge_accel_m_s2, "altodom.bridge_accel_m_s2"),
             (self.bridge_accel_rad_s2, "altodom.bridge_accel_rad_s2"),
+            (
+                self.keyframe_translation_m,
+                "altodom.keyframe_translation_m",
+            ),
+            (self.keyframe_rotation_rad, "altodom.keyframe_rotation_rad"),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::new(name, "must be finite and ≥ 0"));
@@ -279,6 +310,8 @@ pub struct StepReport {
     pub match_error: Option<MatchError>,
     /// An interval completed by this scan (the bridge over a feature scan).
     pub interval: Option<Interval>,
+    /// This scan became the keyframe (the reference of the following matches).
+    pub new_keyframe: bool,
 }
 
 /// A wheel increment accumulated over several scans (additive covariance in its start frame).
@@ -341,13 +374,17 @@ impl Chain {
         }
     }
 
-    /// Appends an increment with additive covariance `sigma` in the chain's end frame.
-    fn push(&mut self, x: &Pose2, sigma: &Matrix3<f64>, source: IncrementSource) {
+    /// Appends a link with additive covariance `sigma` in the chain's end frame.
+    fn push(&mut self, x: &Pose2, sigma: &Matrix3<f64>) {
         let q = additive_to_differential(x.phi, sigma);
         let (pose, mut cov) = compound_differential(&self.pose, &self.cov_d, x, &q);
         symmetrize3(&mut cov);
         self.pose = pose;
         self.cov_d = cov;
+    }
+
+    /// Counts a scan's increment, by source, in the interval.
+    fn count(&mut self, source: IncrementSource) {
         self.increments += 1;
         self.counts[source as usize] += 1;
     }
@@ -393,24 +430,34 @@ pub fn fuse(
     (x.is_finite() && q.iter().all(|v| v.is_finite())).then_some((x, q))
 }
 
-/// The alternative odometry: a WLSM matcher, the reference scan, and the interval being built.
+/// The alternative odometry: a WLSM matcher, the keyframe it holds as reference, and the
+/// interval being built.
 #[derive(Debug, Clone)]
 pub struct AltOdometry {
     config: AltOdomConfig,
     matcher: Matcher,
+    /// From the interval's anchor (the last feature scan) to the keyframe.
     chain: Chain,
-    /// Time stamp of the reference (the last matching scan), when there is one.
-    reference_stamp: Option<f64>,
+    /// A keyframe is set in the matcher.
+    has_keyframe: bool,
+    /// Pose of the last matching scan in the keyframe's frame, and its additive covariance
+    /// there (m², m·rad, rad²): one match, not a chain.
+    rel: Pose2,
+    rel_cov: Matrix3<f64>,
+    /// Time stamp of the last matching scan (s).
+    prev_stamp: f64,
     last_stamp: Option<f64>,
     /// The first scan seen was a feature scan and no matching scan followed yet.
     anchored_at_feature: bool,
     pending: Option<Pending>,
-    /// Wheel odometry since the reference (or since the pending feature scan).
+    /// Wheel odometry since the last matching scan (or since the pending feature scan).
     wheel: Wheel,
     /// Velocity of the last good increment, as a twist per second.
     velocity: Option<Vector3<f64>>,
-    /// Pose of the reference scan in the frame of the first scan (dead reckoning).
-    pose: Pose2,
+    /// Pose of the keyframe in the frame of the first scan (dead reckoning).
+    keyframe_pose: Pose2,
+    /// Keyframes taken so far (count).
+    keyframes: u64,
     /// χ²₃ quantile of the wheel consistency gate (∞ when disabled).
     wheel_gate: f64,
 }
@@ -427,13 +474,17 @@ impl AltOdometry {
             config,
             matcher: Matcher::new(wlsm, capacity)?,
             chain: Chain::new(0.0),
-            reference_stamp: None,
+            has_keyframe: false,
+            rel: Pose2::IDENTITY,
+            rel_cov: Matrix3::zeros(),
+            prev_stamp: 0.0,
             last_stamp: None,
             anchored_at_feature: false,
             pending: None,
             wheel: Wheel::NONE,
             velocity: None,
-            pose: Pose2::IDENTITY,
+            keyframe_pose: Pose2::IDENTITY,
+            keyframes: 0,
             wheel_gate: if config.wheel_gate_probability > 0.0 {
                 crate::chi2::chi2_quantile(config.wheel_gate_probability, 3)
             } else {
@@ -454,12 +505,17 @@ impl AltOdometry {
 
     /// Dead-reckoned pose of the last matching scan in the frame of the first scan (m, m, rad).
     pub fn pose(&self) -> Pose2 {
-        self.pose
+        self.keyframe_pose.compose(&self.rel)
+    }
+
+    /// Keyframes taken so far (count); with every scan a keyframe, the matching scans.
+    pub fn keyframes(&self) -> u64 {
+        self.keyframes
     }
 
     /// Beam times relative to the scan stamp (s), to correct the scans for the robot's motion
     /// during the sweep ([`Matcher::set_beam_times`]); the velocity used is the guess's (for the
-    /// scan being matched) and the accepted increment's (for the scan as the next reference).
+    /// scan being matched) and the accepted increment's (for the scan as the next keyframe).
     pub fn set_beam_times(&mut self, offsets: &[f64]) -> Result<(), AltOdomError> {
         self.matcher
             .set_beam_times(offsets)
@@ -470,9 +526,14 @@ impl AltOdometry {
     }
 
     /// The displacement composed so far in the current interval, from its start to the last
-    /// matching scan, with its SPmodel differential covariance.
+    /// matching scan, with its SPmodel differential covariance: the chain to the keyframe
+    /// compounded with the last scan's pose relative to it.
     pub fn partial(&self) -> (Pose2, Matrix3<f64>) {
-        (self.chain.pose, self.chain.cov_d)
+        let q = additive_to_differential(self.rel.phi, &self.rel_cov);
+        let (pose, mut cov) =
+            compound_differential(&self.chain.pose, &self.chain.cov_d, &self.rel, &q);
+        symmetrize3(&mut cov);
+        (pose, cov)
     }
 
     /// Takes the next scan. `wheel` is the wheel-odometry increment from the previously pushed
@@ -507,13 +568,14 @@ impl AltOdometry {
             matched: None,
             match_error: None,
             interval: None,
+            new_keyframe: false,
         };
         if role == ScanRole::Feature {
             if self.pending.is_some() {
                 return Err(AltOdomError::ConsecutiveFeatureScans);
             }
             self.last_stamp = Some(stamp);
-            if self.reference_stamp.is_none() && self.chain.increments == 0 {
+            if !self.has_keyframe && self.chain.increments == 0 {
                 // The very first scan is a feature scan: it anchors the first interval.
                 self.chain = Chain::new(stamp);
                 self.anchored_at_feature = true;
@@ -533,24 +595,28 @@ impl AltOdometry {
 
         self.wheel.push(wheel);
         self.last_stamp = Some(stamp);
-        let Some(ref_stamp) = self.reference_stamp else {
-            // First matching scan: it becomes the reference.
+        if !self.has_keyframe {
+            // First matching scan: it becomes the keyframe.
             if self.anchored_at_feature {
                 // From the anchoring feature scan to here no match is allowed: wheel, or prior.
-                let (x, c, src) = self.fallback(0.0);
-                self.chain.push(&x, &c, src);
-                self.pose = self.pose.compose(&x);
+                let w = self.wheel;
+                let (x, c, src) = self.fallback_with(&w, 0.0);
+                self.chain.push(&x, &c);
+                self.chain.count(src);
+                self.keyframe_pose = self.keyframe_pose.compose(&x);
                 report.source = Some(src);
                 report.increment = Some((x, c));
             } else {
                 self.chain = Chain::new(stamp);
             }
-            self.set_reference(scan, stamp)?;
+            self.prev_stamp = stamp;
+            self.set_keyframe(scan, &Vector3::zeros())?;
+            report.new_keyframe = true;
             return Ok(report);
         };
 
-        let dt = stamp - ref_stamp;
-        // The wheel increment over the whole step (across a pending feature scan, too).
+        let dt = stamp - self.prev_stamp;
+        // The wheel increment since the last matching scan (across a pending feature scan, too).
         let total_wheel = match &self.pending {
             Some(p) if p.before.present && self.wheel.present => {
                 let (pose, cov) = compound(
@@ -568,114 +634,152 @@ impl AltOdometry {
             Some(_) => Wheel::NONE,
             None => self.wheel,
         };
-        let guess = if total_wheel.present {
+        let step_guess = if total_wheel.present {
             total_wheel.pose
         } else {
             self.lidar_guess(dt)
         };
-        let twist = self.twist(&guess, dt);
+        let guess = self.rel.compose(&step_guess);
+        let twist = self.twist(&step_guess, dt);
         let result = self.matcher.match_to_reference_moving(scan, &guess, &twist);
-        let (x, sigma, src) = match result {
+        // The pose of this scan in the keyframe's frame, its additive covariance there, and
+        // the increment's source.
+        let mut overlap = 1.0;
+        let (k, sk, src) = match result {
             Ok(m) => {
                 report.matched = Some(m);
+                overlap = m.pairs as f64 / (m.current_points.max(1)) as f64;
                 let usable = m.converged
-                    && (m.pairs as f64) >= self.config.min_overlap * m.current_points as f64
+                    && overlap >= self.config.min_overlap
                     && m.mean_chi2 <= self.config.max_mean_chi2
                     && (!total_wheel.present || self.agrees(&m, &total_wheel));
                 if !usable {
-                    self.fallback_with(&total_wheel, dt)
+                    self.fallback_relative(&total_wheel, dt)
                 } else if total_wheel.present && self.config.fuse_wheel {
-                    match fuse(
+                    // The wheel's prediction of this scan in the keyframe's frame, treated as
+                    // independent of the match (it shares the previous match's error: the
+                    // fusion is then slightly over-confident; optional, off by default).
+                    let (wp, wc) = compound(
+                        &self.rel,
+                        &self.rel_cov,
                         &total_wheel.pose,
                         &total_wheel.cov,
-                        &m.displacement,
-                        &m.covariance,
-                    ) {
+                    );
+                    match fuse(&wp, &wc, &m.displacement, &m.covariance) {
                         Some((x, c)) => (x, c, IncrementSource::Fused),
                         None => (m.displacement, m.covariance, IncrementSource::Wlsm),
                     }
                 } else if m.degenerate && total_wheel.present {
-                    (total_wheel.pose, total_wheel.cov, IncrementSource::Wheel)
+                    let (p, c) = compound(
+                        &self.rel,
+                        &self.rel_cov,
+                        &total_wheel.pose,
+                        &total_wheel.cov,
+                    );
+                    (p, c, IncrementSource::Wheel)
                 } else {
                     (m.displacement, m.covariance, IncrementSource::Wlsm)
                 }
             }
             Err(e) => {
                 report.match_error = Some(e);
-                self.fallback_with(&total_wheel, dt)
+                self.fallback_relative(&total_wheel, dt)
             }
         };
-        if matches!(src, IncrementSource::Wlsm | IncrementSource::Fused) && dt > 0.0 {
-            self.velocity = Some(se2_log(&x) / dt);
+        // The increment since the last matching scan.
+        let step = self.rel.between(&k);
+        let matched = matches!(src, IncrementSource::Wlsm | IncrementSource::Fused);
+        if matched && dt > 0.0 {
+            self.velocity = Some(se2_log(&step) / dt);
         }
-        let twist = self.twist(&x, dt);
+        let step_twist = self.twist(&step, dt);
         report.source = Some(src);
-        report.increment = Some((x, sigma));
-        self.pose = self.pose.compose(&x);
+        report.increment = Some(if matched {
+            // Both ends relative to the keyframe, taken as independent (conservative: they
+            // share the keyframe's noise).
+            let inv = self.rel.inverse();
+            compound(&inv, &inverse_covariance(&self.rel, &self.rel_cov), &k, &sk)
+        } else {
+            let (x, c, _) = self.fallback_with(&total_wheel, dt);
+            (x, c)
+        });
 
         if let Some(p) = self.pending.take() {
-            // The bridge over the feature scan (module docs).
-            let (a, ca, b, cb) =
+            // The bridge over the feature scan (module docs): its pose in the keyframe's frame.
+            let (kf, ckf) =
                 if src == IncrementSource::Wheel && p.before.present && self.wheel.present {
-                    (p.before.pose, p.before.cov, self.wheel.pose, self.wheel.cov)
+                    compound(&self.rel, &self.rel_cov, &p.before.pose, &p.before.cov)
                 } else {
                     let tau = if dt > 0.0 {
-                        ((p.stamp - ref_stamp) / dt).clamp(0.0, 1.0)
+                        ((p.stamp - self.prev_stamp) / dt).clamp(0.0, 1.0)
                     } else {
                         0.5
                     };
-                    let a = interpolate(&x, tau);
-                    let b = a.between(&x);
+                    let a = interpolate(&step, tau);
                     // a t_a t_b / 2 with t_a = τ dt, t_b = (1 − τ) dt.
-                    let k = 0.5 * tau * (1.0 - tau) * dt * dt;
-                    let st = k * self.config.bridge_accel_m_s2;
-                    let sr = k * self.config.bridge_accel_rad_s2;
+                    let kk = 0.5 * tau * (1.0 - tau) * dt * dt;
+                    let st = kk * self.config.bridge_accel_m_s2;
+                    let sr = kk * self.config.bridge_accel_rad_s2;
                     let bridge = Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr));
-                    let r = rot3(-a.phi);
+                    // Between the two ends' covariances; the bridge term is isotropic in
+                    // translation, so it needs no rotation.
                     (
-                        a,
-                        sigma * tau + bridge,
-                        b,
-                        r * sigma * (1.0 - tau) * r.transpose() + bridge,
+                        self.rel.compose(&a),
+                        self.rel_cov * (1.0 - tau) + sk * tau + bridge,
                     )
                 };
-            self.chain.push(&a, &ca, src);
-            report.interval = Some(self.chain.finish(p.stamp));
+            let mut closing = self.chain;
+            closing.push(&kf, &ckf);
+            closing.count(src);
+            report.interval = Some(closing.finish(p.stamp));
+            // The next interval starts at the feature scan: its first link is ⊖x_KF.
             self.chain = Chain::new(p.stamp);
-            self.chain.push(&b, &cb, src);
-        } else {
-            self.chain.push(&x, &sigma, src);
+            self.chain
+                .push(&kf.inverse(), &inverse_covariance(&kf, &ckf));
         }
-        self.set_reference_moving(scan, stamp, &twist)?;
+        self.chain.count(src);
+
+        // A new keyframe also after any increment that is not one plain, well-constrained
+        // match: a fallback, a fused or a degenerate match carry the wheel's (or the guess's)
+        // error along some direction, and the next matches would re-use it as if measured.
+        let degenerate = report.matched.is_some_and(|m| m.degenerate);
+        let switch = src != IncrementSource::Wlsm
+            || degenerate
+            || k.translation().norm() > self.config.keyframe_translation_m
+            || k.phi.abs() > self.config.keyframe_rotation_rad
+            || overlap < self.config.keyframe_min_overlap;
+        self.prev_stamp = stamp;
+        if switch {
+            self.chain.push(&k, &sk);
+            self.keyframe_pose = self.keyframe_pose.compose(&k);
+            self.set_keyframe(scan, &step_twist)?;
+            report.new_keyframe = true;
+        } else {
+            self.rel = k;
+            self.rel_cov = sk;
+            self.wheel = Wheel::NONE;
+            self.wheel.present = true;
+        }
         Ok(report)
     }
 
-    fn set_reference(&mut self, scan: &Scan, stamp: f64) -> Result<(), AltOdomError> {
-        self.set_reference_moving(scan, stamp, &Vector3::zeros())
-    }
-
-    fn set_reference_moving(
-        &mut self,
-        scan: &Scan,
-        stamp: f64,
-        twist: &Vector3<f64>,
-    ) -> Result<(), AltOdomError> {
+    /// Makes `scan` the keyframe (the matcher's reference).
+    fn set_keyframe(&mut self, scan: &Scan, twist: &Vector3<f64>) -> Result<(), AltOdomError> {
         self.anchored_at_feature = false;
         self.wheel = Wheel::NONE;
         self.wheel.present = true;
+        self.rel = Pose2::IDENTITY;
+        self.rel_cov = Matrix3::zeros();
+        self.has_keyframe = true;
+        self.keyframes += 1;
         match self.matcher.set_reference_moving(scan, twist) {
-            Ok(()) => {
-                self.reference_stamp = Some(stamp);
-                Ok(())
-            }
+            Ok(()) => Ok(()),
             Err(MatchError::TooManyBeams { got, capacity }) => {
                 Err(AltOdomError::TooManyBeams { got, capacity })
             }
-            // Other errors cannot happen in set_reference; a bad reference then fails its match.
-            Err(_) => {
-                self.reference_stamp = Some(stamp);
-                Ok(())
-            }
+            // Other errors cannot happen in set_reference; a bad keyframe then fails its
+            // match, and the next scan replaces it.
+            Err(_) => Ok(()),
         }
     }
 
@@ -684,12 +788,15 @@ impl AltOdometry {
         if self.wheel_gate.is_infinite() {
             return true;
         }
+        let step = self.rel.between(&m.displacement);
         let d = Vector3::new(
-            m.displacement.x - wheel.pose.x,
-            m.displacement.y - wheel.pose.y,
-            wrap_angle(m.displacement.phi - wheel.pose.phi),
+            step.x - wheel.pose.x,
+            step.y - wheel.pose.y,
+            wrap_angle(step.phi - wheel.pose.phi),
         );
-        match (m.covariance + wheel.cov).try_inverse() {
+        let sigma = inverse_covariance(&self.rel, &self.rel_cov);
+        let (_, c) = compound(&self.rel.inverse(), &sigma, &m.displacement, &m.covariance);
+        match (c + wheel.cov).try_inverse() {
             Some(inv) => (d.transpose() * inv * d)[0] <= self.wheel_gate,
             None => true,
         }
@@ -722,17 +829,20 @@ impl AltOdometry {
         Matrix3::from_diagonal(&Vector3::new(t * t, t * t, r * r))
     }
 
-    fn fallback(&self, dt: f64) -> (Pose2, Matrix3<f64>, IncrementSource) {
-        let w = self.wheel;
-        self.fallback_with(&w, dt)
-    }
-
+    /// The fallback increment since the last matching scan: wheel, or the lidar-only prior.
     fn fallback_with(&self, wheel: &Wheel, dt: f64) -> (Pose2, Matrix3<f64>, IncrementSource) {
         if wheel.present {
             (wheel.pose, wheel.cov, IncrementSource::Wheel)
         } else {
             (self.lidar_guess(dt), self.prior(), IncrementSource::Prior)
         }
+    }
+
+    /// The fallback as a pose in the keyframe's frame.
+    fn fallback_relative(&self, wheel: &Wheel, dt: f64) -> (Pose2, Matrix3<f64>, IncrementSource) {
+        let (x, c, src) = self.fallback_with(wheel, dt);
+        let (p, cp) = compound(&self.rel, &self.rel_cov, &x, &c);
+        (p, cp, src)
     }
 }
 

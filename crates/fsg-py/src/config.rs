@@ -550,6 +550,12 @@ config_class! {
         bridge_accel_m_s2: f64,
         /// RMS angular acceleration of the bridge (rad/s²).
         bridge_accel_rad_s2: f64,
+        /// Distance from the keyframe beyond which a new keyframe is taken (m; 0: every scan).
+        keyframe_translation_m: f64,
+        /// Rotation from the keyframe beyond which a new keyframe is taken (rad).
+        keyframe_rotation_rad: f64,
+        /// Smallest pair ratio for keeping the keyframe (dimensionless).
+        keyframe_min_overlap: f64,
     }
 }
 
