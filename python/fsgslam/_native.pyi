@@ -267,6 +267,8 @@ class AltOdomConfig:
 
     fuse_wheel: bool
     """Fuse WLSM with wheel odometry when both exist."""
+    fuse_degenerate: bool
+    """Fuse a degenerate match with the wheel increment instead of replacing it."""
     min_overlap: float
     """Smallest ratio of pairs to valid current points of a usable match (dimensionless)."""
     max_mean_chi2: float
@@ -293,7 +295,7 @@ class AltOdomConfig:
     """Rotation from the keyframe beyond which a new keyframe is taken (rad)."""
     keyframe_min_overlap: float
     """Smallest pair ratio for keeping the keyframe (dimensionless)."""
-    def __new__(cls, *, fuse_wheel: bool = ..., min_overlap: float = ..., max_mean_chi2: float = ..., wheel_gate_probability: float = ..., deskew_max_speed_m_s: float = ..., deskew_max_rate_rad_s: float = ..., lidar_only_guess: str = ..., prior_sigma_m: float = ..., prior_sigma_rad: float = ..., bridge_accel_m_s2: float = ..., bridge_accel_rad_s2: float = ..., keyframe_translation_m: float = ..., keyframe_rotation_rad: float = ..., keyframe_min_overlap: float = ...) -> AltOdomConfig: ...
+    def __new__(cls, *, fuse_wheel: bool = ..., fuse_degenerate: bool = ..., min_overlap: float = ..., max_mean_chi2: float = ..., wheel_gate_probability: float = ..., deskew_max_speed_m_s: float = ..., deskew_max_rate_rad_s: float = ..., lidar_only_guess: str = ..., prior_sigma_m: float = ..., prior_sigma_rad: float = ..., bridge_accel_m_s2: float = ..., bridge_accel_rad_s2: float = ..., keyframe_translation_m: float = ..., keyframe_rotation_rad: float = ..., keyframe_min_overlap: float = ...) -> AltOdomConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...

@@ -37,7 +37,7 @@ fn wheel_increment(a: &Pose2, b: &Pose2) -> (Pose2, Matrix3<f64>) {
 /// Reports of one run: (all relations, local relations ≤ 10 s) × (scan matching, odometry).
 type Figures = [[RelationsReport; 2]; 2];
 
-fn run_intel() -> Option<Figures> {
+fn run_intel(config: AltOdomConfig) -> Option<Figures> {
     let (Some(log), Some(rel)) = (
         fsg_tests::shared_data("intel/intel.clf.bz2"),
         fsg_tests::shared_data("intel/intel.relations"),
@@ -51,7 +51,7 @@ fn run_intel() -> Option<Figures> {
         ..Default::default()
     })
     .unwrap();
-    let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), 361).unwrap();
+    let mut alt = AltOdometry::new(config, WlsmConfig::default(), 361).unwrap();
     let mut scan = Scan::with_capacity(361);
     let (mut est, mut odo) = (Vec::new(), Vec::new());
     let mut prev_odom: Option<Pose2> = None;
@@ -105,12 +105,14 @@ fn run_intel() -> Option<Figures> {
     chi2.sort_by(f64::total_cmp);
     println!(
         "wheel fallbacks: not converged {}, degenerate {}, χ² {}, overlap {}; match errors {errs}; \
-         increments wlsm/fused/wheel/prior {sources:?}; median mean-χ² {:.2}",
+         increments wlsm/fused/wheel/prior {sources:?}; median mean-χ² {:.2}; keyframes {} ({} re-keyed)",
         reasons[0],
         reasons[1],
         reasons[2],
         reasons[3],
-        chi2[chi2.len() / 2]
+        chi2[chi2.len() / 2],
+        alt.keyframes(),
+        alt.rekeyed()
     );
     // Local relations, and the loop-closure ones that revisit a place minutes later (there,
     // open-loop drift dominates any odometry).
@@ -138,7 +140,7 @@ fn run_intel() -> Option<Figures> {
 
 #[test]
 fn intel_scan_matching_beats_odometry() {
-    let Some([all, local]) = run_intel() else {
+    let Some([all, local]) = run_intel(AltOdomConfig::default()) else {
         return;
     };
     let better = |f: &[RelationsReport; 2]| {
@@ -158,8 +160,37 @@ fn intel_scan_matching_beats_odometry() {
 #[test]
 #[ignore = "open: all-relations mean is 2.2 m (loop-closure relations), target 0.220 m"]
 fn intel_all_relations_within_the_published_scan_matching_figure() {
-    let Some([all, _]) = run_intel() else {
+    let Some([all, _]) = run_intel(AltOdomConfig::default()) else {
         return;
     };
     assert!(all[0].translation_m.mean <= 0.220, "{}", all[0]);
+}
+
+/// The measurements behind the keyframe defaults (`docs/wlsm.md`): the all-relations figure for
+/// several keyframe thresholds. Heavy (one Intel pass each); run by hand with `--ignored`.
+#[test]
+#[ignore = "measurement sweep, ~4 s per configuration"]
+fn intel_keyframe_sweep() {
+    let d = AltOdomConfig::default();
+    for (t, r, o) in [
+        (0.0, 0.0, 1.0),
+        (0.5, 0.35, 0.6),
+        (1.0, 0.35, 0.6),
+        (2.0, 0.35, 0.6),
+        (1.0, 0.7, 0.6),
+        (1e3, 1e3, 0.6),
+        (1e3, 1e3, 0.7),
+        (1e3, 0.35, 0.6),
+    ] {
+        let cfg = AltOdomConfig {
+            keyframe_translation_m: t,
+            keyframe_rotation_rad: r,
+            keyframe_min_overlap: o,
+            ..d
+        };
+        println!("== keyframe {t} m, {r} rad, overlap {o}");
+        if run_intel(cfg).is_none() {
+            return;
+        }
+    }
 }

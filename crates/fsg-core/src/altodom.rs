@@ -103,6 +103,13 @@ pub struct AltOdomConfig {
     /// Fuse good matches with the wheel increment by information weighting (§8.9; not in the
     /// paper, which uses WLSM in place of the encoders). Default false, as in the paper.
     pub fuse_wheel: bool,
+    /// Fuse a degenerate match with the wheel increment (§8.9) instead of replacing it by the
+    /// wheel increment. Default true: a degenerate match (a corridor) still measures the
+    /// rotation and the translation across the weak direction, far better than the wheels
+    /// (its covariance is at least [`WlsmConfig::degenerate_sigma_m`]² along the weak
+    /// direction, so there the fused increment is the wheel's). False: the plain
+    /// fallback, which hands the wheels' heading error to the chain at every corridor.
+    pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
     pub min_overlap: f64,
@@ -140,12 +147,15 @@ pub struct AltOdomConfig {
     /// RMS angular acceleration (rad/s²), for the same term in rotation. Default 0.15 rad/s²:
     /// 0.003 rad (0.17°) at 5 Hz.
     pub bridge_accel_rad_s2: f64,
-    /// Distance from the keyframe beyond which the matched scan becomes the next keyframe (m).
-    /// Default 0.5 m, the matcher's initial correspondence gate: the guess of a match is the
-    /// previous scan's pose relative to the keyframe moved by one scan's motion, so the guess
-    /// stays good at any distance; what limits the distance is the change of viewpoint
-    /// (occlusions, a different sampling of the same walls). At 0 every scan is a keyframe:
-    /// plain scan-to-scan matching.
+    /// Distance from the keyframe beyond which a new keyframe is taken (m). Default 2 m, a
+    /// safeguard only: the guess of a match is the previous scan's pose relative to the
+    /// keyframe moved by one scan's motion, so it stays good at any distance, and what really
+    /// limits the distance, the change of viewpoint (occlusions, surfaces seen by one scan
+    /// only), is measured by [`AltOdomConfig::keyframe_min_overlap`]. Every keyframe link adds
+    /// one match's error (and any bias of the matcher) to the chain, so keyframes should live
+    /// as long as their matches are good; on the Intel log 0.5 m gave 2.4 keyframes per metre
+    /// and four times the heading drift (`docs/wlsm.md`). At 0 every scan is a keyframe: plain
+    /// scan-to-scan matching.
     pub keyframe_translation_m: f64,
     /// Rotation from the keyframe beyond which the matched scan becomes the next keyframe
     /// (rad). Default 0.35 rad (20°): a 180° field of view then still shares ≥ 89 % of its
@@ -161,6 +171,7 @@ impl Default for AltOdomConfig {
     fn default() -> Self {
         AltOdomConfig {
             fuse_wheel: false,
+            fuse_degenerate: true,
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
             wheel_gate_probability: 0.0,
@@ -171,7 +182,7 @@ impl Default for AltOdomConfig {
             prior_sigma_rad: 0.35,
             bridge_accel_m_s2: 0.1,
             bridge_accel_rad_s2: 0.15,
-            keyframe_translation_m: 0.5,
+            keyframe_translation_m: 2.0,
             keyframe_rotation_rad: 0.35,
             keyframe_min_overlap: 0.6,
         }
@@ -430,6 +441,21 @@ pub fn fuse(
     (x.is_finite() && q.iter().all(|v| v.is_finite())).then_some((x, q))
 }
 
+/// One match of a scan with the keyframe, classified.
+#[derive(Debug, Clone, Copy)]
+struct Attempt {
+    /// Pose of the scan in the keyframe's frame (m, m, rad).
+    pose: Pose2,
+    /// Its additive covariance in the keyframe's frame (m², m·rad, rad²).
+    cov: Matrix3<f64>,
+    source: IncrementSource,
+    /// Pairs per valid current point (dimensionless); 1 without a match.
+    overlap: f64,
+    degenerate: bool,
+    matched: Option<Match>,
+    error: Option<MatchError>,
+}
+
 /// The alternative odometry: a WLSM matcher, the keyframe it holds as reference, and the
 /// interval being built.
 #[derive(Debug, Clone)]
@@ -458,6 +484,13 @@ pub struct AltOdometry {
     keyframe_pose: Pose2,
     /// Keyframes taken so far (count).
     keyframes: u64,
+    /// Of which re-keyed to the previous scan (count).
+    rekeyed: u64,
+    /// A copy of the last matching scan (capacity fixed at construction), its motion-correction
+    /// twist, and whether it is the keyframe.
+    prev_scan: Scan,
+    prev_twist: Vector3<f64>,
+    prev_is_keyframe: bool,
     /// χ²₃ quantile of the wheel consistency gate (∞ when disabled).
     wheel_gate: f64,
 }
@@ -485,6 +518,10 @@ impl AltOdometry {
             velocity: None,
             keyframe_pose: Pose2::IDENTITY,
             keyframes: 0,
+            rekeyed: 0,
+            prev_scan: Scan::with_capacity(capacity),
+            prev_twist: Vector3::zeros(),
+            prev_is_keyframe: true,
             wheel_gate: if config.wheel_gate_probability > 0.0 {
                 crate::chi2::chi2_quantile(config.wheel_gate_probability, 3)
             } else {
@@ -511,6 +548,12 @@ impl AltOdometry {
     /// Keyframes taken so far (count); with every scan a keyframe, the matching scans.
     pub fn keyframes(&self) -> u64 {
         self.keyframes
+    }
+
+    /// Keyframes that were the previous scan, taken when a match went out of the keyframe
+    /// criteria (count).
+    pub fn rekeyed(&self) -> u64 {
+        self.rekeyed
     }
 
     /// Beam times relative to the scan stamp (s), to correct the scans for the robot's motion
@@ -610,6 +653,9 @@ impl AltOdometry {
                 self.chain = Chain::new(stamp);
             }
             self.prev_stamp = stamp;
+            self.prev_scan.copy_from(scan);
+            self.prev_twist = Vector3::zeros();
+            self.prev_is_keyframe = true;
             self.set_keyframe(scan, &Vector3::zeros())?;
             report.new_keyframe = true;
             return Ok(report);
@@ -639,53 +685,29 @@ impl AltOdometry {
         } else {
             self.lidar_guess(dt)
         };
-        let guess = self.rel.compose(&step_guess);
         let twist = self.twist(&step_guess, dt);
-        let result = self.matcher.match_to_reference_moving(scan, &guess, &twist);
-        // The pose of this scan in the keyframe's frame, its additive covariance there, and
-        // the increment's source.
-        let mut overlap = 1.0;
-        let (k, sk, src) = match result {
-            Ok(m) => {
-                report.matched = Some(m);
-                overlap = m.pairs as f64 / (m.current_points.max(1)) as f64;
-                let usable = m.converged
-                    && overlap >= self.config.min_overlap
-                    && m.mean_chi2 <= self.config.max_mean_chi2
-                    && (!total_wheel.present || self.agrees(&m, &total_wheel));
-                if !usable {
-                    self.fallback_relative(&total_wheel, dt)
-                } else if total_wheel.present && self.config.fuse_wheel {
-                    // The wheel's prediction of this scan in the keyframe's frame, treated as
-                    // independent of the match (it shares the previous match's error: the
-                    // fusion is then slightly over-confident; optional, off by default).
-                    let (wp, wc) = compound(
-                        &self.rel,
-                        &self.rel_cov,
-                        &total_wheel.pose,
-                        &total_wheel.cov,
-                    );
-                    match fuse(&wp, &wc, &m.displacement, &m.covariance) {
-                        Some((x, c)) => (x, c, IncrementSource::Fused),
-                        None => (m.displacement, m.covariance, IncrementSource::Wlsm),
-                    }
-                } else if m.degenerate && total_wheel.present {
-                    let (p, c) = compound(
-                        &self.rel,
-                        &self.rel_cov,
-                        &total_wheel.pose,
-                        &total_wheel.cov,
-                    );
-                    (p, c, IncrementSource::Wheel)
-                } else {
-                    (m.displacement, m.covariance, IncrementSource::Wlsm)
-                }
-            }
-            Err(e) => {
-                report.match_error = Some(e);
-                self.fallback_relative(&total_wheel, dt)
-            }
-        };
+        let mut attempt = self.attempt(scan, &total_wheel, &step_guess, &twist, dt);
+        if self.needs_keyframe(&attempt) && !self.prev_is_keyframe {
+            // The match to the keyframe is out of its criteria: the previous scan, which was
+            // still within them, becomes the keyframe (its pose relative to the old one is
+            // that good match), and this scan is matched to it afresh. Matching this scan
+            // would otherwise bake its own, worse match into the chain.
+            let wheel_since_prev = self.wheel;
+            self.chain.push(&self.rel, &self.rel_cov);
+            self.keyframe_pose = self.keyframe_pose.compose(&self.rel);
+            let prev_twist = self.prev_twist;
+            let prev = std::mem::replace(&mut self.prev_scan, Scan::with_capacity(0));
+            let set = self.set_keyframe(&prev, &prev_twist);
+            self.prev_scan = prev;
+            set?;
+            // set_keyframe forgot the wheel since the previous scan; it is still needed.
+            self.wheel = wheel_since_prev;
+            self.rekeyed += 1;
+            attempt = self.attempt(scan, &total_wheel, &step_guess, &twist, dt);
+        }
+        report.matched = attempt.matched;
+        report.match_error = attempt.error;
+        let (k, sk, src) = (attempt.pose, attempt.cov, attempt.source);
         // The increment since the last matching scan.
         let step = self.rel.between(&k);
         let matched = matches!(src, IncrementSource::Wlsm | IncrementSource::Fused);
@@ -739,16 +761,11 @@ impl AltOdometry {
         }
         self.chain.count(src);
 
-        // A new keyframe also after any increment that is not one plain, well-constrained
-        // match: a fallback, a fused or a degenerate match carry the wheel's (or the guess's)
-        // error along some direction, and the next matches would re-use it as if measured.
-        let degenerate = report.matched.is_some_and(|m| m.degenerate);
-        let switch = src != IncrementSource::Wlsm
-            || degenerate
-            || k.translation().norm() > self.config.keyframe_translation_m
-            || k.phi.abs() > self.config.keyframe_rotation_rad
-            || overlap < self.config.keyframe_min_overlap;
+        let switch = self.needs_keyframe(&attempt);
         self.prev_stamp = stamp;
+        self.prev_scan.copy_from(scan);
+        self.prev_twist = step_twist;
+        self.prev_is_keyframe = switch;
         if switch {
             self.chain.push(&k, &sk);
             self.keyframe_pose = self.keyframe_pose.compose(&k);
@@ -761,6 +778,90 @@ impl AltOdometry {
             self.wheel.present = true;
         }
         Ok(report)
+    }
+
+    /// Matches `scan` with the keyframe, from the guess `rel ⊕ step_guess`, and classifies the
+    /// result: its pose in the keyframe's frame, the additive covariance there, the source.
+    fn attempt(
+        &mut self,
+        scan: &Scan,
+        total_wheel: &Wheel,
+        step_guess: &Pose2,
+        twist: &Vector3<f64>,
+        dt: f64,
+    ) -> Attempt {
+        let guess = self.rel.compose(step_guess);
+        let result = self.matcher.match_to_reference_moving(scan, &guess, twist);
+        let mut out = Attempt {
+            pose: Pose2::IDENTITY,
+            cov: Matrix3::zeros(),
+            source: IncrementSource::Prior,
+            overlap: 1.0,
+            degenerate: false,
+            matched: None,
+            error: None,
+        };
+        let (k, sk, src) = match result {
+            Ok(m) => {
+                out.matched = Some(m);
+                out.degenerate = m.degenerate;
+                out.overlap = m.pairs as f64 / (m.current_points.max(1)) as f64;
+                let usable = m.converged
+                    && out.overlap >= self.config.min_overlap
+                    && m.mean_chi2 <= self.config.max_mean_chi2
+                    && (!total_wheel.present || self.agrees(&m, total_wheel));
+                if !usable {
+                    self.fallback_relative(total_wheel, dt)
+                } else if total_wheel.present
+                    && (self.config.fuse_wheel || (m.degenerate && self.config.fuse_degenerate))
+                {
+                    // The wheel's prediction of this scan in the keyframe's frame, treated as
+                    // independent of the match (it shares the previous match's error: the
+                    // fusion is then slightly over-confident, unless the previous scan is the
+                    // keyframe, as it is after any fused increment).
+                    let (wp, wc) = compound(
+                        &self.rel,
+                        &self.rel_cov,
+                        &total_wheel.pose,
+                        &total_wheel.cov,
+                    );
+                    match fuse(&wp, &wc, &m.displacement, &m.covariance) {
+                        Some((x, c)) => (x, c, IncrementSource::Fused),
+                        None => (m.displacement, m.covariance, IncrementSource::Wlsm),
+                    }
+                } else if m.degenerate && total_wheel.present {
+                    let (p, c) = compound(
+                        &self.rel,
+                        &self.rel_cov,
+                        &total_wheel.pose,
+                        &total_wheel.cov,
+                    );
+                    (p, c, IncrementSource::Wheel)
+                } else {
+                    (m.displacement, m.covariance, IncrementSource::Wlsm)
+                }
+            }
+            Err(e) => {
+                out.error = Some(e);
+                self.fallback_relative(total_wheel, dt)
+            }
+        };
+        out.pose = k;
+        out.cov = sk;
+        out.source = src;
+        out
+    }
+
+    /// Whether the scan of `attempt` must become the keyframe: after any increment that is not
+    /// one plain, well-constrained match (a fallback, a fused or a degenerate match carry the
+    /// wheel's or the guess's error along some direction, and the next matches would re-use it
+    /// as if measured), or when it is too far from the keyframe or overlaps it too little.
+    fn needs_keyframe(&self, attempt: &Attempt) -> bool {
+        attempt.source != IncrementSource::Wlsm
+            || attempt.degenerate
+            || attempt.pose.translation().norm() > self.config.keyframe_translation_m
+            || attempt.pose.phi.abs() > self.config.keyframe_rotation_rad
+            || attempt.overlap < self.config.keyframe_min_overlap
     }
 
     /// Makes `scan` the keyframe (the matcher's reference).

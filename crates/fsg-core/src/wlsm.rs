@@ -622,7 +622,8 @@ impl Matcher {
     /// scanner that sweeps its beams over tens of milliseconds (the LMS 200 takes two mirror
     /// revolutions, 26.6 ms, at 0.5°) sees each beam from a different pose while the robot
     /// moves, and uncorrected scans bias the matched rotation (in the simulator by 7 % of the
-    /// turn). An empty slice turns the correction off (the default).
+    /// turn). An empty slice turns the correction off (the default), and so does a scan whose beam
+    /// count differs from the slice's.
     pub fn set_beam_times(&mut self, offsets: &[f64]) -> Result<(), MatchError> {
         if offsets.len() > self.capacity {
             return Err(MatchError::TooManyBeams {
@@ -636,6 +637,23 @@ impl Matcher {
         self.beam_times.clear();
         self.beam_times.extend_from_slice(offsets);
         Ok(())
+    }
+
+    /// The twist to correct `scan` with: none when the beam times set are for another beam
+    /// count (a 180-beam 1° log replayed with the 361-beam timing of the 0.5° mode would move
+    /// every other beam by half a sweep's motion).
+    #[inline]
+    fn correction_twist<'a>(
+        &self,
+        scan: &Scan,
+        twist: &'a Vector3<f64>,
+        still: &'a Vector3<f64>,
+    ) -> &'a Vector3<f64> {
+        if self.beam_times.len() == scan.len() {
+            twist
+        } else {
+            still
+        }
     }
 
     /// The point of beam `i` in the robot frame at the scan's stamp, for a robot moving with
@@ -667,6 +685,8 @@ impl Matcher {
                 capacity: self.capacity,
             });
         }
+        let still = Vector3::zeros();
+        let twist = self.correction_twist(reference, twist, &still);
         self.ref_pts.clear();
         self.ref_cov.clear();
         self.joined.clear();
@@ -960,6 +980,8 @@ impl Matcher {
                 capacity: self.capacity,
             });
         }
+        let still = Vector3::zeros();
+        let twist = self.correction_twist(current, twist, &still);
         if !initial_guess.is_finite() {
             return Err(MatchError::NonFiniteGuess);
         }

@@ -530,6 +530,8 @@ config_class! {
     {
         /// Fuse WLSM with wheel odometry when both exist.
         fuse_wheel: bool,
+        /// Fuse a degenerate match with the wheel increment instead of replacing it.
+        fuse_degenerate: bool,
         /// Smallest ratio of pairs to valid current points of a usable match (dimensionless).
         min_overlap: f64,
         /// Largest mean χ² per degree of freedom of a usable match (dimensionless).
