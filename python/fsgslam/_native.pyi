@@ -289,13 +289,17 @@ class AltOdomConfig:
     """RMS acceleration of the feature-scan bridge (m/s²)."""
     bridge_accel_rad_s2: float
     """RMS angular acceleration of the bridge (rad/s²)."""
+    max_jump_m: float
+    """Largest distance of a match's increment from the guessed one (m)."""
+    cross_check_probability: float
+    """Probability of the re-keying cross-check; 0 disables it (dimensionless)."""
     keyframe_translation_m: float
     """Distance from the keyframe beyond which a new keyframe is taken (m; 0: every scan)."""
     keyframe_rotation_rad: float
     """Rotation from the keyframe beyond which a new keyframe is taken (rad)."""
     keyframe_min_overlap: float
     """Smallest pair ratio for keeping the keyframe (dimensionless)."""
-    def __new__(cls, *, fuse_wheel: bool = ..., fuse_degenerate: bool = ..., min_overlap: float = ..., max_mean_chi2: float = ..., wheel_gate_probability: float = ..., deskew_max_speed_m_s: float = ..., deskew_max_rate_rad_s: float = ..., lidar_only_guess: str = ..., prior_sigma_m: float = ..., prior_sigma_rad: float = ..., bridge_accel_m_s2: float = ..., bridge_accel_rad_s2: float = ..., keyframe_translation_m: float = ..., keyframe_rotation_rad: float = ..., keyframe_min_overlap: float = ...) -> AltOdomConfig: ...
+    def __new__(cls, *, fuse_wheel: bool = ..., fuse_degenerate: bool = ..., min_overlap: float = ..., max_mean_chi2: float = ..., wheel_gate_probability: float = ..., deskew_max_speed_m_s: float = ..., deskew_max_rate_rad_s: float = ..., lidar_only_guess: str = ..., prior_sigma_m: float = ..., prior_sigma_rad: float = ..., bridge_accel_m_s2: float = ..., bridge_accel_rad_s2: float = ..., max_jump_m: float = ..., cross_check_probability: float = ..., keyframe_translation_m: float = ..., keyframe_rotation_rad: float = ..., keyframe_min_overlap: float = ...) -> AltOdomConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...

@@ -351,3 +351,63 @@ fn failed_matches_fall_back_with_their_covariance() {
     alt.push(&steps[3].scan, ScanRole::Feature, None).unwrap();
     assert!(alt.push(&steps[4].scan, ScanRole::Feature, None).is_err());
 }
+
+/// A robot standing still for 60 s (300 scans, new sensor noise in every scan): matched with
+/// one keyframe, its pose error is that of one match and it keeps a single keyframe, while
+/// scan-to-scan chaining (`keyframe_translation_m = 0`) adds one match's error per scan and
+/// random-walks. Also the interval covariances: each must cover its own error (NEES below the
+/// 99.9 % χ²₃ bound) in both modes.
+#[test]
+fn standing_still_does_not_random_walk_with_a_keyframe() {
+    let start = Pose2::new(3.0, 4.2, 0.3);
+    let steps = path(&World::office(), start, 300, 0.0, |_| 0.0, 5);
+    let mut errors = [0.0; 2];
+    for (k, kf_t) in [AltOdomConfig::default().keyframe_translation_m, 0.0]
+        .into_iter()
+        .enumerate()
+    {
+        let cfg = AltOdomConfig {
+            keyframe_translation_m: kf_t,
+            ..Default::default()
+        };
+        let mut alt = AltOdometry::new(cfg, WlsmConfig::default(), BEAMS).unwrap();
+        let (mut worst_nees, mut rms_heading, mut n) = (0.0f64, 0.0, 0);
+        for (i, s) in steps.iter().enumerate() {
+            let r = alt.push(&s.scan, role(i), None).unwrap();
+            if let Some(iv) = r.interval {
+                // The truth is no motion at all.
+                let e = Vector3::new(
+                    -iv.displacement.x,
+                    -iv.displacement.y,
+                    wrap_angle(-iv.displacement.phi),
+                );
+                let nees = (e.transpose() * iv.covariance.try_inverse().unwrap() * e)[0];
+                worst_nees = worst_nees.max(nees);
+            }
+            rms_heading += alt.pose().phi.powi(2);
+            n += 1;
+        }
+        rms_heading = (rms_heading / n as f64).sqrt();
+        let end = alt.pose();
+        errors[k] = end.translation().norm();
+        println!(
+            "keyframe_translation_m {kf_t}: {} keyframes, end error {:.2} mm {:.4} deg, RMS heading \
+             {:.4} deg, worst interval NEES {worst_nees:.2}",
+            alt.keyframes(),
+            end.translation().norm() * 1e3,
+            end.phi.to_degrees(),
+            rms_heading.to_degrees()
+        );
+        assert!(
+            worst_nees < fsg_core::chi2::chi2_quantile(0.999, 3),
+            "{worst_nees}"
+        );
+        if k == 0 {
+            assert_eq!(alt.keyframes(), 1);
+            // One match's error (sub-millimetre, hundredths of a degree in this room).
+            assert!(end.translation().norm() < 2e-3 && end.phi.abs() < 0.05f64.to_radians());
+        }
+    }
+    // Chaining 270 matches random-walks: several times the error of one.
+    assert!(errors[1] > 3.0 * errors[0], "{errors:?}");
+}

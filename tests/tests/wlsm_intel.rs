@@ -104,7 +104,7 @@ fn run_intel(config: AltOdomConfig) -> Option<Figures> {
     }
     chi2.sort_by(f64::total_cmp);
     println!(
-        "wheel fallbacks: not converged {}, degenerate {}, χ² {}, overlap {}; match errors {errs}; \
+        "wheel fallbacks: not converged {}, degenerate {}, χ² {}, overlap or jump {}; match errors {errs}; \
          increments wlsm/fused/wheel/prior {sources:?}; median mean-χ² {:.2}; keyframes {} ({} re-keyed)",
         reasons[0],
         reasons[1],

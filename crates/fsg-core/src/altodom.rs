@@ -1,6 +1,6 @@
 //! The alternative odometry of the paper's section V (`docs/algorithms.md` §1, §8.9, §9.4):
-//! the displacement between two consecutive EKF steps composed from WLSM increments between
-//! consecutive scans, with SPmodel compounding of the covariances,
+//! the displacement between two consecutive EKF steps composed from WLSM matches of the scans
+//! between them, with SPmodel compounding of the covariances,
 //! `C_0k = J(⊖x̂_k−1,k) C_0,k−1 J(⊖x̂_k−1,k)ᵀ + Q_d,k` ([`compound_differential`]).
 //!
 //! # Scans, roles and the independence rule
@@ -8,28 +8,48 @@
 //! Every scan is pushed with its [`ScanRole`]. A [`ScanRole::Feature`] scan is the one the EKF
 //! extracts segments from (one in about ten, §1): the paper forbids using it for matching, or
 //! the prediction and the update would share data and the filter would count it twice. Its
-//! ranges are **never read** here; only its time stamp is.
+//! ranges are **never read** here; only its time stamp is. It is never a keyframe.
+//!
+//! # Keyframes
+//!
+//! Each matching scan is matched with a **keyframe**, an earlier matching scan held as the
+//! matcher's reference, not with the scan before it: chaining scan-to-scan adds one match's
+//! error per scan, and at 5 Hz that random walk runs even while the robot stands still. The
+//! pose of a scan relative to its keyframe is one match (its covariance is that match's, not a
+//! chain's); only keyframe-to-keyframe links are compounded. The guess of a match is the
+//! previous scan's pose relative to the keyframe moved by the wheel increment (or the constant
+//! velocity).
+//!
+//! A scan's match leaves the keyframe criteria when it is not one plain, well-constrained
+//! match (it failed, fell back to the wheels, was fused or degenerate: then the keyframe-relative
+//! pose carries the wheels' or the guess's error along some direction), when it is farther
+//! than [`AltOdomConfig::keyframe_translation_m`] or turned more than
+//! [`AltOdomConfig::keyframe_rotation_rad`] from the keyframe, or when fewer than
+//! [`AltOdomConfig::keyframe_min_overlap`] of its points found a partner. Then the **previous**
+//! scan, whose match was still within the criteria, becomes the keyframe (its link is that good
+//! match) and the scan is matched again with it; if it still leaves the criteria (or the
+//! previous scan was the keyframe already), the scan itself becomes the keyframe.
 //!
 //! # Bridging the two ends of an interval (§14, open point 3)
 //!
 //! The EKF needs the displacement between the poses of two feature scans, `F_{k−1}` and `F_k`.
-//! Between them lie matching scans `M_1 … M_n`; the increments `M_i → M_{i+1}` are plain WLSM
-//! matches. The two ends touch a feature scan. The choice made here:
+//! The feature scan `F_k` is skipped: the scan **before** it, `M_n`, and the scan **after** it,
+//! `M'_1`, both have poses relative to the keyframe `K` (`M'_1` matched with `K`, or with the
+//! re-keyed `M_n`), and no data of `F_k` enters, with or without wheel odometry. Then:
 //!
-//! * the feature scan `F_k` is skipped: the scan **before** it, `M_n`, is matched directly with
-//!   the scan **after** it, `M'_1`. The increment `x_{M_n, M'_1}` uses no data of `F_k`, so the
-//!   whole chain stays independent of the EKF observations, with or without wheel odometry;
-//! * that increment is split at the feature scan's time stamp, `τ = (t_F − t_{M_n}) /
-//!   (t_{M'_1} − t_{M_n})`, by SE(2) interpolation at constant velocity (the geodesic
-//!   `exp(τ log x)`): `a = x_{M_n F}` closes interval k, `b = ⊖a ⊕ x` opens interval k+1;
-//! * the split parts are perfectly correlated (one match). Giving them `τ Σ` and `(1−τ) Σ` makes
-//!   each part conservative (its true covariance is `τ² Σ`, `(1−τ)² Σ`) and their sum exactly
-//!   `Σ`, the covariance of the whole skip; an interpolation term for the deviation from
-//!   constant velocity over the two scan periods, from an RMS acceleration
-//!   ([`AltOdomConfig::bridge_accel_m_s2`], [`AltOdomConfig::bridge_accel_rad_s2`]), is added
-//!   to both;
-//! * when the skip match fails or is degenerate and wheel odometry is present, the two wheel
-//!   increments `M_n → F` and `F → M'_1` are used as they are (no interpolation needed).
+//! * the increment `x = x_{M_n M'_1}` is split at the feature scan's time stamp,
+//!   `τ = (t_F − t_{M_n}) / (t_{M'_1} − t_{M_n})`, by SE(2) interpolation at constant velocity
+//!   (the geodesic `exp(τ log x)`): `x_{K F} = x_{K M_n} ⊕ exp(τ log x)`;
+//! * its covariance is `(1−τ) Σ_{K M_n} + τ Σ_{K M'_1}` (both additive in K's frame), which is at
+//!   least the covariance of the interpolated pose whatever the correlation of the two matches
+//!   (by convexity), plus an interpolation term for the deviation from constant velocity over
+//!   the scan period, from an RMS acceleration ([`AltOdomConfig::bridge_accel_m_s2`],
+//!   [`AltOdomConfig::bridge_accel_rad_s2`]);
+//! * interval k is the chain from `F_{k−1}` to `K` compounded with `x_{K F}`; interval k+1
+//!   starts with `⊖x_{K F}`. The two share that error (they telescope), and the compounding
+//!   treats all links as independent, which is conservative;
+//! * when the match fails or is degenerate and wheel odometry is present, the wheel increment
+//!   `M_n → F` is used instead of the interpolation.
 //!
 //! The price is one scan period of latency: interval k is complete only when `M'_1` arrives.
 //! The alternatives were worse: wheel odometry for the two end increments (impossible
@@ -38,12 +58,14 @@
 //!
 //! # Sources of an increment
 //!
-//! A match is used when it converged, overlaps enough, fits the noise model
-//! ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel increment
-//! (with its covariance) replaces it ([`IncrementSource::Wheel`]); a degenerate match in
-//! lidar-only operation is kept, since its covariance is already large along the unobservable
-//! direction. With [`AltOdomConfig::fuse_wheel`], a good match and the wheel increment are
-//! fused by information weighting (§8.9), which also handles degeneracy gracefully. Lidar-only
+//! A match is used when it converged, overlaps enough ([`AltOdomConfig::min_overlap`]), fits the
+//! noise model ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel
+//! increment (with its covariance) replaces it ([`IncrementSource::Wheel`]). A degenerate match
+//! with wheel odometry is fused with it by information weighting (§8.9,
+//! [`AltOdomConfig::fuse_degenerate`]): the match still measures the rotation and the
+//! translation across the weak direction, the wheels the rest. Lidar-only, a degenerate match
+//! is kept, since its covariance is already large along the unobservable direction. With
+//! [`AltOdomConfig::fuse_wheel`], every good match is fused with the wheel increment. Lidar-only
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
 //! identity) with a large prior covariance ([`IncrementSource::Prior`]).
 //!
@@ -147,6 +169,26 @@ pub struct AltOdomConfig {
     /// RMS angular acceleration (rad/s²), for the same term in rotation. Default 0.15 rad/s²:
     /// 0.003 rad (0.17°) at 5 Hz.
     pub bridge_accel_rad_s2: f64,
+    /// Largest distance between a match's increment since the previous scan and the guessed
+    /// one (wheel odometry, or the constant velocity lidar-only) for a usable match (m); a match
+    /// beyond it is treated as failed. Default 0.05 m: the matcher starts from a 0.5 m gate and
+    /// can converge, with a covariance of millimetres, to a false minimum along a repetitive
+    /// structure; in the simulator's `poor-odometry-loop` matches slid 7 cm per scan along a
+    /// wall and once 30 cm while turning in place, and with keyframes such a match is kept until
+    /// the next keyframe (the pipeline's NEES rose from 5 to 500 on one seed; 0.1 m still let
+    /// the 7 cm slides through). Wheels do not slip 5 cm in one scan period, and a constant
+    /// velocity is not off by 5 cm after one period without an acceleration above 1.25 m/s²
+    /// at 5 Hz (more at faster rates). Lidar-only it applies only after a good increment (a
+    /// fresh velocity), so that a real acceleration cannot lock it out. Unlike
+    /// [`AltOdomConfig::wheel_gate_probability`] it does not trust the wheels' covariance.
+    pub max_jump_m: f64,
+    /// Probability of the cross-check at a re-keying (dimensionless, in [0, 1); 0 disables
+    /// it): the scan's match with the old keyframe and its match with the new one must agree
+    /// under their covariances, at this χ²₃ quantile. Default 0.9999 (χ² 21.1): the matcher's
+    /// covariances are calibrated (NEES ≈ 3 in `wlsm_calibration`), so honest matches fail it
+    /// once in 10⁴, while a false minimum in a repetitive room fails it by far (seen in the
+    /// simulator's `poor-odometry-loop`: 7 cm off with a 2 mm standard deviation).
+    pub cross_check_probability: f64,
     /// Distance from the keyframe beyond which a new keyframe is taken (m). Default 2 m, a
     /// safeguard only: the guess of a match is the previous scan's pose relative to the
     /// keyframe moved by one scan's motion, so it stays good at any distance, and what really
@@ -182,6 +224,8 @@ impl Default for AltOdomConfig {
             prior_sigma_rad: 0.35,
             bridge_accel_m_s2: 0.1,
             bridge_accel_rad_s2: 0.15,
+            max_jump_m: 0.05,
+            cross_check_probability: 0.9999,
             keyframe_translation_m: 2.0,
             keyframe_rotation_rad: 0.35,
             keyframe_min_overlap: 0.6,
@@ -201,6 +245,12 @@ impl AltOdomConfig {
                 "must be in [0, 1)",
             ));
         }
+        if !(self.cross_check_probability >= 0.0 && self.cross_check_probability < 1.0) {
+            return Err(ConfigError::new(
+                "altodom.cross_check_probability",
+                "must be in [0, 1)",
+            ));
+        }
         if !(self.max_mean_chi2.is_finite() && self.max_mean_chi2 > 0.0) {
             return Err(ConfigError::new(
                 "altodom.max_mean_chi2",
@@ -212,6 +262,7 @@ impl AltOdomConfig {
             (self.prior_sigma_rad, "altodom.prior_sigma_rad"),
             (self.deskew_max_speed_m_s, "altodom.deskew_max_speed_m_s"),
             (self.deskew_max_rate_rad_s, "altodom.deskew_max_rate_rad_s"),
+            (self.max_jump_m, "altodom.max_jump_m"),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ConfigError::new(name, "must be finite and > 0"));
@@ -313,7 +364,10 @@ pub struct Interval {
 pub struct StepReport {
     /// Source of the increment this scan closed; `None` for a feature scan or the first scan.
     pub source: Option<IncrementSource>,
-    /// The increment (pose, additive covariance in the previous matching scan's frame).
+    /// The increment since the previous matching scan (pose, additive covariance in that
+    /// scan's frame). For a match, the difference of two keyframe-relative poses, with their
+    /// covariances compounded as if independent (conservative: they share the keyframe's
+    /// noise); for a fallback, the fallback increment and its covariance.
     pub increment: Option<(Pose2, Matrix3<f64>)>,
     /// The match, when one was attempted and succeeded (its diagnostics).
     pub matched: Option<Match>,
@@ -480,12 +534,18 @@ pub struct AltOdometry {
     wheel: Wheel,
     /// Velocity of the last good increment, as a twist per second.
     velocity: Option<Vector3<f64>>,
+    /// The last increment was a match (the velocity is current).
+    velocity_fresh: bool,
     /// Pose of the keyframe in the frame of the first scan (dead reckoning).
     keyframe_pose: Pose2,
     /// Keyframes taken so far (count).
     keyframes: u64,
     /// Of which re-keyed to the previous scan (count).
     rekeyed: u64,
+    /// Re-keyings whose two matches disagreed (count).
+    disagreements: u64,
+    /// χ²₃ quantile of the re-keying cross-check (∞ when disabled).
+    cross_gate: f64,
     /// A copy of the last matching scan (capacity fixed at construction), its motion-correction
     /// twist, and whether it is the keyframe.
     prev_scan: Scan,
@@ -516,9 +576,16 @@ impl AltOdometry {
             pending: None,
             wheel: Wheel::NONE,
             velocity: None,
+            velocity_fresh: false,
             keyframe_pose: Pose2::IDENTITY,
             keyframes: 0,
             rekeyed: 0,
+            disagreements: 0,
+            cross_gate: if config.cross_check_probability > 0.0 {
+                crate::chi2::chi2_quantile(config.cross_check_probability, 3)
+            } else {
+                f64::INFINITY
+            },
             prev_scan: Scan::with_capacity(capacity),
             prev_twist: Vector3::zeros(),
             prev_is_keyframe: true,
@@ -554,6 +621,11 @@ impl AltOdometry {
     /// criteria (count).
     pub fn rekeyed(&self) -> u64 {
         self.rekeyed
+    }
+
+    /// Re-keyings whose two matches of the scan disagreed, one being a false minimum (count).
+    pub fn disagreements(&self) -> u64 {
+        self.disagreements
     }
 
     /// Beam times relative to the scan stamp (s), to correct the scans for the robot's motion
@@ -693,6 +765,8 @@ impl AltOdometry {
             // that good match), and this scan is matched to it afresh. Matching this scan
             // would otherwise bake its own, worse match into the chain.
             let wheel_since_prev = self.wheel;
+            let (old_rel, old_cov) = (self.rel, self.rel_cov);
+            let first = attempt;
             self.chain.push(&self.rel, &self.rel_cov);
             self.keyframe_pose = self.keyframe_pose.compose(&self.rel);
             let prev_twist = self.prev_twist;
@@ -704,6 +778,7 @@ impl AltOdometry {
             self.wheel = wheel_since_prev;
             self.rekeyed += 1;
             attempt = self.attempt(scan, &total_wheel, &step_guess, &twist, dt);
+            self.cross_check(&first, &mut attempt, &old_rel, &old_cov, &step_guess);
         }
         report.matched = attempt.matched;
         report.match_error = attempt.error;
@@ -714,6 +789,7 @@ impl AltOdometry {
         if matched && dt > 0.0 {
             self.velocity = Some(se2_log(&step) / dt);
         }
+        self.velocity_fresh = matched;
         let step_twist = self.twist(&step, dt);
         report.source = Some(src);
         report.increment = Some(if matched {
@@ -809,7 +885,8 @@ impl AltOdometry {
                 let usable = m.converged
                     && out.overlap >= self.config.min_overlap
                     && m.mean_chi2 <= self.config.max_mean_chi2
-                    && (!total_wheel.present || self.agrees(&m, total_wheel));
+                    && (!total_wheel.present || self.agrees(&m, total_wheel))
+                    && self.plausible_jump(&m, total_wheel, step_guess);
                 if !usable {
                     self.fallback_relative(total_wheel, dt)
                 } else if total_wheel.present
@@ -882,6 +959,72 @@ impl AltOdometry {
             // match, and the next scan replaces it.
             Err(_) => Ok(()),
         }
+    }
+
+    /// After a re-keying, the scan has two estimates: `first`, its match with the old keyframe
+    /// (usable, but out of the keyframe criteria), and `second`, its match with the previous
+    /// scan (the new keyframe, at `old_rel` with covariance `old_cov` in the old one's frame).
+    /// Both are calibrated matches of the same scan, so they must agree within their
+    /// covariances (χ²₃ at [`AltOdomConfig::cross_check_probability`]); when they do not, one is
+    /// a false minimum (a repetitive room), and the one whose increment is nearer the guessed
+    /// one is kept. A false minimum would otherwise become a keyframe and stay in the chain.
+    fn cross_check(
+        &mut self,
+        first: &Attempt,
+        second: &mut Attempt,
+        old_rel: &Pose2,
+        old_cov: &Matrix3<f64>,
+        step_guess: &Pose2,
+    ) {
+        let usable = |a: &Attempt| a.source == IncrementSource::Wlsm && !a.degenerate;
+        if !(usable(first) && usable(second)) || self.cross_gate.is_infinite() {
+            return;
+        }
+        let (via, via_cov) = compound(old_rel, old_cov, &second.pose, &second.cov);
+        let d = Vector3::new(
+            via.x - first.pose.x,
+            via.y - first.pose.y,
+            wrap_angle(via.phi - first.pose.phi),
+        );
+        let agree = match (via_cov + first.cov).try_inverse() {
+            Some(inv) => (d.transpose() * inv * d)[0] <= self.cross_gate,
+            None => true,
+        };
+        if agree {
+            return;
+        }
+        self.disagreements += 1;
+        let guess = old_rel.compose(step_guess);
+        let miss = |p: &Pose2| (p.translation() - guess.translation()).norm();
+        if miss(&first.pose) < miss(&via) {
+            // The old keyframe's match, moved into the new keyframe's frame.
+            let inv = old_rel.inverse();
+            let (pose, cov) = compound(
+                &inv,
+                &inverse_covariance(old_rel, old_cov),
+                &first.pose,
+                &first.cov,
+            );
+            second.pose = pose;
+            second.cov = cov;
+            second.matched = first.matched;
+            second.overlap = first.overlap;
+        }
+    }
+
+    /// The jump gate ([`AltOdomConfig::max_jump_m`]): the match's increment since the previous
+    /// scan must lie within `max_jump_m` of the guessed increment, when the guess is a
+    /// prediction (wheel odometry, or a constant velocity already estimated).
+    fn plausible_jump(&self, m: &Match, wheel: &Wheel, step_guess: &Pose2) -> bool {
+        let predicted = wheel.present
+            || (self.config.lidar_only_guess == LidarOnlyGuess::ConstantVelocity
+                && self.velocity.is_some()
+                && self.velocity_fresh);
+        if !predicted {
+            return true;
+        }
+        let step = self.rel.between(&m.displacement);
+        (step.translation() - step_guess.translation()).norm() <= self.config.max_jump_m
     }
 
     /// The consistency gate between a match and the wheel increment.

@@ -552,6 +552,10 @@ config_class! {
         bridge_accel_m_s2: f64,
         /// RMS angular acceleration of the bridge (rad/s²).
         bridge_accel_rad_s2: f64,
+        /// Largest distance of a match's increment from the guessed one (m).
+        max_jump_m: f64,
+        /// Probability of the re-keying cross-check; 0 disables it (dimensionless).
+        cross_check_probability: f64,
         /// Distance from the keyframe beyond which a new keyframe is taken (m; 0: every scan).
         keyframe_translation_m: f64,
         /// Rotation from the keyframe beyond which a new keyframe is taken (rad).
