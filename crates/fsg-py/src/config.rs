@@ -530,6 +530,8 @@ config_class! {
     {
         /// Fuse WLSM with wheel odometry when both exist.
         fuse_wheel: bool,
+        /// Fuse a degenerate match with the wheel increment instead of replacing it.
+        fuse_degenerate: bool,
         /// Smallest ratio of pairs to valid current points of a usable match (dimensionless).
         min_overlap: f64,
         /// Largest mean χ² per degree of freedom of a usable match (dimensionless).
@@ -550,6 +552,16 @@ config_class! {
         bridge_accel_m_s2: f64,
         /// RMS angular acceleration of the bridge (rad/s²).
         bridge_accel_rad_s2: f64,
+        /// Largest distance of a match's increment from the guessed one (m).
+        max_jump_m: f64,
+        /// Probability of the re-keying cross-check; 0 disables it (dimensionless).
+        cross_check_probability: f64,
+        /// Distance from the keyframe beyond which a new keyframe is taken (m; 0: every scan).
+        keyframe_translation_m: f64,
+        /// Rotation from the keyframe beyond which a new keyframe is taken (rad).
+        keyframe_rotation_rad: f64,
+        /// Smallest pair ratio for keeping the keyframe (dimensionless).
+        keyframe_min_overlap: f64,
     }
 }
 
