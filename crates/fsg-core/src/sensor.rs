@@ -397,9 +397,18 @@ impl SensorModel {
     }
 
     /// Classifies a log range in metres (CARMEN, LaserScan): non-finite values, and values at or
-    /// above the first error code of the range mode, are not ranges.
+    /// above the first error code of the range mode, are not ranges. Infinities follow ROS REP 117:
+    /// `+inf` is "no return within range" ([`InvalidReading::NoEcho`], free space along the beam),
+    /// `-inf` a detection too close to measure ([`InvalidReading::TooClose`]), NaN an erroneous
+    /// reading ([`InvalidReading::NotFinite`]).
     #[inline]
     pub fn range_from_metres(&self, r: f64) -> Result<Range, InvalidReading> {
+        if r == f64::INFINITY {
+            return Err(InvalidReading::NoEcho);
+        }
+        if r == f64::NEG_INFINITY {
+            return Err(InvalidReading::TooClose);
+        }
         if !r.is_finite() {
             return Err(InvalidReading::NotFinite);
         }
@@ -525,6 +534,15 @@ mod tests {
         assert_eq!(
             m.range_from_metres(f64::NAN),
             Err(InvalidReading::NotFinite)
+        );
+        // REP 117 infinities.
+        assert_eq!(
+            m.range_from_metres(f64::INFINITY),
+            Err(InvalidReading::NoEcho)
+        );
+        assert_eq!(
+            m.range_from_metres(f64::NEG_INFINITY),
+            Err(InvalidReading::TooClose)
         );
         assert_eq!(m.range_from_metres(8.183), Err(InvalidReading::OutOfRange));
         assert_eq!(m.range_from_metres(0.01), Err(InvalidReading::TooClose));
