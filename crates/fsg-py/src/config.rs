@@ -577,6 +577,13 @@ config_class! {
         validation: FeatureValidation,
         /// Whether an ambiguous observation (IC-compatible, left unpaired) becomes a new feature.
         augment_ambiguous: bool,
+        /// Lateral model error at each endpoint of an observed segment, added to its
+        /// covariance (m; 0 = the paper).
+        observation_model_error_m: f64,
+        /// Shortest unmatched observation that is added to the map (m; 0 = the paper).
+        augment_min_length_m: f64,
+        /// Fewest points of an unmatched observation that is added to the map (count).
+        augment_min_points: usize,
     }
 }
 

@@ -80,6 +80,33 @@ pub struct EkfConfig {
     /// paper adds every unmatched observation, so `true` by default; `false` avoids the
     /// duplicate of a known wall that such an observation creates.
     pub augment_ambiguous: bool,
+    /// Standard deviation σ_m (m) of a lateral error at each endpoint of an observed segment
+    /// that does not average out over its points: wall roughness and non-planarity, the
+    /// scanner's systematic range error, motion during the sweep. **Not in the paper.** The
+    /// line fit (§7.3) treats the points as independent, so its covariance shrinks as 1/n and is
+    /// sub-millimetre for a 3 m wall; on the Intel log re-observations of one wall differ by
+    /// centimetres and tenths of a degree, D² of tens to hundreds. With independent errors
+    /// `e₁, e₂ ~ N(0, σ_m²)` at the abscissae `s_min`, `s_max` of E (ℓ = s_max − s_min),
+    /// `d_φ = (e₂ − e₁)/ℓ` and `d_y = (s_max e₁ − s_min e₂)/ℓ`, so `M diag(σ_m², σ_m²) Mᵀ`,
+    /// `M = [[s_max, −s_min], [−1, 1]]/ℓ`, is added to `C_E`: short segments get a large angular
+    /// uncertainty, long ones keep theirs small. Default 0, the paper's behaviour: on the
+    /// simulator (exact walls, the sensor model's noise) the update NIS per degree of freedom
+    /// is already 0.95 and 0.01 m makes it 0.14; on the Intel log 0.02 m brings the NIS of the
+    /// pairings to 0.96 per dof and the matching ratio from 0.12 to 0.69, but not the
+    /// trajectory (docs/ekf.md).
+    pub observation_model_error_m: f64,
+    /// Unmatched observations shorter than this (m) are not added to the map (they still update
+    /// it when paired with a feature). **Not in the paper**, whose maps come from a tidy office.
+    /// A short segment is mostly clutter (chair and table legs, boxes, people's legs the grid
+    /// has not rejected yet) whose direction is poorly defined, and every one added stays in
+    /// the state for good, costs O(n²) per update and is a wrong pairing waiting to happen.
+    /// Default 0, the paper's behaviour (on Intel the gate alone did not improve the
+    /// trajectory, docs/ekf.md).
+    pub augment_min_length_m: f64,
+    /// Unmatched observations with fewer points than this are not added to the map (as
+    /// [`Self::augment_min_length_m`], for sparse segments far from the sensor). Default 0, the
+    /// paper's behaviour.
+    pub augment_min_points: usize,
 }
 
 impl Default for EkfConfig {
@@ -95,6 +122,9 @@ impl Default for EkfConfig {
             jcbb_node_budget: 20_000,
             validation: FeatureValidation::Off,
             augment_ambiguous: true,
+            observation_model_error_m: 0.0,
+            augment_min_length_m: 0.0,
+            augment_min_points: 0,
         }
     }
 }
@@ -137,6 +167,18 @@ impl EkfConfig {
         }
         if self.jcbb_node_budget == 0 {
             return Err(ConfigError::new("ekf.jcbb_node_budget", "must be ≥ 1"));
+        }
+        if !(self.observation_model_error_m >= 0.0 && self.observation_model_error_m < 1.0) {
+            return Err(ConfigError::new(
+                "ekf.observation_model_error_m",
+                "must be in [0, 1) m",
+            ));
+        }
+        if !(self.augment_min_length_m >= 0.0 && self.augment_min_length_m.is_finite()) {
+            return Err(ConfigError::new(
+                "ekf.augment_min_length_m",
+                "must be finite and ≥ 0",
+            ));
         }
         if let FeatureValidation::Tentative {
             confirm_after,
@@ -208,6 +250,9 @@ pub struct UpdateReport {
     pub added: usize,
     /// Unmatched observations not added because the map is full (capacity overflow).
     pub rejected_capacity: usize,
+    /// Unmatched observations not added because they are too short or have too few points
+    /// ([`EkfConfig::augment_min_length_m`], [`EkfConfig::augment_min_points`]).
+    pub too_weak: usize,
     /// Tentative features removed by the validation policy.
     pub pruned: usize,
     /// Map size after the update.
@@ -231,6 +276,8 @@ pub struct EkfSlam {
     buffers: update::UpdateBuffers,
     pairs: Vec<Candidate>,
     pair_obs: Vec<usize>,
+    /// The observations of the current update with the model error added to `C_E`.
+    obs: Vec<Segment>,
     ic_chi2: f64,
     jc_chi2: Chi2Table,
     steps: u64,
@@ -266,6 +313,7 @@ impl EkfSlam {
             buffers: update::UpdateBuffers::new(n, config.max_observations),
             pairs: Vec::with_capacity(config.max_observations),
             pair_obs: Vec::with_capacity(config.max_observations),
+            obs: Vec::with_capacity(config.max_observations),
             ic_chi2,
             jc_chi2,
             steps: 0,
@@ -339,8 +387,35 @@ impl EkfSlam {
     /// without changing the state; read the result with [`Self::association`].
     pub fn associate(&mut self, obs: &[Segment]) -> Result<&Association, EkfError> {
         self.check_observations(obs)?;
-        self.associate_unchecked(obs);
+        let buf = self.take_observations(obs);
+        self.associate_unchecked(&buf);
+        self.obs = buf;
         Ok(&self.assoc)
+    }
+
+    /// The model-error covariance of [`EkfConfig::observation_model_error_m`] for a segment with
+    /// the extent `[s_min, s_max]` on its x-axis (m², m·rad, rad²).
+    pub fn model_error_covariance(sigma_m: f64, s_min: f64, s_max: f64) -> nalgebra::Matrix2<f64> {
+        // A segment shorter than 1 mm has no direction to speak of: its angle stays free.
+        let l = (s_max - s_min).max(1e-3);
+        let m = nalgebra::Matrix2::new(s_max / l, -s_min / l, -1.0 / l, 1.0 / l);
+        m * m.transpose() * (sigma_m * sigma_m)
+    }
+
+    /// Copies `obs` into the observation buffer with the model error added (no allocation:
+    /// the buffer's capacity is `max_observations`, checked before).
+    fn take_observations(&mut self, obs: &[Segment]) -> Vec<Segment> {
+        let mut buf = std::mem::take(&mut self.obs);
+        buf.clear();
+        let sigma = self.config.observation_model_error_m;
+        buf.extend(obs.iter().map(|o| {
+            let mut o = *o;
+            if sigma > 0.0 {
+                o.covariance += Self::model_error_covariance(sigma, o.s_min, o.s_max);
+            }
+            o
+        }));
+        buf
     }
 
     fn associate_unchecked(&mut self, obs: &[Segment]) {
@@ -397,6 +472,13 @@ impl EkfSlam {
     /// optional validation policy. O(n² m). On `Err` the state is unchanged.
     pub fn update(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
         self.check_observations(obs)?;
+        let buf = self.take_observations(obs);
+        let r = self.update_checked(&buf);
+        self.obs = buf;
+        r
+    }
+
+    fn update_checked(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
         self.associate_unchecked(obs);
         self.pairs.clear();
         self.pair_obs.clear();
@@ -436,7 +518,7 @@ impl EkfSlam {
             FeatureValidation::Off => FeatureStatus::Confirmed,
             FeatureValidation::Tentative { .. } => FeatureStatus::Tentative,
         };
-        let (mut added, mut rejected, mut ambiguous) = (0, 0, 0);
+        let (mut added, mut rejected, mut ambiguous, mut not_added) = (0, 0, 0, 0);
         for (i, o) in obs.iter().enumerate() {
             if self.assoc.paired_feature(i).is_some() {
                 continue;
@@ -446,6 +528,12 @@ impl EkfSlam {
                 if !self.config.augment_ambiguous {
                     continue;
                 }
+            }
+            if o.s_max - o.s_min < self.config.augment_min_length_m
+                || (o.points as usize) < self.config.augment_min_points
+            {
+                not_added += 1;
+                continue;
             }
             match self.map.augment(o, step, status) {
                 Some(_) => added += 1,
@@ -478,6 +566,7 @@ impl EkfSlam {
             ambiguous,
             added,
             rejected_capacity: rejected,
+            too_weak: not_added,
             pruned,
             map_size: self.map.len(),
             nis: ju.nis,

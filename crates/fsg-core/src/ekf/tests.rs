@@ -641,3 +641,128 @@ fn validation_policy_prunes_features_seen_once() {
             .all(|x| x.status == FeatureStatus::Confirmed));
     }
 }
+
+#[test]
+fn model_error_covariance_gives_sigma_at_both_endpoints() {
+    // The lateral error at abscissa s is d_y + s·d_φ; the model puts independent N(0, σ²)
+    // errors at s_min and s_max, so its variance there is σ² and their covariance is zero.
+    let sigma = 0.02;
+    for (s0, s1) in [(-1.0, 1.0), (-0.3, 2.1), (0.2, 0.7), (-2.5, -0.1)] {
+        let c = EkfSlam::model_error_covariance(sigma, s0, s1);
+        let at = |a: f64, b: f64| {
+            let u = nalgebra::Vector2::new(1.0, a);
+            let v = nalgebra::Vector2::new(1.0, b);
+            (u.transpose() * c * v)[0]
+        };
+        assert!((at(s0, s0) - sigma * sigma).abs() < 1e-15, "{s0} {s1}");
+        assert!((at(s1, s1) - sigma * sigma).abs() < 1e-15, "{s0} {s1}");
+        assert!(at(s0, s1).abs() < 1e-15, "{s0} {s1}");
+        // Angle: (e₂ − e₁)/ℓ.
+        let l = s1 - s0;
+        assert!((c[(1, 1)] - 2.0 * sigma * sigma / (l * l)).abs() < 1e-12);
+        assert!((c[(0, 1)] - c[(1, 0)]).abs() < 1e-18);
+        assert!(c.determinant() > 0.0);
+    }
+    assert_eq!(
+        EkfSlam::model_error_covariance(0.0, -1.0, 1.0),
+        Matrix2::zeros()
+    );
+}
+
+/// A filter that has mapped one 4 m wall 2 m ahead, then sees it again `dy` (m) further away.
+fn wall_reobserved(model_error: f64, dy: f64) -> UpdateReport {
+    let config = EkfConfig {
+        observation_model_error_m: model_error,
+        ..EkfConfig::default()
+    };
+    let mut f = EkfSlam::new(config).unwrap();
+    let wall = obs(
+        2.0,
+        0.0,
+        std::f64::consts::FRAC_PI_2,
+        -2.0,
+        2.0,
+        0.001,
+        0.0005,
+    );
+    assert_eq!(f.update(&[wall]).unwrap().added, 1);
+    f.predict(
+        &Pose2::IDENTITY,
+        &Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1e-8)),
+    )
+    .unwrap();
+    let again = obs(
+        2.0 + dy,
+        0.0,
+        std::f64::consts::FRAC_PI_2,
+        -2.0,
+        2.0,
+        0.001,
+        0.0005,
+    );
+    f.update(&[again]).unwrap()
+}
+
+#[test]
+fn model_error_lets_a_centimetre_offset_pair() {
+    // With sub-millimetre line-fit covariances a 2 cm re-observation offset is 10σ away and the
+    // wall is duplicated; with σ_m = 2 cm at the endpoints (σ²/2 at the centre, for the map
+    // feature and the observation) it pairs with D² ≈ 1.
+    let paper = wall_reobserved(0.0, 0.02);
+    assert_eq!((paper.matched, paper.added), (0, 1));
+    let modelled = wall_reobserved(0.02, 0.02);
+    assert_eq!((modelled.matched, modelled.added), (1, 0));
+    assert!(modelled.nis < 9.21);
+    // A 0.3 m offset is another wall, whatever the model error.
+    let far = wall_reobserved(0.02, 0.3);
+    assert_eq!((far.matched, far.added), (0, 1));
+}
+
+#[test]
+fn augmentation_gates_skip_short_and_sparse_segments() {
+    let config = EkfConfig {
+        augment_min_length_m: 0.5,
+        augment_min_points: 10,
+        ..EkfConfig::default()
+    };
+    let mut f = EkfSlam::new(config).unwrap();
+    let long = obs(2.0, 0.0, 1.5, -1.0, 1.0, 0.01, 0.005);
+    let short = obs(0.0, 2.0, 0.1, -0.2, 0.2, 0.01, 0.02);
+    let mut sparse = obs(-2.0, 0.5, -1.5, -1.0, 1.0, 0.01, 0.005);
+    sparse.points = 6;
+    let r = f.update(&[long, short, sparse]).unwrap();
+    assert_eq!((r.added, r.too_weak, r.map_size), (1, 2, 1));
+    // The short segment still updates the map when it pairs with a feature.
+    f.predict(
+        &Pose2::IDENTITY,
+        &Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-5)),
+    )
+    .unwrap();
+    let piece = obs(2.0, 0.3, 1.5, -0.2, 0.2, 0.01, 0.02);
+    let r = f.update(&[piece]).unwrap();
+    assert_eq!((r.matched, r.added, r.too_weak), (1, 0, 0));
+}
+
+#[test]
+fn new_config_fields_are_validated() {
+    for c in [
+        EkfConfig {
+            observation_model_error_m: -0.01,
+            ..Default::default()
+        },
+        EkfConfig {
+            observation_model_error_m: f64::NAN,
+            ..Default::default()
+        },
+        EkfConfig {
+            augment_min_length_m: f64::INFINITY,
+            ..Default::default()
+        },
+        EkfConfig {
+            augment_min_length_m: -1.0,
+            ..Default::default()
+        },
+    ] {
+        assert!(c.validate().is_err(), "{c:?}");
+    }
+}
