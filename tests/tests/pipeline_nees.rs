@@ -6,9 +6,9 @@ use fsg_core::geometry::additive_to_differential;
 use fsg_core::{Pipeline, PipelineConfig, Pose2};
 use fsg_sim::{Frame, Scenario, Simulator};
 
-/// Mean NEES of the pose over the EKF steps of one run, and the fraction of steps whose NEES is
-/// above the 99% χ²₃ bound.
-fn run_nees(seed: u64, base: PipelineConfig) -> (f64, f64) {
+/// Mean NEES of the pose over the EKF steps of one run, the fraction of steps whose NEES is
+/// above the 99% χ²₃ bound, and the NEES of every EKF step in order.
+fn run_nees(seed: u64, base: PipelineConfig) -> (f64, f64, Vec<f64>) {
     let scenario = Scenario::preset("poor-odometry-loop").unwrap();
     let config = scenario.configure(base);
     let mut pipeline = Pipeline::new(config).unwrap();
@@ -17,6 +17,7 @@ fn run_nees(seed: u64, base: PipelineConfig) -> (f64, f64) {
     let mut truth: Vec<Pose2> = Vec::new();
     let mut origin = None;
     let (mut sum, mut n, mut above) = (0.0, 0usize, 0usize);
+    let mut per_step = Vec::new();
     while sim.next_frame(&mut frame) {
         let o: Pose2 = *origin.get_or_insert(frame.true_pose);
         truth.push(o.between(&frame.true_pose));
@@ -29,11 +30,22 @@ fn run_nees(seed: u64, base: PipelineConfig) -> (f64, f64) {
             if let Some(v) = nees3(&err, &c) {
                 sum += v;
                 n += 1;
+                per_step.push(v);
                 above += usize::from(v > 11.345);
             }
         }
     }
-    (sum / n as f64, above as f64 / n as f64)
+    (sum / n as f64, above as f64 / n as f64, per_step)
+}
+
+/// Two-sided 95% bounds of the average of `runs` independent χ²₃ NEES values:
+/// `χ²_{3·runs}(0.025)/runs`, `χ²_{3·runs}(0.975)/runs` (Bar-Shalom et al. 2001).
+fn nees_bounds_95(runs: usize) -> (f64, f64) {
+    let dof = 3 * runs as u32;
+    (
+        fsg_core::chi2::chi2_quantile(0.025, dof) / runs as f64,
+        fsg_core::chi2::chi2_quantile(0.975, dof) / runs as f64,
+    )
 }
 
 #[test]
@@ -46,7 +58,7 @@ fn the_paper_system_stays_consistent_where_the_baseline_does_not() {
     let baseline: Vec<_> = seeds
         .map(|s| run_nees(s, PipelineConfig::baseline()))
         .collect();
-    let mean = |v: &[(f64, f64)], k: usize| {
+    let mean = |v: &[(f64, f64, Vec<f64>)], k: usize| {
         v.iter()
             .map(|x| if k == 0 { x.0 } else { x.1 })
             .sum::<f64>()
@@ -62,16 +74,34 @@ fn the_paper_system_stays_consistent_where_the_baseline_does_not() {
         "baseline: mean NEES {b_nees:.2}, {:.1}% of steps above the 99% bound",
         100.0 * b_above
     );
+    // The 6-run average NEES of each EKF step against its 95% bounds [1.37, 5.25].
+    let (lo, hi) = nees_bounds_95(paper.len());
+    let steps = paper.iter().map(|p| p.2.len()).min().unwrap();
+    let inside = (0..steps)
+        .filter(|&k| {
+            let avg = paper.iter().map(|p| p.2[k]).sum::<f64>() / paper.len() as f64;
+            (lo..=hi).contains(&avg)
+        })
+        .count() as f64
+        / steps as f64;
+    eprintln!(
+        "paper: 6-run average NEES inside [{lo:.2}, {hi:.2}] at {:.1}% of {steps} steps",
+        100.0 * inside
+    );
     // A consistent 3-dof estimate has mean NEES 3 and 1% of its steps above the 99% bound. As
-    // measured (6 seeds): the paper's system 5.1 (11.8% above), over-confident by about 1.7, the
-    // known EKF-SLAM behaviour over long runs (Bailey et al. 2006); the baseline diverges (1.5e4).
-    // The bounds assert the paper's claim, and that the over-confidence stays below a factor 2.
+    // measured (6 seeds): the paper's system 2.93 (3.2% above; 2.68 on seeds 7–12), with the
+    // EKF's prediction-fault test; 5.07 without it, one run in six frozen on a WLSM jump of a
+    // few centimetres (docs/ekf.md). The baseline diverges (1.5e4).
     assert!(
         b_nees > 10.0 * p_nees,
         "the baseline diverges under poor odometry"
     );
     assert!(
-        p_nees < 6.0,
-        "the paper's system is at most mildly over-confident: {p_nees}"
+        (lo..=hi).contains(&p_nees),
+        "the paper's system is consistent: mean NEES {p_nees} outside [{lo}, {hi}]"
+    );
+    assert!(
+        inside > 0.8,
+        "the 6-run average NEES is inside its 95% bounds at most steps: {inside}"
     );
 }

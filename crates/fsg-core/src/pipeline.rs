@@ -138,11 +138,21 @@ impl PipelineConfig {
         PipelineConfig::default()
     }
 
-    /// The baseline of the paper's comparison: split-and-merge on raw scans, wheel odometry.
+    /// The baseline of the paper's comparison: split-and-merge on raw scans, wheel odometry,
+    /// and the paper's EKF, i.e. without the prediction-fault test
+    /// ([`EkfConfig::fault_sigma_m`] = 0). That test is not in the paper, and it re-localises
+    /// the robot at every step whose odometry error exceeds its gate: with it the baseline's
+    /// RMS error on `poor-odometry-loop` falls from 2.27 m to 0.004 m, and the comparison of
+    /// the paper's Figs. 7–8 would no longer be the paper's.
     pub fn baseline() -> Self {
         PipelineConfig {
             mode: Mode::Baseline,
             extractor: ExtractorConfig::baseline(),
+            ekf: EkfConfig {
+                fault_sigma_m: 0.0,
+                fault_sigma_rad: 0.0,
+                ..EkfConfig::default()
+            },
             ..PipelineConfig::default()
         }
     }

@@ -584,6 +584,12 @@ config_class! {
         augment_min_length_m: f64,
         /// Fewest points of an unmatched observation that is added to the map (count).
         augment_min_points: usize,
+        /// Translation σ of the prediction-fault hypothesis (m; 0 with fault_sigma_rad = off).
+        fault_sigma_m: f64,
+        /// Heading σ of the prediction-fault hypothesis (rad).
+        fault_sigma_rad: f64,
+        /// Extra pairings the fault hypothesis needs to be accepted (count).
+        fault_min_gain: usize,
     }
 }
 

@@ -191,6 +191,13 @@ impl StochasticMap {
         }
     }
 
+    /// Replaces the robot block `P_RR` (m², m·rad, rad²) by `cov`, leaving its correlations with
+    /// the features as they are. `P` stays positive semi-definite when `cov − P_RR` is
+    /// (extra process noise) or when `cov` is a value `P_RR` had with the same correlations.
+    pub(crate) fn set_robot_covariance(&mut self, cov: &Matrix3<f64>) {
+        self.set_block(0, 0, cov);
+    }
+
     /// Raw row-major storage and its stride (for the update kernels).
     #[inline]
     pub(crate) fn raw_mut(&mut self) -> (&mut [f64], usize) {

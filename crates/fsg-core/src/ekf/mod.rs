@@ -107,6 +107,29 @@ pub struct EkfConfig {
     /// [`Self::augment_min_length_m`], for sparse segments far from the sensor). Default 0, the
     /// paper's behaviour.
     pub augment_min_points: usize,
+    /// Prediction-fault test (**not in the paper**): standard deviation σ_m (m) of the
+    /// translation of a fault of the predicted displacement (a scan-matching increment
+    /// converged to a wrong minimum, a wheel slip); with [`Self::fault_sigma_rad`] σ_rad. Both
+    /// 0: no test. Otherwise each update also associates under the hypothesis "the prediction
+    /// carries the extra noise `Q_f = diag(σ_m², σ_m², σ_rad²)`" (in the robot frame, added
+    /// to `P_RR`); if that pairs at least
+    /// [`Self::fault_min_gain`] more observations jointly compatibly than the nominal
+    /// association, the fault is accepted: `Q_f` stays in `P` and the update uses the larger
+    /// hypothesis. Without it a jump of a few σ of the prediction puts every re-observed wall
+    /// outside its gate, the walls are duplicated and the error is frozen into the map. On the
+    /// simulator's `poor-odometry-loop` WLSM occasionally jumps 1–7 cm in one increment (a
+    /// turn on the spot, a corridor) against a claimed σ of millimetres; this is what drove its
+    /// pose NEES. Default 0.05 m with 0.02 rad: measured on that scenario, seeds 1–6 (mean
+    /// pose NEES 5.07 → 2.93) and confirmed on seeds 7–12 (29.1 → 2.68, RMS error 17 → 5 mm);
+    /// 0.1 m with 0.03 rad let one wrong pairing through in 6 runs.
+    pub fault_sigma_m: f64,
+    /// Standard deviation σ_rad (rad) of the heading of a prediction fault (see
+    /// [`Self::fault_sigma_m`]).
+    pub fault_sigma_rad: f64,
+    /// Extra pairings (count, ≥ 1) the fault hypothesis needs to be accepted. It must also be
+    /// jointly compatible under the widened prior, which is the real test. Default 1: with 2 the
+    /// test missed the faults seen by only three or four segments (seeds 1–6 above: NEES 18).
+    pub fault_min_gain: usize,
 }
 
 impl Default for EkfConfig {
@@ -125,6 +148,9 @@ impl Default for EkfConfig {
             observation_model_error_m: 0.0,
             augment_min_length_m: 0.0,
             augment_min_points: 0,
+            fault_sigma_m: 0.05,
+            fault_sigma_rad: 0.02,
+            fault_min_gain: 1,
         }
     }
 }
@@ -179,6 +205,17 @@ impl EkfConfig {
                 "ekf.augment_min_length_m",
                 "must be finite and ≥ 0",
             ));
+        }
+        for (v, name) in [
+            (self.fault_sigma_m, "ekf.fault_sigma_m"),
+            (self.fault_sigma_rad, "ekf.fault_sigma_rad"),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::new(name, "must be finite and ≥ 0"));
+            }
+        }
+        if self.fault_min_gain == 0 {
+            return Err(ConfigError::new("ekf.fault_min_gain", "must be ≥ 1"));
         }
         if let FeatureValidation::Tentative {
             confirm_after,
@@ -253,6 +290,8 @@ pub struct UpdateReport {
     /// Unmatched observations not added because they are too short or have too few points
     /// ([`EkfConfig::augment_min_length_m`], [`EkfConfig::augment_min_points`]).
     pub too_weak: usize,
+    /// True when the prediction-fault hypothesis was accepted ([`EkfConfig::fault_sigma_m`]).
+    pub prediction_fault: bool,
     /// Tentative features removed by the validation policy.
     pub pruned: usize,
     /// Map size after the update.
@@ -478,8 +517,32 @@ impl EkfSlam {
         r
     }
 
-    fn update_checked(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
+    /// Association with the prediction-fault test of [`EkfConfig::fault_sigma_m`]. Returns
+    /// the robot covariance to restore if the update fails and whether the fault was accepted.
+    fn associate_with_fault_test(&mut self, obs: &[Segment]) -> (Matrix3<f64>, bool) {
+        let saved = self.map.robot_covariance();
         self.associate_unchecked(obs);
+        let (sm, sr) = (self.config.fault_sigma_m, self.config.fault_sigma_rad);
+        if sm == 0.0 && sr == 0.0 {
+            return (saved, false);
+        }
+        let nominal = self.assoc.pairings();
+        if nominal + self.config.fault_min_gain > obs.len() {
+            return (saved, false);
+        }
+        let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(sm * sm, sm * sm, sr * sr));
+        self.map.set_robot_covariance(&(saved + q));
+        self.associate_unchecked(obs);
+        if self.assoc.pairings() >= nominal + self.config.fault_min_gain {
+            return (saved, true);
+        }
+        self.map.set_robot_covariance(&saved);
+        self.associate_unchecked(obs);
+        (saved, false)
+    }
+
+    fn update_checked(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
+        let (saved, fault) = self.associate_with_fault_test(obs);
         self.pairs.clear();
         self.pair_obs.clear();
         let mut ic = 0;
@@ -490,8 +553,13 @@ impl EkfSlam {
                 self.pair_obs.push(i);
             }
         }
-        let ju = update::joint_update(&mut self.map, &mut self.buffers, &self.pairs)
-            .map_err(|_| EkfError::NumericalFailure)?;
+        let ju = match update::joint_update(&mut self.map, &mut self.buffers, &self.pairs) {
+            Ok(ju) => ju,
+            Err(_) => {
+                self.map.set_robot_covariance(&saved);
+                return Err(EkfError::NumericalFailure);
+            }
+        };
         self.steps += 1;
         let step = self.steps;
         // Endpoint extension (§10.8), with the updated and centred estimates.
@@ -567,6 +635,7 @@ impl EkfSlam {
             added,
             rejected_capacity: rejected,
             too_weak: not_added,
+            prediction_fault: fault,
             pruned,
             map_size: self.map.len(),
             nis: ju.nis,

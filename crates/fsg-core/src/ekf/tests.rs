@@ -673,6 +673,8 @@ fn model_error_covariance_gives_sigma_at_both_endpoints() {
 fn wall_reobserved(model_error: f64, dy: f64) -> UpdateReport {
     let config = EkfConfig {
         observation_model_error_m: model_error,
+        fault_sigma_m: 0.0,
+        fault_sigma_rad: 0.0,
         ..EkfConfig::default()
     };
     let mut f = EkfSlam::new(config).unwrap();
@@ -762,7 +764,82 @@ fn new_config_fields_are_validated() {
             augment_min_length_m: -1.0,
             ..Default::default()
         },
+        EkfConfig {
+            fault_sigma_m: -0.1,
+            ..Default::default()
+        },
+        EkfConfig {
+            fault_sigma_rad: f64::NAN,
+            ..Default::default()
+        },
+        EkfConfig {
+            fault_min_gain: 0,
+            ..Default::default()
+        },
     ] {
         assert!(c.validate().is_err(), "{c:?}");
     }
+}
+
+/// Three walls around the origin, mapped, then a prediction `u` with a tiny covariance while the
+/// robot really stayed put, and the walls seen again from the true pose.
+fn faulty_prediction(config: EkfConfig, u: Pose2) -> (EkfSlam, UpdateReport) {
+    let mut f = EkfSlam::new(config).unwrap();
+    let walls = [
+        obs(
+            2.0,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            -2.0,
+            2.0,
+            0.002,
+            0.001,
+        ),
+        obs(0.0, 2.0, std::f64::consts::PI, -2.0, 2.0, 0.002, 0.001),
+        obs(
+            -2.0,
+            0.5,
+            -std::f64::consts::FRAC_PI_2,
+            -1.5,
+            1.5,
+            0.002,
+            0.001,
+        ),
+    ];
+    assert_eq!(f.update(&walls).unwrap().added, 3);
+    let q = Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1e-7));
+    f.predict(&u, &q).unwrap();
+    let r = f.update(&walls).unwrap();
+    (f, r)
+}
+
+#[test]
+fn prediction_fault_test_recovers_a_jump_of_the_prediction() {
+    let jump = Pose2::new(0.04, -0.03, 0.01);
+    let paper = EkfConfig {
+        fault_sigma_m: 0.0,
+        fault_sigma_rad: 0.0,
+        ..EkfConfig::default()
+    };
+    // The paper's EKF: 4 cm against a σ of 1 mm, every wall fails its gate and is duplicated.
+    let (f, r) = faulty_prediction(paper, jump);
+    assert_eq!((r.matched, r.added, r.prediction_fault), (0, 3, false));
+    assert!(f.robot().translation().norm() > 0.04);
+    // With the fault test the widened prior pairs all three; the update puts the robot back.
+    let (f, r) = faulty_prediction(EkfConfig::default(), jump);
+    assert_eq!((r.matched, r.added, r.prediction_fault), (3, 0, true));
+    let p = f.robot();
+    assert!(
+        p.translation().norm() < 0.005 && p.phi.abs() < 0.002,
+        "{p:?}"
+    );
+    // The accepted fault noise stays in P: the pose covariance is the widened one, updated.
+    let c = f.map().robot_covariance();
+    assert!(c.iter().all(|v| v.is_finite()) && c[(0, 0)] > 0.0);
+    // A good prediction is left alone: the nominal association already pairs everything.
+    let (_, r) = faulty_prediction(EkfConfig::default(), Pose2::IDENTITY);
+    assert_eq!((r.matched, r.prediction_fault), (3, false));
+    // A jump far beyond the fault model stays a failure (new features), not a wild pairing.
+    let (_, r) = faulty_prediction(EkfConfig::default(), Pose2::new(0.6, 0.6, 0.0));
+    assert_eq!((r.matched, r.prediction_fault), (0, false));
 }
