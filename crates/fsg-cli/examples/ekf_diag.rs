@@ -101,7 +101,23 @@ fn main() {
     if let Some(e) = p.finish() {
         traj.push(StampedPose::new(scans[e.index as usize].stamp, e.pose));
     }
-    // Fix stamps: finished estimates carry their own index.
+    if let Ok(dir) = std::env::var("DUMP") {
+        use std::io::Write;
+        let mut t = std::fs::File::create(format!("{dir}/traj.txt")).unwrap();
+        for p in &traj {
+            writeln!(t, "{} {} {} {}", p.stamp, p.pose.x, p.pose.y, p.pose.phi).unwrap();
+        }
+        let mut m = std::fs::File::create(format!("{dir}/map.txt")).unwrap();
+        for f in p.ekf().map().features() {
+            let a = f
+                .location
+                .transform_point(&nalgebra::Vector2::new(f.s_min, 0.0));
+            let b = f
+                .location
+                .transform_point(&nalgebra::Vector2::new(f.s_max, 0.0));
+            writeln!(m, "{} {} {} {} {}", a.x, a.y, b.x, b.y, f.matches).unwrap();
+        }
+    }
     let rel_path = log.with_file_name("intel.relations");
     let rel = fsg_io::relations::read_relations(&rel_path).unwrap();
     let rep = fsg_io::relations::evaluate(&rel, &traj, &Default::default()).unwrap();
