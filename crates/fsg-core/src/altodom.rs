@@ -1,6 +1,6 @@
 //! The alternative odometry of the paper's section V (`docs/algorithms.md` §1, §8.9, §9.4):
-//! the displacement between two consecutive EKF steps composed from WLSM increments between
-//! consecutive scans, with SPmodel compounding of the covariances,
+//! the displacement between two consecutive EKF steps composed from WLSM matches of the scans
+//! between them, with SPmodel compounding of the covariances,
 //! `C_0k = J(⊖x̂_k−1,k) C_0,k−1 J(⊖x̂_k−1,k)ᵀ + Q_d,k` ([`compound_differential`]).
 //!
 //! # Scans, roles and the independence rule
@@ -8,28 +8,48 @@
 //! Every scan is pushed with its [`ScanRole`]. A [`ScanRole::Feature`] scan is the one the EKF
 //! extracts segments from (one in about ten, §1): the paper forbids using it for matching, or
 //! the prediction and the update would share data and the filter would count it twice. Its
-//! ranges are **never read** here; only its time stamp is.
+//! ranges are **never read** here; only its time stamp is. It is never a keyframe.
+//!
+//! # Keyframes
+//!
+//! Each matching scan is matched with a **keyframe**, an earlier matching scan held as the
+//! matcher's reference, not with the scan before it: chaining scan-to-scan adds one match's
+//! error per scan, and at 5 Hz that random walk runs even while the robot stands still. The
+//! pose of a scan relative to its keyframe is one match (its covariance is that match's, not a
+//! chain's); only keyframe-to-keyframe links are compounded. The guess of a match is the
+//! previous scan's pose relative to the keyframe moved by the wheel increment (or the constant
+//! velocity).
+//!
+//! A scan's match leaves the keyframe criteria when it is not one plain, well-constrained
+//! match (it failed, fell back to the wheels, was fused or degenerate: then the keyframe-relative
+//! pose carries the wheels' or the guess's error along some direction), when it is farther
+//! than [`AltOdomConfig::keyframe_translation_m`] or turned more than
+//! [`AltOdomConfig::keyframe_rotation_rad`] from the keyframe, or when fewer than
+//! [`AltOdomConfig::keyframe_min_overlap`] of its points found a partner. Then the **previous**
+//! scan, whose match was still within the criteria, becomes the keyframe (its link is that good
+//! match) and the scan is matched again with it; if it still leaves the criteria (or the
+//! previous scan was the keyframe already), the scan itself becomes the keyframe.
 //!
 //! # Bridging the two ends of an interval (§14, open point 3)
 //!
 //! The EKF needs the displacement between the poses of two feature scans, `F_{k−1}` and `F_k`.
-//! Between them lie matching scans `M_1 … M_n`; the increments `M_i → M_{i+1}` are plain WLSM
-//! matches. The two ends touch a feature scan. The choice made here:
+//! The feature scan `F_k` is skipped: the scan **before** it, `M_n`, and the scan **after** it,
+//! `M'_1`, both have poses relative to the keyframe `K` (`M'_1` matched with `K`, or with the
+//! re-keyed `M_n`), and no data of `F_k` enters, with or without wheel odometry. Then:
 //!
-//! * the feature scan `F_k` is skipped: the scan **before** it, `M_n`, is matched directly with
-//!   the scan **after** it, `M'_1`. The increment `x_{M_n, M'_1}` uses no data of `F_k`, so the
-//!   whole chain stays independent of the EKF observations, with or without wheel odometry;
-//! * that increment is split at the feature scan's time stamp, `τ = (t_F − t_{M_n}) /
-//!   (t_{M'_1} − t_{M_n})`, by SE(2) interpolation at constant velocity (the geodesic
-//!   `exp(τ log x)`): `a = x_{M_n F}` closes interval k, `b = ⊖a ⊕ x` opens interval k+1;
-//! * the split parts are perfectly correlated (one match). Giving them `τ Σ` and `(1−τ) Σ` makes
-//!   each part conservative (its true covariance is `τ² Σ`, `(1−τ)² Σ`) and their sum exactly
-//!   `Σ`, the covariance of the whole skip; an interpolation term for the deviation from
-//!   constant velocity over the two scan periods, from an RMS acceleration
-//!   ([`AltOdomConfig::bridge_accel_m_s2`], [`AltOdomConfig::bridge_accel_rad_s2`]), is added
-//!   to both;
-//! * when the skip match fails or is degenerate and wheel odometry is present, the two wheel
-//!   increments `M_n → F` and `F → M'_1` are used as they are (no interpolation needed).
+//! * the increment `x = x_{M_n M'_1}` is split at the feature scan's time stamp,
+//!   `τ = (t_F − t_{M_n}) / (t_{M'_1} − t_{M_n})`, by SE(2) interpolation at constant velocity
+//!   (the geodesic `exp(τ log x)`): `x_{K F} = x_{K M_n} ⊕ exp(τ log x)`;
+//! * its covariance is `(1−τ) Σ_{K M_n} + τ Σ_{K M'_1}` (both additive in K's frame), which is at
+//!   least the covariance of the interpolated pose whatever the correlation of the two matches
+//!   (by convexity), plus an interpolation term for the deviation from constant velocity over
+//!   the scan period, from an RMS acceleration ([`AltOdomConfig::bridge_accel_m_s2`],
+//!   [`AltOdomConfig::bridge_accel_rad_s2`]);
+//! * interval k is the chain from `F_{k−1}` to `K` compounded with `x_{K F}`; interval k+1
+//!   starts with `⊖x_{K F}`. The two share that error (they telescope), and the compounding
+//!   treats all links as independent, which is conservative;
+//! * when the match fails or is degenerate and wheel odometry is present, the wheel increment
+//!   `M_n → F` is used instead of the interpolation.
 //!
 //! The price is one scan period of latency: interval k is complete only when `M'_1` arrives.
 //! The alternatives were worse: wheel odometry for the two end increments (impossible
@@ -38,12 +58,14 @@
 //!
 //! # Sources of an increment
 //!
-//! A match is used when it converged, overlaps enough, fits the noise model
-//! ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel increment
-//! (with its covariance) replaces it ([`IncrementSource::Wheel`]); a degenerate match in
-//! lidar-only operation is kept, since its covariance is already large along the unobservable
-//! direction. With [`AltOdomConfig::fuse_wheel`], a good match and the wheel increment are
-//! fused by information weighting (§8.9), which also handles degeneracy gracefully. Lidar-only
+//! A match is used when it converged, overlaps enough ([`AltOdomConfig::min_overlap`]), fits the
+//! noise model ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel
+//! increment (with its covariance) replaces it ([`IncrementSource::Wheel`]). A degenerate match
+//! with wheel odometry is fused with it by information weighting (§8.9,
+//! [`AltOdomConfig::fuse_degenerate`]): the match still measures the rotation and the
+//! translation across the weak direction, the wheels the rest. Lidar-only, a degenerate match
+//! is kept, since its covariance is already large along the unobservable direction. With
+//! [`AltOdomConfig::fuse_wheel`], every good match is fused with the wheel increment. Lidar-only
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
 //! identity) with a large prior covariance ([`IncrementSource::Prior`]).
 //!
@@ -57,8 +79,8 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::geometry::{
-    additive_to_differential, compound, compound_differential, differential_to_additive, rot3,
-    symmetrize3, wrap_angle, Pose2,
+    additive_to_differential, compound, compound_differential, differential_to_additive,
+    inverse_covariance, symmetrize3, wrap_angle, Pose2,
 };
 use crate::scan::Scan;
 use crate::wlsm::{se2_exp, se2_log, Match, MatchError, Matcher, WlsmConfig};
@@ -75,6 +97,8 @@ pub enum ScanRole {
 
 /// How the guess (and the lidar-only fallback) is formed without wheel odometry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum LidarOnlyGuess {
     /// The last good increment's velocity times the time since the reference (default: robots
     /// move smoothly at scan rate).
@@ -99,10 +123,19 @@ pub enum IncrementSource {
 
 /// Configuration of the alternative odometry.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct AltOdomConfig {
     /// Fuse good matches with the wheel increment by information weighting (§8.9; not in the
     /// paper, which uses WLSM in place of the encoders). Default false, as in the paper.
     pub fuse_wheel: bool,
+    /// Fuse a degenerate match with the wheel increment (§8.9) instead of replacing it by the
+    /// wheel increment. Default true: a degenerate match (a corridor) still measures the
+    /// rotation and the translation across the weak direction, far better than the wheels
+    /// (its covariance is at least [`WlsmConfig::degenerate_sigma_m`]² along the weak
+    /// direction, so there the fused increment is the wheel's). False: the plain
+    /// fallback, which hands the wheels' heading error to the chain at every corridor.
+    pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
     pub min_overlap: f64,
@@ -140,12 +173,51 @@ pub struct AltOdomConfig {
     /// RMS angular acceleration (rad/s²), for the same term in rotation. Default 0.15 rad/s²:
     /// 0.003 rad (0.17°) at 5 Hz.
     pub bridge_accel_rad_s2: f64,
+    /// Largest distance between a match's increment since the previous scan and the guessed
+    /// one (wheel odometry, or the constant velocity lidar-only) for a usable match (m); a match
+    /// beyond it is treated as failed. Default 0.05 m: the matcher starts from a 0.5 m gate and
+    /// can converge, with a covariance of millimetres, to a false minimum along a repetitive
+    /// structure; in the simulator's `poor-odometry-loop` matches slid 7 cm per scan along a
+    /// wall and once 30 cm while turning in place, and with keyframes such a match is kept until
+    /// the next keyframe (the pipeline's NEES rose from 5 to 500 on one seed; 0.1 m still let
+    /// the 7 cm slides through). Wheels do not slip 5 cm in one scan period, and a constant
+    /// velocity is not off by 5 cm after one period without an acceleration above 1.25 m/s²
+    /// at 5 Hz (more at faster rates). Lidar-only it applies only after a good increment (a
+    /// fresh velocity), so that a real acceleration cannot lock it out. Unlike
+    /// [`AltOdomConfig::wheel_gate_probability`] it does not trust the wheels' covariance.
+    pub max_jump_m: f64,
+    /// Probability of the cross-check at a re-keying (dimensionless, in [0, 1); 0 disables
+    /// it): the scan's match with the old keyframe and its match with the new one must agree
+    /// under their covariances, at this χ²₃ quantile. Default 0.9999 (χ² 21.1): the matcher's
+    /// covariances are calibrated (NEES ≈ 3 in `wlsm_calibration`), so honest matches fail it
+    /// once in 10⁴, while a false minimum in a repetitive room fails it by far (seen in the
+    /// simulator's `poor-odometry-loop`: 7 cm off with a 2 mm standard deviation).
+    pub cross_check_probability: f64,
+    /// Distance from the keyframe beyond which a new keyframe is taken (m). Default 2 m, a
+    /// safeguard only: the guess of a match is the previous scan's pose relative to the
+    /// keyframe moved by one scan's motion, so it stays good at any distance, and what really
+    /// limits the distance, the change of viewpoint (occlusions, surfaces seen by one scan
+    /// only), is measured by [`AltOdomConfig::keyframe_min_overlap`]. Every keyframe link adds
+    /// one match's error (and any bias of the matcher) to the chain, so keyframes should live
+    /// as long as their matches are good; on the Intel log 0.5 m gave 2.4 keyframes per metre
+    /// and four times the heading drift (`docs/wlsm.md`). At 0 every scan is a keyframe: plain
+    /// scan-to-scan matching.
+    pub keyframe_translation_m: f64,
+    /// Rotation from the keyframe beyond which the matched scan becomes the next keyframe
+    /// (rad). Default 0.35 rad (20°): a 180° field of view then still shares ≥ 89 % of its
+    /// bearings with the keyframe's.
+    pub keyframe_rotation_rad: f64,
+    /// Smallest ratio of pairs to valid current points for keeping the keyframe
+    /// (dimensionless). Default 0.6, twice [`AltOdomConfig::min_overlap`]: the keyframe is
+    /// replaced while its matches are still good, long before they become unusable.
+    pub keyframe_min_overlap: f64,
 }
 
 impl Default for AltOdomConfig {
     fn default() -> Self {
         AltOdomConfig {
             fuse_wheel: false,
+            fuse_degenerate: true,
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
             wheel_gate_probability: 0.0,
@@ -156,6 +228,11 @@ impl Default for AltOdomConfig {
             prior_sigma_rad: 0.35,
             bridge_accel_m_s2: 0.1,
             bridge_accel_rad_s2: 0.15,
+            max_jump_m: 0.05,
+            cross_check_probability: 0.9999,
+            keyframe_translation_m: 2.0,
+            keyframe_rotation_rad: 0.35,
+            keyframe_min_overlap: 0.6,
         }
     }
 }
@@ -172,6 +249,12 @@ impl AltOdomConfig {
                 "must be in [0, 1)",
             ));
         }
+        if !(self.cross_check_probability >= 0.0 && self.cross_check_probability < 1.0) {
+            return Err(ConfigError::new(
+                "altodom.cross_check_probability",
+                "must be in [0, 1)",
+            ));
+        }
         if !(self.max_mean_chi2.is_finite() && self.max_mean_chi2 > 0.0) {
             return Err(ConfigError::new(
                 "altodom.max_mean_chi2",
@@ -183,14 +266,28 @@ impl AltOdomConfig {
             (self.prior_sigma_rad, "altodom.prior_sigma_rad"),
             (self.deskew_max_speed_m_s, "altodom.deskew_max_speed_m_s"),
             (self.deskew_max_rate_rad_s, "altodom.deskew_max_rate_rad_s"),
+            (self.max_jump_m, "altodom.max_jump_m"),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ConfigError::new(name, "must be finite and > 0"));
             }
         }
+        if !(self.keyframe_min_overlap.is_finite()
+            && (0.0..=1.0).contains(&self.keyframe_min_overlap))
+        {
+            return Err(ConfigError::new(
+                "altodom.keyframe_min_overlap",
+                "must be in [0, 1]",
+            ));
+        }
         for (v, name) in [
             (self.bridge_accel_m_s2, "altodom.bridge_accel_m_s2"),
             (self.bridge_accel_rad_s2, "altodom.bridge_accel_rad_s2"),
+            (
+                self.keyframe_translation_m,
+                "altodom.keyframe_translation_m",
+            ),
+            (self.keyframe_rotation_rad, "altodom.keyframe_rotation_rad"),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::new(name, "must be finite and ≥ 0"));
@@ -271,7 +368,10 @@ pub struct Interval {
 pub struct StepReport {
     /// Source of the increment this scan closed; `None` for a feature scan or the first scan.
     pub source: Option<IncrementSource>,
-    /// The increment (pose, additive covariance in the previous matching scan's frame).
+    /// The increment since the previous matching scan (pose, additive covariance in that
+    /// scan's frame). For a match, the difference of two keyframe-relative poses, with their
+    /// covariances compounded as if independent (conservative: they share the keyframe's
+    /// noise); for a fallback, the fallback increment and its covariance.
     pub increment: Option<(Pose2, Matrix3<f64>)>,
     /// The match, when one was attempted and succeeded (its diagnostics).
     pub matched: Option<Match>,
@@ -279,6 +379,8 @@ pub struct StepReport {
     pub match_error: Option<MatchError>,
     /// An interval completed by this scan (the bridge over a feature scan).
     pub interval: Option<Interval>,
+    /// This scan became the keyframe (the reference of the following matches).
+    pub new_keyframe: bool,
 }
 
 /// A wheel increment accumulated over several scans (additive covariance in its start frame).
@@ -341,13 +443,17 @@ impl Chain {
         }
     }
 
-    /// Appends an increment with additive covariance `sigma` in the chain's end frame.
-    fn push(&mut self, x: &Pose2, sigma: &Matrix3<f64>, source: IncrementSource) {
+    /// Appends a link with additive covariance `sigma` in the chain's end frame.
+    fn push(&mut self, x: &Pose2, sigma: &Matrix3<f64>) {
         let q = additive_to_differential(x.phi, sigma);
         let (pose, mut cov) = compound_differential(&self.pose, &self.cov_d, x, &q);
         symmetrize3(&mut cov);
         self.pose = pose;
         self.cov_d = cov;
+    }
+
+    /// Counts a scan's increment, by source, in the interval.
+    fn count(&mut self, source: IncrementSource) {
         self.increments += 1;
         self.counts[source as usize] += 1;
     }
@@ -393,24 +499,62 @@ pub fn fuse(
     (x.is_finite() && q.iter().all(|v| v.is_finite())).then_some((x, q))
 }
 
-/// The alternative odometry: a WLSM matcher, the reference scan, and the interval being built.
+/// One match of a scan with the keyframe, classified.
+#[derive(Debug, Clone, Copy)]
+struct Attempt {
+    /// Pose of the scan in the keyframe's frame (m, m, rad).
+    pose: Pose2,
+    /// Its additive covariance in the keyframe's frame (m², m·rad, rad²).
+    cov: Matrix3<f64>,
+    source: IncrementSource,
+    /// Pairs per valid current point (dimensionless); 1 without a match.
+    overlap: f64,
+    degenerate: bool,
+    matched: Option<Match>,
+    error: Option<MatchError>,
+}
+
+/// The alternative odometry: a WLSM matcher, the keyframe it holds as reference, and the
+/// interval being built.
 #[derive(Debug, Clone)]
 pub struct AltOdometry {
     config: AltOdomConfig,
     matcher: Matcher,
+    /// From the interval's anchor (the last feature scan) to the keyframe.
     chain: Chain,
-    /// Time stamp of the reference (the last matching scan), when there is one.
-    reference_stamp: Option<f64>,
+    /// A keyframe is set in the matcher.
+    has_keyframe: bool,
+    /// Pose of the last matching scan in the keyframe's frame, and its additive covariance
+    /// there (m², m·rad, rad²): one match, not a chain.
+    rel: Pose2,
+    rel_cov: Matrix3<f64>,
+    /// Time stamp of the last matching scan (s).
+    prev_stamp: f64,
     last_stamp: Option<f64>,
     /// The first scan seen was a feature scan and no matching scan followed yet.
     anchored_at_feature: bool,
     pending: Option<Pending>,
-    /// Wheel odometry since the reference (or since the pending feature scan).
+    /// Wheel odometry since the last matching scan (or since the pending feature scan).
     wheel: Wheel,
     /// Velocity of the last good increment, as a twist per second.
     velocity: Option<Vector3<f64>>,
-    /// Pose of the reference scan in the frame of the first scan (dead reckoning).
-    pose: Pose2,
+    /// The last increment was a match (the velocity is current).
+    velocity_fresh: bool,
+    /// Pose of the keyframe in the frame of the first scan (dead reckoning).
+    keyframe_pose: Pose2,
+    /// Keyframes taken so far (count).
+    keyframes: u64,
+    /// Of which re-keyed to the previous scan (count).
+    rekeyed: u64,
+    /// Re-keyings whose two matches disagreed (count).
+    disagreements: u64,
+    /// χ²₃ quantile of the re-keying cross-check (∞ when disabled).
+    cross_gate: f64,
+    /// A copy of the last matching scan (capacity fixed at construction), its motion-correction
+    /// twist, and whether it is the keyframe.
+    prev_scan: Scan,
+    prev_twist: Vector3<f64>,
+    prev_is_keyframe: bool,
     /// χ²₃ quantile of the wheel consistency gate (∞ when disabled).
     wheel_gate: f64,
 }
@@ -427,13 +571,28 @@ impl AltOdometry {
             config,
             matcher: Matcher::new(wlsm, capacity)?,
             chain: Chain::new(0.0),
-            reference_stamp: None,
+            has_keyframe: false,
+            rel: Pose2::IDENTITY,
+            rel_cov: Matrix3::zeros(),
+            prev_stamp: 0.0,
             last_stamp: None,
             anchored_at_feature: false,
             pending: None,
             wheel: Wheel::NONE,
             velocity: None,
-            pose: Pose2::IDENTITY,
+            velocity_fresh: false,
+            keyframe_pose: Pose2::IDENTITY,
+            keyframes: 0,
+            rekeyed: 0,
+            disagreements: 0,
+            cross_gate: if config.cross_check_probability > 0.0 {
+                crate::chi2::chi2_quantile(config.cross_check_probability, 3)
+            } else {
+                f64::INFINITY
+            },
+            prev_scan: Scan::with_capacity(capacity),
+            prev_twist: Vector3::zeros(),
+            prev_is_keyframe: true,
             wheel_gate: if config.wheel_gate_probability > 0.0 {
                 crate::chi2::chi2_quantile(config.wheel_gate_probability, 3)
             } else {
@@ -454,12 +613,28 @@ impl AltOdometry {
 
     /// Dead-reckoned pose of the last matching scan in the frame of the first scan (m, m, rad).
     pub fn pose(&self) -> Pose2 {
-        self.pose
+        self.keyframe_pose.compose(&self.rel)
+    }
+
+    /// Keyframes taken so far (count); with every scan a keyframe, the matching scans.
+    pub fn keyframes(&self) -> u64 {
+        self.keyframes
+    }
+
+    /// Keyframes that were the previous scan, taken when a match went out of the keyframe
+    /// criteria (count).
+    pub fn rekeyed(&self) -> u64 {
+        self.rekeyed
+    }
+
+    /// Re-keyings whose two matches of the scan disagreed, one being a false minimum (count).
+    pub fn disagreements(&self) -> u64 {
+        self.disagreements
     }
 
     /// Beam times relative to the scan stamp (s), to correct the scans for the robot's motion
     /// during the sweep ([`Matcher::set_beam_times`]); the velocity used is the guess's (for the
-    /// scan being matched) and the accepted increment's (for the scan as the next reference).
+    /// scan being matched) and the accepted increment's (for the scan as the next keyframe).
     pub fn set_beam_times(&mut self, offsets: &[f64]) -> Result<(), AltOdomError> {
         self.matcher
             .set_beam_times(offsets)
@@ -470,9 +645,14 @@ impl AltOdometry {
     }
 
     /// The displacement composed so far in the current interval, from its start to the last
-    /// matching scan, with its SPmodel differential covariance.
+    /// matching scan, with its SPmodel differential covariance: the chain to the keyframe
+    /// compounded with the last scan's pose relative to it.
     pub fn partial(&self) -> (Pose2, Matrix3<f64>) {
-        (self.chain.pose, self.chain.cov_d)
+        let q = additive_to_differential(self.rel.phi, &self.rel_cov);
+        let (pose, mut cov) =
+            compound_differential(&self.chain.pose, &self.chain.cov_d, &self.rel, &q);
+        symmetrize3(&mut cov);
+        (pose, cov)
     }
 
     /// Takes the next scan. `wheel` is the wheel-odometry increment from the previously pushed
@@ -507,13 +687,14 @@ impl AltOdometry {
             matched: None,
             match_error: None,
             interval: None,
+            new_keyframe: false,
         };
         if role == ScanRole::Feature {
             if self.pending.is_some() {
                 return Err(AltOdomError::ConsecutiveFeatureScans);
             }
             self.last_stamp = Some(stamp);
-            if self.reference_stamp.is_none() && self.chain.increments == 0 {
+            if !self.has_keyframe && self.chain.increments == 0 {
                 // The very first scan is a feature scan: it anchors the first interval.
                 self.chain = Chain::new(stamp);
                 self.anchored_at_feature = true;
@@ -533,24 +714,31 @@ impl AltOdometry {
 
         self.wheel.push(wheel);
         self.last_stamp = Some(stamp);
-        let Some(ref_stamp) = self.reference_stamp else {
-            // First matching scan: it becomes the reference.
+        if !self.has_keyframe {
+            // First matching scan: it becomes the keyframe.
             if self.anchored_at_feature {
                 // From the anchoring feature scan to here no match is allowed: wheel, or prior.
-                let (x, c, src) = self.fallback(0.0);
-                self.chain.push(&x, &c, src);
-                self.pose = self.pose.compose(&x);
+                let w = self.wheel;
+                let (x, c, src) = self.fallback_with(&w, 0.0);
+                self.chain.push(&x, &c);
+                self.chain.count(src);
+                self.keyframe_pose = self.keyframe_pose.compose(&x);
                 report.source = Some(src);
                 report.increment = Some((x, c));
             } else {
                 self.chain = Chain::new(stamp);
             }
-            self.set_reference(scan, stamp)?;
+            self.prev_stamp = stamp;
+            self.prev_scan.copy_from(scan);
+            self.prev_twist = Vector3::zeros();
+            self.prev_is_keyframe = true;
+            self.set_keyframe(scan, &Vector3::zeros())?;
+            report.new_keyframe = true;
             return Ok(report);
         };
 
-        let dt = stamp - ref_stamp;
-        // The wheel increment over the whole step (across a pending feature scan, too).
+        let dt = stamp - self.prev_stamp;
+        // The wheel increment since the last matching scan (across a pending feature scan, too).
         let total_wheel = match &self.pending {
             Some(p) if p.before.present && self.wheel.present => {
                 let (pose, cov) = compound(
@@ -568,115 +756,279 @@ impl AltOdometry {
             Some(_) => Wheel::NONE,
             None => self.wheel,
         };
-        let guess = if total_wheel.present {
+        let step_guess = if total_wheel.present {
             total_wheel.pose
         } else {
             self.lidar_guess(dt)
         };
-        let twist = self.twist(&guess, dt);
-        let result = self.matcher.match_to_reference_moving(scan, &guess, &twist);
-        let (x, sigma, src) = match result {
+        let twist = self.twist(&step_guess, dt);
+        let mut attempt = self.attempt(scan, &total_wheel, &step_guess, &twist, dt);
+        if self.needs_keyframe(&attempt) && !self.prev_is_keyframe {
+            // The match to the keyframe is out of its criteria: the previous scan, which was
+            // still within them, becomes the keyframe (its pose relative to the old one is
+            // that good match), and this scan is matched to it afresh. Matching this scan
+            // would otherwise bake its own, worse match into the chain.
+            let wheel_since_prev = self.wheel;
+            let (old_rel, old_cov) = (self.rel, self.rel_cov);
+            let first = attempt;
+            self.chain.push(&self.rel, &self.rel_cov);
+            self.keyframe_pose = self.keyframe_pose.compose(&self.rel);
+            let prev_twist = self.prev_twist;
+            let prev = std::mem::replace(&mut self.prev_scan, Scan::with_capacity(0));
+            let set = self.set_keyframe(&prev, &prev_twist);
+            self.prev_scan = prev;
+            set?;
+            // set_keyframe forgot the wheel since the previous scan; it is still needed.
+            self.wheel = wheel_since_prev;
+            self.rekeyed += 1;
+            attempt = self.attempt(scan, &total_wheel, &step_guess, &twist, dt);
+            self.cross_check(&first, &mut attempt, &old_rel, &old_cov, &step_guess);
+        }
+        report.matched = attempt.matched;
+        report.match_error = attempt.error;
+        let (k, sk, src) = (attempt.pose, attempt.cov, attempt.source);
+        // The increment since the last matching scan.
+        let step = self.rel.between(&k);
+        let matched = matches!(src, IncrementSource::Wlsm | IncrementSource::Fused);
+        if matched && dt > 0.0 {
+            self.velocity = Some(se2_log(&step) / dt);
+        }
+        self.velocity_fresh = matched;
+        let step_twist = self.twist(&step, dt);
+        report.source = Some(src);
+        report.increment = Some(if matched {
+            // Both ends relative to the keyframe, taken as independent (conservative: they
+            // share the keyframe's noise).
+            let inv = self.rel.inverse();
+            compound(&inv, &inverse_covariance(&self.rel, &self.rel_cov), &k, &sk)
+        } else {
+            let (x, c, _) = self.fallback_with(&total_wheel, dt);
+            (x, c)
+        });
+
+        if let Some(p) = self.pending.take() {
+            // The bridge over the feature scan (module docs): its pose in the keyframe's frame.
+            let (kf, ckf) =
+                if src == IncrementSource::Wheel && p.before.present && self.wheel.present {
+                    compound(&self.rel, &self.rel_cov, &p.before.pose, &p.before.cov)
+                } else {
+                    let tau = if dt > 0.0 {
+                        ((p.stamp - self.prev_stamp) / dt).clamp(0.0, 1.0)
+                    } else {
+                        0.5
+                    };
+                    let a = interpolate(&step, tau);
+                    // a t_a t_b / 2 with t_a = τ dt, t_b = (1 − τ) dt.
+                    let kk = 0.5 * tau * (1.0 - tau) * dt * dt;
+                    let st = kk * self.config.bridge_accel_m_s2;
+                    let sr = kk * self.config.bridge_accel_rad_s2;
+                    let bridge = Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr));
+                    // Between the two ends' covariances; the bridge term is isotropic in
+                    // translation, so it needs no rotation.
+                    (
+                        self.rel.compose(&a),
+                        self.rel_cov * (1.0 - tau) + sk * tau + bridge,
+                    )
+                };
+            let mut closing = self.chain;
+            closing.push(&kf, &ckf);
+            closing.count(src);
+            report.interval = Some(closing.finish(p.stamp));
+            // The next interval starts at the feature scan: its first link is ⊖x_KF.
+            self.chain = Chain::new(p.stamp);
+            self.chain
+                .push(&kf.inverse(), &inverse_covariance(&kf, &ckf));
+        }
+        self.chain.count(src);
+
+        let switch = self.needs_keyframe(&attempt);
+        self.prev_stamp = stamp;
+        self.prev_scan.copy_from(scan);
+        self.prev_twist = step_twist;
+        self.prev_is_keyframe = switch;
+        if switch {
+            self.chain.push(&k, &sk);
+            self.keyframe_pose = self.keyframe_pose.compose(&k);
+            self.set_keyframe(scan, &step_twist)?;
+            report.new_keyframe = true;
+        } else {
+            self.rel = k;
+            self.rel_cov = sk;
+            self.wheel = Wheel::NONE;
+            self.wheel.present = true;
+        }
+        Ok(report)
+    }
+
+    /// Matches `scan` with the keyframe, from the guess `rel ⊕ step_guess`, and classifies the
+    /// result: its pose in the keyframe's frame, the additive covariance there, the source.
+    fn attempt(
+        &mut self,
+        scan: &Scan,
+        total_wheel: &Wheel,
+        step_guess: &Pose2,
+        twist: &Vector3<f64>,
+        dt: f64,
+    ) -> Attempt {
+        let guess = self.rel.compose(step_guess);
+        let result = self.matcher.match_to_reference_moving(scan, &guess, twist);
+        let mut out = Attempt {
+            pose: Pose2::IDENTITY,
+            cov: Matrix3::zeros(),
+            source: IncrementSource::Prior,
+            overlap: 1.0,
+            degenerate: false,
+            matched: None,
+            error: None,
+        };
+        let (k, sk, src) = match result {
             Ok(m) => {
-                report.matched = Some(m);
+                out.matched = Some(m);
+                out.degenerate = m.degenerate;
+                out.overlap = m.pairs as f64 / (m.current_points.max(1)) as f64;
                 let usable = m.converged
-                    && (m.pairs as f64) >= self.config.min_overlap * m.current_points as f64
+                    && out.overlap >= self.config.min_overlap
                     && m.mean_chi2 <= self.config.max_mean_chi2
-                    && (!total_wheel.present || self.agrees(&m, &total_wheel));
+                    && (!total_wheel.present || self.agrees(&m, total_wheel))
+                    && self.plausible_jump(&m, total_wheel, step_guess);
                 if !usable {
-                    self.fallback_with(&total_wheel, dt)
-                } else if total_wheel.present && self.config.fuse_wheel {
-                    match fuse(
+                    self.fallback_relative(total_wheel, dt)
+                } else if total_wheel.present
+                    && (self.config.fuse_wheel || (m.degenerate && self.config.fuse_degenerate))
+                {
+                    // The wheel's prediction of this scan in the keyframe's frame, treated as
+                    // independent of the match (it shares the previous match's error: the
+                    // fusion is then slightly over-confident, unless the previous scan is the
+                    // keyframe, as it is after any fused increment).
+                    let (wp, wc) = compound(
+                        &self.rel,
+                        &self.rel_cov,
                         &total_wheel.pose,
                         &total_wheel.cov,
-                        &m.displacement,
-                        &m.covariance,
-                    ) {
+                    );
+                    match fuse(&wp, &wc, &m.displacement, &m.covariance) {
                         Some((x, c)) => (x, c, IncrementSource::Fused),
                         None => (m.displacement, m.covariance, IncrementSource::Wlsm),
                     }
                 } else if m.degenerate && total_wheel.present {
-                    (total_wheel.pose, total_wheel.cov, IncrementSource::Wheel)
+                    let (p, c) = compound(
+                        &self.rel,
+                        &self.rel_cov,
+                        &total_wheel.pose,
+                        &total_wheel.cov,
+                    );
+                    (p, c, IncrementSource::Wheel)
                 } else {
                     (m.displacement, m.covariance, IncrementSource::Wlsm)
                 }
             }
             Err(e) => {
-                report.match_error = Some(e);
-                self.fallback_with(&total_wheel, dt)
+                out.error = Some(e);
+                self.fallback_relative(total_wheel, dt)
             }
         };
-        if matches!(src, IncrementSource::Wlsm | IncrementSource::Fused) && dt > 0.0 {
-            self.velocity = Some(se2_log(&x) / dt);
-        }
-        let twist = self.twist(&x, dt);
-        report.source = Some(src);
-        report.increment = Some((x, sigma));
-        self.pose = self.pose.compose(&x);
-
-        if let Some(p) = self.pending.take() {
-            // The bridge over the feature scan (module docs).
-            let (a, ca, b, cb) =
-                if src == IncrementSource::Wheel && p.before.present && self.wheel.present {
-                    (p.before.pose, p.before.cov, self.wheel.pose, self.wheel.cov)
-                } else {
-                    let tau = if dt > 0.0 {
-                        ((p.stamp - ref_stamp) / dt).clamp(0.0, 1.0)
-                    } else {
-                        0.5
-                    };
-                    let a = interpolate(&x, tau);
-                    let b = a.between(&x);
-                    // a t_a t_b / 2 with t_a = τ dt, t_b = (1 − τ) dt.
-                    let k = 0.5 * tau * (1.0 - tau) * dt * dt;
-                    let st = k * self.config.bridge_accel_m_s2;
-                    let sr = k * self.config.bridge_accel_rad_s2;
-                    let bridge = Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr));
-                    let r = rot3(-a.phi);
-                    (
-                        a,
-                        sigma * tau + bridge,
-                        b,
-                        r * sigma * (1.0 - tau) * r.transpose() + bridge,
-                    )
-                };
-            self.chain.push(&a, &ca, src);
-            report.interval = Some(self.chain.finish(p.stamp));
-            self.chain = Chain::new(p.stamp);
-            self.chain.push(&b, &cb, src);
-        } else {
-            self.chain.push(&x, &sigma, src);
-        }
-        self.set_reference_moving(scan, stamp, &twist)?;
-        Ok(report)
+        out.pose = k;
+        out.cov = sk;
+        out.source = src;
+        out
     }
 
-    fn set_reference(&mut self, scan: &Scan, stamp: f64) -> Result<(), AltOdomError> {
-        self.set_reference_moving(scan, stamp, &Vector3::zeros())
+    /// Whether the scan of `attempt` must become the keyframe: after any increment that is not
+    /// one plain, well-constrained match (a fallback, a fused or a degenerate match carry the
+    /// wheel's or the guess's error along some direction, and the next matches would re-use it
+    /// as if measured), or when it is too far from the keyframe or overlaps it too little.
+    fn needs_keyframe(&self, attempt: &Attempt) -> bool {
+        attempt.source != IncrementSource::Wlsm
+            || attempt.degenerate
+            || attempt.pose.translation().norm() > self.config.keyframe_translation_m
+            || attempt.pose.phi.abs() > self.config.keyframe_rotation_rad
+            || attempt.overlap < self.config.keyframe_min_overlap
     }
 
-    fn set_reference_moving(
-        &mut self,
-        scan: &Scan,
-        stamp: f64,
-        twist: &Vector3<f64>,
-    ) -> Result<(), AltOdomError> {
+    /// Makes `scan` the keyframe (the matcher's reference).
+    fn set_keyframe(&mut self, scan: &Scan, twist: &Vector3<f64>) -> Result<(), AltOdomError> {
         self.anchored_at_feature = false;
         self.wheel = Wheel::NONE;
         self.wheel.present = true;
+        self.rel = Pose2::IDENTITY;
+        self.rel_cov = Matrix3::zeros();
+        self.has_keyframe = true;
+        self.keyframes += 1;
         match self.matcher.set_reference_moving(scan, twist) {
-            Ok(()) => {
-                self.reference_stamp = Some(stamp);
-                Ok(())
-            }
+            Ok(()) => Ok(()),
             Err(MatchError::TooManyBeams { got, capacity }) => {
                 Err(AltOdomError::TooManyBeams { got, capacity })
             }
-            // Other errors cannot happen in set_reference; a bad reference then fails its match.
-            Err(_) => {
-                self.reference_stamp = Some(stamp);
-                Ok(())
-            }
+            // Other errors cannot happen in set_reference; a bad keyframe then fails its
+            // match, and the next scan replaces it.
+            Err(_) => Ok(()),
         }
+    }
+
+    /// After a re-keying, the scan has two estimates: `first`, its match with the old keyframe
+    /// (usable, but out of the keyframe criteria), and `second`, its match with the previous
+    /// scan (the new keyframe, at `old_rel` with covariance `old_cov` in the old one's frame).
+    /// Both are calibrated matches of the same scan, so they must agree within their
+    /// covariances (χ²₃ at [`AltOdomConfig::cross_check_probability`]); when they do not, one is
+    /// a false minimum (a repetitive room), and the one whose increment is nearer the guessed
+    /// one is kept. A false minimum would otherwise become a keyframe and stay in the chain.
+    fn cross_check(
+        &mut self,
+        first: &Attempt,
+        second: &mut Attempt,
+        old_rel: &Pose2,
+        old_cov: &Matrix3<f64>,
+        step_guess: &Pose2,
+    ) {
+        let usable = |a: &Attempt| a.source == IncrementSource::Wlsm && !a.degenerate;
+        if !(usable(first) && usable(second)) || self.cross_gate.is_infinite() {
+            return;
+        }
+        let (via, via_cov) = compound(old_rel, old_cov, &second.pose, &second.cov);
+        let d = Vector3::new(
+            via.x - first.pose.x,
+            via.y - first.pose.y,
+            wrap_angle(via.phi - first.pose.phi),
+        );
+        let agree = match (via_cov + first.cov).try_inverse() {
+            Some(inv) => (d.transpose() * inv * d)[0] <= self.cross_gate,
+            None => true,
+        };
+        if agree {
+            return;
+        }
+        self.disagreements += 1;
+        let guess = old_rel.compose(step_guess);
+        let miss = |p: &Pose2| (p.translation() - guess.translation()).norm();
+        if miss(&first.pose) < miss(&via) {
+            // The old keyframe's match, moved into the new keyframe's frame.
+            let inv = old_rel.inverse();
+            let (pose, cov) = compound(
+                &inv,
+                &inverse_covariance(old_rel, old_cov),
+                &first.pose,
+                &first.cov,
+            );
+            second.pose = pose;
+            second.cov = cov;
+            second.matched = first.matched;
+            second.overlap = first.overlap;
+        }
+    }
+
+    /// The jump gate ([`AltOdomConfig::max_jump_m`]): the match's increment since the previous
+    /// scan must lie within `max_jump_m` of the guessed increment, when the guess is a
+    /// prediction (wheel odometry, or a constant velocity already estimated).
+    fn plausible_jump(&self, m: &Match, wheel: &Wheel, step_guess: &Pose2) -> bool {
+        let predicted = wheel.present
+            || (self.config.lidar_only_guess == LidarOnlyGuess::ConstantVelocity
+                && self.velocity.is_some()
+                && self.velocity_fresh);
+        if !predicted {
+            return true;
+        }
+        let step = self.rel.between(&m.displacement);
+        (step.translation() - step_guess.translation()).norm() <= self.config.max_jump_m
     }
 
     /// The consistency gate between a match and the wheel increment.
@@ -684,12 +1036,15 @@ impl AltOdometry {
         if self.wheel_gate.is_infinite() {
             return true;
         }
+        let step = self.rel.between(&m.displacement);
         let d = Vector3::new(
-            m.displacement.x - wheel.pose.x,
-            m.displacement.y - wheel.pose.y,
-            wrap_angle(m.displacement.phi - wheel.pose.phi),
+            step.x - wheel.pose.x,
+            step.y - wheel.pose.y,
+            wrap_angle(step.phi - wheel.pose.phi),
         );
-        match (m.covariance + wheel.cov).try_inverse() {
+        let sigma = inverse_covariance(&self.rel, &self.rel_cov);
+        let (_, c) = compound(&self.rel.inverse(), &sigma, &m.displacement, &m.covariance);
+        match (c + wheel.cov).try_inverse() {
             Some(inv) => (d.transpose() * inv * d)[0] <= self.wheel_gate,
             None => true,
         }
@@ -722,17 +1077,20 @@ impl AltOdometry {
         Matrix3::from_diagonal(&Vector3::new(t * t, t * t, r * r))
     }
 
-    fn fallback(&self, dt: f64) -> (Pose2, Matrix3<f64>, IncrementSource) {
-        let w = self.wheel;
-        self.fallback_with(&w, dt)
-    }
-
+    /// The fallback increment since the last matching scan: wheel, or the lidar-only prior.
     fn fallback_with(&self, wheel: &Wheel, dt: f64) -> (Pose2, Matrix3<f64>, IncrementSource) {
         if wheel.present {
             (wheel.pose, wheel.cov, IncrementSource::Wheel)
         } else {
             (self.lidar_guess(dt), self.prior(), IncrementSource::Prior)
         }
+    }
+
+    /// The fallback as a pose in the keyframe's frame.
+    fn fallback_relative(&self, wheel: &Wheel, dt: f64) -> (Pose2, Matrix3<f64>, IncrementSource) {
+        let (x, c, src) = self.fallback_with(wheel, dt);
+        let (p, cp) = compound(&self.rel, &self.rel_cov, &x, &c);
+        (p, cp, src)
     }
 }
 
