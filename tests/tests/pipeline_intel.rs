@@ -57,8 +57,8 @@ fn run_intel() -> Option<(RelationsReport, usize)> {
 }
 
 #[test]
-#[ignore = "heavy, and not met: measured 1.191 ± 1.614 m, 5.08 ± 7.00° over 2984 relations \
-            (RBPF about 0.070 m; graph mapping 0.031 ± 0.026 m)"]
+#[ignore = "heavy, and not met: measured 0.825 ± 1.176 m, 2.58 ± 3.67° over 2984 relations \
+            (the alternative odometry alone 0.308 m; RBPF about 0.070 m; graph mapping 0.031 m)"]
 fn intel_full_slam_beats_rbpf() {
     let Some((r, map)) = run_intel() else { return };
     eprintln!(

@@ -89,9 +89,9 @@ fn the_paper_system_stays_consistent_where_the_baseline_does_not() {
         100.0 * inside
     );
     // A consistent 3-dof estimate has mean NEES 3 and 1% of its steps above the 99% bound. As
-    // measured (6 seeds): the paper's system 2.93 (3.2% above; 2.68 on seeds 7–12), with the
-    // EKF's prediction-fault test; 5.07 without it, one run in six frozen on a WLSM jump of a
-    // few centimetres (docs/ekf.md). The baseline diverges (1.5e4).
+    // measured (6 seeds): the paper's system 3.56 (2.0% above, the 6-run average inside its
+    // bounds at 92.5% of the steps) with the EKF's prediction-fault test, 5.08 without it
+    // (docs/ekf.md). The baseline diverges (1.5e4).
     assert!(
         b_nees > 10.0 * p_nees,
         "the baseline diverges under poor odometry"

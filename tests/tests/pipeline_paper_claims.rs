@@ -131,14 +131,25 @@ fn same_input_same_bits() {
 #[test]
 fn the_grid_keeps_walking_people_out_of_scan_matching() {
     // People walking along the corridor would drag the matched translation with them; the
-    // free-space veto leaves their returns out of WLSM.
-    let with_veto = run("corridor-people", 1, PipelineConfig::paper());
+    // free-space veto leaves their returns out of WLSM. The EKF's prediction-fault test (not in
+    // the paper) re-localises the robot after such a drag (without the veto: 0.006 m with the
+    // test, against 0.013 m with the veto), so it is off in both runs: this test is about
+    // the scan matching.
+    let paper_ekf = PipelineConfig {
+        ekf: fsg_core::ekf::EkfConfig {
+            fault_sigma_m: 0.0,
+            fault_sigma_rad: 0.0,
+            ..PipelineConfig::paper().ekf
+        },
+        ..PipelineConfig::paper()
+    };
+    let with_veto = run("corridor-people", 1, paper_ekf.clone());
     let without = run(
         "corridor-people",
         1,
         PipelineConfig {
             free_space_veto: 2.0,
-            ..PipelineConfig::paper()
+            ..paper_ekf
         },
     );
     eprintln!(

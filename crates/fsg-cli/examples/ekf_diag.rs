@@ -56,6 +56,12 @@ fn main() {
     if let Some(v) = env_f("MINPTS") {
         config.ekf.augment_min_points = v as usize;
     }
+    if let Some(v) = env_f("FM") {
+        config.ekf.fault_sigma_m = v;
+    }
+    if let Some(v) = env_f("FR") {
+        config.ekf.fault_sigma_rad = v;
+    }
     let lidar_only = env_f("LIDAR").is_some();
     let verbose = env_f("VERBOSE").is_some();
     let mut p = Pipeline::new(config).unwrap();

@@ -125,7 +125,10 @@ pub struct EkfConfig {
     /// turn on the spot, a corridor) against a claimed σ of millimetres; this is what drove its
     /// pose NEES. Default 0.05 m with 0.02 rad: measured on that scenario, seeds 1–6 (mean
     /// pose NEES 5.07 → 2.93) and confirmed on seeds 7–12 (29.1 → 2.68, RMS error 17 → 5 mm);
-    /// 0.1 m with 0.03 rad let one wrong pairing through in 6 runs.
+    /// 0.1 m with 0.03 rad let one wrong pairing through in 6 runs. With the keyframe
+    /// alternative odometry and its jump gate (which remove most of those jumps upstream) the
+    /// test still brings the NEES from 5.08 to 3.56, and Intel from 1.40 m to 0.83 m; on
+    /// `corridor-people` it costs 3 mm of RMS error (0.007 → 0.010 m, seeds 1–3).
     pub fault_sigma_m: f64,
     /// Standard deviation σ_rad (rad) of the heading of a prediction fault (see
     /// [`Self::fault_sigma_m`]).
