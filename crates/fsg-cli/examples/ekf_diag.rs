@@ -69,6 +69,7 @@ fn main() {
     let (mut nobs, mut nic, mut nmatch, mut namb, mut nsteps, mut nis, mut nisdof) =
         (0usize, 0usize, 0usize, 0usize, 0usize, 0.0, 0usize);
     let mut with_cand = 0usize;
+    let mut corr: Vec<(f64, f64, f64, u64)> = Vec::new();
     let mut fed = f64::NEG_INFINITY;
     for s in &scans {
         let odo = if lidar_only { None } else { s.odom };
@@ -93,6 +94,13 @@ fn main() {
                 .filter(|&i| a.candidate_count(i) > 0)
                 .count();
             with_cand += wc;
+            let c = u.robot_correction;
+            corr.push((
+                c.translation().norm(),
+                c.phi.abs(),
+                u.correction_d2,
+                st.index,
+            ));
             if verbose {
                 let c = p.ekf().map().robot_covariance();
                 println!(
@@ -122,6 +130,41 @@ fn main() {
                 .location
                 .transform_point(&nalgebra::Vector2::new(f.s_max, 0.0));
             writeln!(m, "{} {} {} {} {}", a.x, a.y, b.x, b.y, f.matches).unwrap();
+        }
+    }
+    {
+        let pct = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            let n = v.len();
+            format!(
+                "p50 {:.4} p90 {:.4} p99 {:.4} max {:.4}",
+                v[n / 2],
+                v[n * 9 / 10],
+                v[n * 99 / 100],
+                v[n - 1]
+            )
+        };
+        println!(
+            "correction m: {}",
+            pct(&mut corr.iter().map(|c| c.0).collect())
+        );
+        println!(
+            "correction rad: {}",
+            pct(&mut corr.iter().map(|c| c.1).collect())
+        );
+        println!(
+            "correction d2: {}",
+            pct(&mut corr.iter().map(|c| c.2).collect())
+        );
+        let above = corr.iter().filter(|c| c.2 > 11.345).count();
+        println!("correction d2 > chi2_3(0.99): {above} of {}", corr.len());
+        let mut big = corr.clone();
+        big.sort_by(|a, b| b.0.total_cmp(&a.0));
+        for c in big.iter().take(8) {
+            println!(
+                "  big correction at scan {}: {:.3} m {:.4} rad d2 {:.1}",
+                c.3, c.0, c.1, c.2
+            );
         }
     }
     let rel_path = log.with_file_name("intel.relations");

@@ -307,6 +307,13 @@ pub struct UpdateReport {
     pub nis: f64,
     /// Degrees of freedom of `nis` (`2 · matched`).
     pub nis_dof: usize,
+    /// The correction of the robot estimate by this update, `d̂_R` in the predicted robot frame
+    /// (m, m, rad); identity without pairings.
+    pub robot_correction: Pose2,
+    /// Squared Mahalanobis distance of that correction under the prior robot covariance
+    /// (including an accepted fault's noise), `d̂_Rᵀ P_RR⁻¹ d̂_R` (dimensionless; 0 without
+    /// pairings). Below χ²₃ for a correction the prior finds plausible.
+    pub correction_d2: f64,
     /// JCBB nodes explored.
     pub jcbb_nodes: u64,
     /// True when JCBB stopped on its node budget.
@@ -550,6 +557,7 @@ impl EkfSlam {
 
     fn update_checked(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
         let (saved, fault) = self.associate_with_fault_test(obs);
+        let prior = self.map.robot_covariance();
         self.pairs.clear();
         self.pair_obs.clear();
         let mut ic = 0;
@@ -647,6 +655,11 @@ impl EkfSlam {
             map_size: self.map.len(),
             nis: ju.nis,
             nis_dof: ju.dof,
+            robot_correction: ju.robot_correction,
+            correction_d2: prior.try_inverse().map_or(0.0, |inv| {
+                let d = ju.robot_correction.to_vector();
+                (d.transpose() * inv * d)[0]
+            }),
             jcbb_nodes: self.assoc.nodes(),
             jcbb_budget_exhausted: self.assoc.budget_exhausted(),
         })

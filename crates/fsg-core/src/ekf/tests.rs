@@ -833,6 +833,17 @@ fn prediction_fault_test_recovers_a_jump_of_the_prediction() {
         p.translation().norm() < 0.005 && p.phi.abs() < 0.002,
         "{p:?}"
     );
+    // The reported correction undoes the jump, and the widened prior finds it plausible.
+    let back = jump.compose(&r.robot_correction);
+    assert!(
+        back.translation().norm() < 0.005 && back.phi.abs() < 0.002,
+        "{back:?}"
+    );
+    assert!(
+        r.correction_d2 > 0.0 && r.correction_d2 < 11.345,
+        "{}",
+        r.correction_d2
+    );
     // The accepted fault noise stays in P: the pose covariance is the widened one, updated.
     let c = f.map().robot_covariance();
     assert!(c.iter().all(|v| v.is_finite()) && c[(0, 0)] > 0.0);

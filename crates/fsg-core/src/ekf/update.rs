@@ -118,6 +118,8 @@ pub struct JointUpdate {
     pub nis: f64,
     /// Its degrees of freedom `2p`.
     pub dof: usize,
+    /// The robot perturbation folded into the estimate, `d̂_R` (robot frame, m, m, rad).
+    pub robot_correction: Pose2,
 }
 
 /// The joint update with the pairings `pairs` (candidates of the chosen hypothesis), followed by
@@ -131,7 +133,11 @@ pub fn joint_update(
 ) -> Result<JointUpdate, UpdateFailure> {
     let p = pairs.len();
     if p == 0 {
-        return Ok(JointUpdate { nis: 0.0, dof: 0 });
+        return Ok(JointUpdate {
+            nis: 0.0,
+            dof: 0,
+            robot_correction: Pose2::IDENTITY,
+        });
     }
     let z = 2 * p;
     let zs = buf.zmax;
@@ -296,7 +302,11 @@ pub fn joint_update(
         f.s_min = a.min(b);
         f.s_max = a.max(b);
     }
-    Ok(JointUpdate { nis, dof: z })
+    Ok(JointUpdate {
+        nis,
+        dof: z,
+        robot_correction: d_r,
+    })
 }
 
 /// Copies the upper triangle of the leading n × n block onto the lower one, in cache tiles.
