@@ -62,6 +62,9 @@ fn main() {
     if let Some(v) = env_f("FR") {
         config.ekf.fault_sigma_rad = v;
     }
+    if let Some(v) = env_f("EXT") {
+        config.ekf.fault_must_extend = v != 0.0;
+    }
     let lidar_only = env_f("LIDAR").is_some();
     let verbose = env_f("VERBOSE").is_some();
     let mut p = Pipeline::new(config).unwrap();

@@ -602,6 +602,8 @@ config_class! {
         fault_sigma_rad: f64,
         /// Extra pairings the fault hypothesis needs to be accepted (count).
         fault_min_gain: usize,
+        /// Whether the fault hypothesis must keep every nominal pairing.
+        fault_must_extend: bool,
     }
 }
 

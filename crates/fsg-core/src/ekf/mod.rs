@@ -137,6 +137,12 @@ pub struct EkfConfig {
     /// jointly compatible under the widened prior, which is the real test. Default 1: with 2 the
     /// test missed the faults seen by only three or four segments (seeds 1–6 above: NEES 18).
     pub fault_min_gain: usize,
+    /// Whether the fault hypothesis must keep every pairing of the nominal association (and
+    /// add to them). A widened gate that moves an observation to another feature is the
+    /// aliasing of repeated structures (door jambs along a corridor), not a recovered
+    /// prediction. Default `false`: measured with it on, poor-odometry-loop NEES 3.56 → 4.54,
+    /// corridor-people RMS 0.010 → 0.008 m, Intel 0.83 → 1.27 m (docs/ekf.md).
+    pub fault_must_extend: bool,
 }
 
 impl Default for EkfConfig {
@@ -158,6 +164,7 @@ impl Default for EkfConfig {
             fault_sigma_m: 0.05,
             fault_sigma_rad: 0.02,
             fault_min_gain: 1,
+            fault_must_extend: false,
         }
     }
 }
@@ -331,6 +338,9 @@ pub struct EkfSlam {
     pair_obs: Vec<usize>,
     /// The observations of the current update with the model error added to `C_E`.
     obs: Vec<Segment>,
+    /// The nominal association's feature per observation (`usize::MAX`: unpaired), kept while
+    /// the fault hypothesis is tested.
+    nominal: Vec<usize>,
     ic_chi2: f64,
     jc_chi2: Chi2Table,
     steps: u64,
@@ -367,6 +377,7 @@ impl EkfSlam {
             pairs: Vec::with_capacity(config.max_observations),
             pair_obs: Vec::with_capacity(config.max_observations),
             obs: Vec::with_capacity(config.max_observations),
+            nominal: vec![usize::MAX; config.max_observations],
             ic_chi2,
             jc_chi2,
             steps: 0,
@@ -544,10 +555,21 @@ impl EkfSlam {
         if nominal + self.config.fault_min_gain > obs.len() {
             return (saved, false);
         }
+        for i in 0..obs.len() {
+            self.nominal[i] = self.assoc.paired_feature(i).unwrap_or(usize::MAX);
+        }
         let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(sm * sm, sm * sm, sr * sr));
         self.map.set_robot_covariance(&(saved + q));
         self.associate_unchecked(obs);
-        if self.assoc.pairings() >= nominal + self.config.fault_min_gain {
+        // The fault hypothesis must extend the nominal one: a widened gate that re-pairs an
+        // observation to another feature is aliasing (door jambs along a corridor), not a
+        // recovered prediction.
+        let extends = (0..obs.len()).all(|i| {
+            self.nominal[i] == usize::MAX || self.assoc.paired_feature(i) == Some(self.nominal[i])
+        });
+        if (!self.config.fault_must_extend || extends)
+            && self.assoc.pairings() >= nominal + self.config.fault_min_gain
+        {
             return (saved, true);
         }
         self.map.set_robot_covariance(&saved);
