@@ -330,7 +330,21 @@ class EkfConfig:
     """New features: 'off' or ('tentative', confirm_after, max_age) (EKF steps)."""
     augment_ambiguous: bool
     """Whether an ambiguous observation (IC-compatible, left unpaired) becomes a new feature."""
-    def __new__(cls, *, capacity: int = ..., max_observations: int = ..., ic_probability: float = ..., jc_probability: float = ..., overlap_tolerance_m: float = ..., max_relative_angle_rad: float = ..., max_candidates: int = ..., jcbb_node_budget: int = ..., validation: str | tuple[str, int, int] = ..., augment_ambiguous: bool = ...) -> EkfConfig: ...
+    observation_model_error_m: float
+    """Lateral model error at each endpoint of an observed segment, added to its covariance (m; 0 = the paper)."""
+    augment_min_length_m: float
+    """Shortest unmatched observation that is added to the map (m; 0 = the paper)."""
+    augment_min_points: int
+    """Fewest points of an unmatched observation that is added to the map (count)."""
+    fault_sigma_m: float
+    """Translation σ of the prediction-fault hypothesis (m; 0 with fault_sigma_rad = off)."""
+    fault_sigma_rad: float
+    """Heading σ of the prediction-fault hypothesis (rad)."""
+    fault_min_gain: int
+    """Extra pairings the fault hypothesis needs to be accepted (count)."""
+    fault_must_extend: bool
+    """Whether the fault hypothesis must keep every nominal pairing."""
+    def __new__(cls, *, capacity: int = ..., max_observations: int = ..., ic_probability: float = ..., jc_probability: float = ..., overlap_tolerance_m: float = ..., max_relative_angle_rad: float = ..., max_candidates: int = ..., jcbb_node_budget: int = ..., validation: str | tuple[str, int, int] = ..., augment_ambiguous: bool = ..., observation_model_error_m: float = ..., augment_min_length_m: float = ..., augment_min_points: int = ..., fault_sigma_m: float = ..., fault_sigma_rad: float = ..., fault_min_gain: int = ..., fault_must_extend: bool = ...) -> EkfConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...

@@ -589,6 +589,21 @@ config_class! {
         validation: FeatureValidation,
         /// Whether an ambiguous observation (IC-compatible, left unpaired) becomes a new feature.
         augment_ambiguous: bool,
+        /// Lateral model error at each endpoint of an observed segment, added to its
+        /// covariance (m; 0 = the paper).
+        observation_model_error_m: f64,
+        /// Shortest unmatched observation that is added to the map (m; 0 = the paper).
+        augment_min_length_m: f64,
+        /// Fewest points of an unmatched observation that is added to the map (count).
+        augment_min_points: usize,
+        /// Translation σ of the prediction-fault hypothesis (m; 0 with fault_sigma_rad = off).
+        fault_sigma_m: f64,
+        /// Heading σ of the prediction-fault hypothesis (rad).
+        fault_sigma_rad: f64,
+        /// Extra pairings the fault hypothesis needs to be accepted (count).
+        fault_min_gain: usize,
+        /// Whether the fault hypothesis must keep every nominal pairing.
+        fault_must_extend: bool,
     }
 }
 

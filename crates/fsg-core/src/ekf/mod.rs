@@ -84,6 +84,65 @@ pub struct EkfConfig {
     /// paper adds every unmatched observation, so `true` by default; `false` avoids the
     /// duplicate of a known wall that such an observation creates.
     pub augment_ambiguous: bool,
+    /// Standard deviation σ_m (m) of a lateral error at each endpoint of an observed segment
+    /// that does not average out over its points: wall roughness and non-planarity, the
+    /// scanner's systematic range error, motion during the sweep. **Not in the paper.** The
+    /// line fit (§7.3) treats the points as independent, so its covariance shrinks as 1/n and is
+    /// sub-millimetre for a 3 m wall; on the Intel log re-observations of one wall differ by
+    /// centimetres and tenths of a degree, D² of tens to hundreds. With independent errors
+    /// `e₁, e₂ ~ N(0, σ_m²)` at the abscissae `s_min`, `s_max` of E (ℓ = s_max − s_min),
+    /// `d_φ = (e₂ − e₁)/ℓ` and `d_y = (s_max e₁ − s_min e₂)/ℓ`, so `M diag(σ_m², σ_m²) Mᵀ`,
+    /// `M = [[s_max, −s_min], [−1, 1]]/ℓ`, is added to `C_E`: short segments get a large angular
+    /// uncertainty, long ones keep theirs small. Default 0, the paper's behaviour: on the
+    /// simulator (exact walls, the sensor model's noise) the update NIS per degree of freedom
+    /// is already 0.95 and 0.01 m makes it 0.14; on the Intel log 0.02 m brings the NIS of the
+    /// pairings to 0.96 per dof and the matching ratio from 0.12 to 0.69, but not the
+    /// trajectory (docs/ekf.md).
+    pub observation_model_error_m: f64,
+    /// Unmatched observations shorter than this (m) are not added to the map (they still update
+    /// it when paired with a feature). **Not in the paper**, whose maps come from a tidy office.
+    /// A short segment is mostly clutter (chair and table legs, boxes, people's legs the grid
+    /// has not rejected yet) whose direction is poorly defined, and every one added stays in
+    /// the state for good, costs O(n²) per update and is a wrong pairing waiting to happen.
+    /// Default 0, the paper's behaviour (on Intel the gate alone did not improve the
+    /// trajectory, docs/ekf.md).
+    pub augment_min_length_m: f64,
+    /// Unmatched observations with fewer points than this are not added to the map (as
+    /// [`Self::augment_min_length_m`], for sparse segments far from the sensor). Default 0, the
+    /// paper's behaviour.
+    pub augment_min_points: usize,
+    /// Prediction-fault test (**not in the paper**): standard deviation σ_m (m) of the
+    /// translation of a fault of the predicted displacement (a scan-matching increment
+    /// converged to a wrong minimum, a wheel slip); with [`Self::fault_sigma_rad`] σ_rad. Both
+    /// 0: no test. Otherwise each update also associates under the hypothesis "the prediction
+    /// carries the extra noise `Q_f = diag(σ_m², σ_m², σ_rad²)`" (in the robot frame, added
+    /// to `P_RR`); if that pairs at least
+    /// [`Self::fault_min_gain`] more observations jointly compatibly than the nominal
+    /// association, the fault is accepted: `Q_f` stays in `P` and the update uses the larger
+    /// hypothesis. Without it a jump of a few σ of the prediction puts every re-observed wall
+    /// outside its gate, the walls are duplicated and the error is frozen into the map. On the
+    /// simulator's `poor-odometry-loop` WLSM occasionally jumps 1–7 cm in one increment (a
+    /// turn on the spot, a corridor) against a claimed σ of millimetres; this is what drove its
+    /// pose NEES. Default 0.05 m with 0.02 rad: measured on that scenario, seeds 1–6 (mean
+    /// pose NEES 5.07 → 2.93) and confirmed on seeds 7–12 (29.1 → 2.68, RMS error 17 → 5 mm);
+    /// 0.1 m with 0.03 rad let one wrong pairing through in 6 runs. With the keyframe
+    /// alternative odometry and its jump gate (which remove most of those jumps upstream) the
+    /// test still brings the NEES from 5.08 to 3.56, and Intel from 1.40 m to 0.83 m; on
+    /// `corridor-people` it costs 3 mm of RMS error (0.007 → 0.010 m, seeds 1–3).
+    pub fault_sigma_m: f64,
+    /// Standard deviation σ_rad (rad) of the heading of a prediction fault (see
+    /// [`Self::fault_sigma_m`]).
+    pub fault_sigma_rad: f64,
+    /// Extra pairings (count, ≥ 1) the fault hypothesis needs to be accepted. It must also be
+    /// jointly compatible under the widened prior, which is the real test. Default 1: with 2 the
+    /// test missed the faults seen by only three or four segments (seeds 1–6 above: NEES 18).
+    pub fault_min_gain: usize,
+    /// Whether the fault hypothesis must keep every pairing of the nominal association (and
+    /// add to them). A widened gate that moves an observation to another feature is the
+    /// aliasing of repeated structures (door jambs along a corridor), not a recovered
+    /// prediction. Default `false`: measured with it on, poor-odometry-loop NEES 3.56 → 4.54,
+    /// corridor-people RMS 0.010 → 0.008 m, Intel 0.83 → 1.27 m (docs/ekf.md).
+    pub fault_must_extend: bool,
 }
 
 impl Default for EkfConfig {
@@ -99,6 +158,13 @@ impl Default for EkfConfig {
             jcbb_node_budget: 20_000,
             validation: FeatureValidation::Off,
             augment_ambiguous: true,
+            observation_model_error_m: 0.0,
+            augment_min_length_m: 0.0,
+            augment_min_points: 0,
+            fault_sigma_m: 0.05,
+            fault_sigma_rad: 0.02,
+            fault_min_gain: 1,
+            fault_must_extend: false,
         }
     }
 }
@@ -141,6 +207,29 @@ impl EkfConfig {
         }
         if self.jcbb_node_budget == 0 {
             return Err(ConfigError::new("ekf.jcbb_node_budget", "must be ≥ 1"));
+        }
+        if !(self.observation_model_error_m >= 0.0 && self.observation_model_error_m < 1.0) {
+            return Err(ConfigError::new(
+                "ekf.observation_model_error_m",
+                "must be in [0, 1) m",
+            ));
+        }
+        if !(self.augment_min_length_m >= 0.0 && self.augment_min_length_m.is_finite()) {
+            return Err(ConfigError::new(
+                "ekf.augment_min_length_m",
+                "must be finite and ≥ 0",
+            ));
+        }
+        for (v, name) in [
+            (self.fault_sigma_m, "ekf.fault_sigma_m"),
+            (self.fault_sigma_rad, "ekf.fault_sigma_rad"),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::new(name, "must be finite and ≥ 0"));
+            }
+        }
+        if self.fault_min_gain == 0 {
+            return Err(ConfigError::new("ekf.fault_min_gain", "must be ≥ 1"));
         }
         if let FeatureValidation::Tentative {
             confirm_after,
@@ -212,6 +301,11 @@ pub struct UpdateReport {
     pub added: usize,
     /// Unmatched observations not added because the map is full (capacity overflow).
     pub rejected_capacity: usize,
+    /// Unmatched observations not added because they are too short or have too few points
+    /// ([`EkfConfig::augment_min_length_m`], [`EkfConfig::augment_min_points`]).
+    pub too_weak: usize,
+    /// True when the prediction-fault hypothesis was accepted ([`EkfConfig::fault_sigma_m`]).
+    pub prediction_fault: bool,
     /// Tentative features removed by the validation policy.
     pub pruned: usize,
     /// Map size after the update.
@@ -220,6 +314,13 @@ pub struct UpdateReport {
     pub nis: f64,
     /// Degrees of freedom of `nis` (`2 · matched`).
     pub nis_dof: usize,
+    /// The correction of the robot estimate by this update, `d̂_R` in the predicted robot frame
+    /// (m, m, rad); identity without pairings.
+    pub robot_correction: Pose2,
+    /// Squared Mahalanobis distance of that correction under the prior robot covariance
+    /// (including an accepted fault's noise), `d̂_Rᵀ P_RR⁻¹ d̂_R` (dimensionless; 0 without
+    /// pairings). Below χ²₃ for a correction the prior finds plausible.
+    pub correction_d2: f64,
     /// JCBB nodes explored.
     pub jcbb_nodes: u64,
     /// True when JCBB stopped on its node budget.
@@ -235,6 +336,11 @@ pub struct EkfSlam {
     buffers: update::UpdateBuffers,
     pairs: Vec<Candidate>,
     pair_obs: Vec<usize>,
+    /// The observations of the current update with the model error added to `C_E`.
+    obs: Vec<Segment>,
+    /// The nominal association's feature per observation (`usize::MAX`: unpaired), kept while
+    /// the fault hypothesis is tested.
+    nominal: Vec<usize>,
     ic_chi2: f64,
     jc_chi2: Chi2Table,
     steps: u64,
@@ -270,6 +376,8 @@ impl EkfSlam {
             buffers: update::UpdateBuffers::new(n, config.max_observations),
             pairs: Vec::with_capacity(config.max_observations),
             pair_obs: Vec::with_capacity(config.max_observations),
+            obs: Vec::with_capacity(config.max_observations),
+            nominal: vec![usize::MAX; config.max_observations],
             ic_chi2,
             jc_chi2,
             steps: 0,
@@ -343,8 +451,35 @@ impl EkfSlam {
     /// without changing the state; read the result with [`Self::association`].
     pub fn associate(&mut self, obs: &[Segment]) -> Result<&Association, EkfError> {
         self.check_observations(obs)?;
-        self.associate_unchecked(obs);
+        let buf = self.take_observations(obs);
+        self.associate_unchecked(&buf);
+        self.obs = buf;
         Ok(&self.assoc)
+    }
+
+    /// The model-error covariance of [`EkfConfig::observation_model_error_m`] for a segment with
+    /// the extent `[s_min, s_max]` on its x-axis (m², m·rad, rad²).
+    pub fn model_error_covariance(sigma_m: f64, s_min: f64, s_max: f64) -> nalgebra::Matrix2<f64> {
+        // A segment shorter than 1 mm has no direction to speak of: its angle stays free.
+        let l = (s_max - s_min).max(1e-3);
+        let m = nalgebra::Matrix2::new(s_max / l, -s_min / l, -1.0 / l, 1.0 / l);
+        m * m.transpose() * (sigma_m * sigma_m)
+    }
+
+    /// Copies `obs` into the observation buffer with the model error added (no allocation:
+    /// the buffer's capacity is `max_observations`, checked before).
+    fn take_observations(&mut self, obs: &[Segment]) -> Vec<Segment> {
+        let mut buf = std::mem::take(&mut self.obs);
+        buf.clear();
+        let sigma = self.config.observation_model_error_m;
+        buf.extend(obs.iter().map(|o| {
+            let mut o = *o;
+            if sigma > 0.0 {
+                o.covariance += Self::model_error_covariance(sigma, o.s_min, o.s_max);
+            }
+            o
+        }));
+        buf
     }
 
     fn associate_unchecked(&mut self, obs: &[Segment]) {
@@ -401,7 +536,50 @@ impl EkfSlam {
     /// optional validation policy. O(n² m). On `Err` the state is unchanged.
     pub fn update(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
         self.check_observations(obs)?;
+        let buf = self.take_observations(obs);
+        let r = self.update_checked(&buf);
+        self.obs = buf;
+        r
+    }
+
+    /// Association with the prediction-fault test of [`EkfConfig::fault_sigma_m`]. Returns
+    /// the robot covariance to restore if the update fails and whether the fault was accepted.
+    fn associate_with_fault_test(&mut self, obs: &[Segment]) -> (Matrix3<f64>, bool) {
+        let saved = self.map.robot_covariance();
         self.associate_unchecked(obs);
+        let (sm, sr) = (self.config.fault_sigma_m, self.config.fault_sigma_rad);
+        if sm == 0.0 && sr == 0.0 {
+            return (saved, false);
+        }
+        let nominal = self.assoc.pairings();
+        if nominal + self.config.fault_min_gain > obs.len() {
+            return (saved, false);
+        }
+        for i in 0..obs.len() {
+            self.nominal[i] = self.assoc.paired_feature(i).unwrap_or(usize::MAX);
+        }
+        let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(sm * sm, sm * sm, sr * sr));
+        self.map.set_robot_covariance(&(saved + q));
+        self.associate_unchecked(obs);
+        // The fault hypothesis must extend the nominal one: a widened gate that re-pairs an
+        // observation to another feature is aliasing (door jambs along a corridor), not a
+        // recovered prediction.
+        let extends = (0..obs.len()).all(|i| {
+            self.nominal[i] == usize::MAX || self.assoc.paired_feature(i) == Some(self.nominal[i])
+        });
+        if (!self.config.fault_must_extend || extends)
+            && self.assoc.pairings() >= nominal + self.config.fault_min_gain
+        {
+            return (saved, true);
+        }
+        self.map.set_robot_covariance(&saved);
+        self.associate_unchecked(obs);
+        (saved, false)
+    }
+
+    fn update_checked(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
+        let (saved, fault) = self.associate_with_fault_test(obs);
+        let prior = self.map.robot_covariance();
         self.pairs.clear();
         self.pair_obs.clear();
         let mut ic = 0;
@@ -412,8 +590,13 @@ impl EkfSlam {
                 self.pair_obs.push(i);
             }
         }
-        let ju = update::joint_update(&mut self.map, &mut self.buffers, &self.pairs)
-            .map_err(|_| EkfError::NumericalFailure)?;
+        let ju = match update::joint_update(&mut self.map, &mut self.buffers, &self.pairs) {
+            Ok(ju) => ju,
+            Err(_) => {
+                self.map.set_robot_covariance(&saved);
+                return Err(EkfError::NumericalFailure);
+            }
+        };
         self.steps += 1;
         let step = self.steps;
         // Endpoint extension (§10.8), with the updated and centred estimates.
@@ -440,7 +623,7 @@ impl EkfSlam {
             FeatureValidation::Off => FeatureStatus::Confirmed,
             FeatureValidation::Tentative { .. } => FeatureStatus::Tentative,
         };
-        let (mut added, mut rejected, mut ambiguous) = (0, 0, 0);
+        let (mut added, mut rejected, mut ambiguous, mut not_added) = (0, 0, 0, 0);
         for (i, o) in obs.iter().enumerate() {
             if self.assoc.paired_feature(i).is_some() {
                 continue;
@@ -450,6 +633,12 @@ impl EkfSlam {
                 if !self.config.augment_ambiguous {
                     continue;
                 }
+            }
+            if o.s_max - o.s_min < self.config.augment_min_length_m
+                || (o.points as usize) < self.config.augment_min_points
+            {
+                not_added += 1;
+                continue;
             }
             match self.map.augment(o, step, status) {
                 Some(_) => added += 1,
@@ -482,10 +671,17 @@ impl EkfSlam {
             ambiguous,
             added,
             rejected_capacity: rejected,
+            too_weak: not_added,
+            prediction_fault: fault,
             pruned,
             map_size: self.map.len(),
             nis: ju.nis,
             nis_dof: ju.dof,
+            robot_correction: ju.robot_correction,
+            correction_d2: prior.try_inverse().map_or(0.0, |inv| {
+                let d = ju.robot_correction.to_vector();
+                (d.transpose() * inv * d)[0]
+            }),
             jcbb_nodes: self.assoc.nodes(),
             jcbb_budget_exhausted: self.assoc.budget_exhausted(),
         })
