@@ -280,7 +280,7 @@ class AltOdomConfig:
     deskew_max_rate_rad_s: float
     """Largest turn rate trusted for the motion correction (rad/s)."""
     lidar_only_guess: str
-    """Initial guess without wheel odometry: 'constant-velocity' or 'identity'."""
+    """Initial guess without wheel odometry: 'constant-increment', 'constant-velocity' or 'identity'."""
     prior_sigma_m: float
     """Standard deviation of the lidar-only prior per translation component (m)."""
     prior_sigma_rad: float

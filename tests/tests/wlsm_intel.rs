@@ -166,29 +166,81 @@ fn intel_all_relations_within_the_published_scan_matching_figure() {
     assert!(all[0].translation_m.mean <= 0.220, "{}", all[0]);
 }
 
-/// The measurements behind the keyframe defaults (`docs/wlsm.md`): the all-relations figure for
-/// several keyframe thresholds. Heavy (one Intel pass each); run by hand with `--ignored`.
+/// The measurements behind the keyframe defaults (`docs/wlsm.md`): the all-relations figure
+/// for the defaults, each choice turned off, and other keyframe thresholds. Heavy (one Intel
+/// pass each, ~4 s); run by hand with `--ignored`.
 #[test]
 #[ignore = "measurement sweep, ~4 s per configuration"]
 fn intel_keyframe_sweep() {
     let d = AltOdomConfig::default();
-    for (t, r, o) in [
-        (0.0, 0.0, 1.0),
-        (0.5, 0.35, 0.6),
-        (1.0, 0.35, 0.6),
-        (2.0, 0.35, 0.6),
-        (1.0, 0.7, 0.6),
-        (1e3, 1e3, 0.6),
-        (1e3, 1e3, 0.7),
-        (1e3, 0.35, 0.6),
-    ] {
-        let cfg = AltOdomConfig {
-            keyframe_translation_m: t,
-            keyframe_rotation_rad: r,
-            keyframe_min_overlap: o,
-            ..d
-        };
-        println!("== keyframe {t} m, {r} rad, overlap {o}");
+    let configs = [
+        ("defaults", d),
+        (
+            "scan-to-scan (keyframe_translation_m 0)",
+            AltOdomConfig {
+                keyframe_translation_m: 0.0,
+                ..d
+            },
+        ),
+        (
+            "no jump gate",
+            AltOdomConfig {
+                max_jump_m: 1e3,
+                ..d
+            },
+        ),
+        (
+            "no cross-check",
+            AltOdomConfig {
+                cross_check_probability: 0.0,
+                ..d
+            },
+        ),
+        (
+            "degenerate: wheel fallback",
+            AltOdomConfig {
+                fuse_degenerate: false,
+                ..d
+            },
+        ),
+        (
+            "keyframe 0.5 m",
+            AltOdomConfig {
+                keyframe_translation_m: 0.5,
+                ..d
+            },
+        ),
+        (
+            "keyframe 1 m",
+            AltOdomConfig {
+                keyframe_translation_m: 1.0,
+                ..d
+            },
+        ),
+        (
+            "keyframe unbounded distance",
+            AltOdomConfig {
+                keyframe_translation_m: 1e3,
+                ..d
+            },
+        ),
+        (
+            "keyframe rotation 0.7 rad",
+            AltOdomConfig {
+                keyframe_rotation_rad: 0.7,
+                ..d
+            },
+        ),
+        (
+            "keyframe overlap 0.7",
+            AltOdomConfig {
+                keyframe_min_overlap: 0.7,
+                ..d
+            },
+        ),
+    ];
+    for (name, cfg) in configs {
+        println!("== {name}");
         if run_intel(cfg).is_none() {
             return;
         }

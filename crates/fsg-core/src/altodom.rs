@@ -98,9 +98,16 @@ pub enum ScanRole {
 /// How the guess (and the lidar-only fallback) is formed without wheel odometry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LidarOnlyGuess {
-    /// The last good increment's velocity times the time since the reference (default: robots
-    /// move smoothly at scan rate).
+    /// The last good increment repeated once per scan period since the previous matching scan
+    /// (twice across a feature scan), whatever the stamps say (default). A scanner sends its
+    /// scans at a fixed period, while log stamps are often receive times with jitter: the
+    /// Intel log has scans stamped 1 ms apart that were taken 0.2 s apart, and there a
+    /// constant velocity times the stamp difference threw the guesses off (lidar-only relation
+    /// error 27 m, against 0.9 m with this guess).
     #[default]
+    ConstantIncrement,
+    /// The last good increment's velocity times the time since the previous matching scan
+    /// (for sources whose stamps are the acquisition times and whose period varies).
     ConstantVelocity,
     /// No motion.
     Identity,
@@ -219,7 +226,7 @@ impl Default for AltOdomConfig {
             wheel_gate_probability: 0.0,
             deskew_max_speed_m_s: 3.0,
             deskew_max_rate_rad_s: std::f64::consts::PI,
-            lidar_only_guess: LidarOnlyGuess::ConstantVelocity,
+            lidar_only_guess: LidarOnlyGuess::ConstantIncrement,
             prior_sigma_m: 0.5,
             prior_sigma_rad: 0.35,
             bridge_accel_m_s2: 0.1,
@@ -536,6 +543,8 @@ pub struct AltOdometry {
     velocity: Option<Vector3<f64>>,
     /// The last increment was a match (the velocity is current).
     velocity_fresh: bool,
+    /// The last good increment per scan period (the constant-increment guess).
+    last_step: Option<Pose2>,
     /// Pose of the keyframe in the frame of the first scan (dead reckoning).
     keyframe_pose: Pose2,
     /// Keyframes taken so far (count).
@@ -577,6 +586,7 @@ impl AltOdometry {
             wheel: Wheel::NONE,
             velocity: None,
             velocity_fresh: false,
+            last_step: None,
             keyframe_pose: Pose2::IDENTITY,
             keyframes: 0,
             rekeyed: 0,
@@ -786,11 +796,19 @@ impl AltOdometry {
         // The increment since the last matching scan.
         let step = self.rel.between(&k);
         let matched = matches!(src, IncrementSource::Wlsm | IncrementSource::Fused);
-        if matched && dt > 0.0 {
-            self.velocity = Some(se2_log(&step) / dt);
+        // Only a plausible velocity is kept: real logs bunch their stamps (the Intel log has
+        // scans 1 ms apart that were taken 0.2 s apart), and a velocity from such a dt would
+        // throw the next lidar-only guess metres off.
+        let step_twist = self.twist(&step, dt);
+        if matched && dt > 0.0 && step_twist != Vector3::zeros() {
+            self.velocity = Some(step_twist);
         }
         self.velocity_fresh = matched;
-        let step_twist = self.twist(&step, dt);
+        if matched {
+            // Per scan period: a step across a feature scan spans two.
+            let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
+            self.last_step = Some(interpolate(&step, 1.0 / periods));
+        }
         report.source = Some(src);
         report.increment = Some(if matched {
             // Both ends relative to the keyframe, taken as independent (conservative: they
@@ -1017,9 +1035,12 @@ impl AltOdometry {
     /// prediction (wheel odometry, or a constant velocity already estimated).
     fn plausible_jump(&self, m: &Match, wheel: &Wheel, step_guess: &Pose2) -> bool {
         let predicted = wheel.present
-            || (self.config.lidar_only_guess == LidarOnlyGuess::ConstantVelocity
-                && self.velocity.is_some()
-                && self.velocity_fresh);
+            || (self.velocity_fresh
+                && match self.config.lidar_only_guess {
+                    LidarOnlyGuess::ConstantIncrement => self.last_step.is_some(),
+                    LidarOnlyGuess::ConstantVelocity => self.velocity.is_some(),
+                    LidarOnlyGuess::Identity => false,
+                });
         if !predicted {
             return true;
         }
@@ -1062,8 +1083,13 @@ impl AltOdometry {
     }
 
     fn lidar_guess(&self, dt: f64) -> Pose2 {
-        match (self.config.lidar_only_guess, self.velocity) {
-            (LidarOnlyGuess::ConstantVelocity, Some(v)) if dt > 0.0 => se2_exp(&(v * dt)),
+        match (self.config.lidar_only_guess, self.velocity, self.last_step) {
+            (LidarOnlyGuess::ConstantIncrement, _, Some(s)) => {
+                // One period per scan since the previous matching scan.
+                let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
+                interpolate(&s, periods)
+            }
+            (LidarOnlyGuess::ConstantVelocity, Some(v), _) if dt > 0.0 => se2_exp(&(v * dt)),
             _ => Pose2::IDENTITY,
         }
     }

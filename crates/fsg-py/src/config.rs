@@ -85,6 +85,7 @@ str_mirror!(CorrespondenceModel, "model" {
     CorrespondenceModel::PointToLine => "point-to-line", CorrespondenceModel::Uniform => "uniform",
 });
 str_mirror!(LidarOnlyGuess, "lidar_only_guess" {
+    LidarOnlyGuess::ConstantIncrement => "constant-increment",
     LidarOnlyGuess::ConstantVelocity => "constant-velocity", LidarOnlyGuess::Identity => "identity",
 });
 str_mirror!(Mode, "mode" { Mode::Paper => "paper", Mode::Baseline => "baseline" });
@@ -542,7 +543,7 @@ config_class! {
         deskew_max_speed_m_s: f64,
         /// Largest turn rate trusted for the motion correction (rad/s).
         deskew_max_rate_rad_s: f64,
-        /// Initial guess without wheel odometry: 'constant-velocity' or 'identity'.
+        /// Initial guess without wheel odometry: 'constant-increment', 'constant-velocity' or 'identity'.
         lidar_only_guess: LidarOnlyGuess,
         /// Standard deviation of the lidar-only prior per translation component (m).
         prior_sigma_m: f64,
