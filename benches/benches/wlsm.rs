@@ -143,18 +143,35 @@ fn bench(c: &mut Criterion) {
     c.bench_function("wlsm_set_reference_361", |b| {
         b.iter(|| matcher.set_reference(black_box(&s1)).unwrap())
     });
+    // One alternative-odometry step per scan on a smooth path (a sinusoid of ±0.5 m and
+    // ±0.3 rad, 40 scans per period, at most 7.8 cm and 2.7° per scan): the cost per scan with
+    // the keyframe logic (one match per scan, two at a re-keying, the reference prepared only
+    // for a new keyframe).
+    let path: Vec<Scan> = (0..40)
+        .map(|i| {
+            let s = (std::f64::consts::TAU * i as f64 / 40.0).sin();
+            let pose = p1.compose(&Pose2::new(0.5 * s, 0.0, 0.3 * s));
+            scan_at(&model, &pose, &mut noise, 0.0)
+        })
+        .collect();
     let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
-    let mut scans = [s1.clone(), s2.clone()];
-    let mut t = 0.0;
+    let (mut t, mut k) = (0.0, 0usize);
+    let mut scan = path[0].clone();
     c.bench_function("altodom_step_361", |b| {
         b.iter(|| {
             t += 0.2;
-            scans[0].stamp = t;
-            let r = alt.push(&scans[0], ScanRole::Matching, None).unwrap();
-            scans.swap(0, 1);
-            black_box(r)
+            scan.copy_from(&path[k % path.len()]);
+            scan.stamp = t;
+            k += 1;
+            black_box(alt.push(&scan, ScanRole::Matching, None).unwrap())
         })
     });
+    eprintln!(
+        "altodom_step_361: {} scans, {} keyframes ({} re-keyed)",
+        k,
+        alt.keyframes(),
+        alt.rekeyed()
+    );
 }
 
 criterion_group!(benches, bench);

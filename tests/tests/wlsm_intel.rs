@@ -1,7 +1,7 @@
 //! The real Intel Research Lab log (`../shared/data/intel`): the scan-matching-only trajectory
-//! (the alternative odometry, every scan matched with the previous one, the wheel odometry as
-//! the initial guess only) evaluated with the Kümmerle et al. (2009) relations metric, against
-//! raw odometry and the 0.220 m published for scan matching.
+//! (the alternative odometry, every scan matched with a keyframe, the wheel odometry as the
+//! initial guess only, or lidar-only) evaluated with the Kümmerle et al. (2009) relations
+//! metric, against raw odometry and the 0.220 m published for scan matching.
 //!
 //! Sensor model: the Intel LMS ranged in the cm mode (ranges with two decimals, 81.83 m = code
 //! 1FF7h), so `RangeMode::Cm80`, whose σ_r adds the 1 cm quantisation to eq. (3). No bias
@@ -37,7 +37,7 @@ fn wheel_increment(a: &Pose2, b: &Pose2) -> (Pose2, Matrix3<f64>) {
 /// Reports of one run: (all relations, local relations ≤ 10 s) × (scan matching, odometry).
 type Figures = [[RelationsReport; 2]; 2];
 
-fn run_intel(config: AltOdomConfig) -> Option<Figures> {
+fn run_intel(config: AltOdomConfig, lidar_only: bool) -> Option<Figures> {
     let (Some(log), Some(rel)) = (
         fsg_tests::shared_data("intel/intel.clf.bz2"),
         fsg_tests::shared_data("intel/intel.relations"),
@@ -76,7 +76,13 @@ fn run_intel(config: AltOdomConfig) -> Option<Figures> {
         )
         .unwrap();
         let wheel = prev_odom.map(|p| wheel_increment(&p, &odom));
-        let r = alt.push(&scan, ScanRole::Matching, wheel).unwrap();
+        let r = alt
+            .push(
+                &scan,
+                ScanRole::Matching,
+                if lidar_only { None } else { wheel },
+            )
+            .unwrap();
         if let Some(src) = r.source {
             sources[src as usize] += 1;
         }
@@ -140,7 +146,7 @@ fn run_intel(config: AltOdomConfig) -> Option<Figures> {
 
 #[test]
 fn intel_scan_matching_beats_odometry() {
-    let Some([all, local]) = run_intel(AltOdomConfig::default()) else {
+    let Some([all, local]) = run_intel(AltOdomConfig::default(), false) else {
         return;
     };
     let better = |f: &[RelationsReport; 2]| {
@@ -154,13 +160,34 @@ fn intel_scan_matching_beats_odometry() {
     assert!(local[0].translation_m.mean <= 0.220, "{}", local[0]);
 }
 
-/// The target on every relation. 1214 of the 2984 relations join scans hundreds of
-/// seconds apart (loop closures), where the open-loop chain has drifted by metres: measured
-/// 2.2 ± 3.4 m. Not met by open-loop scan matching alone; kept as a marker.
+/// Lidar-only (no wheel odometry at all, not even as a guess): still far better than the raw
+/// odometry over all relations (measured 0.889 ± 1.308 m, 3.04 ± 4.66°), and as good locally.
 #[test]
-#[ignore = "open: all-relations mean is 2.2 m (loop-closure relations), target 0.220 m"]
+fn intel_lidar_only_scan_matching_beats_odometry() {
+    let Some([all, local]) = run_intel(AltOdomConfig::default(), true) else {
+        return;
+    };
+    assert!(
+        all[0].translation_m.mean < 0.25 * all[1].translation_m.mean,
+        "{}",
+        all[0]
+    );
+    assert!(
+        all[0].rotation_deg.mean < 0.25 * all[1].rotation_deg.mean,
+        "{}",
+        all[0]
+    );
+    assert!(local[0].translation_m.mean <= 0.220, "{}", local[0]);
+}
+
+/// The target on every relation. 1214 of the 2984 relations join scans hundreds of
+/// seconds apart (loop closures), where any open-loop chain has drifted: with keyframe matching
+/// measured 0.308 ± 0.435 m, 0.70 ± 0.97° (scan-to-scan: 2.0 m, 9.3°). Not met by open-loop
+/// matching alone; kept as a marker.
+#[test]
+#[ignore = "open: all-relations mean is 0.308 m, 0.70 deg (keyframe matching), target 0.220 m"]
 fn intel_all_relations_within_the_published_scan_matching_figure() {
-    let Some([all, _]) = run_intel(AltOdomConfig::default()) else {
+    let Some([all, _]) = run_intel(AltOdomConfig::default(), false) else {
         return;
     };
     assert!(all[0].translation_m.mean <= 0.220, "{}", all[0]);
@@ -241,7 +268,7 @@ fn intel_keyframe_sweep() {
     ];
     for (name, cfg) in configs {
         println!("== {name}");
-        if run_intel(cfg).is_none() {
+        if run_intel(cfg, false).is_none() {
             return;
         }
     }
