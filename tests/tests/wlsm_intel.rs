@@ -182,10 +182,11 @@ fn intel_lidar_only_scan_matching_beats_odometry() {
 
 /// The target on every relation. 1214 of the 2984 relations join scans hundreds of
 /// seconds apart (loop closures), where any open-loop chain has drifted: with keyframe matching
-/// measured 0.308 ± 0.435 m, 0.70 ± 0.97° (scan-to-scan: 2.0 m, 9.3°). Not met by open-loop
+/// measured 0.345 ± 0.466 m, 1.20 ± 1.64° (0.308 m, 0.70° with `fuse_degenerate`; scan-to-scan
+/// 2.0 m, 9.3°). Not met by open-loop
 /// matching alone; kept as a marker.
 #[test]
-#[ignore = "open: all-relations mean is 0.308 m, 0.70 deg (keyframe matching), target 0.220 m"]
+#[ignore = "open: all-relations mean is 0.345 m, 1.20 deg (keyframe matching), target 0.220 m"]
 fn intel_all_relations_within_the_published_scan_matching_figure() {
     let Some([all, _]) = run_intel(AltOdomConfig::default(), false) else {
         return;
@@ -224,9 +225,9 @@ fn intel_keyframe_sweep() {
             },
         ),
         (
-            "degenerate: wheel fallback",
+            "degenerate: fused with the wheels",
             AltOdomConfig {
-                fuse_degenerate: false,
+                fuse_degenerate: true,
                 ..d
             },
         ),

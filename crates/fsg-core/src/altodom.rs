@@ -133,11 +133,12 @@ pub struct AltOdomConfig {
     /// paper, which uses WLSM in place of the encoders). Default false, as in the paper.
     pub fuse_wheel: bool,
     /// Fuse a degenerate match with the wheel increment (§8.9) instead of replacing it by the
-    /// wheel increment. Default true: a degenerate match (a corridor) still measures the
-    /// rotation and the translation across the weak direction, far better than the wheels
-    /// (its covariance is at least [`WlsmConfig::degenerate_sigma_m`]² along the weak
-    /// direction, so there the fused increment is the wheel's). False: the plain
-    /// fallback, which hands the wheels' heading error to the chain at every corridor.
+    /// wheel increment. A degenerate match (a corridor) still measures the rotation and the
+    /// translation across the weak direction, far better than the wheels, and on the Intel log
+    /// fusing them took the heading error over all relations from 1.20° to 0.70°. Default
+    /// false, the plain fallback: in the full pipeline on the simulator's
+    /// `featureless-corridor` the fused intervals took the EKF 8.3 m off (0.009 m with the
+    /// fallback; not yet understood, see `docs/wlsm.md`).
     pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
@@ -220,7 +221,7 @@ impl Default for AltOdomConfig {
     fn default() -> Self {
         AltOdomConfig {
             fuse_wheel: false,
-            fuse_degenerate: true,
+            fuse_degenerate: false,
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
             wheel_gate_probability: 0.0,
