@@ -60,10 +60,10 @@
 //!
 //! A match is used when it converged, overlaps enough ([`AltOdomConfig::min_overlap`]), fits the
 //! noise model ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel
-//! increment (with its covariance) replaces it ([`IncrementSource::Wheel`]). A degenerate match
-//! with wheel odometry is fused with it by information weighting (§8.9,
-//! [`AltOdomConfig::fuse_degenerate`]): the match still measures the rotation and the
-//! translation across the weak direction, the wheels the rest. Lidar-only, a degenerate match
+//! increment (with its covariance) replaces it ([`IncrementSource::Wheel`]); with
+//! [`AltOdomConfig::fuse_degenerate`] (off by default) a degenerate match is fused with the
+//! wheel increment instead (§8.9): the match still measures the rotation and the translation
+//! across the weak direction, the wheels the rest. Lidar-only, a degenerate match
 //! is kept, since its covariance is already large along the unobservable direction. With
 //! [`AltOdomConfig::fuse_wheel`], every good match is fused with the wheel increment. Lidar-only
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
