@@ -60,10 +60,10 @@
 //!
 //! A match is used when it converged, overlaps enough ([`AltOdomConfig::min_overlap`]), fits the
 //! noise model ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel
-//! increment (with its covariance) replaces it ([`IncrementSource::Wheel`]). A degenerate match
-//! with wheel odometry is fused with it by information weighting (§8.9,
-//! [`AltOdomConfig::fuse_degenerate`]): the match still measures the rotation and the
-//! translation across the weak direction, the wheels the rest. Lidar-only, a degenerate match
+//! increment (with its covariance) replaces it ([`IncrementSource::Wheel`]); with
+//! [`AltOdomConfig::fuse_degenerate`] (off by default) a degenerate match is fused with the
+//! wheel increment instead (§8.9): the match still measures the rotation and the translation
+//! across the weak direction, the wheels the rest. Lidar-only, a degenerate match
 //! is kept, since its covariance is already large along the unobservable direction. With
 //! [`AltOdomConfig::fuse_wheel`], every good match is fused with the wheel increment. Lidar-only
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
@@ -100,9 +100,16 @@ pub enum ScanRole {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum LidarOnlyGuess {
-    /// The last good increment's velocity times the time since the reference (default: robots
-    /// move smoothly at scan rate).
+    /// The last good increment repeated once per scan period since the previous matching scan
+    /// (twice across a feature scan), whatever the stamps say (default). A scanner sends its
+    /// scans at a fixed period, while log stamps are often receive times with jitter: the
+    /// Intel log has scans stamped 1 ms apart that were taken 0.2 s apart, and there a
+    /// constant velocity times the stamp difference threw the guesses off (lidar-only relation
+    /// error 27 m, against 0.9 m with this guess).
     #[default]
+    ConstantIncrement,
+    /// The last good increment's velocity times the time since the previous matching scan
+    /// (for sources whose stamps are the acquisition times and whose period varies).
     ConstantVelocity,
     /// No motion.
     Identity,
@@ -130,11 +137,12 @@ pub struct AltOdomConfig {
     /// paper, which uses WLSM in place of the encoders). Default false, as in the paper.
     pub fuse_wheel: bool,
     /// Fuse a degenerate match with the wheel increment (§8.9) instead of replacing it by the
-    /// wheel increment. Default true: a degenerate match (a corridor) still measures the
-    /// rotation and the translation across the weak direction, far better than the wheels
-    /// (its covariance is at least [`WlsmConfig::degenerate_sigma_m`]² along the weak
-    /// direction, so there the fused increment is the wheel's). False: the plain
-    /// fallback, which hands the wheels' heading error to the chain at every corridor.
+    /// wheel increment. A degenerate match (a corridor) still measures the rotation and the
+    /// translation across the weak direction, far better than the wheels, and on the Intel log
+    /// fusing them took the heading error over all relations from 1.20° to 0.70°. Default
+    /// false, the plain fallback: in the full pipeline on the simulator's
+    /// `featureless-corridor` the fused intervals took the EKF 8.3 m off (0.009 m with the
+    /// fallback; not yet understood, see `docs/wlsm.md`).
     pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
@@ -217,13 +225,13 @@ impl Default for AltOdomConfig {
     fn default() -> Self {
         AltOdomConfig {
             fuse_wheel: false,
-            fuse_degenerate: true,
+            fuse_degenerate: false,
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
             wheel_gate_probability: 0.0,
             deskew_max_speed_m_s: 3.0,
             deskew_max_rate_rad_s: std::f64::consts::PI,
-            lidar_only_guess: LidarOnlyGuess::ConstantVelocity,
+            lidar_only_guess: LidarOnlyGuess::ConstantIncrement,
             prior_sigma_m: 0.5,
             prior_sigma_rad: 0.35,
             bridge_accel_m_s2: 0.1,
@@ -540,6 +548,8 @@ pub struct AltOdometry {
     velocity: Option<Vector3<f64>>,
     /// The last increment was a match (the velocity is current).
     velocity_fresh: bool,
+    /// The last good increment per scan period (the constant-increment guess).
+    last_step: Option<Pose2>,
     /// Pose of the keyframe in the frame of the first scan (dead reckoning).
     keyframe_pose: Pose2,
     /// Keyframes taken so far (count).
@@ -581,6 +591,7 @@ impl AltOdometry {
             wheel: Wheel::NONE,
             velocity: None,
             velocity_fresh: false,
+            last_step: None,
             keyframe_pose: Pose2::IDENTITY,
             keyframes: 0,
             rekeyed: 0,
@@ -790,11 +801,19 @@ impl AltOdometry {
         // The increment since the last matching scan.
         let step = self.rel.between(&k);
         let matched = matches!(src, IncrementSource::Wlsm | IncrementSource::Fused);
-        if matched && dt > 0.0 {
-            self.velocity = Some(se2_log(&step) / dt);
+        // Only a plausible velocity is kept: real logs bunch their stamps (the Intel log has
+        // scans 1 ms apart that were taken 0.2 s apart), and a velocity from such a dt would
+        // throw the next lidar-only guess metres off.
+        let step_twist = self.twist(&step, dt);
+        if matched && dt > 0.0 && step_twist != Vector3::zeros() {
+            self.velocity = Some(step_twist);
         }
         self.velocity_fresh = matched;
-        let step_twist = self.twist(&step, dt);
+        if matched {
+            // Per scan period: a step across a feature scan spans two.
+            let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
+            self.last_step = Some(interpolate(&step, 1.0 / periods));
+        }
         report.source = Some(src);
         report.increment = Some(if matched {
             // Both ends relative to the keyframe, taken as independent (conservative: they
@@ -1021,9 +1040,12 @@ impl AltOdometry {
     /// prediction (wheel odometry, or a constant velocity already estimated).
     fn plausible_jump(&self, m: &Match, wheel: &Wheel, step_guess: &Pose2) -> bool {
         let predicted = wheel.present
-            || (self.config.lidar_only_guess == LidarOnlyGuess::ConstantVelocity
-                && self.velocity.is_some()
-                && self.velocity_fresh);
+            || (self.velocity_fresh
+                && match self.config.lidar_only_guess {
+                    LidarOnlyGuess::ConstantIncrement => self.last_step.is_some(),
+                    LidarOnlyGuess::ConstantVelocity => self.velocity.is_some(),
+                    LidarOnlyGuess::Identity => false,
+                });
         if !predicted {
             return true;
         }
@@ -1066,8 +1088,13 @@ impl AltOdometry {
     }
 
     fn lidar_guess(&self, dt: f64) -> Pose2 {
-        match (self.config.lidar_only_guess, self.velocity) {
-            (LidarOnlyGuess::ConstantVelocity, Some(v)) if dt > 0.0 => se2_exp(&(v * dt)),
+        match (self.config.lidar_only_guess, self.velocity, self.last_step) {
+            (LidarOnlyGuess::ConstantIncrement, _, Some(s)) => {
+                // One period per scan since the previous matching scan.
+                let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
+                interpolate(&s, periods)
+            }
+            (LidarOnlyGuess::ConstantVelocity, Some(v), _) if dt > 0.0 => se2_exp(&(v * dt)),
             _ => Pose2::IDENTITY,
         }
     }
