@@ -312,7 +312,6 @@ pub struct FuzzyGrid {
     updates: u64,
 }
 
-thread_local! { #[allow(missing_docs)] pub static VISITS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) }; }
 /// `⌊x⌋` for |x| < 2⁶³ without a libm call (the baseline x86-64 target has no rounding
 /// instruction, and this runs for every footprint sample).
 #[inline]
@@ -547,6 +546,7 @@ impl FuzzyGrid {
 
     /// The empty part of a beam: DDA from `o` along unit `u`; cells leaving the beam at
     /// `ρ_out ≤ end − taper` get k_E, then a quadratic taper to 0 at `end`.
+    #[inline(never)]
     fn cast_empty(&mut self, o: &Vector2<f64>, u: &Vector2<f64>, start: f64, end: f64, taper: f64) {
         let limit = end.min(self.exit_distance(o, u) * (1.0 - 1e-12));
         if limit.is_nan() || limit <= start {
@@ -621,6 +621,7 @@ impl FuzzyGrid {
     }
 
     /// The occupied footprint of a hit at range `r` along `theta` (world) from `o`.
+    #[inline(never)]
     fn cast_occupied(
         &mut self,
         o: &Vector2<f64>,
@@ -729,7 +730,15 @@ impl FuzzyGrid {
                 Err(_) => {}
             }
         }
-        // O ← O ∪ O^k, E ← E ∪ (E^k ∩ ¬O^k), in the Dombi generator domain.
+        self.aggregate();
+        self.updates += 1;
+        Ok(())
+    }
+
+    /// `O ← O ∪ O^k`, `E ← E ∪ (E^k ∩ ¬O^k)`, in the Dombi generator domain, over the cells
+    /// the pose touched; clears the per-pose memberships.
+    #[inline(never)]
+    fn aggregate(&mut self) {
         let inv_scale = 1.0 / self.scale;
         for i in 0..self.touched_len {
             let slot = self.touched[i] as usize;
@@ -741,8 +750,6 @@ impl FuzzyGrid {
             self.pose[slot] = [0; 2];
         }
         self.touched_len = 0;
-        self.updates += 1;
-        Ok(())
     }
 }
 
