@@ -309,6 +309,9 @@ pub struct FuzzyGrid {
     lambda_is_one: bool,
     /// The Dombi generator of each quantised membership.
     lut: [f64; 256],
+    /// Ring slot of each window column and of the start of each window row (see `Window`).
+    col_slot: Vec<u32>,
+    row_slot: Vec<u32>,
     updates: u64,
 }
 
@@ -357,6 +360,8 @@ impl FuzzyGrid {
             touched_len: 0,
             lambda_is_one,
             lut,
+            col_slot: vec![0; n + 2],
+            row_slot: vec![0; n + 2],
             updates: 0,
         })
     }
@@ -382,12 +387,6 @@ impl FuzzyGrid {
     #[cfg(test)]
     fn generator(&self, mu: f64) -> f64 {
         (mu / (1.0 - mu)).powf(self.config.lambda)
-    }
-
-    /// A membership quantised to 1/255 (at most 254/255, so that its generator is finite).
-    #[inline]
-    fn quantise(mu: f64) -> u8 {
-        (mu * 255.0 + 0.5).clamp(0.0, 254.0) as u8
     }
 
     #[inline]
@@ -515,155 +514,6 @@ impl FuzzyGrid {
         self.set_origin(want);
     }
 
-    /// `X^k ← max(X^k, q)` for set `set` (0 = E, 1 = O) of cell `slot`. Branch-free: whether a
-    /// cell is touched for the first time in this pose is unpredictable near the sensor, so the
-    /// slot is always written at the end of the touched list, which only grows on a first touch.
-    #[inline]
-    fn mark(&mut self, slot: usize, set: usize, q: u8) {
-        let cell = &mut self.pose[slot];
-        let first = (cell[0] | cell[1]) == 0 && q > 0;
-        cell[set] = cell[set].max(q);
-        self.touched[self.touched_len] = slot as u32;
-        self.touched_len += usize::from(first);
-    }
-
-    /// Distance along direction `u` from `o` (inside the window) to the window's border (m).
-    #[inline]
-    fn exit_distance(&self, o: &Vector2<f64>, u: &Vector2<f64>) -> f64 {
-        let org = self.origin.unwrap_or([0, 0]);
-        let lo = [org[0] as f64 * self.cell, org[1] as f64 * self.cell];
-        let side = self.n as f64 * self.cell;
-        let mut t = f64::INFINITY;
-        for k in 0..2 {
-            if u[k] > 0.0 {
-                t = t.min((lo[k] + side - o[k]) / u[k]);
-            } else if u[k] < 0.0 {
-                t = t.min((lo[k] - o[k]) / u[k]);
-            }
-        }
-        t
-    }
-
-    /// The empty part of a beam: DDA from `o` along unit `u`; cells leaving the beam at
-    /// `ρ_out ≤ end − taper` get k_E, then a quadratic taper to 0 at `end`.
-    #[inline(never)]
-    fn cast_empty(&mut self, o: &Vector2<f64>, u: &Vector2<f64>, start: f64, end: f64, taper: f64) {
-        let limit = end.min(self.exit_distance(o, u) * (1.0 - 1e-12));
-        if limit.is_nan() || limit <= start {
-            return;
-        }
-        let c = self.cell;
-        let n = self.n;
-        let p0 = o + u * start;
-        let ix = floor_i64(p0.x * self.inv_cell);
-        let iy = floor_i64(p0.y * self.inv_cell);
-        let axis = |u: f64, o: f64, i: i64| -> (i64, f64, f64) {
-            if u > 0.0 {
-                (1, c / u, start + ((i + 1) as f64 * c - o) / u)
-            } else if u < 0.0 {
-                (-1, -c / u, start + (i as f64 * c - o) / u)
-            } else {
-                (0, f64::INFINITY, f64::INFINITY)
-            }
-        };
-        let (stx, tdx, mut tmx) = axis(u.x, p0.x, ix);
-        let (sty, tdy, mut tmy) = axis(u.y, p0.y, iy);
-        let mut sx = ix.rem_euclid(n as i64) as usize;
-        let mut sy = iy.rem_euclid(n as i64) as usize;
-        let k_e = self.config.k_empty;
-        let q_full = Self::quantise(k_e);
-        let full = end - taper;
-        // Slot steps with wrap-around, written so that the step choice compiles to selects.
-        let (dx_fwd, dy_fwd) = (stx > 0, sty > 0);
-        let mut t_in = start;
-        while t_in < limit {
-            let step_x = tmx < tmy;
-            let t_out = if step_x { tmx } else { tmy };
-            let q = if t_out <= full {
-                q_full
-            } else if t_out < end {
-                let x = (end - t_out) / taper;
-                Self::quantise(k_e * x * x)
-            } else {
-                0
-            };
-            if q > 0 {
-                self.mark(sy * n + sx, 0, q);
-            }
-            let nx = if dx_fwd {
-                if sx + 1 == n {
-                    0
-                } else {
-                    sx + 1
-                }
-            } else if sx == 0 {
-                n - 1
-            } else {
-                sx - 1
-            };
-            let ny = if dy_fwd {
-                if sy + 1 == n {
-                    0
-                } else {
-                    sy + 1
-                }
-            } else if sy == 0 {
-                n - 1
-            } else {
-                sy - 1
-            };
-            sx = if step_x { nx } else { sx };
-            sy = if step_x { sy } else { ny };
-            tmx += if step_x { tdx } else { 0.0 };
-            tmy += if step_x { 0.0 } else { tdy };
-            t_in = t_out;
-        }
-    }
-
-    /// The occupied footprint of a hit at range `r` along `theta` (world) from `o`.
-    #[inline(never)]
-    fn cast_occupied(
-        &mut self,
-        o: &Vector2<f64>,
-        u: &Vector2<f64>,
-        r: f64,
-        half_width: f64,
-        width: f64,
-    ) {
-        let h = 0.5 * self.cell;
-        let radial = ceil_usize(2.0 * half_width / h).max(1) + 1;
-        let inv_radial = 1.0 / radial as f64;
-        let lateral = ceil_usize(r * width / h).clamp(1, 64);
-        let k_o = self.config.k_occupied;
-        let normal = Vector2::new(-u.y, u.x);
-        for l in 0..lateral {
-            // The footprint's directions, by a rotation of u through the small angle δ
-            // (|δ| ≤ w/2; the series is exact to 1e-15 for w below a degree).
-            let d = if lateral == 1 {
-                0.0
-            } else {
-                width * ((l as f64 + 0.5) / lateral as f64 - 0.5)
-            };
-            let (s, c) = (
-                d - d * d * d / 6.0,
-                1.0 - 0.5 * d * d + d * d * d * d / 24.0,
-            );
-            let dir = u * c + normal * s;
-            for j in 1..radial {
-                let x = 2.0 * j as f64 * inv_radial - 1.0; // (ρ − r)/Δ_O
-                let g = 1.0 - x * x;
-                let q = Self::quantise(k_o * g);
-                if q == 0 {
-                    continue;
-                }
-                let p = o + dir * (r + half_width * x);
-                if let Some(slot) = self.slot_at(&p) {
-                    self.mark(slot, 1, q);
-                }
-            }
-        }
-    }
-
     /// One update, eq. (5): the readings of `scan`, taken with the robot at `pose_world`, are
     /// aggregated into `O^k`, `E^k` and united with the grid. Allocates nothing.
     pub fn update(&mut self, scan: &Scan, pose_world: &Pose2) -> Result<(), GridError> {
@@ -697,6 +547,34 @@ impl FuzzyGrid {
         let inc = scan.angle_increment.abs();
         let dense = if inc > 0.0 { 0.35 * c / inc } else { 0.0 };
         let step_cs = scan.angle_increment.sin_cos();
+        // The ray walks run in window cell units: the sensor's position relative to the
+        // window's lower-left corner (cells), so that no world index is formed per cell.
+        let org = self.origin.unwrap_or([0, 0]);
+        let n = self.n;
+        for (i, (cs, rs)) in self.col_slot.iter_mut().zip(self.row_slot.iter_mut()).enumerate() {
+            let i = i.clamp(1, n) - 1;
+            let (col, row) = (i + self.ring[0], i + self.ring[1]);
+            *cs = (if col >= n { col - n } else { col }) as u32;
+            *rs = ((if row >= n { row - n } else { row }) * n) as u32;
+        }
+        let win = Window {
+            n,
+            col_slot: &self.col_slot,
+            row_slot: &self.row_slot,
+            cell: c,
+            inv_cell: self.inv_cell,
+            o: Vector2::new(
+                o.x * self.inv_cell - org[0] as f64,
+                o.y * self.inv_cell - org[1] as f64,
+            ),
+        };
+        let mut marks = Marks {
+            pose: &mut self.pose,
+            touched: &mut self.touched,
+            len: self.touched_len,
+        };
+        let k_e = cfg.k_empty;
+        let k_o = cfg.k_occupied;
         let mut prev: Option<(f64, Vector2<f64>)> = None;
         for (i, beam) in scan.beams().iter().enumerate() {
             let start = dense / f64::from(1u32 << (i as u32).trailing_zeros().min(20));
@@ -721,15 +599,16 @@ impl FuzzyGrid {
                     let r = beam.range;
                     let band = cfg.sigma_band * beam.sigma_r;
                     let stand_off = (band + SQRT_2 * c) / cos_max;
-                    self.cast_empty(&o, &u, start, r - stand_off, c);
-                    self.cast_occupied(&o, &u, r, band + 0.5 * c, width);
+                    cast_empty(&mut marks, &win, &u, start, r - stand_off, c, k_e);
+                    cast_occupied(&mut marks, &win, &u, r, band + 0.5 * c, width, k_o);
                 }
                 Err(e) if e.is_no_return() => {
-                    self.cast_empty(&o, &u, start, cfg.no_return_range_m, 0.0);
+                    cast_empty(&mut marks, &win, &u, start, cfg.no_return_range_m, 0.0, k_e);
                 }
                 Err(_) => {}
             }
         }
+        self.touched_len = marks.len;
         self.aggregate();
         self.updates += 1;
         Ok(())
@@ -739,18 +618,350 @@ impl FuzzyGrid {
     /// the pose touched; clears the per-pose memberships.
     #[inline(never)]
     fn aggregate(&mut self) {
+        // The generators of this update, in the stored (lazily decayed) unit.
         let inv_scale = 1.0 / self.scale;
-        for i in 0..self.touched_len {
-            let slot = self.touched[i] as usize;
-            let [e, o] = self.pose[slot];
+        let mut lut = [0.0f32; 256];
+        for (s, &z) in lut.iter_mut().zip(&self.lut) {
+            *s = (z * inv_scale) as f32;
+        }
+        for &slot in &self.touched[..self.touched_len] {
+            let slot = slot as usize;
+            let [e, o] = std::mem::take(&mut self.pose[slot]);
             let e = e.min(255 - o);
             let z = &mut self.z[slot];
-            z[0] += (self.lut[e as usize] * inv_scale) as f32;
-            z[1] += (self.lut[o as usize] * inv_scale) as f32;
-            self.pose[slot] = [0; 2];
+            z[0] += lut[e as usize];
+            z[1] += lut[o as usize];
         }
         self.touched_len = 0;
     }
+}
+
+/// The window's geometry for one update, in cell units.
+struct Window<'a> {
+    /// Cells per side.
+    n: usize,
+    /// Ring slot of window column `i`, and of the start of window row `i` (`row slot × n`), at
+    /// entry `i + 1` for `i < n`; entries 0 and `n + 1` repeat their neighbours (guards against
+    /// a rounding at the border).
+    col_slot: &'a [u32],
+    row_slot: &'a [u32],
+    /// Cell size (m) and its inverse (1/m).
+    cell: f64,
+    inv_cell: f64,
+    /// The sensor, relative to the window's lower-left corner (cells).
+    o: Vector2<f64>,
+}
+
+impl Window<'_> {
+    /// Distance along direction `u` from the sensor to the window's border (m).
+    #[inline]
+    fn exit_distance(&self, u: &Vector2<f64>) -> f64 {
+        let side = self.n as f64;
+        let mut t = f64::INFINITY;
+        for k in 0..2 {
+            if u[k] > 0.0 {
+                t = t.min((side - self.o[k]) * self.cell / u[k]);
+            } else if u[k] < 0.0 {
+                t = t.min(-self.o[k] * self.cell / u[k]);
+            }
+        }
+        t
+    }
+
+    /// Ring slot of the window cell (`col`, `row`), both `≤ n`.
+    #[inline(always)]
+    fn slot(&self, col: usize, row: usize) -> usize {
+        (self.col_slot[col + 1] + self.row_slot[row + 1]) as usize
+    }
+}
+
+/// The per-pose memberships `[E^k, O^k]` (quantised to 1/255) and the list of cells they touch.
+struct Marks<'a> {
+    pose: &'a mut [[u8; 2]],
+    touched: &'a mut [u32],
+    len: usize,
+}
+
+impl Marks<'_> {
+    /// `X^k ← max(X^k, q)` for set `set` (0 = E, 1 = O) of cell `slot`, `q > 0`. Branch-free:
+    /// whether a cell is touched for the first time in this pose is unpredictable near the
+    /// sensor, so the slot is always written at the end of the touched list, which only grows
+    /// on a first touch (the list has one spare entry).
+    #[inline(always)]
+    fn mark(&mut self, slot: usize, set: usize, q: u8) {
+        let cell = &mut self.pose[slot];
+        let first = (cell[0] | cell[1]) == 0;
+        cell[set] = cell[set].max(q);
+        self.touched[self.len] = slot as u32;
+        self.len += usize::from(first);
+    }
+}
+
+/// A membership quantised to 1/255 (at most 254/255, so that its generator is finite).
+#[inline(always)]
+fn quantise(mu: f64) -> u8 {
+    (mu * 255.0 + 0.5).clamp(0.0, 254.0) as u8
+}
+
+/// The bulk of an empty ray, column by column (see [`cast_empty`]).
+struct Bulk<'a> {
+    /// Ring slots along the minor axis, guarded (index = minor cell + 1).
+    minor: &'a [u32],
+    q_full: u8,
+    /// Guarded minor index at the current column's entry.
+    a: usize,
+    /// Minor coordinate at the current column's exit, plus one, in 2⁻⁴⁰ cell.
+    n_fix: i64,
+    /// Its change per column.
+    step: i64,
+}
+
+impl Bulk<'_> {
+    /// Marks the one or two cells of each column whose major ring slot `majors` yields;
+    /// returns the new touched count.
+    #[inline(always)]
+    fn run<'m>(self, majors: impl Iterator<Item = &'m u32>, marks: &mut Marks<'_>) -> usize {
+        let Bulk {
+            minor,
+            q_full,
+            a,
+            mut n_fix,
+            step,
+        } = self;
+        let guard = minor.len() - 1;
+        // Local copies: the touched count stays in a register (a panic cannot observe it).
+        let pose = &mut *marks.pose;
+        let touched = &mut *marks.touched;
+        let mut len = marks.len;
+        let mut ma = minor[a];
+        for &base in majors {
+            let mb = minor[((n_fix >> 40) as usize).min(guard)];
+            for m in [ma, mb] {
+                // A bulk cell is left before the taper: its E^k is k_E, the largest any
+                // reading gives, so the max is a store.
+                let slot = (base + m) as usize;
+                let cell = &mut pose[slot];
+                let first = (cell[0] | cell[1]) == 0;
+                cell[0] = q_full;
+                touched[len] = slot as u32;
+                len += usize::from(first);
+            }
+            ma = mb;
+            n_fix += step;
+        }
+        len
+    }
+}
+
+/// The empty part of a beam along unit `u` from the sensor, between `start` and `end` (m):
+/// the cells the centre line crosses (Amanatides–Woo); cells the line leaves at
+/// `ρ_out ≤ end − taper` get k_E, then a quadratic taper to 0 at `end`.
+///
+/// The bulk of the ray (every cell left before `end − taper`) is walked one column (or row,
+/// along the ray's major axis) at a time: the line crosses one or two cells of each, found from
+/// the minor coordinate at the column's two sides, without a per-cell choice of the axis to
+/// step (which is unpredictable, so a branch per cell). Both cells are marked (the same one
+/// twice when the line stays in one row: the marking is idempotent). The rest of the ray, where
+/// the taper needs each cell's exit distance, is walked cell by cell.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn cast_empty(
+    marks: &mut Marks<'_>,
+    win: &Window<'_>,
+    u: &Vector2<f64>,
+    start: f64,
+    end: f64,
+    taper: f64,
+    k_e: f64,
+) {
+    let limit = end.min(win.exit_distance(u) * (1.0 - 1e-12));
+    if limit.is_nan() || limit <= start {
+        return;
+    }
+    let c = win.cell;
+    let last = (win.n - 1) as f64;
+    // The start point, inside the window (cells).
+    let p0 = win.o + u * (start * win.inv_cell);
+    let p0 = Vector2::new(p0.x.clamp(0.0, last), p0.y.clamp(0.0, last));
+    let q_full = quantise(k_e);
+    let full = (end - taper).min(limit);
+    // The major axis (k = 0 for x) and the minor one.
+    let k = usize::from(u.y.abs() > u.x.abs());
+    let (um, un) = (u[k], u[1 - k]);
+    let (pm, pn) = (p0[k], p0[1 - k]);
+    let (major_slot, minor_slot) = if k == 0 {
+        (win.col_slot, win.row_slot)
+    } else {
+        (win.row_slot, win.col_slot)
+    };
+    let fwd = um > 0.0;
+    // Current column (major index), the distance at which the line leaves it (m) and the minor
+    // coordinate there (cells); the steps of both per column.
+    let mut im = pm as usize;
+    let side = if fwd { im as f64 + 1.0 } else { im as f64 };
+    let dt = c / um.abs();
+    let dn = un / um.abs();
+    let t_exit0 = start + (side - pm).abs() * c / um.abs();
+    // Columns left before `full`, within the window.
+    let room = if fwd { win.n - im } else { im + 1 };
+    let cols = if t_exit0 <= full {
+        (((full - t_exit0) / dt) as usize + 1).min(room)
+    } else {
+        0
+    };
+    // The minor coordinate in fixed point (2⁻⁴⁰ cell; exact to 1e-9 cell over the longest
+    // ray), plus one so that a rounding just below the window's border stays non-negative.
+    const ONE: f64 = (1u64 << 40) as f64;
+    let step = (dn * ONE).round() as i64;
+    let mut n_fix = ((pn + 1.0) * ONE).round() as i64;
+    let guard = win.n + 1;
+    let a = ((n_fix >> 40) as usize).min(guard);
+    n_fix += (((side - pm).abs() * dn) * ONE).round() as i64;
+    let minor = &minor_slot[..=guard];
+    let walk = Bulk {
+        minor,
+        q_full,
+        a,
+        n_fix,
+        step,
+    };
+    marks.len = if fwd {
+        walk.run(major_slot[im + 1..im + 1 + cols].iter(), marks)
+    } else {
+        walk.run(major_slot[im + 2 - cols..im + 2].iter().rev(), marks)
+    };
+    im = if fwd {
+        im + cols
+    } else {
+        im.wrapping_sub(cols)
+    };
+    if cols == room {
+        // The line left the window (only at a rounding: `full ≤ limit`).
+        return;
+    }
+    let (t_in, n_in) = if cols == 0 {
+        (start, pn)
+    } else {
+        let m = (cols - 1) as f64;
+        (t_exit0 + m * dt, pn + ((side - pm).abs() + m) * dn)
+    };
+    // The tail: cell by cell from the current column's entry.
+    let mut cell = [0usize; 2];
+    cell[k] = im;
+    cell[1 - k] = n_in.clamp(0.0, last) as usize;
+    let p = if t_in == start {
+        p0
+    } else {
+        win.o + u * (t_in * win.inv_cell)
+    };
+    walk_tail(marks, win, u, &p, cell, t_in, limit, end, taper, k_e);
+}
+
+/// The Amanatides–Woo walk of the empty ray from cell `cell`, entered at `p` (cells) at
+/// distance `t_in` (m), up to `limit`, with the taper over the last `taper` before `end`.
+#[allow(clippy::too_many_arguments)]
+fn walk_tail(
+    marks: &mut Marks<'_>,
+    win: &Window<'_>,
+    u: &Vector2<f64>,
+    p: &Vector2<f64>,
+    cell: [usize; 2],
+    t_in: f64,
+    limit: f64,
+    end: f64,
+    taper: f64,
+    k_e: f64,
+) {
+    let c = win.cell;
+    let axis = |u: f64, p: f64, i: usize| -> (f64, f64) {
+        if u > 0.0 {
+            (c / u, t_in + ((i + 1) as f64 - p) * c / u)
+        } else if u < 0.0 {
+            (-c / u, t_in + (i as f64 - p) * c / u)
+        } else {
+            (f64::INFINITY, f64::INFINITY)
+        }
+    };
+    let (tdx, mut tmx) = axis(u.x, p.x, cell[0]);
+    let (tdy, mut tmy) = axis(u.y, p.y, cell[1]);
+    let (mut ix, mut iy) = (cell[0], cell[1]);
+    let q_full = quantise(k_e);
+    let full = end - taper;
+    let mut t = t_in;
+    while t < limit && ix < win.n && iy < win.n {
+        let t_out = tmx.min(tmy);
+        let q = if t_out <= full {
+            q_full
+        } else if t_out < end {
+            let x = (end - t_out) / taper;
+            quantise(k_e * x * x)
+        } else {
+            0
+        };
+        if q > 0 {
+            marks.mark(win.slot(ix, iy), 0, q);
+        }
+        if tmx < tmy {
+            ix = if u.x > 0.0 { ix + 1 } else { ix.wrapping_sub(1) };
+            tmx += tdx;
+        } else {
+            iy = if u.y > 0.0 { iy + 1 } else { iy.wrapping_sub(1) };
+            tmy += tdy;
+        }
+        t = t_out;
+    }
+}
+
+/// The occupied footprint of a hit at range `r` (m) along unit `u` from the sensor: the arc of
+/// angular width `width` (rad), `|ρ − r| < half_width` (m), sampled at half a cell.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn cast_occupied(
+    marks: &mut Marks<'_>,
+    win: &Window<'_>,
+    u: &Vector2<f64>,
+    r: f64,
+    half_width: f64,
+    width: f64,
+    k_o: f64,
+) {
+    let h = 0.5 * win.cell;
+    let radial = ceil_usize(2.0 * half_width / h).max(1) + 1;
+    let inv_radial = 1.0 / radial as f64;
+    let lateral = ceil_usize(r * width / h).clamp(1, 64);
+    let normal = Vector2::new(-u.y, u.x);
+    let side = win.n as f64;
+    let (rc, hc) = (r * win.inv_cell, half_width * win.inv_cell);
+    // A local copy: the touched count stays in a register (a panic cannot observe it).
+    let mut local = Marks {
+        pose: &mut *marks.pose,
+        touched: &mut *marks.touched,
+        len: marks.len,
+    };
+    for l in 0..lateral {
+        // The footprint's directions, by a rotation of u through the small angle δ
+        // (|δ| ≤ w/2; the series is exact to 1e-15 for w below a degree).
+        let d = if lateral == 1 {
+            0.0
+        } else {
+            width * ((l as f64 + 0.5) / lateral as f64 - 0.5)
+        };
+        let (s, cs) = (
+            d - d * d * d / 6.0,
+            1.0 - 0.5 * d * d + d * d * d * d / 24.0,
+        );
+        let dir = u * cs + normal * s;
+        for j in 1..radial {
+            let x = 2.0 * j as f64 * inv_radial - 1.0; // (ρ − r)/Δ_O
+            let q = quantise(k_o * (1.0 - x * x));
+            // Window cell units; NaN fails the test.
+            let p = win.o + dir * (rc + hc * x);
+            if q > 0 && p.x >= 0.0 && p.y >= 0.0 && p.x < side && p.y < side {
+                local.mark(win.slot(p.x as usize, p.y as usize), 1, q);
+            }
+        }
+    }
+    marks.len = local.len;
 }
 
 /// A read-only view of the grid's window, cell by cell, for output and plots. Columns run
