@@ -323,11 +323,12 @@ fn floor_i64(x: f64) -> i64 {
     i - i64::from((i as f64) > x)
 }
 
-/// `⌈x⌉` for 0 ≤ x < 2⁶⁴ (saturating; NaN gives 0).
+/// `⌈x⌉` for 0 ≤ x < 2⁶³ (saturating; NaN and negative values give 0). Through i64: the
+/// conversion to usize costs about twice as much on x86-64.
 #[inline]
 fn ceil_usize(x: f64) -> usize {
-    let i = x as usize;
-    i + usize::from((i as f64) < x)
+    let i = (x as i64).max(0);
+    (i + i64::from((i as f64) < x)) as usize
 }
 
 /// Renormalise the lazy decay before the stored values grow past this factor.
@@ -797,7 +798,7 @@ fn cast_empty(
     let fwd = um > 0.0;
     // Current column (major index), the distance at which the line leaves it (m) and the minor
     // coordinate there (cells); the steps of both per column.
-    let mut im = pm as usize;
+    let mut im = pm as i64 as usize;
     let side = if fwd { im as f64 + 1.0 } else { im as f64 };
     let dt = c / um.abs();
     let dn = un / um.abs();
@@ -805,18 +806,18 @@ fn cast_empty(
     // Columns left before `full`, within the window.
     let room = if fwd { win.n - im } else { im + 1 };
     let cols = if t_exit0 <= full {
-        (((full - t_exit0) / dt) as usize + 1).min(room)
+        ((((full - t_exit0) / dt) as i64).max(0) as usize + 1).min(room)
     } else {
         0
     };
     // The minor coordinate in fixed point (2⁻⁴⁰ cell; exact to 1e-9 cell over the longest
     // ray), plus one so that a rounding just below the window's border stays non-negative.
     const ONE: f64 = (1u64 << 40) as f64;
-    let step = (dn * ONE).round() as i64;
-    let mut n_fix = ((pn + 1.0) * ONE).round() as i64;
+    let step = (dn * ONE) as i64;
+    let mut n_fix = ((pn + 1.0) * ONE) as i64;
     let guard = win.n + 1;
     let a = ((n_fix >> 40) as usize).min(guard);
-    n_fix += (((side - pm).abs() * dn) * ONE).round() as i64;
+    n_fix += (((side - pm).abs() * dn) * ONE) as i64;
     let minor = &minor_slot[..=guard];
     let walk = Bulk {
         minor,
@@ -848,7 +849,7 @@ fn cast_empty(
     // The tail: cell by cell from the current column's entry.
     let mut cell = [0usize; 2];
     cell[k] = im;
-    cell[1 - k] = n_in.clamp(0.0, last) as usize;
+    cell[1 - k] = n_in.clamp(0.0, last) as i64 as usize;
     let p = if t_in == start {
         p0
     } else {
@@ -957,7 +958,8 @@ fn cast_occupied(
             // Window cell units; NaN fails the test.
             let p = win.o + dir * (rc + hc * x);
             if q > 0 && p.x >= 0.0 && p.y >= 0.0 && p.x < side && p.y < side {
-                local.mark(win.slot(p.x as usize, p.y as usize), 1, q);
+                // Through i64: a cheaper conversion than to usize on x86-64, and exact here.
+                local.mark(win.slot(p.x as i64 as usize, p.y as i64 as usize), 1, q);
             }
         }
     }
