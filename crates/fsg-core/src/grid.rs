@@ -312,6 +312,8 @@ pub struct FuzzyGrid {
     /// Ring slot of each window column and of the start of each window row (see `Window`).
     col_slot: Vec<u32>,
     row_slot: Vec<u32>,
+    /// The occupied footprints' radial samples, see `Window::profile`.
+    profile: Vec<(f64, u8)>,
     updates: u64,
 }
 
@@ -363,6 +365,16 @@ impl FuzzyGrid {
             lut,
             col_slot: vec![0; n + 2],
             row_slot: vec![0; n + 2],
+            profile: (0..(MAX_RADIAL + 1) * MAX_RADIAL)
+                .map(|i| {
+                    let (radial, j) = (i / MAX_RADIAL, i % MAX_RADIAL);
+                    if j >= 1 && j < radial {
+                        radial_sample(j, radial, config.k_occupied)
+                    } else {
+                        (0.0, 0)
+                    }
+                })
+                .collect(),
             updates: 0,
         })
     }
@@ -552,7 +564,12 @@ impl FuzzyGrid {
         // window's lower-left corner (cells), so that no world index is formed per cell.
         let org = self.origin.unwrap_or([0, 0]);
         let n = self.n;
-        for (i, (cs, rs)) in self.col_slot.iter_mut().zip(self.row_slot.iter_mut()).enumerate() {
+        for (i, (cs, rs)) in self
+            .col_slot
+            .iter_mut()
+            .zip(self.row_slot.iter_mut())
+            .enumerate()
+        {
             let i = i.clamp(1, n) - 1;
             let (col, row) = (i + self.ring[0], i + self.ring[1]);
             *cs = (if col >= n { col - n } else { col }) as u32;
@@ -562,6 +579,7 @@ impl FuzzyGrid {
             n,
             col_slot: &self.col_slot,
             row_slot: &self.row_slot,
+            profile: &self.profile,
             cell: c,
             inv_cell: self.inv_cell,
             o: Vector2::new(
@@ -651,6 +669,8 @@ struct Window<'a> {
     inv_cell: f64,
     /// The sensor, relative to the window's lower-left corner (cells).
     o: Vector2<f64>,
+    /// `radial_sample(j, radial)` at `radial × MAX_RADIAL + j`, for radial ≤ `MAX_RADIAL`.
+    profile: &'a [(f64, u8)],
 }
 
 impl Window<'_> {
@@ -737,7 +757,7 @@ impl Bulk<'_> {
         let mut ma = minor[a];
         for &base in majors {
             let mb = minor[((n_fix >> 40) as usize).min(guard)];
-            for m in [ma, mb] {
+            let mut mark = |m: u32| {
                 // A bulk cell is left before the taper: its E^k is k_E, the largest any
                 // reading gives, so the max is a store.
                 let slot = (base + m) as usize;
@@ -746,6 +766,10 @@ impl Bulk<'_> {
                 cell[0] = q_full;
                 touched[len] = slot as u32;
                 len += usize::from(first);
+            };
+            mark(ma);
+            if mb != ma {
+                mark(mb);
             }
             ma = mb;
             n_fix += step;
@@ -903,10 +927,18 @@ fn walk_tail(
             marks.mark(win.slot(ix, iy), 0, q);
         }
         if tmx < tmy {
-            ix = if u.x > 0.0 { ix + 1 } else { ix.wrapping_sub(1) };
+            ix = if u.x > 0.0 {
+                ix + 1
+            } else {
+                ix.wrapping_sub(1)
+            };
             tmx += tdx;
         } else {
-            iy = if u.y > 0.0 { iy + 1 } else { iy.wrapping_sub(1) };
+            iy = if u.y > 0.0 {
+                iy + 1
+            } else {
+                iy.wrapping_sub(1)
+            };
             tmy += tdy;
         }
         t = t_out;
@@ -928,7 +960,6 @@ fn cast_occupied(
 ) {
     let h = 0.5 * win.cell;
     let radial = ceil_usize(2.0 * half_width / h).max(1) + 1;
-    let inv_radial = 1.0 / radial as f64;
     let lateral = ceil_usize(r * width / h).clamp(1, 64);
     let normal = Vector2::new(-u.y, u.x);
     let side = win.n as f64;
@@ -938,6 +969,11 @@ fn cast_occupied(
         pose: &mut *marks.pose,
         touched: &mut *marks.touched,
         len: marks.len,
+    };
+    let profile = if radial <= MAX_RADIAL {
+        &win.profile[radial * MAX_RADIAL + 1..radial * MAX_RADIAL + radial]
+    } else {
+        &[]
     };
     for l in 0..lateral {
         // The footprint's directions, by a rotation of u through the small angle δ
@@ -952,19 +988,36 @@ fn cast_occupied(
             1.0 - 0.5 * d * d + d * d * d * d / 24.0,
         );
         let dir = u * cs + normal * s;
-        for j in 1..radial {
-            let x = 2.0 * j as f64 * inv_radial - 1.0; // (ρ − r)/Δ_O
-            let q = quantise(k_o * (1.0 - x * x));
+        let mut sample = |x: f64, q: u8| {
             // Window cell units; NaN fails the test.
             let p = win.o + dir * (rc + hc * x);
             if q > 0 && p.x >= 0.0 && p.y >= 0.0 && p.x < side && p.y < side {
                 // Through i64: a cheaper conversion than to usize on x86-64, and exact here.
                 local.mark(win.slot(p.x as i64 as usize, p.y as i64 as usize), 1, q);
             }
+        };
+        if radial <= MAX_RADIAL {
+            profile.iter().for_each(|&(x, q)| sample(x, q));
+        } else {
+            for j in 1..radial {
+                let (x, q) = radial_sample(j, radial, k_o);
+                sample(x, q);
+            }
         }
     }
     marks.len = local.len;
 }
+
+/// Radial sample `j` of `radial` of a footprint: `x = (ρ − r)/Δ_O` and the quantised
+/// `k_O g_O = k_O (1 − x²)`.
+#[inline(always)]
+fn radial_sample(j: usize, radial: usize, k_o: f64) -> (f64, u8) {
+    let x = 2.0 * j as f64 * (1.0 / radial as f64) - 1.0;
+    (x, quantise(k_o * (1.0 - x * x)))
+}
+
+/// Largest footprint sampling with a precomputed radial profile (samples per footprint depth).
+const MAX_RADIAL: usize = 32;
 
 /// A read-only view of the grid's window, cell by cell, for output and plots. Columns run
 /// along world x, rows along world y, from the window's lower-left corner.
