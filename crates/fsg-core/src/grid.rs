@@ -462,6 +462,14 @@ impl FuzzyGrid {
         }
     }
 
+    /// μ_E of the cell holding world point `p` (dimensionless; 0 outside the window): the same
+    /// as `sets_at(p).empty`, without computing the other sets.
+    #[inline]
+    pub fn empty_at(&self, p: &Vector2<f64>) -> f64 {
+        self.slot_at(p)
+            .map_or(0.0, |s| self.membership(self.z[s][0]))
+    }
+
     /// μ_S of the cell holding world point `p` (dimensionless).
     #[inline]
     pub fn support_at(&self, p: &Vector2<f64>) -> f64 {
@@ -1183,7 +1191,12 @@ mod tests {
         assert!(grid.sets_at(&Vector2::new(0.0, 2.5)).indeterminate > 0.99);
         // Outside the window, no evidence.
         assert_eq!(grid.support_at(&Vector2::new(100.0, 0.0)), 0.0);
-        // The fast test agrees with the full computation everywhere.
+        // The fast tests agree with the full computation everywhere.
+        for i in 0..400 {
+            let p = Vector2::new(-3.0 + 0.015 * i as f64, 0.5 + 0.004 * i as f64);
+            assert_eq!(grid.empty_at(&p), grid.sets_at(&p).empty, "{p}");
+        }
+        assert_eq!(grid.empty_at(&Vector2::new(100.0, 0.0)), 0.0);
         for i in 0..400 {
             let p = Vector2::new(-3.0 + 0.015 * i as f64, 1.9 + 0.0005 * i as f64);
             for tau in [0.0, 0.3, 0.6, 0.9] {

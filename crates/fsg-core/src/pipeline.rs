@@ -573,25 +573,31 @@ impl Pipeline {
         self.last_pose = *pose;
     }
 
-    /// Copies the scan for matching, leaving out the beams that end in cells the grid holds as
-    /// empty. The scan is placed at the previous scan's pose moved by the wheel increment, or by
-    /// the last motion when there is no odometry: the grid's stand-off in front of surfaces
-    /// (decimetres) is far larger than the error of that guess.
-    fn veto_free_space(&mut self, wheel: Option<Pose2>) {
-        self.match_scan.copy_from(&self.scan);
+    /// Leaves out of matching the beams that end in cells the grid holds as empty: returns
+    /// true when some were, with `match_scan` then a copy of the scan without them (the copy is
+    /// made only then). The scan is placed at the previous scan's pose moved by the wheel
+    /// increment, or by the last motion when there is no odometry: the grid's stand-off in front
+    /// of surfaces (decimetres) is far larger than the error of that guess.
+    fn veto_free_space(&mut self, wheel: Option<Pose2>) -> bool {
         if self.config.free_space_veto > 1.0 || self.grid.updates() == 0 {
-            return;
+            return false;
         }
         let pose = self.last_pose.compose(&wheel.unwrap_or(self.last_step));
+        let mut vetoed = false;
         for (i, b) in self.scan.beams().iter().enumerate() {
             if b.is_valid()
-                && self.grid.sets_at(&pose.transform_point(&b.point)).empty
+                && self.grid.empty_at(&pose.transform_point(&b.point))
                     >= self.config.free_space_veto
             {
+                if !vetoed {
+                    self.match_scan.copy_from(&self.scan);
+                    vetoed = true;
+                }
                 self.match_scan
                     .invalidate(i, crate::sensor::InvalidReading::InFreeSpace);
             }
         }
+        vetoed
     }
 
     fn process_paper(
@@ -600,10 +606,11 @@ impl Pipeline {
         wheel: Option<(Pose2, Matrix3<f64>)>,
     ) -> Result<StepOutput, PipelineError> {
         let mut out = StepOutput::default();
-        self.veto_free_space(wheel.map(|w| w.0));
+        let vetoed = self.veto_free_space(wheel.map(|w| w.0));
+        let matched = if vetoed { &self.match_scan } else { &self.scan };
         let report = self
             .altodom
-            .push(&self.match_scan, role, wheel)
+            .push(matched, role, wheel)
             .map_err(PipelineError::AltOdom)?;
         out.increment_source = report.source;
         if role == ScanRole::Feature {
