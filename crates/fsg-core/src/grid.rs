@@ -303,7 +303,7 @@ pub struct FuzzyGrid {
     z: Vec<[f32; 2]>,
     scale: f64,
     /// Memberships `[E^k, O^k]` of the current pose, quantised to 1/255, and the cells they touch.
-    pose: Vec<[u8; 2]>,
+    pose: Vec<u16>,
     touched: Vec<u32>,
     touched_len: usize,
     lambda_is_one: bool,
@@ -357,7 +357,7 @@ impl FuzzyGrid {
             ring: [0; 2],
             z: vec![[0.0; 2]; cells],
             scale: 1.0,
-            pose: vec![[0; 2]; cells],
+            pose: vec![0; cells],
             // One spare entry: `mark` writes one past the touched cells.
             touched: vec![0; cells + 1],
             touched_len: 0,
@@ -653,7 +653,8 @@ impl FuzzyGrid {
         }
         for &slot in &self.touched[..self.touched_len] {
             let slot = slot as usize;
-            let [e, o] = std::mem::take(&mut self.pose[slot]);
+            let v = std::mem::take(&mut self.pose[slot]);
+            let (e, o) = ((v & 0xff) as u8, (v >> 8) as u8);
             let e = e.min(255 - o);
             let z = &mut self.z[slot];
             z[0] += lut[e as usize];
@@ -706,7 +707,8 @@ impl Window<'_> {
 
 /// The per-pose memberships `[E^k, O^k]` (quantised to 1/255) and the list of cells they touch.
 struct Marks<'a> {
-    pose: &'a mut [[u8; 2]],
+    /// `E^k | O^k << 8` per cell.
+    pose: &'a mut [u16],
     touched: &'a mut [u32],
     len: usize,
 }
@@ -719,10 +721,12 @@ impl Marks<'_> {
     #[inline(always)]
     fn mark(&mut self, slot: usize, set: usize, q: u8) {
         let cell = &mut self.pose[slot];
-        let first = (cell[0] | cell[1]) == 0;
-        cell[set] = cell[set].max(q);
+        let v = *cell;
+        let shift = 8 * set as u32;
+        let old = ((v >> shift) & 0xff) as u8;
+        *cell = (v & !(0xff << shift)) | (u16::from(old.max(q)) << shift);
         self.touched[self.len] = slot as u32;
-        self.len += usize::from(first);
+        self.len += usize::from(v == 0);
     }
 }
 
@@ -769,11 +773,10 @@ impl Bulk<'_> {
                 // A bulk cell is left before the taper: its E^k is k_E, the largest any
                 // reading gives, so the max is a store.
                 let slot = (base + m) as usize;
-                let cell = &mut pose[slot];
-                let first = (cell[0] | cell[1]) == 0;
-                cell[0] = q_full;
+                let v = pose[slot];
+                pose[slot] = (v & 0xff00) | u16::from(q_full);
                 touched[len] = slot as u32;
-                len += usize::from(first);
+                len += usize::from(v == 0);
             };
             mark(ma);
             if mb != ma {
