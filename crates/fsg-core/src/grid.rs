@@ -60,6 +60,16 @@
 //! moves by whole cells. Storage is a ring buffer indexed by the world cell index modulo the
 //! window size, so evidence keeps its world position without copying; the rows or columns that
 //! enter the window are cleared. Nothing is allocated after construction.
+//!
+//! ## Speed
+//! The rays are walked in window cell units, with the ring slots of every column and row from
+//! two small tables. The bulk of each empty ray (the cells it leaves before the taper, all at
+//! k_E) is walked column by column along its major axis, one or two cells per column, without
+//! the per-cell axis choice of a DDA (an unpredictable branch); the taper is walked cell by
+//! cell. The occupied footprints' radial profile is tabulated at construction. The
+//! integration test `frontend_grid_reference` checks the whole update against a plain
+//! implementation of the model above on random scans (equal to 1e-5 with the same 1/255
+//! quantisation; the quantisation's own effect bounded).
 
 use nalgebra::Vector2;
 use std::f64::consts::SQRT_2;
