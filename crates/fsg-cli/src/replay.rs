@@ -27,7 +27,8 @@ pub struct ReplayArgs {
     pub lidar_only: bool,
     /// Range mode of the scanner that recorded the log: the error codes it marks as
     /// invalid. Classic CARMEN logs of an LMS in cm mode carry 81.83 m for "no return".
-    /// (Raw telegram recordings carry their own.) Default 80m, or the --config file's.
+    /// (Raw telegram recordings carry their own.) Default: the --config file's, else inferred
+    /// from the log's valid-range limit (LaserScan range_max; CARMEN 81.83 m gives 80m).
     #[arg(long, value_enum)]
     pub range_mode: Option<RangeModeArg>,
     /// Extract features every N scans. Default 10, or the --config file's schedule.
@@ -64,8 +65,6 @@ pub fn replay(a: &ReplayArgs) -> Result<(), String> {
     check_lidar_only(base.mode, a.lidar_only)?;
     if let Some(rm) = a.range_mode {
         base.sensor.range_mode = rm.range_mode();
-    } else if a.config.is_none() {
-        base.sensor.range_mode = fsg_core::sensor::RangeMode::Cm80;
     }
     if let Some(n) = a.feature_every {
         base.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(n);
@@ -175,7 +174,7 @@ fn telegram_config(
     Ok((crate::live::live_config(base, variant, range, baud), from))
 }
 
-fn replay_log(a: &ReplayArgs, base: fsg_core::PipelineConfig) -> Result<(), String> {
+fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), String> {
     let log = &a.log;
     let mut options = fsg_io::OpenOptions::default();
     options.mcap.scan_topic = a.scan_topic.clone();
@@ -194,6 +193,16 @@ fn replay_log(a: &ReplayArgs, base: fsg_core::PipelineConfig) -> Result<(), Stri
     }
     let rate = scan_rate_hz(head.iter().filter_map(|r| r.as_ref().ok()).map(|s| s.stamp));
     config.grid = config.grid.scaled_to_rate(rate);
+    // Neither --range-mode nor a configuration file: the range mode is the one the log's
+    // valid-range limit says (a LaserScan's range_max, CARMEN's 81.83 m no-return).
+    let inferred_mode = a.range_mode.is_none() && a.config.is_none();
+    if inferred_mode {
+        if let Some(first) = head.iter().find_map(|r| r.as_ref().ok()) {
+            config.sensor.range_mode = fsg_core::sensor::RangeMode::covering(first.range_max);
+            // Recorded as given, so that `--config results/config.toml` repeats the run.
+            base.sensor.range_mode = config.sensor.range_mode;
+        }
+    }
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
     let mut fatal = None;
@@ -247,11 +256,17 @@ fn replay_log(a: &ReplayArgs, base: fsg_core::PipelineConfig) -> Result<(), Stri
     let Some(runner) = runner else {
         return Err(fatal.unwrap_or_else(|| format!("{}: no laser scan in the log", log.display())));
     };
-    let notes = vec![format!(
+    let mut notes = vec![format!(
         "The replay scaled the grid evidence to the log's scan rate ({rate:.3} Hz) and took \
              the mount from the log's laser offset ({:.4} m, {:.4} m, {:.5} rad).",
         config.mount.x, config.mount.y, config.mount.phi
     )];
+    if inferred_mode {
+        notes.push(format!(
+            "The range mode ({:?}) was inferred from the log's valid-range limit.",
+            config.sensor.range_mode
+        ));
+    }
     finish_with(runner, a, t0, Some((base, notes)))?;
     match fatal {
         Some(e) => Err(format!("{e} (results written for what was read before)")),

@@ -236,6 +236,16 @@ fn sim_log_replays_and_carries_ground_truth() {
         err < 0.05 * travelled,
         "final error {err} m over {travelled} m"
     );
+    // Without --range-mode the replay infers the mode from the LaserScan's range_max (8 m
+    // here) and gives the same run.
+    let inferred = d.join("inferred");
+    let r = replay(&log, &inferred, &[]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(
+        read(&inferred.join("trajectory.tum")),
+        read(&out.join("trajectory.tum"))
+    );
+    assert!(read(&inferred.join("config.toml")).contains("range_mode = \"mm8\""));
 }
 
 #[test]

@@ -62,6 +62,16 @@ impl RangeMode {
         f64::from(self.first_error_code() - 1) * self.unit_mm() * 1e-3
     }
 
+    /// The smallest mode whose ranges reach `limit_m` (m, the exclusive upper limit of a log's
+    /// valid ranges, e.g. a LaserScan's `range_max` or CARMEN's 81.83 m "no return"): the mode
+    /// a log was most likely recorded in. `Cm80` for any larger or non-finite limit.
+    pub fn covering(limit_m: f64) -> RangeMode {
+        [RangeMode::Mm8, RangeMode::Mm16, RangeMode::Mm32]
+            .into_iter()
+            .find(|m| limit_m <= f64::from(m.first_error_code()) * m.unit_mm() * 1e-3 + 1e-6)
+            .unwrap_or(RangeMode::Cm80)
+    }
+
     /// Classifies a value word: the masked distance in scanner units, or why it is not a range
     /// (`lms200-protocol.md` §7.4). Flag bits above the distance bits are ignored.
     pub fn classify(self, word: u16) -> Result<u16, InvalidReading> {
@@ -530,6 +540,13 @@ mod tests {
         assert!((RangeMode::Mm16.max_range_m() - 16.374).abs() < 1e-9);
         assert!((RangeMode::Mm32.max_range_m() - 32.758).abs() < 1e-9);
         assert!((RangeMode::Cm80.max_range_m() - 81.82).abs() < 1e-9);
+        assert_eq!(RangeMode::covering(8.182), RangeMode::Mm8);
+        assert_eq!(RangeMode::covering(8.183), RangeMode::Mm8);
+        assert_eq!(RangeMode::covering(8.2), RangeMode::Mm16);
+        assert_eq!(RangeMode::covering(30.0), RangeMode::Mm32);
+        assert_eq!(RangeMode::covering(81.83), RangeMode::Cm80);
+        assert_eq!(RangeMode::covering(f64::INFINITY), RangeMode::Cm80);
+        assert_eq!(RangeMode::covering(f64::NAN), RangeMode::Cm80);
         let m = SensorModel::default();
         assert_eq!(
             m.range_from_metres(f64::NAN),
