@@ -38,6 +38,7 @@ __all__ = [
     "read_log",
     "ScanReader",
     "read_scans",
+    "range_mode_covering",
     "relations_error",
     "write_tum",
     "read_tum",
@@ -634,6 +635,7 @@ class ScanReader:
     def skipped(self) -> int: ...
 
 def read_scans(path: _Path, skip_errors: bool = True) -> ScanReader: ...
+def range_mode_covering(limit_m: float) -> str: ...
 
 def relations_error(
     relations_path: _Path,

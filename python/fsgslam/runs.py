@@ -14,7 +14,17 @@ from typing import Optional, Union
 import numpy as np
 import numpy.typing as npt
 
-from ._native import EkfStep, Estimate, InputError, Pipeline, PipelineConfig, ScanRecord, read_scans, simulate
+from ._native import (
+    EkfStep,
+    Estimate,
+    InputError,
+    Pipeline,
+    PipelineConfig,
+    ScanRecord,
+    range_mode_covering,
+    read_scans,
+    simulate,
+)
 
 #: Scans read ahead to measure a log's scan rate (as ``fsg-cli replay``).
 RATE_PROBE_SCANS = 50
@@ -126,12 +136,14 @@ def replay_log(
     path: Union[str, os.PathLike[str]],
     mode: str = "paper",
     lidar_only: bool = False,
-    range_mode: str = "80m",
+    range_mode: Optional[str] = None,
     feature_every: int = 10,
     max_scans: Optional[int] = None,
 ) -> Run:
     """SLAM offline on a log, as ``fsg-cli replay LOG``: the grid's evidence scaled to the log's
-    scan rate (from its first 50 scans), the first scan's laser offset as the mount.
+    scan rate (from its first 50 scans), the first scan's laser offset as the mount, and (when
+    ``range_mode`` is None) the range mode the first scan's valid-range limit says
+    (``range_mode_covering``: '8m' for a LaserScan with range_max 8.182 m, '80m' for CARMEN).
 
     Scans use the odometry they carry (CARMEN), else the log's odometry records (ROS MCAP:
     nav_msgs/Odometry or /tf) interpolated at their stamps, by the same code as ``fsg-cli
@@ -147,7 +159,7 @@ def replay_log(
     if not head:
         raise InputError(f"{os.fspath(path)}: no laser scan in the log")
     config = PipelineConfig.baseline() if mode == "baseline" else PipelineConfig.paper()
-    config.sensor.range_mode = range_mode
+    config.sensor.range_mode = range_mode or range_mode_covering(head[0].range_max)
     config.schedule = ("every", feature_every)
     config.grid = config.grid.scaled_to_rate(scan_rate_hz(np.array([s.stamp for s in head])))
     off = head[0].laser_offset

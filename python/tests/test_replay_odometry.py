@@ -26,6 +26,11 @@ def test_replay_log_of_a_ros2_mcap_uses_its_odometry_like_fsg_cli(fsg_cli, tmp_p
     mine = tmp_path / "py.tum"
     fsgslam.write_tum(mine, run.stamps, run.poses)
     assert mine.read_text() == (out / "trajectory.tum").read_text()
+    # The range mode, when not given, is the one the LaserScan's range_max says, as in fsg-cli.
+    assert fsgslam.range_mode_covering(scans[0].range_max) == "8m"
+    assert fsgslam.range_mode_covering(81.83) == "80m"
+    inferred = fsgslam.replay_log(log)
+    assert (inferred.poses == run.poses).all()
     # Without the odometry the run is another one.
     lidar = fsgslam.replay_log(log, range_mode="8m", lidar_only=True)
     assert (lidar.poses != run.poses).any()

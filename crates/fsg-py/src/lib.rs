@@ -21,6 +21,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     config::register(m)?;
     m.add_class::<sensor::PySensorModel>()?;
+    m.add_function(wrap_pyfunction!(sensor::range_mode_covering, m)?)?;
     m.add_class::<grid::PyFuzzyGrid>()?;
     pipeline::register(m)?;
     m.add_class::<stages::PyMatch>()?;

@@ -25,6 +25,19 @@ fn parse_range_mode(s: &str) -> PyResult<RangeMode> {
     })
 }
 
+/// The smallest LMS 200 range mode ('8m', '16m', '32m', '80m') whose ranges reach `limit_m` (m,
+/// the exclusive upper limit of a log's valid ranges: a LaserScan's range_max, CARMEN's 81.83 m);
+/// '80m' for any larger or non-finite limit. `fsg-cli replay` uses it when no mode is given.
+#[pyfunction]
+pub fn range_mode_covering(limit_m: f64) -> &'static str {
+    match RangeMode::covering(limit_m) {
+        RangeMode::Mm8 => "8m",
+        RangeMode::Mm16 => "16m",
+        RangeMode::Mm32 => "32m",
+        RangeMode::Cm80 => "80m",
+    }
+}
+
 fn parse_variant(fov: u32, resolution: f64) -> PyResult<Variant> {
     let field_of_view = match fov {
         100 => FieldOfView::Deg100,
