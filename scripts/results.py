@@ -125,14 +125,18 @@ def main():
               "with the FSG no observed (hence no map) segment comes from people or mixed pixels.",
               "* Figs. 7–8 (poor odometry): compare matching ratio, map segments and trajectory error of the two systems on "
               "`poor-odometry-loop`; `tests/tests/pipeline_paper_claims.rs` asserts them.",
-              "* Where the wheel odometry is good (`corridor-people`), the baseline's translation along the corridor is better "
-              "than the scan matcher's: WLSM is weakly constrained along a corridor, and the remaining error comes from a "
-              "few EKF steps with a wrong pairing of door jambs. Heading is better with WLSM everywhere.",
-              "* Not yet done: the Monte Carlo NEES of the pose over whole runs (the EKF tests show consistency early in a "
-              "run and over-confidence later, the known EKF-SLAM behaviour of Bailey et al. 2006).",
-              "* The Intel log is far from the published figures: the map fills its capacity of 1000 segments in the "
-              "cluttered lab, and long loops are not closed. Lidar-only operation diverges on this log (5 Hz scans, fast "
-              "turns).", ""]
+              "* Where the wheel odometry is good (`corridor-people`), both systems stay within centimetres. The paper's "
+              "system lost along the corridor in session 1: single scan-matching jumps froze into the map as duplicated "
+              "walls. The keyframe alternative odometry's jump gate (docs/wlsm.md) and the EKF's prediction-fault test "
+              "(docs/ekf.md) remove most of that.",
+              "* The Monte Carlo NEES of the pose over whole `poor-odometry-loop` runs is asserted by "
+              "`tests/tests/pipeline_nees.rs`: inside its 95 % bounds for the paper's system, far outside for the baseline "
+              "(figures in docs/ekf.md).",
+              "* The baseline keeps the paper's EKF (no prediction-fault test): with the test, the baseline also re-localises "
+              "on `poor-odometry-loop`, and the paper's Figs. 7–8 comparison of front ends would no longer be the paper's.",
+              "* Intel: the scan-matching odometry alone is evaluated in docs/wlsm.md (`tests/tests/wlsm_intel.rs`). The "
+              "full SLAM is worse than that odometry and far from the published RBPF and graph-mapping figures: the EKF's "
+              "segment map of the cluttered lab is not consistent (bent walls, rotated duplicates; docs/ekf.md).", ""]
     (DOCS / "results.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'results.md'}")
 
