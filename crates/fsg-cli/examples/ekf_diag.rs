@@ -47,6 +47,9 @@ fn main() {
     if let Some(v) = env_f("AMB") {
         config.ekf.augment_ambiguous = v != 0.0;
     }
+    if let Some(v) = env_f("EXTP") {
+        config.ekf.extension_probability = v;
+    }
     if let Some(v) = env_f("MODEL") {
         config.ekf.observation_model_error_m = v;
     }

@@ -143,6 +143,18 @@ pub struct EkfConfig {
     /// prediction. Default `false`: measured with it on, poor-odometry-loop NEES 3.56 → 4.54,
     /// corridor-people RMS 0.010 → 0.008 m, Intel 0.83 → 1.27 m (docs/ekf.md).
     pub fault_must_extend: bool,
+    /// Probability of the χ²₁ gate of endpoint extension (§10.8; **not in the paper**, which
+    /// extends a feature by every paired observation's extent); 0 turns the check off. An
+    /// observed endpoint beyond F's extent extends F only as far as the observed line stays
+    /// laterally compatible with F's (updated) line: the lateral offset `y` of the observed
+    /// point at E's abscissa `s_E`, seen in F's frame, against the variance
+    /// `[1, x] P_FF [1, x]ᵀ + [1, s_E] C_E [1, s_E]ᵀ` (F's lateral uncertainty at the point's
+    /// abscissa `x` on F, plus the observation's own at its point). The part beyond the
+    /// largest compatible abscissa is refused. The robot's uncertainty is left out, since after
+    /// the update it is tied to F by this very pairing. Without the check a heading drift is
+    /// absorbed by features whose extents keep growing along the drifted direction (the bent
+    /// walls of the Intel map, docs/ekf.md). Default: see [`Default`] and docs/ekf.md.
+    pub extension_probability: f64,
 }
 
 impl Default for EkfConfig {
@@ -165,6 +177,7 @@ impl Default for EkfConfig {
             fault_sigma_rad: 0.02,
             fault_min_gain: 1,
             fault_must_extend: false,
+            extension_probability: 0.0,
         }
     }
 }
@@ -227,6 +240,12 @@ impl EkfConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::new(name, "must be finite and ≥ 0"));
             }
+        }
+        if !(self.extension_probability >= 0.0 && self.extension_probability < 1.0) {
+            return Err(ConfigError::new(
+                "ekf.extension_probability",
+                "must be in [0, 1) (0 = no check)",
+            ));
         }
         if self.fault_min_gain == 0 {
             return Err(ConfigError::new("ekf.fault_min_gain", "must be ≥ 1"));
@@ -342,6 +361,10 @@ pub struct EkfSlam {
     /// the fault hypothesis is tested.
     nominal: Vec<usize>,
     ic_chi2: f64,
+    /// χ²₁ threshold of the extension check (∞: off).
+    ext_chi2: f64,
+    /// Per pairing, the compatible extent of the observation on its own x-axis (m).
+    ext_range: Vec<(f64, f64)>,
     jc_chi2: Chi2Table,
     steps: u64,
 }
@@ -376,9 +399,15 @@ impl EkfSlam {
             buffers: update::UpdateBuffers::new(n, config.max_observations),
             pairs: Vec::with_capacity(config.max_observations),
             pair_obs: Vec::with_capacity(config.max_observations),
+            ext_range: Vec::with_capacity(config.max_observations),
             obs: Vec::with_capacity(config.max_observations),
             nominal: vec![usize::MAX; config.max_observations],
             ic_chi2,
+            ext_chi2: if config.extension_probability > 0.0 {
+                crate::chi2::chi2_quantile(config.extension_probability, 1)
+            } else {
+                f64::INFINITY
+            },
             jc_chi2,
             steps: 0,
             config,
@@ -590,6 +619,17 @@ impl EkfSlam {
                 self.pair_obs.push(i);
             }
         }
+        // The extension check (§10.8) on the prior pairing, before the update absorbs it.
+        self.ext_range.clear();
+        for (c, &i) in self.pairs.iter().zip(&self.pair_obs) {
+            let o = &obs[i];
+            let f = &self.map.features()[c.feature];
+            self.ext_range.push(if self.ext_chi2.is_finite() {
+                compatible_range(c, o.s_min, o.s_max, f.s_min, f.s_max, self.ext_chi2)
+            } else {
+                (o.s_min, o.s_max)
+            });
+        }
         let ju = match update::joint_update(&mut self.map, &mut self.buffers, &self.pairs) {
             Ok(ju) => ju,
             Err(_) => {
@@ -601,13 +641,21 @@ impl EkfSlam {
         let step = self.steps;
         // Endpoint extension (§10.8), with the updated and centred estimates.
         let robot = self.map.robot();
-        for (c, &i) in self.pairs.iter().zip(&self.pair_obs) {
+        for (k, (c, &i)) in self.pairs.iter().zip(&self.pair_obs).enumerate() {
             let o = &obs[i];
+            let x_fe = self.map.features()[c.feature]
+                .location
+                .inverse()
+                .compose(&robot)
+                .compose(&o.location);
+            // The compatible part of E (its whole extent without the check).
+            let (e_lo, e_hi) = self.ext_range[k];
+            let (a, b) = pairing::endpoints_in_feature(&x_fe, e_lo, e_hi);
+            let f = &self.map.features()[c.feature];
+            let (lo, hi) = (f.s_min.min(a), f.s_max.max(b));
             let f = &mut self.map.features_mut()[c.feature];
-            let x_fe = f.location.inverse().compose(&robot).compose(&o.location);
-            let (a, b) = pairing::endpoints_in_feature(&x_fe, o.s_min, o.s_max);
-            f.s_min = f.s_min.min(a);
-            f.s_max = f.s_max.max(b);
+            f.s_min = lo;
+            f.s_max = hi;
             if f.last_matched_step != step {
                 f.matches += 1;
                 f.last_matched_step = step;
@@ -685,6 +733,78 @@ impl EkfSlam {
             jcbb_nodes: self.assoc.nodes(),
             jcbb_budget_exhausted: self.assoc.budget_exhausted(),
         })
+    }
+}
+
+/// The squared Mahalanobis distance of the lateral offset from F's line of the observed point
+/// at E's abscissa `s_e` (m), with the pairing's prior linearisation (§10.4): the point is
+/// `x_FE ⊕ (s_e, 0, 0)`, its offset `y(s) = h_y + s sin h_φ`, whose Jacobian is `v H` with
+/// `v = [1, s cos h_φ]` (the x component does not enter), so its variance is `v S vᵀ`
+/// (robot, feature, their correlation and the observation, as in the IC test). Also returns the
+/// point's abscissa on F (m).
+pub fn extension_d2(c: &Candidate, s_e: f64) -> (f64, f64) {
+    let x_fe = &c.pairing.x_fe;
+    let (sn, cs) = x_fe.phi.sin_cos();
+    let y = x_fe.y + s_e * sn;
+    let v = nalgebra::Vector2::new(1.0, s_e * cs);
+    let var = (v.transpose() * c.s * v)[0];
+    (y * y / var.max(f64::MIN_POSITIVE), x_fe.x + s_e * cs)
+}
+
+/// The part `[lo, hi]` of E's extent `[e_min, e_max]` (E's abscissae, m) that may extend F's
+/// extent `[f_min, f_max]` (F's abscissae) under the χ²₁ threshold `chi2`
+/// ([`EkfConfig::extension_probability`]): on each side where E reaches beyond F, the
+/// observed points beyond F's endpoint are kept up to the farthest one whose lateral offset is
+/// compatible (bisection from F's endpoint, 40 halvings; nothing beyond F when the point at F's
+/// endpoint is itself not compatible). The part overlapping F is kept whole.
+pub fn compatible_range(
+    c: &Candidate,
+    e_min: f64,
+    e_max: f64,
+    f_min: f64,
+    f_max: f64,
+    chi2: f64,
+) -> (f64, f64) {
+    let x_fe = &c.pairing.x_fe;
+    let cs = x_fe.phi.cos(); // > 0: |φ_FE| < π/2 by the pairing gate
+                             // E's abscissae at F's endpoints.
+    let (in_lo, in_hi) = ((f_min - x_fe.x) / cs, (f_max - x_fe.x) / cs);
+    let side = |end: f64, inner: f64| -> f64 {
+        if extension_d2(c, end).0 <= chi2 {
+            return end;
+        }
+        if extension_d2(c, inner).0 > chi2 {
+            return inner;
+        }
+        let (mut good, mut bad) = (inner, end);
+        for _ in 0..40 {
+            let mid = 0.5 * (good + bad);
+            if extension_d2(c, mid).0 <= chi2 {
+                good = mid;
+            } else {
+                bad = mid;
+            }
+        }
+        good
+    };
+    let lo = if e_min < in_lo {
+        side(e_min, in_lo)
+    } else {
+        e_min
+    };
+    let hi = if e_max > in_hi {
+        side(e_max, in_hi)
+    } else {
+        e_max
+    };
+    // E may lie wholly beyond F (within the overlap tolerance): a refused side then collapses
+    // onto F's endpoint, which extends nothing.
+    if lo <= hi {
+        (lo, hi)
+    } else if e_max > in_hi {
+        (hi, hi)
+    } else {
+        (lo, lo)
     }
 }
 

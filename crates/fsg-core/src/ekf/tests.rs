@@ -854,3 +854,103 @@ fn prediction_fault_test_recovers_a_jump_of_the_prediction() {
     let (_, r) = faulty_prediction(EkfConfig::default(), Pose2::new(0.6, 0.6, 0.0));
     assert_eq!((r.matched, r.prediction_fault), (0, false));
 }
+
+/// A pairing of F = the x-axis of W, extent [0, 1], with an observation E starting at its
+/// origin and turned by `dphi`, the robot at the origin, with the innovation covariance `s`.
+fn turned_candidate(dphi: f64, s: Matrix2<f64>) -> Candidate {
+    let pr = pairing(&Pose2::IDENTITY, &Pose2::IDENTITY, &Pose2::new(0.2, 0.0, dphi));
+    Candidate {
+        feature: 0,
+        d2: (pr.h.transpose() * s.try_inverse().unwrap() * pr.h)[0],
+        pairing: pr,
+        s,
+        r: Matrix2::zeros(),
+    }
+}
+
+#[test]
+fn extension_check_keeps_the_compatible_part_only() {
+    // σ_y 1 cm, σ_φ 0.01 rad: a turn of 0.02 rad passes IC (D² = 4 < χ²₂(0.99) = 9.21) and E
+    // overlaps F on [0.2, 1]; 3 m further on the offset is 6 cm against σ ≈ 3.2 cm.
+    let s = Matrix2::new(1e-4, 0.0, 0.0, 1e-4);
+    let c = turned_candidate(0.02, s);
+    assert!(c.d2 < crate::chi2::chi2_quantile(0.99, 2));
+    let chi2 = crate::chi2::chi2_quantile(0.9, 1);
+    let (lo, hi) = compatible_range(&c, 0.0, 4.0, 0.0, 1.0, chi2);
+    // The overlapping part is kept whole, the far part is cut at the gate's boundary.
+    assert_eq!(lo, 0.0);
+    assert!(hi > 0.8 && hi < 4.0, "hi {hi}");
+    assert!((extension_d2(&c, hi).0 - chi2).abs() < 1e-6);
+    // Brute force along E: every point up to hi passes, every point beyond fails.
+    for k in 0..=400 {
+        let se = 0.8 + (4.0 - 0.8) * k as f64 / 400.0;
+        let pass = extension_d2(&c, se).0 <= chi2;
+        assert_eq!(pass, se <= hi + 1e-9, "s_E {se} hi {hi}");
+    }
+    // The variance v S vᵀ is that of the offset of the point x_FE ⊕ (s, 0, 0): central
+    // differences of y(s) in the pairing's (y, φ) perturbation of x_FE.
+    let se = 2.5;
+    let y = |dy: f64, dphi: f64| {
+        let x = c.pairing.x_fe.compose(&Pose2::IDENTITY);
+        let x = Pose2::new(x.x, x.y + dy, x.phi + dphi);
+        x.compose(&Pose2::new(se, 0.0, 0.0)).y
+    };
+    let e = 1e-7;
+    let v = nalgebra::Vector2::new(
+        (y(e, 0.0) - y(-e, 0.0)) / (2.0 * e),
+        (y(0.0, e) - y(0.0, -e)) / (2.0 * e),
+    );
+    let var = (v.transpose() * s * v)[0];
+    let d2 = y(0.0, 0.0).powi(2) / var;
+    assert!((d2 - extension_d2(&c, se).0).abs() < 1e-6 * d2);
+    // A compatible continuation (no turn) extends F to E's end; so does the check turned off
+    // with a certain threshold, and F's extent never shrinks on the refused side.
+    let straight = turned_candidate(0.0, s);
+    assert_eq!(compatible_range(&straight, 0.0, 4.0, 0.0, 1.0, chi2), (0.0, 4.0));
+    let far = turned_candidate(0.2, s);
+    let (_, hi) = compatible_range(&far, 0.0, 4.0, 0.0, 1.0, chi2);
+    assert!((hi - 0.8 / 0.2f64.cos()).abs() < 1e-9, "refused side stays at F's end: {hi}");
+}
+
+#[test]
+fn extension_check_on_the_filter() {
+    // The re-observation of small_filter's wall 1 extended by 2.5 m: with the check at a
+    // loose probability the wall extends as before; the check is validated.
+    let mut f = small_filter();
+    let mut o = reobservations(&f);
+    o[1].s_max = 4.0;
+    let mut g = EkfSlam::with_initial_pose(
+        EkfConfig {
+            extension_probability: 0.999,
+            ..Default::default()
+        },
+        Pose2::IDENTITY,
+        &Matrix3::zeros(),
+    )
+    .unwrap();
+    let before = f.map().feature(1).s_max;
+    f.update(&o).unwrap();
+    assert!(f.map().feature(1).s_max > before + 1.5);
+    // Same state in g: replay small_filter's construction with the check on.
+    let cov = Matrix3::new(
+        0.01, 0.002, 0.001, 0.002, 0.02, 0.0005, 0.001, 0.0005, 0.004,
+    );
+    g = EkfSlam::with_initial_pose(g.config().clone(), Pose2::new(0.5, -0.2, 0.1), &cov).unwrap();
+    let walls = [
+        obs(2.0, 1.0, 1.4, -1.0, 1.5, 0.02, 0.01),
+        obs(-1.0, 2.0, 0.2, -2.0, 2.0, 0.03, 0.02),
+        obs(3.0, -2.0, 2.9, -0.5, 0.5, 0.01, 0.015),
+    ];
+    g.update(&walls).unwrap();
+    let q = Matrix3::new(0.002, 0.0, 0.0001, 0.0, 0.001, 0.0, 0.0001, 0.0, 0.0008);
+    g.predict(&Pose2::new(0.3, 0.05, 0.08), &q).unwrap();
+    g.update(&o).unwrap();
+    assert!((g.map().feature(1).s_max - f.map().feature(1).s_max).abs() < 1e-9);
+    for p in [-0.1, 1.0, f64::NAN] {
+        let c = EkfConfig {
+            extension_probability: p,
+            ..Default::default()
+        };
+        assert!(c.validate().is_err(), "{p}");
+    }
+}
