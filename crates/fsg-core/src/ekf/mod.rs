@@ -155,6 +155,18 @@ pub struct EkfConfig {
     /// absorbed by features whose extents keep growing along the drifted direction (the bent
     /// walls of the Intel map, docs/ekf.md). Default: see [`Default`] and docs/ekf.md.
     pub extension_probability: f64,
+    /// Probability of the χ²₂ gate of duplicate merging (**not in the paper**); 0 turns merging
+    /// off. After each update every feature paired or added in it is tested against every
+    /// other feature as the same wall: the pairing equation of §10.4 between the two map
+    /// segments (`B x_ij = 0`, j's origin on i's line, same direction) with the full joint
+    /// covariance `S = H P Hᵀ`, the relative-angle gate and the extent overlap test of
+    /// association. The most compatible duplicate is fused with a perfect-measurement update
+    /// (consistent: `P` keeps the correlations) and marginalised, the older feature keeping the
+    /// union of the extents. A duplicate appears when a re-observation fails its gate (a
+    /// prediction fault, an over-confident feature) and is added; later evidence can bring the
+    /// two into agreement, and merging them restores one feature per wall. Default: see
+    /// [`Default`] and docs/ekf.md.
+    pub merge_probability: f64,
 }
 
 impl Default for EkfConfig {
@@ -178,6 +190,7 @@ impl Default for EkfConfig {
             fault_min_gain: 1,
             fault_must_extend: false,
             extension_probability: 0.0,
+            merge_probability: 0.0,
         }
     }
 }
@@ -245,6 +258,12 @@ impl EkfConfig {
             return Err(ConfigError::new(
                 "ekf.extension_probability",
                 "must be in [0, 1) (0 = no check)",
+            ));
+        }
+        if !(self.merge_probability >= 0.0 && self.merge_probability < 1.0) {
+            return Err(ConfigError::new(
+                "ekf.merge_probability",
+                "must be in [0, 1) (0 = no merging)",
             ));
         }
         if self.fault_min_gain == 0 {
@@ -327,6 +346,8 @@ pub struct UpdateReport {
     pub prediction_fault: bool,
     /// Tentative features removed by the validation policy.
     pub pruned: usize,
+    /// Duplicate features fused into another ([`EkfConfig::merge_probability`]).
+    pub merged: usize,
     /// Map size after the update.
     pub map_size: usize,
     /// Normalised innovation squared of the joint pairing (dimensionless).
@@ -365,6 +386,10 @@ pub struct EkfSlam {
     ext_chi2: f64,
     /// Per pairing, the compatible extent of the observation on its own x-axis (m).
     ext_range: Vec<(f64, f64)>,
+    /// χ²₂ threshold of duplicate merging (−∞: off).
+    merge_chi2: f64,
+    /// Ids of the features paired or added by the current update (merge candidates).
+    touched: Vec<u64>,
     jc_chi2: Chi2Table,
     steps: u64,
 }
@@ -400,6 +425,12 @@ impl EkfSlam {
             pairs: Vec::with_capacity(config.max_observations),
             pair_obs: Vec::with_capacity(config.max_observations),
             ext_range: Vec::with_capacity(config.max_observations),
+            merge_chi2: if config.merge_probability > 0.0 {
+                crate::chi2::chi2_quantile(config.merge_probability, 2)
+            } else {
+                f64::NEG_INFINITY
+            },
+            touched: Vec::with_capacity(2 * config.max_observations),
             obs: Vec::with_capacity(config.max_observations),
             nominal: vec![usize::MAX; config.max_observations],
             ic_chi2,
@@ -606,6 +637,82 @@ impl EkfSlam {
         (saved, false)
     }
 
+    /// The most compatible duplicate of feature `t` (see [`EkfConfig::merge_probability`]):
+    /// `(kept, removed, pairing of removed seen from kept, D²)`, the older feature kept.
+    pub fn duplicate_of(&self, t: usize) -> Option<(usize, usize, Pairing, f64)> {
+        let map = &self.map;
+        let mut best: Option<(usize, usize, Pairing, f64)> = None;
+        for k in 0..map.len() {
+            if k == t {
+                continue;
+            }
+            let (i, j) = if map.feature(k).id < map.feature(t).id {
+                (k, t)
+            } else {
+                (t, k)
+            };
+            let (fi, fj) = (map.feature(i), map.feature(j));
+            let pr = pairing(&fj.location, &fi.location, &Pose2::IDENTITY);
+            if pr.h[1].abs() > self.config.max_relative_angle_rad {
+                continue;
+            }
+            let (a, b) = pairing::endpoints_in_feature(&pr.x_fe, fj.s_min, fj.s_max);
+            if !pairing::extents_overlap(a, b, fi.s_min, fi.s_max, self.config.overlap_tolerance_m)
+            {
+                continue;
+            }
+            let (ki, kj) = (map::feature_index(i), map::feature_index(j));
+            let pii: nalgebra::Matrix2<f64> = map.block(ki, ki);
+            let pij: nalgebra::Matrix2<f64> = map.block(ki, kj);
+            let pjj: nalgebra::Matrix2<f64> = map.block(kj, kj);
+            let s = pr.h_f * pii * pr.h_f.transpose()
+                + pr.h_f * pij * pr.g.transpose()
+                + pr.g * pij.transpose() * pr.h_f.transpose()
+                + pr.g * pjj * pr.g.transpose();
+            let Some(inv) = s.try_inverse() else { continue };
+            let d2 = (pr.h.transpose() * inv * pr.h)[0];
+            if d2 < self.merge_chi2 && best.is_none_or(|b| d2 < b.3) {
+                best = Some((i, j, pr, d2));
+            }
+        }
+        best
+    }
+
+    /// Fuses the duplicates of the features touched by this update; returns how many were
+    /// removed. O(t n) tests and O(n²) per fusion.
+    fn merge_duplicates(&mut self) -> usize {
+        if !self.merge_chi2.is_finite() {
+            return 0;
+        }
+        let mut merged = 0;
+        for q in 0..self.touched.len() {
+            let id = self.touched[q];
+            // A touched feature may absorb several duplicates; each fusion removes one feature.
+            while let Some(t) = self.map.features().iter().position(|f| f.id == id) {
+                let Some((i, j, pr, _)) = self.duplicate_of(t) else {
+                    break;
+                };
+                if update::merge_update(&mut self.map, &mut self.buffers, i, j, &pr).is_err() {
+                    break;
+                }
+                let (fi, fj) = (*self.map.feature(i), *self.map.feature(j));
+                let x_ij = fi.location.inverse().compose(&fj.location);
+                let (a, b) = pairing::endpoints_in_feature(&x_ij, fj.s_min, fj.s_max);
+                let f = &mut self.map.features_mut()[i];
+                f.s_min = f.s_min.min(a);
+                f.s_max = f.s_max.max(b);
+                f.matches += fj.matches + 1;
+                f.last_matched_step = f.last_matched_step.max(fj.last_matched_step);
+                if fj.status == FeatureStatus::Confirmed {
+                    f.status = FeatureStatus::Confirmed;
+                }
+                self.map.remove_feature(j);
+                merged += 1;
+            }
+        }
+        merged
+    }
+
     fn update_checked(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
         let (saved, fault) = self.associate_with_fault_test(obs);
         let prior = self.map.robot_covariance();
@@ -641,6 +748,7 @@ impl EkfSlam {
         let step = self.steps;
         // Endpoint extension (§10.8), with the updated and centred estimates.
         let robot = self.map.robot();
+        self.touched.clear();
         for (k, (c, &i)) in self.pairs.iter().zip(&self.pair_obs).enumerate() {
             let o = &obs[i];
             let x_fe = self.map.features()[c.feature]
@@ -656,6 +764,9 @@ impl EkfSlam {
             let f = &mut self.map.features_mut()[c.feature];
             f.s_min = lo;
             f.s_max = hi;
+            if !self.touched.contains(&f.id) {
+                self.touched.push(f.id);
+            }
             if f.last_matched_step != step {
                 f.matches += 1;
                 f.last_matched_step = step;
@@ -689,10 +800,14 @@ impl EkfSlam {
                 continue;
             }
             match self.map.augment(o, step, status) {
-                Some(_) => added += 1,
+                Some(j) => {
+                    added += 1;
+                    self.touched.push(self.map.feature(j).id);
+                }
                 None => rejected += 1,
             }
         }
+        let merged = self.merge_duplicates();
         // Validation policy: marginalise tentative features that were not confirmed in time.
         let mut pruned = 0;
         if let FeatureValidation::Tentative { max_age, .. } = self.config.validation {
@@ -722,6 +837,7 @@ impl EkfSlam {
             too_weak: not_added,
             prediction_fault: fault,
             pruned,
+            merged,
             map_size: self.map.len(),
             nis: ju.nis,
             nis_dof: ju.dof,

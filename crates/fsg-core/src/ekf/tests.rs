@@ -858,7 +858,11 @@ fn prediction_fault_test_recovers_a_jump_of_the_prediction() {
 /// A pairing of F = the x-axis of W, extent [0, 1], with an observation E starting at its
 /// origin and turned by `dphi`, the robot at the origin, with the innovation covariance `s`.
 fn turned_candidate(dphi: f64, s: Matrix2<f64>) -> Candidate {
-    let pr = pairing(&Pose2::IDENTITY, &Pose2::IDENTITY, &Pose2::new(0.2, 0.0, dphi));
+    let pr = pairing(
+        &Pose2::IDENTITY,
+        &Pose2::IDENTITY,
+        &Pose2::new(0.2, 0.0, dphi),
+    );
     Candidate {
         feature: 0,
         d2: (pr.h.transpose() * s.try_inverse().unwrap() * pr.h)[0],
@@ -906,10 +910,16 @@ fn extension_check_keeps_the_compatible_part_only() {
     // A compatible continuation (no turn) extends F to E's end; so does the check turned off
     // with a certain threshold, and F's extent never shrinks on the refused side.
     let straight = turned_candidate(0.0, s);
-    assert_eq!(compatible_range(&straight, 0.0, 4.0, 0.0, 1.0, chi2), (0.0, 4.0));
+    assert_eq!(
+        compatible_range(&straight, 0.0, 4.0, 0.0, 1.0, chi2),
+        (0.0, 4.0)
+    );
     let far = turned_candidate(0.2, s);
     let (_, hi) = compatible_range(&far, 0.0, 4.0, 0.0, 1.0, chi2);
-    assert!((hi - 0.8 / 0.2f64.cos()).abs() < 1e-9, "refused side stays at F's end: {hi}");
+    assert!(
+        (hi - 0.8 / 0.2f64.cos()).abs() < 1e-9,
+        "refused side stays at F's end: {hi}"
+    );
 }
 
 #[test]
@@ -949,6 +959,157 @@ fn extension_check_on_the_filter() {
     for p in [-0.1, 1.0, f64::NAN] {
         let c = EkfConfig {
             extension_probability: p,
+            ..Default::default()
+        };
+        assert!(c.validate().is_err(), "{p}");
+    }
+}
+
+/// small_filter's map and motion with association disabled (a tiny IC gate), then wall 1 seen
+/// again `dy` off its line: the observation becomes feature 3, a duplicate of feature 1.
+fn with_duplicate(config: EkfConfig, dy: f64) -> EkfSlam {
+    let cov = Matrix3::new(
+        0.01, 0.002, 0.001, 0.002, 0.02, 0.0005, 0.001, 0.0005, 0.004,
+    );
+    let blind = EkfConfig {
+        ic_probability: 1e-12,
+        merge_probability: 0.0,
+        ..config.clone()
+    };
+    let mut f = EkfSlam::with_initial_pose(blind, Pose2::new(0.5, -0.2, 0.1), &cov).unwrap();
+    let walls = [
+        obs(2.0, 1.0, 1.4, -1.0, 1.5, 0.02, 0.01),
+        obs(-1.0, 2.0, 0.2, -2.0, 2.0, 0.03, 0.02),
+        obs(3.0, -2.0, 2.9, -0.5, 0.5, 0.01, 0.015),
+    ];
+    f.update(&walls).unwrap();
+    let q = Matrix3::new(0.002, 0.0, 0.0001, 0.0, 0.001, 0.0, 0.0001, 0.0, 0.0008);
+    f.predict(&Pose2::new(0.3, 0.05, 0.08), &q).unwrap();
+    let robot = f.robot();
+    let w = f.map().feature(1).location;
+    let x_re = robot
+        .inverse()
+        .compose(&w)
+        .compose(&Pose2::new(1.0, dy, 0.004));
+    let r = f
+        .update(&[obs(x_re.x, x_re.y, x_re.phi, -0.5, 2.5, 0.02, 0.01)])
+        .unwrap();
+    assert_eq!((r.added, f.map().len()), (1, 4));
+    f.merge_chi2 = if config.merge_probability > 0.0 {
+        crate::chi2::chi2_quantile(config.merge_probability, 2)
+    } else {
+        f64::NEG_INFINITY
+    };
+    f.config = config;
+    f
+}
+
+#[test]
+fn merge_update_matches_dense_constrained_update() {
+    let mut f = with_duplicate(
+        EkfConfig {
+            merge_probability: 0.99,
+            ..Default::default()
+        },
+        0.01,
+    );
+    let (i, j, pr, d2) = f.duplicate_of(3).unwrap();
+    assert_eq!((i, j), (1, 3));
+    assert!(d2 < crate::chi2::chi2_quantile(0.99, 2));
+    // Reference: the constraint g(p) = B(⊖(x_W1 ⊕ Bᵀp_1) ⊕ (x_W3 ⊕ Bᵀp_3)) differentiated by
+    // central differences over the whole state, the Kalman update with R = 0, the centering.
+    let p = dense_p(f.map());
+    let n = p.nrows();
+    let (x1, x3) = (f.map().feature(1).location, f.map().feature(3).location);
+    let g = |p1: Vector3<f64>, p3: Vector3<f64>| {
+        let a = x1.compose(&Pose2::new(0.0, p1[1], p1[2]));
+        let b = x3.compose(&Pose2::new(0.0, p3[1], p3[2]));
+        let x = a.inverse().compose(&b);
+        nalgebra::Vector2::new(x.y, x.phi)
+    };
+    let mut h = DMatrix::<f64>::zeros(2, n);
+    let e = 1e-7;
+    for (fi, col0) in [(0usize, feature_index(1)), (1, feature_index(3))] {
+        for t in 0..2 {
+            let mut d = Vector3::zeros();
+            d[1 + t] = e;
+            let (gp, gm) = if fi == 0 {
+                (g(d, Vector3::zeros()), g(-d, Vector3::zeros()))
+            } else {
+                (g(Vector3::zeros(), d), g(Vector3::zeros(), -d))
+            };
+            let col = (gp - gm) / (2.0 * e);
+            h[(0, col0 + t)] = col[0];
+            h[(1, col0 + t)] = wrap_angle(col[1]);
+        }
+    }
+    let hv = DVector::from_column_slice(g(Vector3::zeros(), Vector3::zeros()).as_slice());
+    let s = &h * &p * h.transpose();
+    let k = &p * h.transpose() * s.try_inverse().unwrap();
+    let pm = &p - &k * &h * &p;
+    let p_hat = -(&k * &hv);
+    let mut kc = DMatrix::<f64>::identity(n, n);
+    kc.view_mut((0, 0), (3, 3)).copy_from(&rot3(-p_hat[2]));
+    for jj in 0..4 {
+        let ii = feature_index(jj);
+        kc[(ii, ii)] = p_hat[ii + 1].cos();
+    }
+    let expect = &kc * pm * kc.transpose();
+    update::merge_update(&mut f.map, &mut f.buffers, i, j, &pr).unwrap();
+    let got = dense_p(f.map());
+    let err = (&got - &expect).abs().max();
+    assert!(err < 1e-9 * expect.abs().max(), "{err}");
+    assert_eq!(got, got.transpose());
+    // The constraint holds after the update (to second order in the correction).
+    let (x1, x3) = (f.map().feature(1).location, f.map().feature(3).location);
+    let x = x1.inverse().compose(&x3);
+    assert!(x.y.abs() < 1e-5 && x.phi.abs() < 1e-5, "{x:?} from {hv}");
+    // Features 1 and 3 are now one: the covariance of the constraint H p vanishes (P singular
+    // along it until 3 is marginalised).
+    let before = (&h * &p * h.transpose()).abs().max();
+    let after = (&h * &got * h.transpose()).abs().max();
+    assert!(after < 1e-6 * before, "{after} vs {before}");
+}
+
+#[test]
+fn duplicates_are_merged_by_the_update_and_p_stays_consistent() {
+    let config = EkfConfig {
+        merge_probability: 0.99,
+        ..Default::default()
+    };
+    let mut f = with_duplicate(config.clone(), 0.01);
+    let before = *f.map().feature(1);
+    let var_before = f.map().feature_covariance(1);
+    // Next update re-observes the other walls; the touched set then holds features 0 and 2,
+    // so merge explicitly as the update does for the features it touches.
+    f.touched.clear();
+    f.touched.push(f.map().feature(3).id);
+    assert_eq!(f.merge_duplicates(), 1);
+    assert_eq!(f.map().len(), 3);
+    let kept = f.map().feature(1);
+    assert_eq!(kept.id, before.id);
+    // The union of the extents: the duplicate reached 1 m further along the wall.
+    assert!(
+        kept.s_max > before.s_max + 0.5,
+        "{} {}",
+        kept.s_max,
+        before.s_max
+    );
+    let p = dense_p(f.map());
+    let eig = p.clone().symmetric_eigen().eigenvalues;
+    assert!(eig.min() > -1e-12, "P not PSD: {}", eig.min());
+    // Fusion can only reduce the wall's uncertainty.
+    let var_after = f.map().feature_covariance(1);
+    assert!(var_after[(0, 0)] <= var_before[(0, 0)] && var_after[(1, 1)] <= var_before[(1, 1)]);
+    // A parallel wall 0.3 m away is not a duplicate.
+    let mut g = with_duplicate(config, 0.3);
+    assert!(g.duplicate_of(3).is_none());
+    g.touched.clear();
+    g.touched.push(g.map().feature(3).id);
+    assert_eq!(g.merge_duplicates(), 0);
+    for p in [-0.1, 1.0, f64::NAN] {
+        let c = EkfConfig {
+            merge_probability: p,
             ..Default::default()
         };
         assert!(c.validate().is_err(), "{p}");

@@ -265,6 +265,19 @@ pub fn joint_update(
         }
         mirror_upper(pm, st, n);
     }
+    let d_r = center_robot_and_fold(map, buf);
+    Ok(JointUpdate {
+        nis,
+        dof: z,
+        robot_correction: d_r,
+    })
+}
+
+/// The robot part of the centering (`R3(−d̂_φ)` on the first three rows and columns of `P`) and
+/// the folding of the estimated perturbations `buf.p_hat` into the estimates (§10.6); F's
+/// endpoints follow its new frame. Returns `d̂_R`.
+fn center_robot_and_fold(map: &mut StochasticMap, buf: &UpdateBuffers) -> Pose2 {
+    let n = map.dim();
     // Robot centering: R3(−d̂_φ) on the first three rows and columns.
     let d_r = Pose2 {
         x: buf.p_hat[0],
@@ -302,11 +315,90 @@ pub fn joint_update(
         f.s_min = a.min(b);
         f.s_max = a.max(b);
     }
-    Ok(JointUpdate {
-        nis,
-        dof: z,
-        robot_correction: d_r,
-    })
+    d_r
+}
+
+/// Fusion of the duplicate features `i` and `j` (§10.4's pairing of two map segments): the
+/// perfect-measurement update with the constraint `B x_ij = 0`, `x_ij = ⊖x_Wi ⊕ x_Wj` (j's
+/// origin on i's line, the same direction), linearised as `h + H_i p_i + H_j p_j` with the
+/// [`Pairing`] `pr` of `x_Wj` seen from `x_Wi` (`h_f` is `H_i`, `g` is `H_j`), followed by the
+/// centering. `P' = P − U S⁻¹ Uᵀ`, `U = P Hᵀ`, `S = H P Hᵀ`: the Kalman update with `R = 0`,
+/// which leaves `P` singular along `p_j − p_j(p_i)` until the caller marginalises `j`. O(n²).
+/// On failure nothing is modified.
+#[allow(clippy::needless_range_loop)]
+pub fn merge_update(
+    map: &mut StochasticMap,
+    buf: &mut UpdateBuffers,
+    i: usize,
+    j: usize,
+    pr: &super::pairing::Pairing,
+) -> Result<(), UpdateFailure> {
+    let n = map.dim();
+    let zs = buf.zmax;
+    let (ki, kj) = (feature_index(i), feature_index(j));
+    {
+        let (pm, st) = map.raw();
+        for r in 0..n {
+            let row = &pm[r * st..r * st + n];
+            for t in 0..2 {
+                let hi = pr.h_f.row(t);
+                let hj = pr.g.row(t);
+                buf.u[r * zs + t] =
+                    row[ki] * hi[0] + row[ki + 1] * hi[1] + row[kj] * hj[0] + row[kj + 1] * hj[1];
+            }
+        }
+    }
+    // S = H U (2 × 2), symmetrised.
+    let mut s = nalgebra::Matrix2::zeros();
+    for t in 0..2 {
+        let hi = pr.h_f.row(t);
+        let hj = pr.g.row(t);
+        for col in 0..2 {
+            s[(t, col)] = hi[0] * buf.u[ki * zs + col]
+                + hi[1] * buf.u[(ki + 1) * zs + col]
+                + hj[0] * buf.u[kj * zs + col]
+                + hj[1] * buf.u[(kj + 1) * zs + col];
+        }
+    }
+    let off = 0.5 * (s[(0, 1)] + s[(1, 0)]);
+    s[(0, 1)] = off;
+    s[(1, 0)] = off;
+    let Some(l) = s.cholesky() else {
+        return Err(UpdateFailure::SingularInnovation);
+    };
+    let s_inv = l.inverse();
+    // K rows (in x[.., 0..2]) and p̂ = −K h.
+    let w = 2 * zs;
+    for r in 0..n {
+        let ur = nalgebra::RowVector2::new(buf.u[r * zs], buf.u[r * zs + 1]);
+        let kr = ur * s_inv;
+        buf.x[r * w] = kr[0];
+        buf.x[r * w + 1] = kr[1];
+        let ph = -(kr[0] * pr.h[0] + kr[1] * pr.h[1]);
+        if !ph.is_finite() {
+            return Err(UpdateFailure::NonFinite);
+        }
+        buf.p_hat[r] = ph;
+    }
+    buf.kc[..n].fill(1.0);
+    for f in 0..map.len() {
+        let k = feature_index(f);
+        buf.kc[k] = buf.p_hat[k + 1].cos();
+    }
+    {
+        let (pm, st) = map.raw_mut();
+        for r in 0..n {
+            let (k0, k1) = (buf.x[r * w], buf.x[r * w + 1]);
+            let kr = buf.kc[r];
+            for c in r..n {
+                let dot = k0 * buf.u[c * zs] + k1 * buf.u[c * zs + 1];
+                pm[r * st + c] = (pm[r * st + c] - dot) * kr * buf.kc[c];
+            }
+        }
+        mirror_upper(pm, st, n);
+    }
+    center_robot_and_fold(map, buf);
+    Ok(())
 }
 
 /// Copies the upper triangle of the leading n × n block onto the lower one, in cache tiles.
