@@ -344,7 +344,15 @@ class EkfConfig:
     """Extra pairings the fault hypothesis needs to be accepted (count)."""
     fault_must_extend: bool
     """Whether the fault hypothesis must keep every nominal pairing."""
-    def __new__(cls, *, capacity: int = ..., max_observations: int = ..., ic_probability: float = ..., jc_probability: float = ..., overlap_tolerance_m: float = ..., max_relative_angle_rad: float = ..., max_candidates: int = ..., jcbb_node_budget: int = ..., validation: str | tuple[str, int, int] = ..., augment_ambiguous: bool = ..., observation_model_error_m: float = ..., augment_min_length_m: float = ..., augment_min_points: int = ..., fault_sigma_m: float = ..., fault_sigma_rad: float = ..., fault_min_gain: int = ..., fault_must_extend: bool = ...) -> EkfConfig: ...
+    extension_probability: float
+    """Probability of the χ²₁ gate of endpoint extension (dimensionless; 0 = no check, the paper)."""
+    merge_probability: float
+    """Probability of the χ²₂ gate of duplicate-feature merging (dimensionless; 0 = off)."""
+    prune_missed_after: int
+    """Misses in view after which a never re-observed feature is removed (EKF steps; 0 = off)."""
+    visibility_range_m: float
+    """Range within which a feature counts as in view for pruning (m)."""
+    def __new__(cls, *, capacity: int = ..., max_observations: int = ..., ic_probability: float = ..., jc_probability: float = ..., overlap_tolerance_m: float = ..., max_relative_angle_rad: float = ..., max_candidates: int = ..., jcbb_node_budget: int = ..., validation: str | tuple[str, int, int] = ..., augment_ambiguous: bool = ..., observation_model_error_m: float = ..., augment_min_length_m: float = ..., augment_min_points: int = ..., fault_sigma_m: float = ..., fault_sigma_rad: float = ..., fault_min_gain: int = ..., fault_must_extend: bool = ..., extension_probability: float = ..., merge_probability: float = ..., prune_missed_after: int = ..., visibility_range_m: float = ...) -> EkfConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...

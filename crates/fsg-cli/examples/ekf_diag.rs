@@ -47,6 +47,12 @@ fn main() {
     if let Some(v) = env_f("AMB") {
         config.ekf.augment_ambiguous = v != 0.0;
     }
+    if let Some(v) = env_f("PRUNE") {
+        config.ekf.prune_missed_after = v as u32;
+    }
+    if let Some(v) = env_f("VIS") {
+        config.ekf.visibility_range_m = v;
+    }
     if let Some(v) = env_f("MERGE") {
         config.ekf.merge_probability = v;
     }
@@ -78,7 +84,7 @@ fn main() {
     let (mut nobs, mut nic, mut nmatch, mut namb, mut nsteps, mut nis, mut nisdof) =
         (0usize, 0usize, 0usize, 0usize, 0usize, 0.0, 0usize);
     let mut with_cand = 0usize;
-    let (mut nmerged, mut nadded) = (0usize, 0usize);
+    let (mut nmerged, mut nadded, mut npruned) = (0usize, 0usize, 0usize);
     let mut corr: Vec<(f64, f64, f64, u64)> = Vec::new();
     let mut fed = f64::NEG_INFINITY;
     for s in &scans {
@@ -98,6 +104,7 @@ fn main() {
             nmatch += u.matched;
             namb += u.ambiguous;
             nmerged += u.merged;
+            npruned += u.pruned;
             nadded += u.added;
             nis += u.nis;
             nisdof += u.nis_dof;
@@ -192,7 +199,7 @@ fn main() {
         nis / nisdof.max(1) as f64,
         p.ekf().map().len()
     );
-    println!("added {nadded} merged {nmerged}");
+    println!("added {nadded} merged {nmerged} pruned {npruned}");
     println!(
         "relations: {:.3} ± {:.3} m, {:.2} ± {:.2} deg",
         rep.translation_m.mean, rep.translation_m.std, rep.rotation_deg.mean, rep.rotation_deg.std

@@ -605,6 +605,16 @@ config_class! {
         fault_min_gain: usize,
         /// Whether the fault hypothesis must keep every nominal pairing.
         fault_must_extend: bool,
+        /// Probability of the χ²₁ gate of endpoint extension (dimensionless; 0 = no check,
+        /// the paper).
+        extension_probability: f64,
+        /// Probability of the χ²₂ gate of duplicate-feature merging (dimensionless; 0 = off).
+        merge_probability: f64,
+        /// Misses in view after which a never re-observed feature is removed (EKF steps;
+        /// 0 = off).
+        prune_missed_after: u32,
+        /// Range within which a feature counts as in view for pruning (m).
+        visibility_range_m: f64,
     }
 }
 

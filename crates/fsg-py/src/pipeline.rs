@@ -109,7 +109,7 @@ impl PyEkfStep {
         Ok(d)
     }
     /// Data association and update: observations, matched, matching_ratio, ic_candidates,
-    /// ambiguous, added, rejected_capacity, pruned, map_size (counts), nis (dimensionless),
+    /// ambiguous, added, rejected_capacity, pruned, merged, map_size (counts), nis (dimensionless),
     /// nis_dof, jcbb_nodes (counts), jcbb_budget_exhausted.
     #[getter]
     fn update<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -123,6 +123,7 @@ impl PyEkfStep {
         d.set_item("added", u.added)?;
         d.set_item("rejected_capacity", u.rejected_capacity)?;
         d.set_item("pruned", u.pruned)?;
+        d.set_item("merged", u.merged)?;
         d.set_item("map_size", u.map_size)?;
         d.set_item("nis", u.nis)?;
         d.set_item("nis_dof", u.nis_dof)?;

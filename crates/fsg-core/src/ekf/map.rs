@@ -39,6 +39,9 @@ pub struct MapFeature {
     pub last_matched_step: u64,
     /// Validation state.
     pub status: FeatureStatus,
+    /// EKF updates in which the feature was in view but not paired (count; see
+    /// [`super::EkfConfig::prune_missed_after`]).
+    pub missed: u32,
 }
 
 impl MapFeature {
@@ -278,6 +281,7 @@ impl StochasticMap {
             created_step: step,
             last_matched_step: step,
             status,
+            missed: 0,
         });
         self.next_id += 1;
         Some(self.features.len() - 1)

@@ -167,6 +167,19 @@ pub struct EkfConfig {
     /// two into agreement, and merging them restores one feature per wall. Default: see
     /// [`Default`] and docs/ekf.md.
     pub merge_probability: f64,
+    /// Map hygiene (**not in the paper**): a feature never re-observed (no pairing since its
+    /// creation) that was in view at this many EKF updates is removed from the state
+    /// (marginalised, exact for a Gaussian); 0 turns it off. In view: its midpoint closer than
+    /// [`Self::visibility_range_m`], in front of the robot (the scanner's 180° field) and the
+    /// robot on its free side. Occlusion is not modelled, which is why the count must be
+    /// several updates and only never-confirmed features qualify. Such features are the
+    /// clutter and the spurious or duplicated segments that every update pays O(n²) for and
+    /// that wait to be paired wrongly. Default: see [`Default`] and docs/ekf.md.
+    pub prune_missed_after: u32,
+    /// Range (m) within which a feature counts as in view for [`Self::prune_missed_after`].
+    /// 4 m: indoors most walls seen by the line extractor are closer, and the extraction of
+    /// farther walls is sparse (few points per segment at 1° beams).
+    pub visibility_range_m: f64,
 }
 
 impl Default for EkfConfig {
@@ -191,6 +204,8 @@ impl Default for EkfConfig {
             fault_must_extend: false,
             extension_probability: 0.0,
             merge_probability: 0.0,
+            prune_missed_after: 3,
+            visibility_range_m: 4.0,
         }
     }
 }
@@ -264,6 +279,12 @@ impl EkfConfig {
             return Err(ConfigError::new(
                 "ekf.merge_probability",
                 "must be in [0, 1) (0 = no merging)",
+            ));
+        }
+        if !(self.visibility_range_m > 0.0 && self.visibility_range_m.is_finite()) {
+            return Err(ConfigError::new(
+                "ekf.visibility_range_m",
+                "must be finite and > 0",
             ));
         }
         if self.fault_min_gain == 0 {
@@ -344,7 +365,8 @@ pub struct UpdateReport {
     pub too_weak: usize,
     /// True when the prediction-fault hypothesis was accepted ([`EkfConfig::fault_sigma_m`]).
     pub prediction_fault: bool,
-    /// Tentative features removed by the validation policy.
+    /// Features removed by the validation policy or by map hygiene
+    /// ([`EkfConfig::prune_missed_after`]).
     pub pruned: usize,
     /// Duplicate features fused into another ([`EkfConfig::merge_probability`]).
     pub merged: usize,
@@ -713,6 +735,43 @@ impl EkfSlam {
         merged
     }
 
+    /// Whether feature `f` is in view of the robot at `robot` (see
+    /// [`EkfConfig::prune_missed_after`]).
+    pub fn in_view(&self, robot: &Pose2, f: &MapFeature) -> bool {
+        let mid = 0.5 * (f.s_min + f.s_max);
+        let (s, c) = f.location.phi.sin_cos();
+        let (mx, my) = (f.location.x + mid * c, f.location.y + mid * s);
+        let m_r = robot.inverse_transform_point(&nalgebra::Vector2::new(mx, my));
+        let r_f = f.location.inverse().compose(robot);
+        m_r.x > 0.0 && m_r.norm() < self.config.visibility_range_m && r_f.y > 0.0
+    }
+
+    /// Counts a miss for every never re-observed feature in view and not paired by update
+    /// `step`, and marginalises those at [`EkfConfig::prune_missed_after`] misses. Returns how
+    /// many were removed. O(n) plus O(n) per removal.
+    fn prune_missed(&mut self, step: u64) -> usize {
+        let limit = self.config.prune_missed_after;
+        if limit == 0 {
+            return 0;
+        }
+        let robot = self.map.robot();
+        let mut pruned = 0;
+        for j in (0..self.map.len()).rev() {
+            let f = *self.map.feature(j);
+            if f.matches > 0 || f.created_step == step || !self.in_view(&robot, &f) {
+                continue;
+            }
+            let missed = f.missed + 1;
+            if missed >= limit {
+                self.map.remove_feature(j);
+                pruned += 1;
+            } else {
+                self.map.features_mut()[j].missed = missed;
+            }
+        }
+        pruned
+    }
+
     fn update_checked(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
         let (saved, fault) = self.associate_with_fault_test(obs);
         let prior = self.map.robot_covariance();
@@ -808,8 +867,9 @@ impl EkfSlam {
             }
         }
         let merged = self.merge_duplicates();
+        // Map hygiene: count the misses of never re-observed features in view, drop them.
+        let mut pruned = self.prune_missed(step);
         // Validation policy: marginalise tentative features that were not confirmed in time.
-        let mut pruned = 0;
         if let FeatureValidation::Tentative { max_age, .. } = self.config.validation {
             for j in (0..self.map.len()).rev() {
                 let f = self.map.feature(j);

@@ -607,8 +607,10 @@ fn validation_policy_prunes_features_seen_once() {
             3,
         ),
     ] {
+        // Without map hygiene, which would also drop the segment seen once.
         let config = EkfConfig {
             validation: policy,
+            prune_missed_after: 0,
             ..EkfConfig::default()
         };
         let mut f = EkfSlam::new(config).unwrap();
@@ -1113,5 +1115,84 @@ fn duplicates_are_merged_by_the_update_and_p_stays_consistent() {
             ..Default::default()
         };
         assert!(c.validate().is_err(), "{p}");
+    }
+}
+
+#[test]
+fn hygiene_prunes_features_missed_in_view_only() {
+    // A: a wall 2 m ahead facing the robot (in view); B: a wall 2 m behind (out of view).
+    let a = obs(
+        2.0,
+        0.0,
+        std::f64::consts::FRAC_PI_2,
+        -1.0,
+        1.0,
+        0.01,
+        0.005,
+    );
+    let b = obs(
+        -2.0,
+        0.0,
+        -std::f64::consts::FRAC_PI_2,
+        -1.0,
+        1.0,
+        0.01,
+        0.005,
+    );
+    let config = EkfConfig {
+        prune_missed_after: 3,
+        ..Default::default()
+    };
+    let mut f = EkfSlam::new(config.clone()).unwrap();
+    assert!(f.update(&[a, b]).unwrap().added == 2);
+    let ida = f.map().feature(0).id;
+    assert!(f.in_view(&f.robot(), f.map().feature(0)));
+    assert!(!f.in_view(&f.robot(), f.map().feature(1)));
+    // The far side of a wall is not in view either.
+    let mut back = *f.map().feature(0);
+    back.location = back
+        .location
+        .compose(&Pose2::new(0.0, 0.0, std::f64::consts::PI));
+    assert!(!f.in_view(&f.robot(), &back));
+    let q = Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1e-8));
+    let mut pruned = 0;
+    for k in 0..3 {
+        f.predict(&Pose2::IDENTITY, &q).unwrap();
+        let r = f.update(&[]).unwrap();
+        pruned += r.pruned;
+        assert_eq!(f.map().len(), if k < 2 { 2 } else { 1 }, "update {k}");
+    }
+    assert_eq!(pruned, 1);
+    assert!(
+        f.map().features().iter().all(|x| x.id != ida),
+        "A was missed 3 times in view"
+    );
+    // Re-observed features are kept however often they are missed later.
+    let mut g = EkfSlam::new(config).unwrap();
+    g.update(&[a, b]).unwrap();
+    g.predict(&Pose2::IDENTITY, &q).unwrap();
+    assert_eq!(g.update(&[a]).unwrap().matched, 1);
+    for _ in 0..5 {
+        g.predict(&Pose2::IDENTITY, &q).unwrap();
+        g.update(&[]).unwrap();
+    }
+    assert_eq!(g.map().len(), 2);
+    // Off: nothing is pruned.
+    let mut h = EkfSlam::new(EkfConfig {
+        prune_missed_after: 0,
+        ..Default::default()
+    })
+    .unwrap();
+    h.update(&[a]).unwrap();
+    for _ in 0..5 {
+        h.update(&[]).unwrap();
+    }
+    assert_eq!(h.map().len(), 1);
+    for v in [0.0, -1.0, f64::INFINITY, f64::NAN] {
+        let c = EkfConfig {
+            visibility_range_m: v,
+            ..Default::default()
+        };
+        assert!(c.validate().is_err(), "{v}");
     }
 }
