@@ -15,18 +15,30 @@ static GLOBAL: fsg_tests::CountingAllocator = fsg_tests::CountingAllocator;
 fn predict_and_update_allocate_nothing_after_construction() {
     const PER_LOOP: usize = 60;
     let walls = room();
-    for validation in [
-        FeatureValidation::Off,
-        FeatureValidation::Tentative {
-            confirm_after: 2,
-            max_age: 3,
-        },
+    // The last configuration turns on every option off by default (the extension check,
+    // duplicate merging, the model error) with map hygiene.
+    for (validation, extras) in [
+        (FeatureValidation::Off, false),
+        (
+            FeatureValidation::Tentative {
+                confirm_after: 2,
+                max_age: 3,
+            },
+            false,
+        ),
+        (FeatureValidation::Off, true),
     ] {
-        let config = EkfConfig {
+        let mut config = EkfConfig {
             capacity: 64,
             validation,
             ..EkfConfig::default()
         };
+        if extras {
+            config.extension_probability = 0.9;
+            config.merge_probability = 0.99;
+            config.observation_model_error_m = 0.01;
+            config.prune_missed_after = 2;
+        }
         let mut f = EkfSlam::new(config).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let mut obs: Vec<Segment> = Vec::with_capacity(64);
