@@ -57,8 +57,9 @@ fn run_intel() -> Option<(RelationsReport, usize)> {
 }
 
 #[test]
-#[ignore = "heavy, and not met: measured 0.825 ± 1.176 m, 2.58 ± 3.67° over 2984 relations \
-            (the alternative odometry alone 0.308 m; RBPF about 0.070 m; graph mapping 0.031 m)"]
+#[ignore = "heavy, and not met: measured 1.245 ± 1.780 m, 5.10 ± 7.38° over 2984 relations \
+            with the defaults (0.637 m with observation_model_error_m = 0.02; the alternative \
+            odometry alone about 0.31 m; RBPF about 0.070 m; graph mapping 0.031 m)"]
 fn intel_full_slam_beats_rbpf() {
     let Some((r, map)) = run_intel() else { return };
     eprintln!(

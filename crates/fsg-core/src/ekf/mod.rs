@@ -153,7 +153,9 @@ pub struct EkfConfig {
     /// largest compatible abscissa is refused. The robot's uncertainty is left out, since after
     /// the update it is tied to F by this very pairing. Without the check a heading drift is
     /// absorbed by features whose extents keep growing along the drifted direction (the bent
-    /// walls of the Intel map, docs/ekf.md). Default: see [`Default`] and docs/ekf.md.
+    /// walls of the Intel map, docs/ekf.md). Default 0 (the paper): the test is nearly implied
+    /// by the pairing's own χ²₂ gate (Cauchy–Schwarz on `v h`), so at 0.99 it never bites, and
+    /// at 0.9 or 0.5 the Intel relations moved both ways (docs/ekf.md).
     pub extension_probability: f64,
     /// Probability of the χ²₂ gate of duplicate merging (**not in the paper**); 0 turns merging
     /// off. After each update every feature paired or added in it is tested against every
@@ -164,8 +166,9 @@ pub struct EkfConfig {
     /// (consistent: `P` keeps the correlations) and marginalised, the older feature keeping the
     /// union of the extents. A duplicate appears when a re-observation fails its gate (a
     /// prediction fault, an over-confident feature) and is added; later evidence can bring the
-    /// two into agreement, and merging them restores one feature per wall. Default: see
-    /// [`Default`] and docs/ekf.md.
+    /// two into agreement, and merging them restores one feature per wall. Default 0 (off):
+    /// at 0.99 every Intel run measured got worse (e.g. 0.80 → 1.52 m with a 2 cm model
+    /// error; docs/ekf.md).
     pub merge_probability: f64,
     /// Map hygiene (**not in the paper**): a feature never re-observed (no pairing since its
     /// creation) that was in view at this many EKF updates is removed from the state
@@ -174,7 +177,10 @@ pub struct EkfConfig {
     /// robot on its free side. Occlusion is not modelled, which is why the count must be
     /// several updates and only never-confirmed features qualify. Such features are the
     /// clutter and the spurious or duplicated segments that every update pays O(n²) for and
-    /// that wait to be paired wrongly. Default: see [`Default`] and docs/ekf.md.
+    /// that wait to be paired wrongly. Default 3: on the Intel log better relations in every
+    /// paired run with the other defaults (1.84 → 1.25 m; with a 2 cm model error
+    /// 0.80 → 0.64 m and the map 753 → 498 segments), while the simulator's claims and pose
+    /// NEES are unchanged; 10 misses helped less (1.01 m), and occlusion makes 1 or 2 risky.
     pub prune_missed_after: u32,
     /// Range (m) within which a feature counts as in view for [`Self::prune_missed_after`].
     /// 4 m: indoors most walls seen by the line extractor are closer, and the extraction of
