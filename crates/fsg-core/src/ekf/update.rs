@@ -200,7 +200,9 @@ pub fn joint_update(
     chol_solve(&buf.s, zs, z, &mut buf.tmp[..z]);
     let nis: f64 = (0..z).map(|i| buf.h[i] * buf.tmp[i]).sum();
     // Rows K_r = S⁻¹ U_r and A_r = ½ (K S)_r − U_r, with (K S)_r = L (Lᵀ K_r) since S = L Lᵀ.
-    let w = 2 * zs;
+    // Rows of [A | K] and [K | A] packed with the stride 2z of this update (not 2·zmax): the
+    // O(n²) pass below then reads contiguous memory instead of a power-of-two stride.
+    let w = 2 * z;
     for r in 0..n {
         let kr = &mut buf.tmp[..z];
         kr.copy_from_slice(&buf.u[r * zs..r * zs + z]);
