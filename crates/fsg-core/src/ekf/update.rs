@@ -216,7 +216,7 @@ pub fn joint_update(
         // v = Lᵀ K_r, v_k = Σ_{i≥k} L_ik K_ri; then (K S)_r = L v.
         for i in 0..z {
             buf.x[r * w + z + i] = kr[i]; // K part of [A | K]
-            buf.yk[r * w + i] = kr[i]; // K part of [K | A]
+            buf.yk[i * n + r] = kr[i]; // K part of [K | A], stored by columns
         }
         for k in 0..z {
             let mut v = 0.0;
@@ -232,7 +232,7 @@ pub fn joint_update(
             }
             let a = 0.5 * ks - buf.u[r * zs + i];
             buf.x[r * w + i] = a;
-            buf.yk[r * w + z + i] = a;
+            buf.yk[(z + i) * n + r] = a;
         }
         if !ph.is_finite() {
             return Err(UpdateFailure::NonFinite);
@@ -244,25 +244,30 @@ pub fn joint_update(
         let k = feature_index(j);
         buf.kc[k] = buf.p_hat[k + 1].cos();
     }
-    // P' = K_c (P + A Kᵀ + K Aᵀ) K_cᵀ on the upper triangle, then mirrored.
+    // P' = K_c (P + A Kᵀ + K Aᵀ) K_cᵀ on the upper triangle, then mirrored. Row r of the upper
+    // triangle gets Σ_t X_rt Y_t[r..n] with the columns Y_t of [K | A] stored contiguously:
+    // four columns per pass over the row (zz = 4p), in a fixed order (deterministic), so the
+    // inner loop is a vectorisable multiply-add over contiguous memory.
     let zz = 2 * z;
     {
         let (pm, st) = map.raw_mut();
+        let yt = &buf.yk[..zz * n];
         for r in 0..n {
             let xr = &buf.x[r * w..r * w + zz];
-            let kr = buf.kc[r];
-            for c in r..n {
-                let yc = &buf.yk[c * w..c * w + zz];
-                // zz = 4p: four independent accumulators in a fixed order (deterministic, and
-                // free of the serial dependency of one running sum).
-                let mut acc = [0.0f64; 4];
-                for (xa, ya) in xr.chunks_exact(4).zip(yc.chunks_exact(4)) {
-                    for t in 0..4 {
-                        acc[t] += xa[t] * ya[t];
-                    }
+            let row = &mut pm[r * st + r..r * st + n];
+            for t in (0..zz).step_by(4) {
+                let (x0, x1, x2, x3) = (xr[t], xr[t + 1], xr[t + 2], xr[t + 3]);
+                let y0 = &yt[t * n + r..(t + 1) * n];
+                let y1 = &yt[(t + 1) * n + r..(t + 2) * n];
+                let y2 = &yt[(t + 2) * n + r..(t + 3) * n];
+                let y3 = &yt[(t + 3) * n + r..(t + 4) * n];
+                for ((((p, a), b), c), d) in row.iter_mut().zip(y0).zip(y1).zip(y2).zip(y3) {
+                    *p += (x0 * a + x1 * b) + (x2 * c + x3 * d);
                 }
-                let dot = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-                pm[r * st + c] = (pm[r * st + c] + dot) * kr * buf.kc[c];
+            }
+            let kr = buf.kc[r];
+            for (p, kc) in row.iter_mut().zip(&buf.kc[r..n]) {
+                *p *= kr * kc;
             }
         }
         mirror_upper(pm, st, n);
