@@ -143,6 +143,49 @@ pub struct EkfConfig {
     /// prediction. Default `false`: measured with it on, poor-odometry-loop NEES 3.56 → 4.54,
     /// corridor-people RMS 0.010 → 0.008 m, Intel 0.83 → 1.27 m (docs/ekf.md).
     pub fault_must_extend: bool,
+    /// Probability of the χ²₁ gate of endpoint extension (§10.8; **not in the paper**, which
+    /// extends a feature by every paired observation's extent); 0 turns the check off. An
+    /// observed endpoint beyond F's extent extends F only as far as the observed line stays
+    /// laterally compatible with F's (updated) line: the lateral offset `y` of the observed
+    /// point at E's abscissa `s_E`, seen in F's frame, against the variance
+    /// `[1, x] P_FF [1, x]ᵀ + [1, s_E] C_E [1, s_E]ᵀ` (F's lateral uncertainty at the point's
+    /// abscissa `x` on F, plus the observation's own at its point). The part beyond the
+    /// largest compatible abscissa is refused. The robot's uncertainty is left out, since after
+    /// the update it is tied to F by this very pairing. Without the check a heading drift is
+    /// absorbed by features whose extents keep growing along the drifted direction (the bent
+    /// walls of the Intel map, docs/ekf.md). Default 0 (the paper): the test is nearly implied
+    /// by the pairing's own χ²₂ gate (Cauchy–Schwarz on `v h`), so at 0.99 it never bites, and
+    /// at 0.9 or 0.5 the Intel relations moved both ways (docs/ekf.md).
+    pub extension_probability: f64,
+    /// Probability of the χ²₂ gate of duplicate merging (**not in the paper**); 0 turns merging
+    /// off. After each update every feature paired or added in it is tested against every
+    /// other feature as the same wall: the pairing equation of §10.4 between the two map
+    /// segments (`B x_ij = 0`, j's origin on i's line, same direction) with the full joint
+    /// covariance `S = H P Hᵀ`, the relative-angle gate and the extent overlap test of
+    /// association. The most compatible duplicate is fused with a perfect-measurement update
+    /// (consistent: `P` keeps the correlations) and marginalised, the older feature keeping the
+    /// union of the extents. A duplicate appears when a re-observation fails its gate (a
+    /// prediction fault, an over-confident feature) and is added; later evidence can bring the
+    /// two into agreement, and merging them restores one feature per wall. Default 0 (off):
+    /// at 0.99 every Intel run measured got worse (e.g. 0.80 → 1.52 m with a 2 cm model
+    /// error; docs/ekf.md).
+    pub merge_probability: f64,
+    /// Map hygiene (**not in the paper**): a feature never re-observed (no pairing since its
+    /// creation) that was in view at this many EKF updates is removed from the state
+    /// (marginalised, exact for a Gaussian); 0 turns it off. In view: its midpoint closer than
+    /// [`Self::visibility_range_m`], in front of the robot (the scanner's 180° field) and the
+    /// robot on its free side. Occlusion is not modelled, which is why the count must be
+    /// several updates and only never-confirmed features qualify. Such features are the
+    /// clutter and the spurious or duplicated segments that every update pays O(n²) for and
+    /// that wait to be paired wrongly. Default 3: on the Intel log better relations in every
+    /// paired run with the other defaults (1.84 → 1.25 m; with a 2 cm model error
+    /// 0.80 → 0.64 m and the map 753 → 498 segments), while the simulator's claims and pose
+    /// NEES are unchanged; 10 misses helped less (1.01 m), and occlusion makes 1 or 2 risky.
+    pub prune_missed_after: u32,
+    /// Range (m) within which a feature counts as in view for [`Self::prune_missed_after`].
+    /// 4 m: indoors most walls seen by the line extractor are closer, and the extraction of
+    /// farther walls is sparse (few points per segment at 1° beams).
+    pub visibility_range_m: f64,
 }
 
 impl Default for EkfConfig {
@@ -165,6 +208,10 @@ impl Default for EkfConfig {
             fault_sigma_rad: 0.02,
             fault_min_gain: 1,
             fault_must_extend: false,
+            extension_probability: 0.0,
+            merge_probability: 0.0,
+            prune_missed_after: 3,
+            visibility_range_m: 4.0,
         }
     }
 }
@@ -227,6 +274,24 @@ impl EkfConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::new(name, "must be finite and ≥ 0"));
             }
+        }
+        if !(self.extension_probability >= 0.0 && self.extension_probability < 1.0) {
+            return Err(ConfigError::new(
+                "ekf.extension_probability",
+                "must be in [0, 1) (0 = no check)",
+            ));
+        }
+        if !(self.merge_probability >= 0.0 && self.merge_probability < 1.0) {
+            return Err(ConfigError::new(
+                "ekf.merge_probability",
+                "must be in [0, 1) (0 = no merging)",
+            ));
+        }
+        if !(self.visibility_range_m > 0.0 && self.visibility_range_m.is_finite()) {
+            return Err(ConfigError::new(
+                "ekf.visibility_range_m",
+                "must be finite and > 0",
+            ));
         }
         if self.fault_min_gain == 0 {
             return Err(ConfigError::new("ekf.fault_min_gain", "must be ≥ 1"));
@@ -306,8 +371,11 @@ pub struct UpdateReport {
     pub too_weak: usize,
     /// True when the prediction-fault hypothesis was accepted ([`EkfConfig::fault_sigma_m`]).
     pub prediction_fault: bool,
-    /// Tentative features removed by the validation policy.
+    /// Features removed by the validation policy or by map hygiene
+    /// ([`EkfConfig::prune_missed_after`]).
     pub pruned: usize,
+    /// Duplicate features fused into another ([`EkfConfig::merge_probability`]).
+    pub merged: usize,
     /// Map size after the update.
     pub map_size: usize,
     /// Normalised innovation squared of the joint pairing (dimensionless).
@@ -342,6 +410,14 @@ pub struct EkfSlam {
     /// the fault hypothesis is tested.
     nominal: Vec<usize>,
     ic_chi2: f64,
+    /// χ²₁ threshold of the extension check (∞: off).
+    ext_chi2: f64,
+    /// Per pairing, the compatible extent of the observation on its own x-axis (m).
+    ext_range: Vec<(f64, f64)>,
+    /// χ²₂ threshold of duplicate merging (−∞: off).
+    merge_chi2: f64,
+    /// Ids of the features paired or added by the current update (merge candidates).
+    touched: Vec<u64>,
     jc_chi2: Chi2Table,
     steps: u64,
 }
@@ -376,9 +452,21 @@ impl EkfSlam {
             buffers: update::UpdateBuffers::new(n, config.max_observations),
             pairs: Vec::with_capacity(config.max_observations),
             pair_obs: Vec::with_capacity(config.max_observations),
+            ext_range: Vec::with_capacity(config.max_observations),
+            merge_chi2: if config.merge_probability > 0.0 {
+                crate::chi2::chi2_quantile(config.merge_probability, 2)
+            } else {
+                f64::NEG_INFINITY
+            },
+            touched: Vec::with_capacity(2 * config.max_observations),
             obs: Vec::with_capacity(config.max_observations),
             nominal: vec![usize::MAX; config.max_observations],
             ic_chi2,
+            ext_chi2: if config.extension_probability > 0.0 {
+                crate::chi2::chi2_quantile(config.extension_probability, 1)
+            } else {
+                f64::INFINITY
+            },
             jc_chi2,
             steps: 0,
             config,
@@ -577,6 +665,119 @@ impl EkfSlam {
         (saved, false)
     }
 
+    /// The most compatible duplicate of feature `t` (see [`EkfConfig::merge_probability`]):
+    /// `(kept, removed, pairing of removed seen from kept, D²)`, the older feature kept.
+    pub fn duplicate_of(&self, t: usize) -> Option<(usize, usize, Pairing, f64)> {
+        let map = &self.map;
+        let mut best: Option<(usize, usize, Pairing, f64)> = None;
+        for k in 0..map.len() {
+            if k == t {
+                continue;
+            }
+            let (i, j) = if map.feature(k).id < map.feature(t).id {
+                (k, t)
+            } else {
+                (t, k)
+            };
+            let (fi, fj) = (map.feature(i), map.feature(j));
+            let pr = pairing(&fj.location, &fi.location, &Pose2::IDENTITY);
+            if pr.h[1].abs() > self.config.max_relative_angle_rad {
+                continue;
+            }
+            let (a, b) = pairing::endpoints_in_feature(&pr.x_fe, fj.s_min, fj.s_max);
+            if !pairing::extents_overlap(a, b, fi.s_min, fi.s_max, self.config.overlap_tolerance_m)
+            {
+                continue;
+            }
+            let (ki, kj) = (map::feature_index(i), map::feature_index(j));
+            let pii: nalgebra::Matrix2<f64> = map.block(ki, ki);
+            let pij: nalgebra::Matrix2<f64> = map.block(ki, kj);
+            let pjj: nalgebra::Matrix2<f64> = map.block(kj, kj);
+            let s = pr.h_f * pii * pr.h_f.transpose()
+                + pr.h_f * pij * pr.g.transpose()
+                + pr.g * pij.transpose() * pr.h_f.transpose()
+                + pr.g * pjj * pr.g.transpose();
+            let Some(inv) = s.try_inverse() else { continue };
+            let d2 = (pr.h.transpose() * inv * pr.h)[0];
+            if d2 < self.merge_chi2 && best.is_none_or(|b| d2 < b.3) {
+                best = Some((i, j, pr, d2));
+            }
+        }
+        best
+    }
+
+    /// Fuses the duplicates of the features touched by this update; returns how many were
+    /// removed. O(t n) tests and O(n²) per fusion.
+    fn merge_duplicates(&mut self) -> usize {
+        if !self.merge_chi2.is_finite() {
+            return 0;
+        }
+        let mut merged = 0;
+        for q in 0..self.touched.len() {
+            let id = self.touched[q];
+            // A touched feature may absorb several duplicates; each fusion removes one feature.
+            while let Some(t) = self.map.features().iter().position(|f| f.id == id) {
+                let Some((i, j, pr, _)) = self.duplicate_of(t) else {
+                    break;
+                };
+                if update::merge_update(&mut self.map, &mut self.buffers, i, j, &pr).is_err() {
+                    break;
+                }
+                let (fi, fj) = (*self.map.feature(i), *self.map.feature(j));
+                let x_ij = fi.location.inverse().compose(&fj.location);
+                let (a, b) = pairing::endpoints_in_feature(&x_ij, fj.s_min, fj.s_max);
+                let f = &mut self.map.features_mut()[i];
+                f.s_min = f.s_min.min(a);
+                f.s_max = f.s_max.max(b);
+                f.matches += fj.matches + 1;
+                f.last_matched_step = f.last_matched_step.max(fj.last_matched_step);
+                if fj.status == FeatureStatus::Confirmed {
+                    f.status = FeatureStatus::Confirmed;
+                }
+                self.map.remove_feature(j);
+                merged += 1;
+            }
+        }
+        merged
+    }
+
+    /// Whether feature `f` is in view of the robot at `robot` (see
+    /// [`EkfConfig::prune_missed_after`]).
+    pub fn in_view(&self, robot: &Pose2, f: &MapFeature) -> bool {
+        let mid = 0.5 * (f.s_min + f.s_max);
+        let (s, c) = f.location.phi.sin_cos();
+        let (mx, my) = (f.location.x + mid * c, f.location.y + mid * s);
+        let m_r = robot.inverse_transform_point(&nalgebra::Vector2::new(mx, my));
+        let r_f = f.location.inverse().compose(robot);
+        m_r.x > 0.0 && m_r.norm() < self.config.visibility_range_m && r_f.y > 0.0
+    }
+
+    /// Counts a miss for every never re-observed feature in view and not paired by update
+    /// `step`, and marginalises those at [`EkfConfig::prune_missed_after`] misses. Returns how
+    /// many were removed. O(n) plus O(n) per removal.
+    fn prune_missed(&mut self, step: u64) -> usize {
+        let limit = self.config.prune_missed_after;
+        if limit == 0 {
+            return 0;
+        }
+        let robot = self.map.robot();
+        let mut pruned = 0;
+        for j in (0..self.map.len()).rev() {
+            let f = *self.map.feature(j);
+            if f.matches > 0 || f.created_step == step || !self.in_view(&robot, &f) {
+                continue;
+            }
+            let missed = f.missed + 1;
+            if missed >= limit {
+                self.map.remove_feature(j);
+                pruned += 1;
+            } else {
+                self.map.features_mut()[j].missed = missed;
+            }
+        }
+        pruned
+    }
+
     fn update_checked(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
         let (saved, fault) = self.associate_with_fault_test(obs);
         let prior = self.map.robot_covariance();
@@ -590,6 +791,17 @@ impl EkfSlam {
                 self.pair_obs.push(i);
             }
         }
+        // The extension check (§10.8) on the prior pairing, before the update absorbs it.
+        self.ext_range.clear();
+        for (c, &i) in self.pairs.iter().zip(&self.pair_obs) {
+            let o = &obs[i];
+            let f = &self.map.features()[c.feature];
+            self.ext_range.push(if self.ext_chi2.is_finite() {
+                compatible_range(c, o.s_min, o.s_max, f.s_min, f.s_max, self.ext_chi2)
+            } else {
+                (o.s_min, o.s_max)
+            });
+        }
         let ju = match update::joint_update(&mut self.map, &mut self.buffers, &self.pairs) {
             Ok(ju) => ju,
             Err(_) => {
@@ -601,13 +813,25 @@ impl EkfSlam {
         let step = self.steps;
         // Endpoint extension (§10.8), with the updated and centred estimates.
         let robot = self.map.robot();
-        for (c, &i) in self.pairs.iter().zip(&self.pair_obs) {
+        self.touched.clear();
+        for (k, (c, &i)) in self.pairs.iter().zip(&self.pair_obs).enumerate() {
             let o = &obs[i];
+            let x_fe = self.map.features()[c.feature]
+                .location
+                .inverse()
+                .compose(&robot)
+                .compose(&o.location);
+            // The compatible part of E (its whole extent without the check).
+            let (e_lo, e_hi) = self.ext_range[k];
+            let (a, b) = pairing::endpoints_in_feature(&x_fe, e_lo, e_hi);
+            let f = &self.map.features()[c.feature];
+            let (lo, hi) = (f.s_min.min(a), f.s_max.max(b));
             let f = &mut self.map.features_mut()[c.feature];
-            let x_fe = f.location.inverse().compose(&robot).compose(&o.location);
-            let (a, b) = pairing::endpoints_in_feature(&x_fe, o.s_min, o.s_max);
-            f.s_min = f.s_min.min(a);
-            f.s_max = f.s_max.max(b);
+            f.s_min = lo;
+            f.s_max = hi;
+            if !self.touched.contains(&f.id) {
+                self.touched.push(f.id);
+            }
             if f.last_matched_step != step {
                 f.matches += 1;
                 f.last_matched_step = step;
@@ -641,12 +865,17 @@ impl EkfSlam {
                 continue;
             }
             match self.map.augment(o, step, status) {
-                Some(_) => added += 1,
+                Some(j) => {
+                    added += 1;
+                    self.touched.push(self.map.feature(j).id);
+                }
                 None => rejected += 1,
             }
         }
+        let merged = self.merge_duplicates();
+        // Map hygiene: count the misses of never re-observed features in view, drop them.
+        let mut pruned = self.prune_missed(step);
         // Validation policy: marginalise tentative features that were not confirmed in time.
-        let mut pruned = 0;
         if let FeatureValidation::Tentative { max_age, .. } = self.config.validation {
             for j in (0..self.map.len()).rev() {
                 let f = self.map.feature(j);
@@ -674,6 +903,7 @@ impl EkfSlam {
             too_weak: not_added,
             prediction_fault: fault,
             pruned,
+            merged,
             map_size: self.map.len(),
             nis: ju.nis,
             nis_dof: ju.dof,
@@ -685,6 +915,78 @@ impl EkfSlam {
             jcbb_nodes: self.assoc.nodes(),
             jcbb_budget_exhausted: self.assoc.budget_exhausted(),
         })
+    }
+}
+
+/// The squared Mahalanobis distance of the lateral offset from F's line of the observed point
+/// at E's abscissa `s_e` (m), with the pairing's prior linearisation (§10.4): the point is
+/// `x_FE ⊕ (s_e, 0, 0)`, its offset `y(s) = h_y + s sin h_φ`, whose Jacobian is `v H` with
+/// `v = [1, s cos h_φ]` (the x component does not enter), so its variance is `v S vᵀ`
+/// (robot, feature, their correlation and the observation, as in the IC test). Also returns the
+/// point's abscissa on F (m).
+pub fn extension_d2(c: &Candidate, s_e: f64) -> (f64, f64) {
+    let x_fe = &c.pairing.x_fe;
+    let (sn, cs) = x_fe.phi.sin_cos();
+    let y = x_fe.y + s_e * sn;
+    let v = nalgebra::Vector2::new(1.0, s_e * cs);
+    let var = (v.transpose() * c.s * v)[0];
+    (y * y / var.max(f64::MIN_POSITIVE), x_fe.x + s_e * cs)
+}
+
+/// The part `[lo, hi]` of E's extent `[e_min, e_max]` (E's abscissae, m) that may extend F's
+/// extent `[f_min, f_max]` (F's abscissae) under the χ²₁ threshold `chi2`
+/// ([`EkfConfig::extension_probability`]): on each side where E reaches beyond F, the
+/// observed points beyond F's endpoint are kept up to the farthest one whose lateral offset is
+/// compatible (bisection from F's endpoint, 40 halvings; nothing beyond F when the point at F's
+/// endpoint is itself not compatible). The part overlapping F is kept whole.
+pub fn compatible_range(
+    c: &Candidate,
+    e_min: f64,
+    e_max: f64,
+    f_min: f64,
+    f_max: f64,
+    chi2: f64,
+) -> (f64, f64) {
+    let x_fe = &c.pairing.x_fe;
+    let cs = x_fe.phi.cos(); // > 0: |φ_FE| < π/2 by the pairing gate
+                             // E's abscissae at F's endpoints.
+    let (in_lo, in_hi) = ((f_min - x_fe.x) / cs, (f_max - x_fe.x) / cs);
+    let side = |end: f64, inner: f64| -> f64 {
+        if extension_d2(c, end).0 <= chi2 {
+            return end;
+        }
+        if extension_d2(c, inner).0 > chi2 {
+            return inner;
+        }
+        let (mut good, mut bad) = (inner, end);
+        for _ in 0..40 {
+            let mid = 0.5 * (good + bad);
+            if extension_d2(c, mid).0 <= chi2 {
+                good = mid;
+            } else {
+                bad = mid;
+            }
+        }
+        good
+    };
+    let lo = if e_min < in_lo {
+        side(e_min, in_lo)
+    } else {
+        e_min
+    };
+    let hi = if e_max > in_hi {
+        side(e_max, in_hi)
+    } else {
+        e_max
+    };
+    // E may lie wholly beyond F (within the overlap tolerance): a refused side then collapses
+    // onto F's endpoint, which extends nothing.
+    if lo <= hi {
+        (lo, hi)
+    } else if e_max > in_hi {
+        (hi, hi)
+    } else {
+        (lo, lo)
     }
 }
 

@@ -200,7 +200,9 @@ pub fn joint_update(
     chol_solve(&buf.s, zs, z, &mut buf.tmp[..z]);
     let nis: f64 = (0..z).map(|i| buf.h[i] * buf.tmp[i]).sum();
     // Rows K_r = S⁻¹ U_r and A_r = ½ (K S)_r − U_r, with (K S)_r = L (Lᵀ K_r) since S = L Lᵀ.
-    let w = 2 * zs;
+    // Rows of [A | K] and [K | A] packed with the stride 2z of this update (not 2·zmax): the
+    // O(n²) pass below then reads contiguous memory instead of a power-of-two stride.
+    let w = 2 * z;
     for r in 0..n {
         let kr = &mut buf.tmp[..z];
         kr.copy_from_slice(&buf.u[r * zs..r * zs + z]);
@@ -214,7 +216,7 @@ pub fn joint_update(
         // v = Lᵀ K_r, v_k = Σ_{i≥k} L_ik K_ri; then (K S)_r = L v.
         for i in 0..z {
             buf.x[r * w + z + i] = kr[i]; // K part of [A | K]
-            buf.yk[r * w + i] = kr[i]; // K part of [K | A]
+            buf.yk[i * n + r] = kr[i]; // K part of [K | A], stored by columns
         }
         for k in 0..z {
             let mut v = 0.0;
@@ -230,7 +232,7 @@ pub fn joint_update(
             }
             let a = 0.5 * ks - buf.u[r * zs + i];
             buf.x[r * w + i] = a;
-            buf.yk[r * w + z + i] = a;
+            buf.yk[(z + i) * n + r] = a;
         }
         if !ph.is_finite() {
             return Err(UpdateFailure::NonFinite);
@@ -242,29 +244,47 @@ pub fn joint_update(
         let k = feature_index(j);
         buf.kc[k] = buf.p_hat[k + 1].cos();
     }
-    // P' = K_c (P + A Kᵀ + K Aᵀ) K_cᵀ on the upper triangle, then mirrored.
+    // P' = K_c (P + A Kᵀ + K Aᵀ) K_cᵀ on the upper triangle, then mirrored. Row r of the upper
+    // triangle gets Σ_t X_rt Y_t[r..n] with the columns Y_t of [K | A] stored contiguously:
+    // four columns per pass over the row (zz = 4p), in a fixed order (deterministic), so the
+    // inner loop is a vectorisable multiply-add over contiguous memory.
     let zz = 2 * z;
     {
         let (pm, st) = map.raw_mut();
+        let yt = &buf.yk[..zz * n];
         for r in 0..n {
             let xr = &buf.x[r * w..r * w + zz];
-            let kr = buf.kc[r];
-            for c in r..n {
-                let yc = &buf.yk[c * w..c * w + zz];
-                // zz = 4p: four independent accumulators in a fixed order (deterministic, and
-                // free of the serial dependency of one running sum).
-                let mut acc = [0.0f64; 4];
-                for (xa, ya) in xr.chunks_exact(4).zip(yc.chunks_exact(4)) {
-                    for t in 0..4 {
-                        acc[t] += xa[t] * ya[t];
-                    }
+            let row = &mut pm[r * st + r..r * st + n];
+            for t in (0..zz).step_by(4) {
+                let (x0, x1, x2, x3) = (xr[t], xr[t + 1], xr[t + 2], xr[t + 3]);
+                let y0 = &yt[t * n + r..(t + 1) * n];
+                let y1 = &yt[(t + 1) * n + r..(t + 2) * n];
+                let y2 = &yt[(t + 2) * n + r..(t + 3) * n];
+                let y3 = &yt[(t + 3) * n + r..(t + 4) * n];
+                for ((((p, a), b), c), d) in row.iter_mut().zip(y0).zip(y1).zip(y2).zip(y3) {
+                    *p += (x0 * a + x1 * b) + (x2 * c + x3 * d);
                 }
-                let dot = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-                pm[r * st + c] = (pm[r * st + c] + dot) * kr * buf.kc[c];
+            }
+            let kr = buf.kc[r];
+            for (p, kc) in row.iter_mut().zip(&buf.kc[r..n]) {
+                *p *= kr * kc;
             }
         }
         mirror_upper(pm, st, n);
     }
+    let d_r = center_robot_and_fold(map, buf);
+    Ok(JointUpdate {
+        nis,
+        dof: z,
+        robot_correction: d_r,
+    })
+}
+
+/// The robot part of the centering (`R3(−d̂_φ)` on the first three rows and columns of `P`) and
+/// the folding of the estimated perturbations `buf.p_hat` into the estimates (§10.6); F's
+/// endpoints follow its new frame. Returns `d̂_R`.
+fn center_robot_and_fold(map: &mut StochasticMap, buf: &UpdateBuffers) -> Pose2 {
+    let n = map.dim();
     // Robot centering: R3(−d̂_φ) on the first three rows and columns.
     let d_r = Pose2 {
         x: buf.p_hat[0],
@@ -302,11 +322,90 @@ pub fn joint_update(
         f.s_min = a.min(b);
         f.s_max = a.max(b);
     }
-    Ok(JointUpdate {
-        nis,
-        dof: z,
-        robot_correction: d_r,
-    })
+    d_r
+}
+
+/// Fusion of the duplicate features `i` and `j` (§10.4's pairing of two map segments): the
+/// perfect-measurement update with the constraint `B x_ij = 0`, `x_ij = ⊖x_Wi ⊕ x_Wj` (j's
+/// origin on i's line, the same direction), linearised as `h + H_i p_i + H_j p_j` with the
+/// [`Pairing`] `pr` of `x_Wj` seen from `x_Wi` (`h_f` is `H_i`, `g` is `H_j`), followed by the
+/// centering. `P' = P − U S⁻¹ Uᵀ`, `U = P Hᵀ`, `S = H P Hᵀ`: the Kalman update with `R = 0`,
+/// which leaves `P` singular along `p_j − p_j(p_i)` until the caller marginalises `j`. O(n²).
+/// On failure nothing is modified.
+#[allow(clippy::needless_range_loop)]
+pub fn merge_update(
+    map: &mut StochasticMap,
+    buf: &mut UpdateBuffers,
+    i: usize,
+    j: usize,
+    pr: &super::pairing::Pairing,
+) -> Result<(), UpdateFailure> {
+    let n = map.dim();
+    let zs = buf.zmax;
+    let (ki, kj) = (feature_index(i), feature_index(j));
+    {
+        let (pm, st) = map.raw();
+        for r in 0..n {
+            let row = &pm[r * st..r * st + n];
+            for t in 0..2 {
+                let hi = pr.h_f.row(t);
+                let hj = pr.g.row(t);
+                buf.u[r * zs + t] =
+                    row[ki] * hi[0] + row[ki + 1] * hi[1] + row[kj] * hj[0] + row[kj + 1] * hj[1];
+            }
+        }
+    }
+    // S = H U (2 × 2), symmetrised.
+    let mut s = nalgebra::Matrix2::zeros();
+    for t in 0..2 {
+        let hi = pr.h_f.row(t);
+        let hj = pr.g.row(t);
+        for col in 0..2 {
+            s[(t, col)] = hi[0] * buf.u[ki * zs + col]
+                + hi[1] * buf.u[(ki + 1) * zs + col]
+                + hj[0] * buf.u[kj * zs + col]
+                + hj[1] * buf.u[(kj + 1) * zs + col];
+        }
+    }
+    let off = 0.5 * (s[(0, 1)] + s[(1, 0)]);
+    s[(0, 1)] = off;
+    s[(1, 0)] = off;
+    let Some(l) = s.cholesky() else {
+        return Err(UpdateFailure::SingularInnovation);
+    };
+    let s_inv = l.inverse();
+    // K rows (in x[.., 0..2]) and p̂ = −K h.
+    let w = 2 * zs;
+    for r in 0..n {
+        let ur = nalgebra::RowVector2::new(buf.u[r * zs], buf.u[r * zs + 1]);
+        let kr = ur * s_inv;
+        buf.x[r * w] = kr[0];
+        buf.x[r * w + 1] = kr[1];
+        let ph = -(kr[0] * pr.h[0] + kr[1] * pr.h[1]);
+        if !ph.is_finite() {
+            return Err(UpdateFailure::NonFinite);
+        }
+        buf.p_hat[r] = ph;
+    }
+    buf.kc[..n].fill(1.0);
+    for f in 0..map.len() {
+        let k = feature_index(f);
+        buf.kc[k] = buf.p_hat[k + 1].cos();
+    }
+    {
+        let (pm, st) = map.raw_mut();
+        for r in 0..n {
+            let (k0, k1) = (buf.x[r * w], buf.x[r * w + 1]);
+            let kr = buf.kc[r];
+            for c in r..n {
+                let dot = k0 * buf.u[c * zs] + k1 * buf.u[c * zs + 1];
+                pm[r * st + c] = (pm[r * st + c] - dot) * kr * buf.kc[c];
+            }
+        }
+        mirror_upper(pm, st, n);
+    }
+    center_robot_and_fold(map, buf);
+    Ok(())
 }
 
 /// Copies the upper triangle of the leading n × n block onto the lower one, in cache tiles.
