@@ -411,3 +411,71 @@ fn standing_still_does_not_random_walk_with_a_keyframe() {
     // Chaining 270 matches random-walks: several times the error of one.
     assert!(errors[1] > 3.0 * errors[0], "{errors:?}");
 }
+
+/// A differential drive's increment covariance has rank 2 (two wheels, three pose components)
+/// and is zero while the robot stands still. Fusing a degenerate corridor match with it must
+/// neither fail (the information form inverted the wheel covariance; the degenerate match was
+/// then used alone, with its 1 m floor along the corridor: on the Intel log the first interval
+/// had σ_x = 3.2 m) nor be less certain than the wheels along any direction.
+#[test]
+fn degenerate_fusion_with_a_singular_wheel_covariance_never_exceeds_the_wheels() {
+    use fsg_core::odometry::{increment_from_poses, OdometryNoise};
+    let world = World::corridor(80.0, 2.4);
+    // Standing still for 12 scans, then driving along the corridor.
+    let mut steps = path(&world, Pose2::new(-10.0, 0.0, 0.0), 12, 0.0, |_| 0.0, 5);
+    steps.extend(path(
+        &world,
+        Pose2::new(-10.0, 0.0, 0.0),
+        30,
+        0.4,
+        |_| 0.0,
+        6,
+    ));
+    let noise = OdometryNoise::default();
+    let cfg = AltOdomConfig {
+        fuse_degenerate: true,
+        ..Default::default()
+    };
+    let mut alt = AltOdometry::new(cfg, WlsmConfig::default(), BEAMS).unwrap();
+    let (mut intervals, mut fused) = (0, 0);
+    let mut wheel_interval = (Pose2::IDENTITY, Matrix3::zeros());
+    let mut odo = Pose2::IDENTITY;
+    // The wheel increment since the last matching scan (across a feature scan, two).
+    let mut since = (Pose2::IDENTITY, Matrix3::zeros());
+    for (i, s) in steps.iter().enumerate() {
+        // The pipeline's wheel model (rank 2), from cumulative poses.
+        let next = odo.compose(&s.wheel.0);
+        let (inc, cov) = increment_from_poses(&odo, &next, &noise);
+        odo = next;
+        let wheel = (i > 0).then_some((inc, cov));
+        if let Some(w) = wheel {
+            wheel_interval = compound(&wheel_interval.0, &wheel_interval.1, &w.0, &w.1);
+            since = compound(&since.0, &since.1, &w.0, &w.1);
+        }
+        let r = alt.push(&s.scan, role(i), wheel).unwrap();
+        if let (Some(src), Some((_, c))) = (r.source, r.increment) {
+            // Never the degenerate match alone.
+            assert_ne!(src, IncrementSource::Wlsm, "scan {i}");
+            fused += usize::from(src == IncrementSource::Fused);
+            // Not less certain than the wheels in any direction: wheel − fused ⪰ 0.
+            let d = since.1 - c;
+            let e = d.symmetric_eigen().eigenvalues;
+            assert!(e.min() >= -1e-12, "scan {i}: {c:?} vs {:?}", since.1);
+        }
+        if role(i) == ScanRole::Matching {
+            since = (Pose2::IDENTITY, Matrix3::zeros());
+        }
+        if let Some(iv) = r.interval {
+            intervals += 1;
+            let (cw, ci) = (wheel_interval.1, iv.additive_covariance);
+            // The interval's σ along the corridor stays the wheels' order, not metres (the
+            // bridge adds at most a few mm²).
+            assert!(ci[(0, 0)] <= 4.0 * cw[(0, 0)] + 1e-5, "{ci:?} vs {cw:?}");
+            wheel_interval = (Pose2::IDENTITY, Matrix3::zeros());
+        }
+    }
+    assert!(
+        intervals >= 3 && fused >= 20,
+        "{intervals} intervals, {fused} fused"
+    );
+}

@@ -139,10 +139,12 @@ pub struct AltOdomConfig {
     /// Fuse a degenerate match with the wheel increment (§8.9) instead of replacing it by the
     /// wheel increment. A degenerate match (a corridor) still measures the rotation and the
     /// translation across the weak direction, far better than the wheels, and on the Intel log
-    /// fusing them took the heading error over all relations from 1.20° to 0.70°. Default
-    /// false, the plain fallback: in the full pipeline on the simulator's
-    /// `featureless-corridor` the fused intervals took the EKF 8.3 m off (0.009 m with the
-    /// fallback; not yet understood, see `docs/wlsm.md`).
+    /// fusing them took the heading error over all relations from 1.20° to 0.70° (alternative
+    /// odometry alone). Default false, the plain fallback: with the fusion in gain form
+    /// ([`fuse`]; the information form failed on the wheels' singular covariance, which took
+    /// the pipeline metres off on `featureless-corridor`) the simulator presets are as good
+    /// either way (heading better fused, translation RMS a few mm worse), but the whole SLAM
+    /// on the Intel log was worse fused (2.45 m against 1.84 m over all relations; `docs/wlsm.md`).
     pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
@@ -489,21 +491,31 @@ pub fn interpolate(x: &Pose2, tau: f64) -> Pose2 {
 
 /// Information-weighted fusion of two estimates of the same increment, both with additive
 /// covariances in the same frame (§8.9): `Q = (Q_o⁻¹ + Q_s⁻¹)⁻¹`,
-/// `x = x_o + Q Q_s⁻¹ (x_s − x_o)` with the angle difference wrapped. `None` when a covariance
-/// is singular.
+/// `x = x_o + Q Q_s⁻¹ (x_s − x_o)` with the angle difference wrapped.
+///
+/// Computed in the equivalent gain form, `K = Q_o (Q_o + Q_s)⁻¹`, `x = x_o + K (x_s − x_o)`,
+/// `Q = (I − K) Q_o (I − K)ᵀ + K Q_s Kᵀ` (Joseph form, symmetric and positive semi-definite),
+/// which needs only the sum to be invertible: a wheel increment's covariance is singular (two
+/// wheels, three pose components; zero while standing still), and the information form then
+/// failed and the degenerate match was used alone, with its 1 m floor along the corridor
+/// (σ_x = 3.2 m over the first Intel interval). With `Q_o` singular the result keeps the
+/// wheels' estimate along their exact directions. Whatever `Q_s`, `Q ≤ Q_o` and `Q ≤ Q_s`: a
+/// fused increment is never less certain than either estimate. `None` when the sum is
+/// singular or the result is not finite.
 pub fn fuse(
     xo: &Pose2,
     qo: &Matrix3<f64>,
     xs: &Pose2,
     qs: &Matrix3<f64>,
 ) -> Option<(Pose2, Matrix3<f64>)> {
-    let io = qo.try_inverse()?;
-    let is = qs.try_inverse()?;
-    let mut q = (io + is).try_inverse()?;
+    let s_inv = (qo + qs).try_inverse()?;
+    let k = qo * s_inv;
+    let i_k = Matrix3::identity() - k;
+    let mut q = i_k * qo * i_k.transpose() + k * qs * k.transpose();
     symmetrize3(&mut q);
     let d = Vector3::new(xs.x - xo.x, xs.y - xo.y, wrap_angle(xs.phi - xo.phi));
-    let dx = q * is * d;
-    let x = Pose2::new(xo.x + dx[0], xo.y + dx[1], xo.phi + dx[2]);
+    let dx = k * d;
+    let x = Pose2::new(xo.x + dx[0], xo.y + dx[1], wrap_angle(xo.phi + dx[2]));
     (x.is_finite() && q.iter().all(|v| v.is_finite())).then_some((x, q))
 }
 
@@ -927,6 +939,9 @@ impl AltOdometry {
                     );
                     match fuse(&wp, &wc, &m.displacement, &m.covariance) {
                         Some((x, c)) => (x, c, IncrementSource::Fused),
+                        // Never the degenerate match alone: its covariance is the 1 m floor
+                        // along the weak direction, far above the wheels'.
+                        None if m.degenerate => (wp, wc, IncrementSource::Wheel),
                         None => (m.displacement, m.covariance, IncrementSource::Wlsm),
                     }
                 } else if m.degenerate && total_wheel.present {
@@ -1159,7 +1174,26 @@ mod tests {
         )
         .unwrap();
         assert!(x.phi.abs() > 3.1);
-        assert!(fuse(&xo, &Matrix3::zeros(), &xs, &q).is_none());
+        // A zero (standing still) or singular wheel covariance is kept as is: the fusion is
+        // never less certain than the wheels (it failed and fell back to the match alone).
+        let (x, c) = fuse(&xo, &Matrix3::zeros(), &xs, &q).unwrap();
+        assert_eq!(x, xo);
+        assert!(c.iter().all(|v| v.abs() < 1e-18));
+        let rank2 = Matrix3::from_diagonal(&Vector3::new(0.01, 0.0, 0.001));
+        let wide = Matrix3::from_diagonal(&Vector3::new(1.0, 1e-4, 1e-4));
+        let (x, c) = fuse(&xo, &rank2, &Pose2::new(1.3, 0.02, 0.01), &wide).unwrap();
+        assert!(c[(0, 0)] <= 0.01 && c[(1, 1)] == 0.0 && c[(2, 2)] <= 1e-4);
+        assert_eq!(x.y, 0.0);
+        // Equal to the information form when both are invertible.
+        let qs = Matrix3::new(
+            0.02, 0.003, 0.001, 0.003, 0.01, -0.002, 0.001, -0.002, 0.005,
+        );
+        let (_, c) = fuse(&xo, &q, &xs, &qs).unwrap();
+        let info = (q.try_inverse().unwrap() + qs.try_inverse().unwrap())
+            .try_inverse()
+            .unwrap();
+        assert!((c - info).norm() < 1e-15);
+        assert!(fuse(&xo, &Matrix3::zeros(), &xs, &Matrix3::zeros()).is_none());
     }
 
     #[test]
