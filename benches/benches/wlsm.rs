@@ -116,8 +116,12 @@ fn bench(c: &mut Criterion) {
     // The machine is shared: criterion's wall-clock figures include time other processes hold
     // the cores. Also report this thread's own CPU time per match (Linux schedstat).
     if let Some(t0) = thread_cpu_ns() {
-        const N: u64 = 2000;
-        for _ in 0..N {
+        // WLSM_CPU_MATCHES overrides the count (e.g. a few under callgrind, for instruction counts).
+        let n: u64 = std::env::var("WLSM_CPU_MATCHES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(2000);
+        for _ in 0..n {
             black_box(
                 matcher
                     .match_scans(black_box(&s1), black_box(&s2), &guess)
@@ -126,8 +130,8 @@ fn bench(c: &mut Criterion) {
         }
         if let Some(t1) = thread_cpu_ns() {
             eprintln!(
-                "wlsm_match_361: {:.1} µs CPU time per match (thread schedstat, {N} matches)",
-                (t1 - t0) as f64 / N as f64 / 1e3
+                "wlsm_match_361: {:.1} µs CPU time per match (thread schedstat, {n} matches)",
+                (t1 - t0) as f64 / n as f64 / 1e3
             );
         }
     }

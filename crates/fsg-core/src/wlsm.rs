@@ -421,6 +421,9 @@ pub struct Matcher {
     seg_len: Vec<f64>,
     /// Surface tangent at segment k from a local total-least-squares fit (see `fit_tangents`).
     seg_tangent: Vec<Vector2<f64>>,
+    /// The same segment data packed per segment for the correspondence search (one bounds
+    /// check and one cache line per segment tested, instead of four).
+    seg_geom: Vec<SegGeom>,
     /// Prefix sums over the vertices for the local fits: arc length, x, y, xx, xy, yy, tr Q.
     prefix: Vec<[f64; 7]>,
     /// Vertex indices sorted by their angle about the origin of frame 1, and those angles.
@@ -561,6 +564,7 @@ impl Matcher {
             seg_dir: Vec::with_capacity(capacity),
             seg_len: Vec::with_capacity(capacity),
             seg_tangent: Vec::with_capacity(capacity),
+            seg_geom: Vec::with_capacity(capacity),
             prefix: Vec::with_capacity(capacity + 1),
             order: Vec::with_capacity(capacity),
             sorted_angle: Vec::with_capacity(capacity),
@@ -697,6 +701,7 @@ impl Matcher {
         self.seg_dir.clear();
         self.seg_len.clear();
         self.seg_tangent.clear();
+        self.seg_geom.clear();
         self.prefix.clear();
         self.order.clear();
         self.sorted_angle.clear();
@@ -763,6 +768,14 @@ impl Matcher {
             }
         }
         self.fit_tangents();
+        for k in 0..n {
+            self.seg_geom.push(SegGeom {
+                a: self.ref_pts[k],
+                dir: self.seg_dir[k],
+                len: self.seg_len[k],
+                joined: self.joined[k],
+            });
+        }
         self.has_reference = true;
         Ok(())
     }
@@ -877,15 +890,16 @@ impl Matcher {
         let mut best: Option<(usize, f64, f64)> = None;
         let mut best_d2 = gate * gate;
         let span = self.seg_span_max;
+        let segs = &self.seg_geom[..n];
         let visit = |idx: usize, best: &mut Option<(usize, f64, f64)>, best_d2: &mut f64| {
             let v = self.order[idx] as usize;
             // The segments on both sides of vertex v.
-            for k in v.saturating_sub(1)..=v {
-                if !self.joined[k] {
+            let k0 = v.saturating_sub(1);
+            for (k, g) in segs[k0..=v].iter().enumerate().map(|(j, g)| (k0 + j, g)) {
+                if !g.joined {
                     continue;
                 }
-                let (d2, s) =
-                    segment_distance2(q, &self.ref_pts[k], &self.seg_dir[k], self.seg_len[k]);
+                let (d2, s) = segment_distance2(q, &g.a, &g.dir, g.len);
                 if d2 < *best_d2 || (d2 == *best_d2 && best.is_some_and(|b| k < b.0)) {
                     *best_d2 = d2;
                     *best = Some((k, s, d2));
@@ -926,27 +940,27 @@ impl Matcher {
             }
         }
         hint.set(start);
-        let (mut right, mut left) = (start, start + n - 1);
+        // The walkers' indices, wrapped around the index without a division per step.
+        let mut right = if start == n { 0 } else { start };
+        let mut left = if start == 0 { n - 1 } else { start - 1 };
         let (mut right_open, mut left_open) = (true, true);
         let mut visited = 0;
         while visited < n && (right_open || left_open) {
             if right_open {
-                let idx = right % n;
-                if done(idx, best_d2) {
+                if done(right, best_d2) {
                     right_open = false;
                 } else {
-                    visit(idx, &mut best, &mut best_d2);
-                    right += 1;
+                    visit(right, &mut best, &mut best_d2);
+                    right = if right + 1 == n { 0 } else { right + 1 };
                     visited += 1;
                 }
             }
             if left_open && visited < n {
-                let idx = left % n;
-                if done(idx, best_d2) {
+                if done(left, best_d2) {
                     left_open = false;
                 } else {
-                    visit(idx, &mut best, &mut best_d2);
-                    left += n - 1;
+                    visit(left, &mut best, &mut best_d2);
+                    left = if left == 0 { n - 1 } else { left - 1 };
                     visited += 1;
                 }
             }
@@ -1021,6 +1035,7 @@ impl Matcher {
         let mut iterations = 0;
         let mut acc = Accumulated::default();
         let mut final_iterations = 0;
+        let mut last_analysis: Option<Analysis> = None;
         for it in 0..cfg.max_iterations {
             iterations = it + 1;
             let gate_final = gate <= cfg.gate_final_m;
@@ -1046,6 +1061,7 @@ impl Matcher {
             }
             let analysis = analyse(&acc, cfg.degeneracy_ratio).ok_or(MatchError::Diverged)?;
             let step = analysis.step(&acc.gradient);
+            last_analysis = Some(analysis);
             if !(step.iter().all(|v| v.is_finite())) {
                 return Err(MatchError::Diverged);
             }
@@ -1061,7 +1077,8 @@ impl Matcher {
             }
             gate = (gate * cfg.gate_shrink).max(cfg.gate_final_m);
         }
-        let analysis = analyse(&acc, cfg.degeneracy_ratio).ok_or(MatchError::Diverged)?;
+        // The analysis of the last pass (the same `acc`): computed once.
+        let analysis = last_analysis.ok_or(MatchError::Diverged)?;
         let mut raw = analysis.covariance(cfg.degenerate_sigma_m);
         symmetrize3(&mut raw);
         if !raw.iter().all(|v| v.is_finite()) || !x.iter().all(|v| v.is_finite()) {
@@ -1171,11 +1188,12 @@ impl Matcher {
         q: &Vector2<f64>,
     ) -> Option<PairTerms> {
         let sc = s.clamp(0.0, 1.0);
-        let a = self.ref_pts[k];
-        let foot = a + self.seg_dir[k] * (sc * self.seg_len[k]);
+        let sg = &self.seg_geom[k];
+        let foot = sg.a + sg.dir * (sc * sg.len);
         let tan = self.seg_tangent[k];
         // ¹Q of the foot point, and ²Q rotated into frame 1 (§8.4).
-        let q1 = self.ref_cov[k] * ((1.0 - sc) * (1.0 - sc)) + self.ref_cov[k + 1] * (sc * sc);
+        let qa = &self.ref_cov[k..k + 2];
+        let q1 = qa[0] * ((1.0 - sc) * (1.0 - sc)) + qa[1] * (sc * sc);
         let q2 = r * self.cur_cov[i] * r.transpose();
         // ∂q/∂φ = J R u.
         let g = Vector2::new(-ru.y, ru.x);
@@ -1197,7 +1215,7 @@ impl Matcher {
                 })
             }
             CorrespondenceModel::Uniform => {
-                let len = self.seg_len[k];
+                let len = sg.len;
                 let eps = foot - q;
                 let p = q1 + q2 + tan * tan.transpose() * (len * len / 12.0);
                 let w = p.try_inverse()?;
@@ -1222,6 +1240,15 @@ impl Matcher {
             }
         }
     }
+}
+
+/// Vertex `k` and segment `k` (from vertex k to k + 1) of the reference, packed.
+#[derive(Debug, Clone, Copy)]
+struct SegGeom {
+    a: Vector2<f64>,
+    dir: Vector2<f64>,
+    len: f64,
+    joined: bool,
 }
 
 /// The contribution of one pair to the normal equations.
