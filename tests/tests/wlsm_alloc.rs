@@ -77,15 +77,26 @@ fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
     );
     let mut matcher = Matcher::new(WlsmConfig::default(), BEAMS).unwrap();
     let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
+    // With the local map of two keyframes, and keyframes every 0.2 m so that it is used.
+    let lm = AltOdomConfig {
+        local_map: true,
+        keyframe_translation_m: 0.2,
+        ..Default::default()
+    };
+    let mut alt_lm = AltOdometry::new(lm, WlsmConfig::default(), BEAMS).unwrap();
     // Motion correction on (as for an LMS 200 at 0.5°: beams spread over 26.6 ms).
     let times: Vec<f64> = (0..BEAMS)
         .map(|i| (i as f64 / BEAMS as f64 - 0.5) * 0.0266)
         .collect();
     alt.set_beam_times(&times).unwrap();
+    alt_lm.set_beam_times(&times).unwrap();
     matcher.set_beam_times(&times).unwrap();
     // Warm up.
     matcher.match_scans(&scans[0], &scans[1], &step).unwrap();
     alt.push(&scans[0], ScanRole::Matching, Some(wheel))
+        .unwrap();
+    alt_lm
+        .push(&scans[0], ScanRole::Matching, Some(wheel))
         .unwrap();
 
     ALLOCS.store(0, Ordering::SeqCst);
@@ -101,10 +112,14 @@ fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
             ScanRole::Matching
         };
         let _ = alt.push(&scans[i], role, Some(wheel)).unwrap();
+        let _ = alt_lm.push(&scans[i], role, Some(wheel)).unwrap();
     }
     let n = ALLOCS.load(Ordering::SeqCst);
     assert_eq!(ok, scans.len() - 1);
     assert_eq!(n, 0, "{n} allocations while matching");
+    assert!(alt_lm.keyframes() >= 3, "{} keyframes", alt_lm.keyframes());
+    // Two keyframes' points in the reference.
+    assert!(alt_lm.matcher().reference_points().len() > BEAMS);
     // The counter does count.
     let v: Vec<u64> = std::hint::black_box(vec![1, 2, 3]);
     assert!(ALLOCS.load(Ordering::SeqCst) > 0 && v.len() == 3);

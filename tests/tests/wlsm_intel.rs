@@ -266,11 +266,39 @@ fn intel_keyframe_sweep() {
                 ..d
             },
         ),
+        (
+            "local map of two keyframes",
+            AltOdomConfig {
+                local_map: true,
+                ..d
+            },
+        ),
+        (
+            "local map, degenerate fused",
+            AltOdomConfig {
+                local_map: true,
+                fuse_degenerate: true,
+                ..d
+            },
+        ),
     ];
     for (name, cfg) in configs {
         println!("== {name}");
         if run_intel(cfg, false).is_none() {
             return;
         }
+    }
+    for (name, cfg) in [
+        ("lidar-only", d),
+        (
+            "lidar-only, local map",
+            AltOdomConfig {
+                local_map: true,
+                ..d
+            },
+        ),
+    ] {
+        println!("== {name}");
+        run_intel(cfg, true);
     }
 }

@@ -303,3 +303,59 @@ fn matching_is_deterministic() {
     let (a, b) = (run(), run());
     assert_eq!(a, b);
 }
+
+/// A local map of two scans: the second is added at its true pose in the first's frame; a scan
+/// taken beyond both, with a view the first lacks, matches it as accurately as a single scan;
+/// the reference capacity is enforced.
+#[test]
+fn a_local_map_of_two_scans_is_matched_and_bounded() {
+    use nalgebra::Vector3;
+    let world = World::office();
+    let model = SensorModel::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let p1 = Pose2::new(2.0, 2.0, 0.3);
+    let link = Pose2::new(0.4, 0.05, 0.2);
+    let truth = Pose2::new(0.7, 0.1, 0.35);
+    let mut s = [0, 1, 2].map(|_| Scan::with_capacity(BEAMS));
+    for (k, pose) in [p1, p1.compose(&link), p1.compose(&truth)]
+        .iter()
+        .enumerate()
+    {
+        scan_at(
+            &world,
+            &model,
+            pose,
+            &Pose2::IDENTITY,
+            &mut rng,
+            &mut s[k],
+            0.0,
+        );
+    }
+    let zero = Vector3::zeros();
+    let mut m = Matcher::with_reference_capacity(WlsmConfig::default(), BEAMS, 2 * BEAMS).unwrap();
+    assert!(matches!(
+        m.add_to_reference_moving(&s[1], &link, &zero),
+        Err(MatchError::NoReference)
+    ));
+    m.set_reference(&s[0]).unwrap();
+    let one = m.reference_points().len();
+    m.add_to_reference_moving(&s[1], &link, &zero).unwrap();
+    assert!(m.reference_points().len() > one + BEAMS / 2);
+    // Full: a third scan does not fit.
+    assert!(matches!(
+        m.add_to_reference_moving(&s[1], &link, &zero),
+        Err(MatchError::TooManyBeams { .. })
+    ));
+    let guess = Pose2::new(truth.x + 0.03, truth.y - 0.02, truth.phi + 0.02);
+    let r = m.match_to_reference(&s[2], &guess).unwrap();
+    let e = additive_error(&r.displacement, &truth);
+    assert!(r.converged && !r.degenerate);
+    assert!(
+        e.fixed_rows::<2>(0).norm() < 0.01 && e[2].abs() < 0.002,
+        "{e:?}"
+    );
+    // The single-scan matcher cannot add anything.
+    let mut single = Matcher::new(WlsmConfig::default(), BEAMS).unwrap();
+    single.set_reference(&s[0]).unwrap();
+    assert!(single.add_to_reference_moving(&s[1], &link, &zero).is_err());
+}

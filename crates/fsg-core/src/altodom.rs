@@ -221,6 +221,14 @@ pub struct AltOdomConfig {
     /// (dimensionless). Default 0.6, twice [`AltOdomConfig::min_overlap`]: the keyframe is
     /// replaced while its matches are still good, long before they become unusable.
     pub keyframe_min_overlap: f64,
+    /// Match against a local map of two keyframes: when a new keyframe is taken through a good
+    /// match, the keyframe it replaces stays in the matcher's reference at its pose relative to
+    /// the new one (fixed capacity, two scans; `docs/wlsm.md` step 2). Default false: on the
+    /// Intel log (alternative odometry alone) it took the all-relations translation from
+    /// 0.345 m to 0.263 m but the rotation from 1.20° to 1.46°, and lidar-only from 0.89 m to
+    /// 1.93 m (the older keyframe's points are taken as exact relative to the new one, and
+    /// without wheels a wrong link is not caught); with `fuse_degenerate` 0.167 m, 0.83°.
+    pub local_map: bool,
 }
 
 impl Default for AltOdomConfig {
@@ -243,6 +251,7 @@ impl Default for AltOdomConfig {
             keyframe_translation_m: 2.0,
             keyframe_rotation_rad: 0.35,
             keyframe_min_overlap: 0.6,
+            local_map: false,
         }
     }
 }
@@ -579,6 +588,15 @@ pub struct AltOdometry {
     prev_is_keyframe: bool,
     /// χ²₃ quantile of the wheel consistency gate (∞ when disabled).
     wheel_gate: f64,
+    /// [`AltOdomConfig::local_map`]: the keyframe (a copy, with its motion-correction twist),
+    /// and the one before it with its pose in the keyframe's frame, when it is in the reference.
+    local_map: bool,
+    kf_scan: Scan,
+    kf_twist: Vector3<f64>,
+    old_kf: Scan,
+    old_kf_twist: Vector3<f64>,
+    old_kf_pose: Pose2,
+    has_old_kf: bool,
 }
 
 impl AltOdometry {
@@ -589,9 +607,21 @@ impl AltOdometry {
         capacity: usize,
     ) -> Result<Self, ConfigError> {
         config.validate()?;
+        let local_map = config.local_map;
         Ok(AltOdometry {
             config,
-            matcher: Matcher::new(wlsm, capacity)?,
+            matcher: Matcher::with_reference_capacity(
+                wlsm,
+                capacity,
+                if local_map { 2 * capacity } else { capacity },
+            )?,
+            local_map,
+            kf_scan: Scan::with_capacity(capacity),
+            kf_twist: Vector3::zeros(),
+            old_kf: Scan::with_capacity(capacity),
+            old_kf_twist: Vector3::zeros(),
+            old_kf_pose: Pose2::IDENTITY,
+            has_old_kf: false,
             chain: Chain::new(0.0),
             has_keyframe: false,
             rel: Pose2::IDENTITY,
@@ -755,7 +785,7 @@ impl AltOdometry {
             self.prev_scan.copy_from(scan);
             self.prev_twist = Vector3::zeros();
             self.prev_is_keyframe = true;
-            self.set_keyframe(scan, &Vector3::zeros())?;
+            self.set_keyframe(scan, &Vector3::zeros(), None)?;
             report.new_keyframe = true;
             return Ok(report);
         };
@@ -797,8 +827,9 @@ impl AltOdometry {
             self.chain.push(&self.rel, &self.rel_cov);
             self.keyframe_pose = self.keyframe_pose.compose(&self.rel);
             let prev_twist = self.prev_twist;
+            let link = self.rel;
             let prev = std::mem::replace(&mut self.prev_scan, Scan::with_capacity(0));
-            let set = self.set_keyframe(&prev, &prev_twist);
+            let set = self.set_keyframe(&prev, &prev_twist, Some(link));
             self.prev_scan = prev;
             set?;
             // set_keyframe forgot the wheel since the previous scan; it is still needed.
@@ -880,7 +911,8 @@ impl AltOdometry {
         if switch {
             self.chain.push(&k, &sk);
             self.keyframe_pose = self.keyframe_pose.compose(&k);
-            self.set_keyframe(scan, &step_twist)?;
+            let good = src == IncrementSource::Wlsm && !attempt.degenerate;
+            self.set_keyframe(scan, &step_twist, good.then_some(k))?;
             report.new_keyframe = true;
         } else {
             self.rel = k;
@@ -980,7 +1012,25 @@ impl AltOdometry {
     }
 
     /// Makes `scan` the keyframe (the matcher's reference).
-    fn set_keyframe(&mut self, scan: &Scan, twist: &Vector3<f64>) -> Result<(), AltOdomError> {
+    fn set_keyframe(
+        &mut self,
+        scan: &Scan,
+        twist: &Vector3<f64>,
+        link: Option<Pose2>,
+    ) -> Result<(), AltOdomError> {
+        // Local map: the keyframe being replaced stays in the reference, at its pose in the new
+        // keyframe's frame, when the link to the new one is a good match.
+        self.has_old_kf = false;
+        if self.local_map {
+            if let Some(l) = link {
+                std::mem::swap(&mut self.old_kf, &mut self.kf_scan);
+                self.old_kf_twist = self.kf_twist;
+                self.old_kf_pose = l.inverse();
+                self.has_old_kf = true;
+            }
+            self.kf_scan.copy_from(scan);
+            self.kf_twist = *twist;
+        }
         self.anchored_at_feature = false;
         self.wheel = Wheel::NONE;
         self.wheel.present = true;
@@ -988,7 +1038,16 @@ impl AltOdometry {
         self.rel_cov = Matrix3::zeros();
         self.has_keyframe = true;
         self.keyframes += 1;
-        match self.matcher.set_reference_moving(scan, twist) {
+        let set = self.matcher.set_reference_moving(scan, twist);
+        if set.is_ok() && self.has_old_kf {
+            // Room was reserved at construction; a failure leaves the single-scan reference.
+            let _ = self.matcher.add_to_reference_moving(
+                &self.old_kf,
+                &self.old_kf_pose,
+                &self.old_kf_twist,
+            );
+        }
+        match set {
             Ok(()) => Ok(()),
             Err(MatchError::TooManyBeams { got, capacity }) => {
                 Err(AltOdomError::TooManyBeams { got, capacity })

@@ -411,6 +411,8 @@ pub struct Matcher {
     config: WlsmConfig,
     chi2_gate: f64,
     capacity: usize,
+    /// Points the reference can hold (several scans for a local map).
+    ref_capacity: usize,
     // Reference, compacted to its valid points in beam order.
     ref_pts: Vec<Vector2<f64>>,
     ref_cov: Vec<Matrix2<f64>>,
@@ -545,7 +547,18 @@ fn segment_distance2(q: &Vector2<f64>, a: &Vector2<f64>, t: &Vector2<f64>, len: 
 impl Matcher {
     /// A matcher for scans of at most `capacity` beams.
     pub fn new(config: WlsmConfig, capacity: usize) -> Result<Self, ConfigError> {
+        Self::with_reference_capacity(config, capacity, capacity)
+    }
+
+    /// A matcher for scans of at most `capacity` beams whose reference holds up to
+    /// `reference_capacity` points (≥ `capacity`; [`Matcher::add_to_reference_moving`]).
+    pub fn with_reference_capacity(
+        config: WlsmConfig,
+        capacity: usize,
+        reference_capacity: usize,
+    ) -> Result<Self, ConfigError> {
         config.validate()?;
+        let rc = reference_capacity.max(capacity);
         if capacity == 0 {
             return Err(ConfigError::new("wlsm.capacity", "must be ≥ 1"));
         }
@@ -558,17 +571,18 @@ impl Matcher {
             config,
             chi2_gate,
             capacity,
-            ref_pts: Vec::with_capacity(capacity),
-            ref_cov: Vec::with_capacity(capacity),
-            joined: Vec::with_capacity(capacity),
-            seg_dir: Vec::with_capacity(capacity),
-            seg_len: Vec::with_capacity(capacity),
-            seg_tangent: Vec::with_capacity(capacity),
-            seg_geom: Vec::with_capacity(capacity),
-            prefix: Vec::with_capacity(capacity + 1),
-            order: Vec::with_capacity(capacity),
-            sorted_angle: Vec::with_capacity(capacity),
-            vertex_angle: Vec::with_capacity(capacity),
+            ref_capacity: rc,
+            ref_pts: Vec::with_capacity(rc),
+            ref_cov: Vec::with_capacity(rc),
+            joined: Vec::with_capacity(rc),
+            seg_dir: Vec::with_capacity(rc),
+            seg_len: Vec::with_capacity(rc),
+            seg_tangent: Vec::with_capacity(rc),
+            seg_geom: Vec::with_capacity(rc),
+            prefix: Vec::with_capacity(rc + 1),
+            order: Vec::with_capacity(rc),
+            sorted_angle: Vec::with_capacity(rc),
+            vertex_angle: Vec::with_capacity(rc),
             seg_span_max: 0.0,
             has_reference: false,
             beam_times: Vec::with_capacity(capacity),
@@ -707,6 +721,16 @@ impl Matcher {
         self.sorted_angle.clear();
         self.vertex_angle.clear();
         self.seg_span_max = 0.0;
+        self.append_polyline(reference, twist, None);
+        self.index_reference();
+        self.has_reference = true;
+        Ok(())
+    }
+
+    /// Appends the valid points of `reference` (motion-corrected with `twist`, then moved by
+    /// `pose` into the reference frame when given) as new polylines; no segment joins them to
+    /// the points already there.
+    fn append_polyline(&mut self, reference: &Scan, twist: &Vector3<f64>, pose: Option<&Pose2>) {
         let step = if reference.angle_increment.is_finite() {
             reference.angle_increment.abs()
         } else {
@@ -727,7 +751,7 @@ impl Matcher {
             }
             if let Some((li, lr)) = last {
                 let k = self.ref_pts.len() - 1;
-                let d = self.deskew(i, &b.point, twist) - self.ref_pts[k];
+                let d = self.place(i, &b.point, twist, pose) - self.ref_pts[k];
                 let len = d.norm();
                 let skipped = (i - li) as f64;
                 let gap = self.config.gap_absolute_m
@@ -739,13 +763,46 @@ impl Matcher {
                     self.seg_len[k] = len;
                 }
             }
-            self.ref_pts.push(self.deskew(i, &b.point, twist));
-            self.ref_cov.push(b.covariance);
+            self.ref_pts.push(self.place(i, &b.point, twist, pose));
+            self.ref_cov.push(match pose {
+                Some(x) => {
+                    let r = rot2(x.phi);
+                    r * b.covariance * r.transpose()
+                }
+                None => b.covariance,
+            });
             self.joined.push(false);
             self.seg_dir.push(Vector2::zeros());
             self.seg_len.push(0.0);
             last = Some((i, b.range));
         }
+    }
+
+    /// Point of beam `i`, motion-corrected, in the reference frame.
+    #[inline]
+    fn place(
+        &self,
+        i: usize,
+        p: &Vector2<f64>,
+        twist: &Vector3<f64>,
+        pose: Option<&Pose2>,
+    ) -> Vector2<f64> {
+        let q = self.deskew(i, p, twist);
+        match pose {
+            Some(x) => x.transform_point(&q),
+            None => q,
+        }
+    }
+
+    /// The angular index, the surface tangents and the packed segments of the reference points.
+    fn index_reference(&mut self) {
+        self.seg_tangent.clear();
+        self.seg_geom.clear();
+        self.prefix.clear();
+        self.order.clear();
+        self.sorted_angle.clear();
+        self.vertex_angle.clear();
+        self.seg_span_max = 0.0;
         let n = self.ref_pts.len();
         for k in 0..n {
             let p = self.ref_pts[k];
@@ -776,7 +833,34 @@ impl Matcher {
                 joined: self.joined[k],
             });
         }
-        self.has_reference = true;
+    }
+
+    /// Adds `scan`, taken at `pose` in the reference's frame (m, m, rad) while moving with
+    /// `twist`, to the reference set last: a local map of several scans (their points are
+    /// matched as if exact relative to each other). Needs room for its points in the reference
+    /// capacity ([`Matcher::with_reference_capacity`]).
+    pub fn add_to_reference_moving(
+        &mut self,
+        scan: &Scan,
+        pose: &Pose2,
+        twist: &Vector3<f64>,
+    ) -> Result<(), MatchError> {
+        if !self.has_reference {
+            return Err(MatchError::NoReference);
+        }
+        if !(twist.iter().all(|v| v.is_finite()) && pose.is_finite()) {
+            return Err(MatchError::NonFiniteGuess);
+        }
+        if scan.len() > self.capacity || self.ref_pts.len() + scan.len() > self.ref_capacity {
+            return Err(MatchError::TooManyBeams {
+                got: self.ref_pts.len() + scan.len(),
+                capacity: self.ref_capacity,
+            });
+        }
+        let still = Vector3::zeros();
+        let twist = self.correction_twist(scan, twist, &still);
+        self.append_polyline(scan, twist, Some(pose));
+        self.index_reference();
         Ok(())
     }
 

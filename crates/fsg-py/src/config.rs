@@ -563,6 +563,8 @@ config_class! {
         keyframe_rotation_rad: f64,
         /// Smallest pair ratio for keeping the keyframe (dimensionless).
         keyframe_min_overlap: f64,
+        /// Match against a local map of two keyframes.
+        local_map: bool,
     }
 }
 
