@@ -181,12 +181,11 @@ fn intel_lidar_only_scan_matching_beats_odometry() {
 }
 
 /// The target on every relation. 1214 of the 2984 relations join scans hundreds of
-/// seconds apart (loop closures), where any open-loop chain has drifted: with keyframe matching
-/// measured 0.345 ± 0.466 m, 1.20 ± 1.64° (0.308 m, 0.70° with `fuse_degenerate`; scan-to-scan
-/// 2.0 m, 9.3°). Not met by open-loop
-/// matching alone; kept as a marker.
+/// seconds apart (loop closures), where any open-loop chain has drifted. Measured with the
+/// defaults (local map of two keyframes, degenerate matches fused with the wheels):
+/// 0.167 ± 0.240 m, 0.83 ± 1.08° (round 1, keyframe only: 0.345 m, 1.20°; scan-to-scan 2.0 m,
+/// 9.3°). One realisation of a drift (`docs/wlsm.md`): the margin is 24 %.
 #[test]
-#[ignore = "open: all-relations mean is 0.345 m, 1.20 deg (keyframe matching), target 0.220 m"]
 fn intel_all_relations_within_the_published_scan_matching_figure() {
     let Some([all, _]) = run_intel(AltOdomConfig::default(), false) else {
         return;
@@ -225,9 +224,9 @@ fn intel_keyframe_sweep() {
             },
         ),
         (
-            "degenerate: fused with the wheels",
+            "degenerate: wheel fallback, not fused",
             AltOdomConfig {
-                fuse_degenerate: true,
+                fuse_degenerate: false,
                 ..d
             },
         ),
@@ -267,17 +266,17 @@ fn intel_keyframe_sweep() {
             },
         ),
         (
-            "local map of two keyframes",
+            "keyframe only, not fused (round 1 defaults)",
             AltOdomConfig {
-                local_map: true,
+                local_map: false,
+                fuse_degenerate: false,
                 ..d
             },
         ),
         (
-            "local map, degenerate fused",
+            "keyframe only, fused",
             AltOdomConfig {
-                local_map: true,
-                fuse_degenerate: true,
+                local_map: false,
                 ..d
             },
         ),
@@ -291,9 +290,9 @@ fn intel_keyframe_sweep() {
     for (name, cfg) in [
         ("lidar-only", d),
         (
-            "lidar-only, local map",
+            "lidar-only, no local map",
             AltOdomConfig {
-                local_map: true,
+                local_map: false,
                 ..d
             },
         ),

@@ -30,6 +30,11 @@
 //! match) and the scan is matched again with it; if it still leaves the criteria (or the
 //! previous scan was the keyframe already), the scan itself becomes the keyframe.
 //!
+//! With [`AltOdomConfig::local_map`] (the default) the reference is a local map of two
+//! keyframes: a keyframe replaced through a good match made with wheel odometry present stays in
+//! the matcher's reference, at its pose in the new keyframe's frame (that match), so that a scan
+//! that left the new keyframe's view of a place is still matched with the older one's.
+//!
 //! # Bridging the two ends of an interval (§14, open point 3)
 //!
 //! The EKF needs the displacement between the poses of two feature scans, `F_{k−1}` and `F_k`.
@@ -61,9 +66,11 @@
 //! A match is used when it converged, overlaps enough ([`AltOdomConfig::min_overlap`]), fits the
 //! noise model ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel
 //! increment (with its covariance) replaces it ([`IncrementSource::Wheel`]); with
-//! [`AltOdomConfig::fuse_degenerate`] (off by default) a degenerate match is fused with the
-//! wheel increment instead (§8.9): the match still measures the rotation and the translation
-//! across the weak direction, the wheels the rest. Lidar-only, a degenerate match
+//! [`AltOdomConfig::fuse_degenerate`] (the default) a degenerate match is fused with the
+//! wheel increment instead (§8.9, [`fuse`]): the match still measures the rotation and the
+//! translation across the weak direction, the wheels the rest, and the fused covariance is never
+//! above the wheels' in any direction (with wheels present no increment is less certain than
+//! theirs). Lidar-only, a degenerate match
 //! is kept, since its covariance is already large along the unobservable direction. With
 //! [`AltOdomConfig::fuse_wheel`], every good match is fused with the wheel increment. Lidar-only
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
@@ -138,13 +145,14 @@ pub struct AltOdomConfig {
     pub fuse_wheel: bool,
     /// Fuse a degenerate match with the wheel increment (§8.9) instead of replacing it by the
     /// wheel increment. A degenerate match (a corridor) still measures the rotation and the
-    /// translation across the weak direction, far better than the wheels, and on the Intel log
-    /// fusing them took the heading error over all relations from 1.20° to 0.70° (alternative
-    /// odometry alone). Default false, the plain fallback: with the fusion in gain form
-    /// ([`fuse`]; the information form failed on the wheels' singular covariance, which took
-    /// the pipeline metres off on `featureless-corridor`) the simulator presets are as good
-    /// either way (heading better fused, translation RMS a few mm worse), but the whole SLAM
-    /// on the Intel log was worse fused (2.45 m against 1.84 m over all relations; `docs/wlsm.md`).
+    /// translation across the weak direction, far better than the wheels. Default true, by
+    /// measurement (`docs/wlsm.md`, round 2): with the fusion in gain form ([`fuse`]; the
+    /// information form failed on the wheels' singular covariance and then used the
+    /// degenerate match alone, which took the pipeline metres off on `featureless-corridor`),
+    /// and with [`AltOdomConfig::local_map`], the Intel log's all-relations error of the
+    /// alternative odometry went from 0.263 m, 1.46° to 0.167 m, 0.83°, the whole SLAM's from
+    /// 1.75 m to 0.66 m, and on `featureless-corridor` the heading RMS from 0.19° to 0.01° (the
+    /// translation RMS from 3–10 mm to 5–16 mm).
     pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
@@ -222,12 +230,14 @@ pub struct AltOdomConfig {
     /// replaced while its matches are still good, long before they become unusable.
     pub keyframe_min_overlap: f64,
     /// Match against a local map of two keyframes: when a new keyframe is taken through a good
-    /// match, the keyframe it replaces stays in the matcher's reference at its pose relative to
-    /// the new one (fixed capacity, two scans; `docs/wlsm.md` step 2). Default false: on the
-    /// Intel log (alternative odometry alone) it took the all-relations translation from
-    /// 0.345 m to 0.263 m but the rotation from 1.20° to 1.46°, and lidar-only from 0.89 m to
-    /// 1.93 m (the older keyframe's points are taken as exact relative to the new one, and
-    /// without wheels a wrong link is not caught); with `fuse_degenerate` 0.167 m, 0.83°.
+    /// match made with wheel odometry present, the keyframe it replaces stays in the matcher's
+    /// reference at its pose relative to the new one (fixed capacity, two scans; `docs/wlsm.md`
+    /// step 2). Default true, by measurement: on the Intel log (alternative odometry alone) it
+    /// took the all-relations translation from 0.345 m to 0.263 m (0.308 → 0.167 m with
+    /// [`AltOdomConfig::fuse_degenerate`]), and the simulator's `corridor-people` RMS from
+    /// 7–13 mm to 6–9 mm. Lidar-only it is not used: there a wrong link is not caught by the
+    /// jump gate after a failed match, and the older keyframe's points are taken as exact
+    /// relative to the new one (Intel lidar-only 0.89 m → 1.93 m when it was).
     pub local_map: bool,
 }
 
@@ -235,7 +245,7 @@ impl Default for AltOdomConfig {
     fn default() -> Self {
         AltOdomConfig {
             fuse_wheel: false,
-            fuse_degenerate: false,
+            fuse_degenerate: true,
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
             wheel_gate_probability: 0.0,
@@ -251,7 +261,7 @@ impl Default for AltOdomConfig {
             keyframe_translation_m: 2.0,
             keyframe_rotation_rad: 0.35,
             keyframe_min_overlap: 0.6,
-            local_map: false,
+            local_map: true,
         }
     }
 }
@@ -827,9 +837,9 @@ impl AltOdometry {
             self.chain.push(&self.rel, &self.rel_cov);
             self.keyframe_pose = self.keyframe_pose.compose(&self.rel);
             let prev_twist = self.prev_twist;
-            let link = self.rel;
+            let link = total_wheel.present.then_some(self.rel);
             let prev = std::mem::replace(&mut self.prev_scan, Scan::with_capacity(0));
-            let set = self.set_keyframe(&prev, &prev_twist, Some(link));
+            let set = self.set_keyframe(&prev, &prev_twist, link);
             self.prev_scan = prev;
             set?;
             // set_keyframe forgot the wheel since the previous scan; it is still needed.
@@ -911,7 +921,8 @@ impl AltOdometry {
         if switch {
             self.chain.push(&k, &sk);
             self.keyframe_pose = self.keyframe_pose.compose(&k);
-            let good = src == IncrementSource::Wlsm && !attempt.degenerate;
+            // The link must be a good match checked against the wheels (module docs).
+            let good = src == IncrementSource::Wlsm && !attempt.degenerate && total_wheel.present;
             self.set_keyframe(scan, &step_twist, good.then_some(k))?;
             report.new_keyframe = true;
         } else {
