@@ -59,6 +59,7 @@ fn run_intel(config: AltOdomConfig, lidar_only: bool) -> Option<Figures> {
     let mut chi2 = Vec::new();
     let mut reasons = [0usize; 4];
     let mut errs = 0;
+    let mut iters = 0u64;
     for rec in CarmenReader::open(&log, CarmenConfig::default()).unwrap() {
         let Ok(LogRecord::Scan(s)) = rec else {
             continue;
@@ -88,6 +89,7 @@ fn run_intel(config: AltOdomConfig, lidar_only: bool) -> Option<Figures> {
         }
         if let Some(m) = r.matched {
             chi2.push(m.mean_chi2);
+            iters += u64::from(m.iterations);
             if r.source == Some(fsg_core::altodom::IncrementSource::Wheel) {
                 let why = if !m.converged {
                     0
@@ -109,6 +111,10 @@ fn run_intel(config: AltOdomConfig, lidar_only: bool) -> Option<Figures> {
         prev_odom = Some(odom);
     }
     chi2.sort_by(f64::total_cmp);
+    println!(
+        "mean iterations per match {:.2}",
+        iters as f64 / chi2.len().max(1) as f64
+    );
     println!(
         "wheel fallbacks: not converged {}, degenerate {}, χ² {}, overlap or jump {}; match errors {errs}; \
          increments wlsm/fused/wheel/prior {sources:?}; median mean-χ² {:.2}; keyframes {} ({} re-keyed)",

@@ -859,7 +859,21 @@ impl Matcher {
         }
         let still = Vector3::zeros();
         let twist = self.correction_twist(scan, twist, &still);
+        let (first, span0) = (self.ref_pts.len(), self.seg_span_max);
         self.append_polyline(scan, twist, Some(pose));
+        // A segment of the added scan that subtends a wider angle at this frame's origin than
+        // any of the first scan's is seen edge-on from here (or passes next to the origin):
+        // it is left out, since the search's stopping bound grows with the widest segment and
+        // one such segment would make every query walk far (it doubled the pipeline's cost).
+        for k in first..self.ref_pts.len().saturating_sub(1) {
+            if self.joined[k] {
+                let (a, b) = (self.ref_pts[k], self.ref_pts[k + 1]);
+                let span = wrap_angle(fast_atan2(b.y, b.x) - fast_atan2(a.y, a.x)).abs();
+                if span > span0 {
+                    self.joined[k] = false;
+                }
+            }
+        }
         self.index_reference();
         Ok(())
     }
