@@ -189,8 +189,8 @@ fn intel_lidar_only_scan_matching_beats_odometry() {
 /// The target on every relation. 1214 of the 2984 relations join scans hundreds of
 /// seconds apart (loop closures), where any open-loop chain has drifted. Measured with the
 /// defaults (local map of two keyframes, degenerate matches fused with the wheels):
-/// 0.167 ± 0.240 m, 0.83 ± 1.08° (round 1, keyframe only: 0.345 m, 1.20°; scan-to-scan 2.0 m,
-/// 9.3°). One realisation of a drift (`docs/wlsm.md`): the margin is 24 %.
+/// 0.215 ± 0.307 m, 1.09 ± 1.56° (round 1, keyframe only: 0.345 m, 1.20°; scan-to-scan 2.0 m,
+/// 9.3°). One realisation of a drift (`docs/wlsm.md`): the margin is only 2 %.
 #[test]
 fn intel_all_relations_within_the_published_scan_matching_figure() {
     let Some([all, _]) = run_intel(AltOdomConfig::default(), false) else {

@@ -148,11 +148,10 @@ pub struct AltOdomConfig {
     /// translation across the weak direction, far better than the wheels. Default true, by
     /// measurement (`docs/wlsm.md`, round 2): with the fusion in gain form ([`fuse`]; the
     /// information form failed on the wheels' singular covariance and then used the
-    /// degenerate match alone, which took the pipeline metres off on `featureless-corridor`),
-    /// and with [`AltOdomConfig::local_map`], the Intel log's all-relations error of the
-    /// alternative odometry went from 0.263 m, 1.46° to 0.167 m, 0.83°, the whole SLAM's from
-    /// 1.75 m to 0.66 m, and on `featureless-corridor` the heading RMS from 0.19° to 0.01° (the
-    /// translation RMS from 3–10 mm to 5–16 mm).
+    /// degenerate match alone, which took the pipeline metres off on `featureless-corridor`)
+    /// and the local map, the Intel log's all-relations error of the alternative odometry is
+    /// 0.215 m, 1.09° (keyframe only, not fused: 0.345 m, 1.20°), and on `featureless-corridor`
+    /// the heading RMS fell from 0.19° to 0.01° (translation RMS 3–10 mm → 5–16 mm).
     pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
@@ -231,13 +230,14 @@ pub struct AltOdomConfig {
     pub keyframe_min_overlap: f64,
     /// Match against a local map of two keyframes: when a new keyframe is taken through a good
     /// match made with wheel odometry present, the keyframe it replaces stays in the matcher's
-    /// reference at its pose relative to the new one (fixed capacity, two scans; `docs/wlsm.md`
-    /// step 2). Default true, by measurement: on the Intel log (alternative odometry alone) it
-    /// took the all-relations translation from 0.345 m to 0.263 m (0.308 → 0.167 m with
-    /// [`AltOdomConfig::fuse_degenerate`]), and the simulator's `corridor-people` RMS from
-    /// 7–13 mm to 6–9 mm. Lidar-only it is not used: there a wrong link is not caught by the
-    /// jump gate after a failed match, and the older keyframe's points are taken as exact
-    /// relative to the new one (Intel lidar-only 0.89 m → 1.93 m when it was).
+    /// reference at its pose relative to the new one (fixed capacity, two scans; segments it
+    /// sees edge-on from the new keyframe are left out; `docs/wlsm.md` step 2). Default true, by
+    /// measurement: on the Intel log it took the all-relations error of the alternative
+    /// odometry from 0.308 m, 0.70° to 0.215 m, 1.09° (with [`AltOdomConfig::fuse_degenerate`])
+    /// and the whole SLAM's from 1.84 m to 1.43 m. Lidar-only it is not used: there a wrong link
+    /// is not caught by the jump gate after a failed match (Intel lidar-only 0.89 m → 1.93 m
+    /// when it was). Cost: a second reference preparation per keyframe, twice the points to
+    /// search.
     pub local_map: bool,
 }
 
