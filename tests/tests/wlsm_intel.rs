@@ -59,6 +59,7 @@ fn run_intel(config: AltOdomConfig, lidar_only: bool) -> Option<Figures> {
     let mut chi2 = Vec::new();
     let mut reasons = [0usize; 4];
     let mut errs = 0;
+    let mut iters = 0u64;
     for rec in CarmenReader::open(&log, CarmenConfig::default()).unwrap() {
         let Ok(LogRecord::Scan(s)) = rec else {
             continue;
@@ -88,6 +89,7 @@ fn run_intel(config: AltOdomConfig, lidar_only: bool) -> Option<Figures> {
         }
         if let Some(m) = r.matched {
             chi2.push(m.mean_chi2);
+            iters += u64::from(m.iterations);
             if r.source == Some(fsg_core::altodom::IncrementSource::Wheel) {
                 let why = if !m.converged {
                     0
@@ -109,6 +111,10 @@ fn run_intel(config: AltOdomConfig, lidar_only: bool) -> Option<Figures> {
         prev_odom = Some(odom);
     }
     chi2.sort_by(f64::total_cmp);
+    println!(
+        "mean iterations per match {:.2}",
+        iters as f64 / chi2.len().max(1) as f64
+    );
     println!(
         "wheel fallbacks: not converged {}, degenerate {}, χ² {}, overlap or jump {}; match errors {errs}; \
          increments wlsm/fused/wheel/prior {sources:?}; median mean-χ² {:.2}; keyframes {} ({} re-keyed)",
@@ -181,12 +187,11 @@ fn intel_lidar_only_scan_matching_beats_odometry() {
 }
 
 /// The issue's target on every relation. 1214 of the 2984 relations join scans hundreds of
-/// seconds apart (loop closures), where any open-loop chain has drifted: with keyframe matching
-/// measured 0.345 ± 0.466 m, 1.20 ± 1.64° (0.308 m, 0.70° with `fuse_degenerate`; scan-to-scan
-/// 2.0 m, 9.3°). Not met by open-loop
-/// matching alone; kept as a marker.
+/// seconds apart (loop closures), where any open-loop chain has drifted. Measured with the
+/// defaults (local map of two keyframes, degenerate matches fused with the wheels):
+/// 0.215 ± 0.307 m, 1.09 ± 1.56° (round 1, keyframe only: 0.345 m, 1.20°; scan-to-scan 2.0 m,
+/// 9.3°). One realisation of a drift (`docs/wlsm.md`): the margin is only 2 %.
 #[test]
-#[ignore = "open: all-relations mean is 0.345 m, 1.20 deg (keyframe matching), target 0.220 m"]
 fn intel_all_relations_within_the_published_scan_matching_figure() {
     let Some([all, _]) = run_intel(AltOdomConfig::default(), false) else {
         return;
@@ -225,9 +230,9 @@ fn intel_keyframe_sweep() {
             },
         ),
         (
-            "degenerate: fused with the wheels",
+            "degenerate: wheel fallback, not fused",
             AltOdomConfig {
-                fuse_degenerate: true,
+                fuse_degenerate: false,
                 ..d
             },
         ),
@@ -266,11 +271,39 @@ fn intel_keyframe_sweep() {
                 ..d
             },
         ),
+        (
+            "keyframe only, not fused (round 1 defaults)",
+            AltOdomConfig {
+                local_map: false,
+                fuse_degenerate: false,
+                ..d
+            },
+        ),
+        (
+            "keyframe only, fused",
+            AltOdomConfig {
+                local_map: false,
+                ..d
+            },
+        ),
     ];
     for (name, cfg) in configs {
         println!("== {name}");
         if run_intel(cfg, false).is_none() {
             return;
         }
+    }
+    for (name, cfg) in [
+        ("lidar-only", d),
+        (
+            "lidar-only, no local map",
+            AltOdomConfig {
+                local_map: false,
+                ..d
+            },
+        ),
+    ] {
+        println!("== {name}");
+        run_intel(cfg, true);
     }
 }

@@ -30,6 +30,11 @@
 //! match) and the scan is matched again with it; if it still leaves the criteria (or the
 //! previous scan was the keyframe already), the scan itself becomes the keyframe.
 //!
+//! With [`AltOdomConfig::local_map`] (the default) the reference is a local map of two
+//! keyframes: a keyframe replaced through a good match made with wheel odometry present stays in
+//! the matcher's reference, at its pose in the new keyframe's frame (that match), so that a scan
+//! that left the new keyframe's view of a place is still matched with the older one's.
+//!
 //! # Bridging the two ends of an interval (§14, open point 3)
 //!
 //! The EKF needs the displacement between the poses of two feature scans, `F_{k−1}` and `F_k`.
@@ -61,9 +66,11 @@
 //! A match is used when it converged, overlaps enough ([`AltOdomConfig::min_overlap`]), fits the
 //! noise model ([`AltOdomConfig::max_mean_chi2`]) and is not degenerate. Otherwise the wheel
 //! increment (with its covariance) replaces it ([`IncrementSource::Wheel`]); with
-//! [`AltOdomConfig::fuse_degenerate`] (off by default) a degenerate match is fused with the
-//! wheel increment instead (§8.9): the match still measures the rotation and the translation
-//! across the weak direction, the wheels the rest. Lidar-only, a degenerate match
+//! [`AltOdomConfig::fuse_degenerate`] (the default) a degenerate match is fused with the
+//! wheel increment instead (§8.9, [`fuse`]): the match still measures the rotation and the
+//! translation across the weak direction, the wheels the rest, and the fused covariance is never
+//! above the wheels' in any direction (with wheels present no increment is less certain than
+//! theirs). Lidar-only, a degenerate match
 //! is kept, since its covariance is already large along the unobservable direction. With
 //! [`AltOdomConfig::fuse_wheel`], every good match is fused with the wheel increment. Lidar-only
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
@@ -138,11 +145,13 @@ pub struct AltOdomConfig {
     pub fuse_wheel: bool,
     /// Fuse a degenerate match with the wheel increment (§8.9) instead of replacing it by the
     /// wheel increment. A degenerate match (a corridor) still measures the rotation and the
-    /// translation across the weak direction, far better than the wheels, and on the Intel log
-    /// fusing them took the heading error over all relations from 1.20° to 0.70°. Default
-    /// false, the plain fallback: in the full pipeline on the simulator's
-    /// `featureless-corridor` the fused intervals took the EKF 8.3 m off (0.009 m with the
-    /// fallback; not yet understood, see `docs/wlsm.md`).
+    /// translation across the weak direction, far better than the wheels. Default true, by
+    /// measurement (`docs/wlsm.md`, round 2): with the fusion in gain form ([`fuse`]; the
+    /// information form failed on the wheels' singular covariance and then used the
+    /// degenerate match alone, which took the pipeline metres off on `featureless-corridor`)
+    /// and the local map, the Intel log's all-relations error of the alternative odometry is
+    /// 0.215 m, 1.09° (keyframe only, not fused: 0.345 m, 1.20°), and on `featureless-corridor`
+    /// the heading RMS fell from 0.19° to 0.01° (translation RMS 3–10 mm → 5–16 mm).
     pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
@@ -219,13 +228,24 @@ pub struct AltOdomConfig {
     /// (dimensionless). Default 0.6, twice [`AltOdomConfig::min_overlap`]: the keyframe is
     /// replaced while its matches are still good, long before they become unusable.
     pub keyframe_min_overlap: f64,
+    /// Match against a local map of two keyframes: when a new keyframe is taken through a good
+    /// match made with wheel odometry present, the keyframe it replaces stays in the matcher's
+    /// reference at its pose relative to the new one (fixed capacity, two scans; segments it
+    /// sees edge-on from the new keyframe are left out; `docs/wlsm.md` step 2). Default true, by
+    /// measurement: on the Intel log it took the all-relations error of the alternative
+    /// odometry from 0.308 m, 0.70° to 0.215 m, 1.09° (with [`AltOdomConfig::fuse_degenerate`])
+    /// and the whole SLAM's from 1.84 m to 1.43 m. Lidar-only it is not used: there a wrong link
+    /// is not caught by the jump gate after a failed match (Intel lidar-only 0.89 m → 1.93 m
+    /// when it was). Cost: a second reference preparation per keyframe, twice the points to
+    /// search.
+    pub local_map: bool,
 }
 
 impl Default for AltOdomConfig {
     fn default() -> Self {
         AltOdomConfig {
             fuse_wheel: false,
-            fuse_degenerate: false,
+            fuse_degenerate: true,
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
             wheel_gate_probability: 0.0,
@@ -241,6 +261,7 @@ impl Default for AltOdomConfig {
             keyframe_translation_m: 2.0,
             keyframe_rotation_rad: 0.35,
             keyframe_min_overlap: 0.6,
+            local_map: true,
         }
     }
 }
@@ -489,21 +510,31 @@ pub fn interpolate(x: &Pose2, tau: f64) -> Pose2 {
 
 /// Information-weighted fusion of two estimates of the same increment, both with additive
 /// covariances in the same frame (§8.9): `Q = (Q_o⁻¹ + Q_s⁻¹)⁻¹`,
-/// `x = x_o + Q Q_s⁻¹ (x_s − x_o)` with the angle difference wrapped. `None` when a covariance
-/// is singular.
+/// `x = x_o + Q Q_s⁻¹ (x_s − x_o)` with the angle difference wrapped.
+///
+/// Computed in the equivalent gain form, `K = Q_o (Q_o + Q_s)⁻¹`, `x = x_o + K (x_s − x_o)`,
+/// `Q = (I − K) Q_o (I − K)ᵀ + K Q_s Kᵀ` (Joseph form, symmetric and positive semi-definite),
+/// which needs only the sum to be invertible: a wheel increment's covariance is singular (two
+/// wheels, three pose components; zero while standing still), and the information form then
+/// failed and the degenerate match was used alone, with its 1 m floor along the corridor
+/// (σ_x = 3.2 m over the first Intel interval). With `Q_o` singular the result keeps the
+/// wheels' estimate along their exact directions. Whatever `Q_s`, `Q ≤ Q_o` and `Q ≤ Q_s`: a
+/// fused increment is never less certain than either estimate. `None` when the sum is
+/// singular or the result is not finite.
 pub fn fuse(
     xo: &Pose2,
     qo: &Matrix3<f64>,
     xs: &Pose2,
     qs: &Matrix3<f64>,
 ) -> Option<(Pose2, Matrix3<f64>)> {
-    let io = qo.try_inverse()?;
-    let is = qs.try_inverse()?;
-    let mut q = (io + is).try_inverse()?;
+    let s_inv = (qo + qs).try_inverse()?;
+    let k = qo * s_inv;
+    let i_k = Matrix3::identity() - k;
+    let mut q = i_k * qo * i_k.transpose() + k * qs * k.transpose();
     symmetrize3(&mut q);
     let d = Vector3::new(xs.x - xo.x, xs.y - xo.y, wrap_angle(xs.phi - xo.phi));
-    let dx = q * is * d;
-    let x = Pose2::new(xo.x + dx[0], xo.y + dx[1], xo.phi + dx[2]);
+    let dx = k * d;
+    let x = Pose2::new(xo.x + dx[0], xo.y + dx[1], wrap_angle(xo.phi + dx[2]));
     (x.is_finite() && q.iter().all(|v| v.is_finite())).then_some((x, q))
 }
 
@@ -567,6 +598,15 @@ pub struct AltOdometry {
     prev_is_keyframe: bool,
     /// χ²₃ quantile of the wheel consistency gate (∞ when disabled).
     wheel_gate: f64,
+    /// [`AltOdomConfig::local_map`]: the keyframe (a copy, with its motion-correction twist),
+    /// and the one before it with its pose in the keyframe's frame, when it is in the reference.
+    local_map: bool,
+    kf_scan: Scan,
+    kf_twist: Vector3<f64>,
+    old_kf: Scan,
+    old_kf_twist: Vector3<f64>,
+    old_kf_pose: Pose2,
+    has_old_kf: bool,
 }
 
 impl AltOdometry {
@@ -577,9 +617,21 @@ impl AltOdometry {
         capacity: usize,
     ) -> Result<Self, ConfigError> {
         config.validate()?;
+        let local_map = config.local_map;
         Ok(AltOdometry {
             config,
-            matcher: Matcher::new(wlsm, capacity)?,
+            matcher: Matcher::with_reference_capacity(
+                wlsm,
+                capacity,
+                if local_map { 2 * capacity } else { capacity },
+            )?,
+            local_map,
+            kf_scan: Scan::with_capacity(capacity),
+            kf_twist: Vector3::zeros(),
+            old_kf: Scan::with_capacity(capacity),
+            old_kf_twist: Vector3::zeros(),
+            old_kf_pose: Pose2::IDENTITY,
+            has_old_kf: false,
             chain: Chain::new(0.0),
             has_keyframe: false,
             rel: Pose2::IDENTITY,
@@ -743,7 +795,7 @@ impl AltOdometry {
             self.prev_scan.copy_from(scan);
             self.prev_twist = Vector3::zeros();
             self.prev_is_keyframe = true;
-            self.set_keyframe(scan, &Vector3::zeros())?;
+            self.set_keyframe(scan, &Vector3::zeros(), None)?;
             report.new_keyframe = true;
             return Ok(report);
         };
@@ -785,8 +837,9 @@ impl AltOdometry {
             self.chain.push(&self.rel, &self.rel_cov);
             self.keyframe_pose = self.keyframe_pose.compose(&self.rel);
             let prev_twist = self.prev_twist;
+            let link = total_wheel.present.then_some(self.rel);
             let prev = std::mem::replace(&mut self.prev_scan, Scan::with_capacity(0));
-            let set = self.set_keyframe(&prev, &prev_twist);
+            let set = self.set_keyframe(&prev, &prev_twist, link);
             self.prev_scan = prev;
             set?;
             // set_keyframe forgot the wheel since the previous scan; it is still needed.
@@ -868,7 +921,9 @@ impl AltOdometry {
         if switch {
             self.chain.push(&k, &sk);
             self.keyframe_pose = self.keyframe_pose.compose(&k);
-            self.set_keyframe(scan, &step_twist)?;
+            // The link must be a good match checked against the wheels (module docs).
+            let good = src == IncrementSource::Wlsm && !attempt.degenerate && total_wheel.present;
+            self.set_keyframe(scan, &step_twist, good.then_some(k))?;
             report.new_keyframe = true;
         } else {
             self.rel = k;
@@ -927,6 +982,9 @@ impl AltOdometry {
                     );
                     match fuse(&wp, &wc, &m.displacement, &m.covariance) {
                         Some((x, c)) => (x, c, IncrementSource::Fused),
+                        // Never the degenerate match alone: its covariance is the 1 m floor
+                        // along the weak direction, far above the wheels'.
+                        None if m.degenerate => (wp, wc, IncrementSource::Wheel),
                         None => (m.displacement, m.covariance, IncrementSource::Wlsm),
                     }
                 } else if m.degenerate && total_wheel.present {
@@ -965,7 +1023,25 @@ impl AltOdometry {
     }
 
     /// Makes `scan` the keyframe (the matcher's reference).
-    fn set_keyframe(&mut self, scan: &Scan, twist: &Vector3<f64>) -> Result<(), AltOdomError> {
+    fn set_keyframe(
+        &mut self,
+        scan: &Scan,
+        twist: &Vector3<f64>,
+        link: Option<Pose2>,
+    ) -> Result<(), AltOdomError> {
+        // Local map: the keyframe being replaced stays in the reference, at its pose in the new
+        // keyframe's frame, when the link to the new one is a good match.
+        self.has_old_kf = false;
+        if self.local_map {
+            if let Some(l) = link {
+                std::mem::swap(&mut self.old_kf, &mut self.kf_scan);
+                self.old_kf_twist = self.kf_twist;
+                self.old_kf_pose = l.inverse();
+                self.has_old_kf = true;
+            }
+            self.kf_scan.copy_from(scan);
+            self.kf_twist = *twist;
+        }
         self.anchored_at_feature = false;
         self.wheel = Wheel::NONE;
         self.wheel.present = true;
@@ -973,7 +1049,16 @@ impl AltOdometry {
         self.rel_cov = Matrix3::zeros();
         self.has_keyframe = true;
         self.keyframes += 1;
-        match self.matcher.set_reference_moving(scan, twist) {
+        let set = self.matcher.set_reference_moving(scan, twist);
+        if set.is_ok() && self.has_old_kf {
+            // Room was reserved at construction; a failure leaves the single-scan reference.
+            let _ = self.matcher.add_to_reference_moving(
+                &self.old_kf,
+                &self.old_kf_pose,
+                &self.old_kf_twist,
+            );
+        }
+        match set {
             Ok(()) => Ok(()),
             Err(MatchError::TooManyBeams { got, capacity }) => {
                 Err(AltOdomError::TooManyBeams { got, capacity })
@@ -1159,7 +1244,26 @@ mod tests {
         )
         .unwrap();
         assert!(x.phi.abs() > 3.1);
-        assert!(fuse(&xo, &Matrix3::zeros(), &xs, &q).is_none());
+        // A zero (standing still) or singular wheel covariance is kept as is: the fusion is
+        // never less certain than the wheels (it failed and fell back to the match alone).
+        let (x, c) = fuse(&xo, &Matrix3::zeros(), &xs, &q).unwrap();
+        assert_eq!(x, xo);
+        assert!(c.iter().all(|v| v.abs() < 1e-18));
+        let rank2 = Matrix3::from_diagonal(&Vector3::new(0.01, 0.0, 0.001));
+        let wide = Matrix3::from_diagonal(&Vector3::new(1.0, 1e-4, 1e-4));
+        let (x, c) = fuse(&xo, &rank2, &Pose2::new(1.3, 0.02, 0.01), &wide).unwrap();
+        assert!(c[(0, 0)] <= 0.01 && c[(1, 1)] == 0.0 && c[(2, 2)] <= 1e-4);
+        assert_eq!(x.y, 0.0);
+        // Equal to the information form when both are invertible.
+        let qs = Matrix3::new(
+            0.02, 0.003, 0.001, 0.003, 0.01, -0.002, 0.001, -0.002, 0.005,
+        );
+        let (_, c) = fuse(&xo, &q, &xs, &qs).unwrap();
+        let info = (q.try_inverse().unwrap() + qs.try_inverse().unwrap())
+            .try_inverse()
+            .unwrap();
+        assert!((c - info).norm() < 1e-15);
+        assert!(fuse(&xo, &Matrix3::zeros(), &xs, &Matrix3::zeros()).is_none());
     }
 
     #[test]

@@ -411,6 +411,8 @@ pub struct Matcher {
     config: WlsmConfig,
     chi2_gate: f64,
     capacity: usize,
+    /// Points the reference can hold (several scans for a local map).
+    ref_capacity: usize,
     // Reference, compacted to its valid points in beam order.
     ref_pts: Vec<Vector2<f64>>,
     ref_cov: Vec<Matrix2<f64>>,
@@ -421,6 +423,9 @@ pub struct Matcher {
     seg_len: Vec<f64>,
     /// Surface tangent at segment k from a local total-least-squares fit (see `fit_tangents`).
     seg_tangent: Vec<Vector2<f64>>,
+    /// The same segment data packed per segment for the correspondence search (one bounds
+    /// check and one cache line per segment tested, instead of four).
+    seg_geom: Vec<SegGeom>,
     /// Prefix sums over the vertices for the local fits: arc length, x, y, xx, xy, yy, tr Q.
     prefix: Vec<[f64; 7]>,
     /// Vertex indices sorted by their angle about the origin of frame 1, and those angles.
@@ -542,7 +547,18 @@ fn segment_distance2(q: &Vector2<f64>, a: &Vector2<f64>, t: &Vector2<f64>, len: 
 impl Matcher {
     /// A matcher for scans of at most `capacity` beams.
     pub fn new(config: WlsmConfig, capacity: usize) -> Result<Self, ConfigError> {
+        Self::with_reference_capacity(config, capacity, capacity)
+    }
+
+    /// A matcher for scans of at most `capacity` beams whose reference holds up to
+    /// `reference_capacity` points (≥ `capacity`; [`Matcher::add_to_reference_moving`]).
+    pub fn with_reference_capacity(
+        config: WlsmConfig,
+        capacity: usize,
+        reference_capacity: usize,
+    ) -> Result<Self, ConfigError> {
         config.validate()?;
+        let rc = reference_capacity.max(capacity);
         if capacity == 0 {
             return Err(ConfigError::new("wlsm.capacity", "must be ≥ 1"));
         }
@@ -555,16 +571,18 @@ impl Matcher {
             config,
             chi2_gate,
             capacity,
-            ref_pts: Vec::with_capacity(capacity),
-            ref_cov: Vec::with_capacity(capacity),
-            joined: Vec::with_capacity(capacity),
-            seg_dir: Vec::with_capacity(capacity),
-            seg_len: Vec::with_capacity(capacity),
-            seg_tangent: Vec::with_capacity(capacity),
-            prefix: Vec::with_capacity(capacity + 1),
-            order: Vec::with_capacity(capacity),
-            sorted_angle: Vec::with_capacity(capacity),
-            vertex_angle: Vec::with_capacity(capacity),
+            ref_capacity: rc,
+            ref_pts: Vec::with_capacity(rc),
+            ref_cov: Vec::with_capacity(rc),
+            joined: Vec::with_capacity(rc),
+            seg_dir: Vec::with_capacity(rc),
+            seg_len: Vec::with_capacity(rc),
+            seg_tangent: Vec::with_capacity(rc),
+            seg_geom: Vec::with_capacity(rc),
+            prefix: Vec::with_capacity(rc + 1),
+            order: Vec::with_capacity(rc),
+            sorted_angle: Vec::with_capacity(rc),
+            vertex_angle: Vec::with_capacity(rc),
             seg_span_max: 0.0,
             has_reference: false,
             beam_times: Vec::with_capacity(capacity),
@@ -697,11 +715,22 @@ impl Matcher {
         self.seg_dir.clear();
         self.seg_len.clear();
         self.seg_tangent.clear();
+        self.seg_geom.clear();
         self.prefix.clear();
         self.order.clear();
         self.sorted_angle.clear();
         self.vertex_angle.clear();
         self.seg_span_max = 0.0;
+        self.append_polyline(reference, twist, None);
+        self.index_reference();
+        self.has_reference = true;
+        Ok(())
+    }
+
+    /// Appends the valid points of `reference` (motion-corrected with `twist`, then moved by
+    /// `pose` into the reference frame when given) as new polylines; no segment joins them to
+    /// the points already there.
+    fn append_polyline(&mut self, reference: &Scan, twist: &Vector3<f64>, pose: Option<&Pose2>) {
         let step = if reference.angle_increment.is_finite() {
             reference.angle_increment.abs()
         } else {
@@ -722,7 +751,7 @@ impl Matcher {
             }
             if let Some((li, lr)) = last {
                 let k = self.ref_pts.len() - 1;
-                let d = self.deskew(i, &b.point, twist) - self.ref_pts[k];
+                let d = self.place(i, &b.point, twist, pose) - self.ref_pts[k];
                 let len = d.norm();
                 let skipped = (i - li) as f64;
                 let gap = self.config.gap_absolute_m
@@ -734,13 +763,46 @@ impl Matcher {
                     self.seg_len[k] = len;
                 }
             }
-            self.ref_pts.push(self.deskew(i, &b.point, twist));
-            self.ref_cov.push(b.covariance);
+            self.ref_pts.push(self.place(i, &b.point, twist, pose));
+            self.ref_cov.push(match pose {
+                Some(x) => {
+                    let r = rot2(x.phi);
+                    r * b.covariance * r.transpose()
+                }
+                None => b.covariance,
+            });
             self.joined.push(false);
             self.seg_dir.push(Vector2::zeros());
             self.seg_len.push(0.0);
             last = Some((i, b.range));
         }
+    }
+
+    /// Point of beam `i`, motion-corrected, in the reference frame.
+    #[inline]
+    fn place(
+        &self,
+        i: usize,
+        p: &Vector2<f64>,
+        twist: &Vector3<f64>,
+        pose: Option<&Pose2>,
+    ) -> Vector2<f64> {
+        let q = self.deskew(i, p, twist);
+        match pose {
+            Some(x) => x.transform_point(&q),
+            None => q,
+        }
+    }
+
+    /// The angular index, the surface tangents and the packed segments of the reference points.
+    fn index_reference(&mut self) {
+        self.seg_tangent.clear();
+        self.seg_geom.clear();
+        self.prefix.clear();
+        self.order.clear();
+        self.sorted_angle.clear();
+        self.vertex_angle.clear();
+        self.seg_span_max = 0.0;
         let n = self.ref_pts.len();
         for k in 0..n {
             let p = self.ref_pts[k];
@@ -763,7 +825,56 @@ impl Matcher {
             }
         }
         self.fit_tangents();
-        self.has_reference = true;
+        for k in 0..n {
+            self.seg_geom.push(SegGeom {
+                a: self.ref_pts[k],
+                dir: self.seg_dir[k],
+                len: self.seg_len[k],
+                joined: self.joined[k],
+            });
+        }
+    }
+
+    /// Adds `scan`, taken at `pose` in the reference's frame (m, m, rad) while moving with
+    /// `twist`, to the reference set last: a local map of several scans (their points are
+    /// matched as if exact relative to each other). Needs room for its points in the reference
+    /// capacity ([`Matcher::with_reference_capacity`]).
+    pub fn add_to_reference_moving(
+        &mut self,
+        scan: &Scan,
+        pose: &Pose2,
+        twist: &Vector3<f64>,
+    ) -> Result<(), MatchError> {
+        if !self.has_reference {
+            return Err(MatchError::NoReference);
+        }
+        if !(twist.iter().all(|v| v.is_finite()) && pose.is_finite()) {
+            return Err(MatchError::NonFiniteGuess);
+        }
+        if scan.len() > self.capacity || self.ref_pts.len() + scan.len() > self.ref_capacity {
+            return Err(MatchError::TooManyBeams {
+                got: self.ref_pts.len() + scan.len(),
+                capacity: self.ref_capacity,
+            });
+        }
+        let still = Vector3::zeros();
+        let twist = self.correction_twist(scan, twist, &still);
+        let (first, span0) = (self.ref_pts.len(), self.seg_span_max);
+        self.append_polyline(scan, twist, Some(pose));
+        // A segment of the added scan that subtends a wider angle at this frame's origin than
+        // any of the first scan's is seen edge-on from here (or passes next to the origin):
+        // it is left out, since the search's stopping bound grows with the widest segment and
+        // one such segment would make every query walk far (it doubled the pipeline's cost).
+        for k in first..self.ref_pts.len().saturating_sub(1) {
+            if self.joined[k] {
+                let (a, b) = (self.ref_pts[k], self.ref_pts[k + 1]);
+                let span = wrap_angle(fast_atan2(b.y, b.x) - fast_atan2(a.y, a.x)).abs();
+                if span > span0 {
+                    self.joined[k] = false;
+                }
+            }
+        }
+        self.index_reference();
         Ok(())
     }
 
@@ -877,15 +988,16 @@ impl Matcher {
         let mut best: Option<(usize, f64, f64)> = None;
         let mut best_d2 = gate * gate;
         let span = self.seg_span_max;
+        let segs = &self.seg_geom[..n];
         let visit = |idx: usize, best: &mut Option<(usize, f64, f64)>, best_d2: &mut f64| {
             let v = self.order[idx] as usize;
             // The segments on both sides of vertex v.
-            for k in v.saturating_sub(1)..=v {
-                if !self.joined[k] {
+            let k0 = v.saturating_sub(1);
+            for (k, g) in segs[k0..=v].iter().enumerate().map(|(j, g)| (k0 + j, g)) {
+                if !g.joined {
                     continue;
                 }
-                let (d2, s) =
-                    segment_distance2(q, &self.ref_pts[k], &self.seg_dir[k], self.seg_len[k]);
+                let (d2, s) = segment_distance2(q, &g.a, &g.dir, g.len);
                 if d2 < *best_d2 || (d2 == *best_d2 && best.is_some_and(|b| k < b.0)) {
                     *best_d2 = d2;
                     *best = Some((k, s, d2));
@@ -926,27 +1038,27 @@ impl Matcher {
             }
         }
         hint.set(start);
-        let (mut right, mut left) = (start, start + n - 1);
+        // The walkers' indices, wrapped around the index without a division per step.
+        let mut right = if start == n { 0 } else { start };
+        let mut left = if start == 0 { n - 1 } else { start - 1 };
         let (mut right_open, mut left_open) = (true, true);
         let mut visited = 0;
         while visited < n && (right_open || left_open) {
             if right_open {
-                let idx = right % n;
-                if done(idx, best_d2) {
+                if done(right, best_d2) {
                     right_open = false;
                 } else {
-                    visit(idx, &mut best, &mut best_d2);
-                    right += 1;
+                    visit(right, &mut best, &mut best_d2);
+                    right = if right + 1 == n { 0 } else { right + 1 };
                     visited += 1;
                 }
             }
             if left_open && visited < n {
-                let idx = left % n;
-                if done(idx, best_d2) {
+                if done(left, best_d2) {
                     left_open = false;
                 } else {
-                    visit(idx, &mut best, &mut best_d2);
-                    left += n - 1;
+                    visit(left, &mut best, &mut best_d2);
+                    left = if left == 0 { n - 1 } else { left - 1 };
                     visited += 1;
                 }
             }
@@ -1021,6 +1133,7 @@ impl Matcher {
         let mut iterations = 0;
         let mut acc = Accumulated::default();
         let mut final_iterations = 0;
+        let mut last_analysis: Option<Analysis> = None;
         for it in 0..cfg.max_iterations {
             iterations = it + 1;
             let gate_final = gate <= cfg.gate_final_m;
@@ -1046,6 +1159,7 @@ impl Matcher {
             }
             let analysis = analyse(&acc, cfg.degeneracy_ratio).ok_or(MatchError::Diverged)?;
             let step = analysis.step(&acc.gradient);
+            last_analysis = Some(analysis);
             if !(step.iter().all(|v| v.is_finite())) {
                 return Err(MatchError::Diverged);
             }
@@ -1061,7 +1175,8 @@ impl Matcher {
             }
             gate = (gate * cfg.gate_shrink).max(cfg.gate_final_m);
         }
-        let analysis = analyse(&acc, cfg.degeneracy_ratio).ok_or(MatchError::Diverged)?;
+        // The analysis of the last pass (the same `acc`): computed once.
+        let analysis = last_analysis.ok_or(MatchError::Diverged)?;
         let mut raw = analysis.covariance(cfg.degenerate_sigma_m);
         symmetrize3(&mut raw);
         if !raw.iter().all(|v| v.is_finite()) || !x.iter().all(|v| v.is_finite()) {
@@ -1171,11 +1286,12 @@ impl Matcher {
         q: &Vector2<f64>,
     ) -> Option<PairTerms> {
         let sc = s.clamp(0.0, 1.0);
-        let a = self.ref_pts[k];
-        let foot = a + self.seg_dir[k] * (sc * self.seg_len[k]);
+        let sg = &self.seg_geom[k];
+        let foot = sg.a + sg.dir * (sc * sg.len);
         let tan = self.seg_tangent[k];
         // ¹Q of the foot point, and ²Q rotated into frame 1 (§8.4).
-        let q1 = self.ref_cov[k] * ((1.0 - sc) * (1.0 - sc)) + self.ref_cov[k + 1] * (sc * sc);
+        let qa = &self.ref_cov[k..k + 2];
+        let q1 = qa[0] * ((1.0 - sc) * (1.0 - sc)) + qa[1] * (sc * sc);
         let q2 = r * self.cur_cov[i] * r.transpose();
         // ∂q/∂φ = J R u.
         let g = Vector2::new(-ru.y, ru.x);
@@ -1197,7 +1313,7 @@ impl Matcher {
                 })
             }
             CorrespondenceModel::Uniform => {
-                let len = self.seg_len[k];
+                let len = sg.len;
                 let eps = foot - q;
                 let p = q1 + q2 + tan * tan.transpose() * (len * len / 12.0);
                 let w = p.try_inverse()?;
@@ -1222,6 +1338,15 @@ impl Matcher {
             }
         }
     }
+}
+
+/// Vertex `k` and segment `k` (from vertex k to k + 1) of the reference, packed.
+#[derive(Debug, Clone, Copy)]
+struct SegGeom {
+    a: Vector2<f64>,
+    dir: Vector2<f64>,
+    len: f64,
+    joined: bool,
 }
 
 /// The contribution of one pair to the normal equations.
