@@ -36,11 +36,13 @@ def _quat(phi):
     return np.sin(phi / 2.0), np.cos(phi / 2.0)
 
 
-def _ros2_msgs(ts, stamp, pose, ranges):
+def _msgs(ts, stamp, pose, ranges, seq=None):
+    """The LaserScan and Odometry messages of one scan; `seq` given for ROS 1 headers."""
     T = ts.types
     sec, nsec = int(stamp), int(round((stamp - int(stamp)) * 1e9))
     time = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
-    hdr = lambda frame: T["std_msgs/msg/Header"](stamp=time, frame_id=frame)  # noqa: E731
+    extra = {} if seq is None else {"seq": seq}
+    hdr = lambda frame: T["std_msgs/msg/Header"](stamp=time, frame_id=frame, **extra)  # noqa: E731
     scan = T["sensor_msgs/msg/LaserScan"](
         header=hdr("laser"),
         angle_min=ANGLE_MIN,
@@ -82,7 +84,7 @@ def write_rosbag2(path):
         cs = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
         co = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
         for t, p, r in zip(stamps, poses, ranges):
-            scan, odom = _ros2_msgs(ts, t, p, r)
+            scan, odom = _msgs(ts, t, p, r)
             ns = int(round(t * 1e9))
             w.write(cs, ns, ts.serialize_cdr(scan, "sensor_msgs/msg/LaserScan"))
             w.write(co, ns, ts.serialize_cdr(odom, "nav_msgs/msg/Odometry"))
@@ -133,43 +135,8 @@ def write_mcap_ros1(path):
             text, _md5 = ts.generate_msgdef(typ, ros_version=1)
             sid = w.register_schema(typ.replace("/msg/", "/"), "ros1msg", text.encode())
             ids[topic] = w.register_channel(topic, "ros1", sid)
-        T = ts.types
         for i, (t, p, r) in enumerate(zip(stamps, poses, ranges)):
-            sec, nsec = int(t), int(round((t - int(t)) * 1e9))
-            time = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
-            hdr = lambda frame: T["std_msgs/msg/Header"](seq=i, stamp=time, frame_id=frame)  # noqa: E731
-            scan = T["sensor_msgs/msg/LaserScan"](
-                header=hdr("laser"),
-                angle_min=ANGLE_MIN,
-                angle_max=ANGLE_MIN + ANGLE_INC * (BEAMS - 1),
-                angle_increment=ANGLE_INC,
-                time_increment=0.0,
-                scan_time=1.0 / RATE,
-                range_min=0.05,
-                range_max=8.0,
-                ranges=r,
-                intensities=np.zeros(0, dtype=np.float32),
-            )
-            qz, qw = _quat(p[2])
-            geo = lambda n: T[f"geometry_msgs/msg/{n}"]  # noqa: E731
-            odom = T["nav_msgs/msg/Odometry"](
-                header=hdr("odom"),
-                child_frame_id="base_link",
-                pose=geo("PoseWithCovariance")(
-                    pose=geo("Pose")(
-                        position=geo("Point")(x=p[0], y=p[1], z=0.0),
-                        orientation=geo("Quaternion")(x=0.0, y=0.0, z=qz, w=qw),
-                    ),
-                    covariance=np.zeros(36),
-                ),
-                twist=geo("TwistWithCovariance")(
-                    twist=geo("Twist")(
-                        linear=geo("Vector3")(x=0.0, y=0.0, z=0.0),
-                        angular=geo("Vector3")(x=0.0, y=0.0, z=0.0),
-                    ),
-                    covariance=np.zeros(36),
-                ),
-            )
+            scan, odom = _msgs(ts, t, p, r, seq=i)
             ns = int(round(t * 1e9))
             for topic, msg, typ in ((
                 "/scan", scan, "sensor_msgs/msg/LaserScan"), ("/odom", odom, "nav_msgs/msg/Odometry")):
