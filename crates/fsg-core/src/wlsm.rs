@@ -714,13 +714,7 @@ impl Matcher {
         self.joined.clear();
         self.seg_dir.clear();
         self.seg_len.clear();
-        self.seg_tangent.clear();
-        self.seg_geom.clear();
-        self.prefix.clear();
-        self.order.clear();
-        self.sorted_angle.clear();
-        self.vertex_angle.clear();
-        self.seg_span_max = 0.0;
+        // The index (tangents, packed segments, angular order) is rebuilt from scratch.
         self.append_polyline(reference, twist, None);
         self.index_reference();
         self.has_reference = true;
