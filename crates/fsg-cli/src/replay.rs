@@ -196,8 +196,24 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
     // Neither --range-mode nor a configuration file: the range mode is the one the log's
     // valid-range limit says (a LaserScan's range_max, CARMEN's 81.83 m no-return).
     let inferred_mode = a.range_mode.is_none() && a.config.is_none();
+    let first = head.iter().find_map(|r| r.as_ref().ok());
+    // A configuration file's range mode that cannot hold the log's ranges is most likely the
+    // file's default, not a choice: say so (an explicit --range-mode is a choice).
+    if let (true, Some(first)) = (a.range_mode.is_none() && a.config.is_some(), first) {
+        let needed = fsg_core::sensor::RangeMode::covering(first.range_max);
+        if needed.max_range_m() > config.sensor.range_mode.max_range_m() {
+            eprintln!(
+                "warning: {}: the log's ranges reach {:.2} m but the range mode {:?} stops at \
+                 {:.2} m, so longer ranges count as out of range (--range-mode sets it)",
+                log.display(),
+                first.range_max,
+                config.sensor.range_mode,
+                config.sensor.range_mode.max_range_m()
+            );
+        }
+    }
     if inferred_mode {
-        if let Some(first) = head.iter().find_map(|r| r.as_ref().ok()) {
+        if let Some(first) = first {
             config.sensor.range_mode = fsg_core::sensor::RangeMode::covering(first.range_max);
             // Recorded as given, so that `--config results/config.toml` repeats the run.
             base.sensor.range_mode = config.sensor.range_mode;

@@ -128,6 +128,21 @@ fn converted_carmen_log_replays_to_the_same_trajectory_bit_for_bit() {
         read(&b.join("trajectory.tum"))
     );
     assert_eq!(read(&a.join("odometry.tum")), read(&b.join("odometry.tum")));
+    // The explicit --range-mode is taken silently; a configuration file whose range mode cannot
+    // hold the log's ranges (CARMEN's 81.83 m limit, the file's 8 m mode) gets a warning.
+    assert!(
+        !String::from_utf8_lossy(&replay(&clf, &a, &["--range-mode", "8m"]).stderr)
+            .contains("warning")
+    );
+    let cfg = d.join("c.toml");
+    std::fs::write(&cfg, "[sensor]\nrange_mode = \"mm8\"\n").unwrap();
+    let r = replay(&clf, &d.join("cfg"), &["--config", s(&cfg)]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        String::from_utf8_lossy(&r.stderr).contains("warning"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
     // The FLASER odometry is used, the ODOM lines are left out: the estimate moved.
     let fin = summary(&a)["final_pose"][0].as_f64().unwrap();
     assert!(fin > 1.0, "final x {fin}");
