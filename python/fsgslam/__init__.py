@@ -31,6 +31,7 @@ from ._native import (
     read_log,
     range_mode_covering,
     read_scans,
+    scan_rate_hz,
     read_tum,
     relations_error,
     ScanReader,
@@ -48,7 +49,7 @@ from ._native import (
     write_tum,
     __version__,
 )
-from .runs import Run, replay_log, run_scenario, scan_rate_hz
+from .runs import Run, replay_log, run_scenario
 
 __all__ = [
     "Run",

@@ -39,6 +39,7 @@ __all__ = [
     "ScanReader",
     "read_scans",
     "range_mode_covering",
+    "scan_rate_hz",
     "relations_error",
     "write_tum",
     "read_tum",
@@ -646,6 +647,7 @@ class ScanReader:
 
 def read_scans(path: _Path, skip_errors: bool = True) -> ScanReader: ...
 def range_mode_covering(limit_m: float) -> str: ...
+def scan_rate_hz(stamps: npt.NDArray[np.float64]) -> float: ...
 
 def relations_error(
     relations_path: _Path,

@@ -23,6 +23,7 @@ from ._native import (
     ScanRecord,
     range_mode_covering,
     read_scans,
+    scan_rate_hz,
     simulate,
 )
 
@@ -123,13 +124,6 @@ def run_scenario(scenario: str, seed: int = 1, mode: str = "paper", lidar_only: 
     t = _relative(np.array(truth).reshape(-1, 3))
     run.truth = t[run.indices] if len(t) else t
     return run
-
-
-def scan_rate_hz(stamps: npt.NDArray[np.float64]) -> float:
-    """Median scan rate (Hz) of a sequence of stamps (s); NaN when it cannot be told."""
-    dt = np.diff(np.asarray(stamps, dtype=np.float64))
-    dt = np.sort(dt[np.isfinite(dt) & (dt > 0.0)])
-    return float("nan") if len(dt) == 0 else float(1.0 / dt[len(dt) // 2])
 
 
 def replay_log(

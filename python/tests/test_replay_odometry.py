@@ -3,6 +3,8 @@
 
 import subprocess
 
+import numpy as np
+
 import fsgslam
 
 
@@ -34,3 +36,8 @@ def test_replay_log_of_a_ros2_mcap_uses_its_odometry_like_fsg_cli(fsg_cli, tmp_p
     # Without the odometry the run is another one.
     lidar = fsgslam.replay_log(log, range_mode="8m", lidar_only=True)
     assert (lidar.poses != run.poses).any()
+
+
+def test_scan_rate_is_the_median_of_the_stamp_steps():
+    assert fsgslam.scan_rate_hz(np.array([0.0, 0.2, 0.4, 0.4, 1.4])) == 5.0
+    assert np.isnan(fsgslam.scan_rate_hz(np.array([1.0])))

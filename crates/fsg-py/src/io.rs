@@ -382,3 +382,10 @@ pub(crate) fn write_mcap_scans(
     })
     .map_err(input_err)
 }
+
+/// Median scan rate (Hz) of a sequence of stamps (s); NaN when it cannot be told: the rate
+/// `fsg-cli replay` scales the grid's evidence to (`fsg_io::replay::scan_rate_hz`).
+#[pyfunction]
+pub fn scan_rate_hz(stamps: PyReadonlyArray1<'_, f64>) -> f64 {
+    fsg_io::replay::scan_rate_hz(stamps.as_array().iter().copied())
+}
