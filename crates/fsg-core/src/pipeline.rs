@@ -21,7 +21,7 @@
 
 use std::time::Instant;
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Vector2};
 
 use crate::altodom::{AltOdomConfig, AltOdomError, AltOdometry, IncrementSource, ScanRole};
 use crate::ekf::{EkfConfig, EkfError, EkfSlam, UpdateReport};
@@ -30,6 +30,7 @@ use crate::geometry::{
     additive_to_differential, compound_differential, differential_to_additive, Pose2,
 };
 use crate::grid::{FuzzyGrid, GridConfig, GridError};
+use crate::hierarchy::{CloseReport, Hierarchy, HierarchyConfig, HierarchyError};
 use crate::odometry::{increment_from_poses, OdometryNoise};
 use crate::scan::{Scan, ScanError};
 use crate::sensor::{SensorConfig, SensorModel};
@@ -116,6 +117,8 @@ pub struct PipelineConfig {
     pub free_space_veto: f64,
     /// EKF-SLAM.
     pub ekf: EkfConfig,
+    /// Local maps under a global level (hierarchical SLAM). Default off: the paper's one map.
+    pub hierarchy: HierarchyConfig,
 }
 
 impl Default for PipelineConfig {
@@ -134,6 +137,7 @@ impl Default for PipelineConfig {
             altodom: AltOdomConfig::default(),
             free_space_veto: 0.5,
             ekf: EkfConfig::default(),
+            hierarchy: HierarchyConfig::default(),
         }
     }
 }
@@ -216,6 +220,9 @@ impl PipelineConfig {
             ));
         }
         self.ekf.validate()?;
+        if self.hierarchy.enabled {
+            self.hierarchy.validate()?;
+        }
         if self.mode == Mode::Baseline && self.extractor.use_support {
             return Err(ConfigError::new(
                 "extractor.use_support",
@@ -245,6 +252,8 @@ pub enum PipelineError {
     Extract(ExtractError),
     /// The EKF failed.
     Ekf(EkfError),
+    /// The global level failed.
+    Hierarchy(HierarchyError),
 }
 
 impl std::fmt::Display for PipelineError {
@@ -262,6 +271,7 @@ impl std::fmt::Display for PipelineError {
             PipelineError::Grid(e) => write!(f, "support grid: {e:?}"),
             PipelineError::Extract(e) => write!(f, "extraction: {e:?}"),
             PipelineError::Ekf(e) => write!(f, "EKF: {e:?}"),
+            PipelineError::Hierarchy(e) => write!(f, "hierarchy: {e}"),
         }
     }
 }
@@ -279,8 +289,15 @@ pub struct ScanEstimate {
     pub feature: bool,
     /// Robot pose in W, the frame of the initial pose (m, m, rad).
     pub pose: Pose2,
-    /// Covariance of the pose, additive in W (m², m·rad, rad²).
+    /// Covariance of the pose, additive in W (m², m·rad, rad²). With local maps
+    /// ([`HierarchyConfig::enabled`]) it is the uncertainty relative to the local map's base.
     pub covariance: Matrix3<f64>,
+    /// The local map the scan belongs to (0 with the paper's single map).
+    pub local_map: u32,
+    /// The pose in that local map's base frame (m, m, rad); equal to `pose` with one map. The
+    /// final estimate of the scan is the map's base, as the global level has it at the end,
+    /// compounded with this ([`Hierarchy::to_world`]).
+    pub local_pose: Pose2,
 }
 
 /// What the EKF step of a feature scan did.
@@ -301,6 +318,8 @@ pub struct EkfStep {
     pub wlsm_increments: u32,
     /// Number of the interval's increments from wheel odometry or the prior.
     pub fallback_increments: u32,
+    /// The local map closed after this step, when one was (hierarchical SLAM).
+    pub closed_map: Option<CloseReport>,
 }
 
 /// The result of one step.
@@ -363,6 +382,13 @@ pub struct Pipeline {
     last_pose: Pose2,
     /// Motion between the two previous scans (the free-space veto's guess without odometry).
     last_step: Pose2,
+    /// Local maps and the global level, when on.
+    hierarchy: Option<Hierarchy>,
+    /// Base of the current local map in the frame of the grid: the sequential edges compounded
+    /// (the grid needs poses without the jumps of loop closures). Identity with one map.
+    chain_base: Pose2,
+    /// Travel in the current local map (m).
+    map_travel: f64,
 }
 
 impl Pipeline {
@@ -400,6 +426,13 @@ impl Pipeline {
             travel: (0.0, 0.0),
             last_pose: Pose2::IDENTITY,
             last_step: Pose2::IDENTITY,
+            hierarchy: if config.hierarchy.enabled {
+                Some(Hierarchy::new(config.hierarchy.clone())?)
+            } else {
+                None
+            },
+            chain_base: Pose2::IDENTITY,
+            map_travel: 0.0,
             config,
         })
     }
@@ -417,6 +450,20 @@ impl Pipeline {
     /// The EKF (its map, its robot estimate).
     pub fn ekf(&self) -> &EkfSlam {
         &self.ekf
+    }
+
+    /// The local maps and the global level, when on ([`HierarchyConfig::enabled`]).
+    pub fn hierarchy(&self) -> Option<&Hierarchy> {
+        self.hierarchy.as_ref()
+    }
+
+    /// The final pose of a scan estimate: its local pose on its map's base as the global level
+    /// has it now (the estimate's own pose with one map).
+    pub fn smoothed_pose(&self, e: &ScanEstimate) -> Pose2 {
+        match &self.hierarchy {
+            Some(h) => h.to_world(e.local_map as usize, &e.local_pose),
+            None => e.pose,
+        }
     }
 
     /// The support grid (paper mode).
@@ -493,14 +540,8 @@ impl Pipeline {
     /// compounded with the interval so far, and its segments are not used. Returns its estimate.
     pub fn finish(&mut self) -> Option<ScanEstimate> {
         let p = self.pending.take()?;
-        let (pose, cov) = self.current_estimate();
-        Some(ScanEstimate {
-            index: p.index,
-            stamp: p.stamp,
-            feature: true,
-            pose,
-            covariance: cov,
-        })
+        let (local, cov) = self.local_estimate();
+        Some(self.estimate(p.index, p.stamp, true, local, &cov))
     }
 
     fn check_stamp(&self, stamp: f64) -> Result<(), PipelineError> {
@@ -568,22 +609,81 @@ impl Pipeline {
         Ok(out)
     }
 
-    /// Pose and additive covariance of the robot now: the EKF pose compounded with the motion
-    /// since the last EKF step (§9.4, SPmodel form).
-    fn current_estimate(&self) -> (Pose2, Matrix3<f64>) {
+    /// Pose and differential covariance of the robot now, in the current local map (W with one
+    /// map): the EKF pose compounded with the motion since the last EKF step (§9.4, SPmodel form).
+    fn local_estimate(&self) -> (Pose2, Matrix3<f64>) {
         let (partial, partial_cov) = match self.config.mode {
             Mode::Paper => self.altodom.partial(),
             Mode::Baseline => self.wheel_chain,
         };
         let robot = self.ekf.robot();
         let p_rr = self.ekf.map().robot_covariance();
-        let (pose, cov_d) = compound_differential(&robot, &p_rr, &partial, &partial_cov);
-        (pose, differential_to_additive(pose.phi, &cov_d))
+        compound_differential(&robot, &p_rr, &partial, &partial_cov)
+    }
+
+    /// The estimate of a scan from its pose in the current local map (`cov_d` differential).
+    fn estimate(
+        &self,
+        index: u64,
+        stamp: f64,
+        feature: bool,
+        local: Pose2,
+        cov_d: &Matrix3<f64>,
+    ) -> ScanEstimate {
+        let (map, pose) = match &self.hierarchy {
+            Some(h) => (h.current(), h.to_world(h.current(), &local)),
+            None => (0, local),
+        };
+        ScanEstimate {
+            index,
+            stamp,
+            feature,
+            pose,
+            covariance: differential_to_additive(pose.phi, cov_d),
+            local_map: map as u32,
+            local_pose: local,
+        }
+    }
+
+    /// The local maps (hierarchical SLAM), when on.
+    fn grow_local_map(&mut self, grid_pose: Option<Pose2>) -> Result<Option<CloseReport>, PipelineError> {
+        let Some(h) = self.hierarchy.as_mut() else {
+            return Ok(None);
+        };
+        let local = self.ekf.robot();
+        let scan = match self.config.mode {
+            Mode::Paper => &self.feature_scan,
+            Mode::Baseline => &self.scan,
+        };
+        // In paper mode only the points the grid supports: no people in the loop closures.
+        let (grid, tau) = (&self.grid, self.config.extractor.support_threshold);
+        let supported =
+            |p: &Vector2<f64>| grid_pose.is_none_or(|g| grid.supports(&g.transform_point(p), tau));
+        h.add_points(
+            &local,
+            scan.beams()
+                .iter()
+                .filter(|b| b.is_valid() && supported(&b.point))
+                .map(|b| b.point),
+        );
+        if !h.due(self.map_travel, self.ekf.map().len()) {
+            return Ok(None);
+        }
+        let report = h
+            .close(&local, &self.ekf.map().robot_covariance())
+            .map_err(PipelineError::Hierarchy)?;
+        if report.is_some() {
+            self.chain_base = self.chain_base.compose(&local);
+            self.ekf.start_local_map();
+            self.map_travel = 0.0;
+        }
+        Ok(report)
     }
 
     fn note_motion(&mut self, pose: &Pose2) {
         let d = self.last_pose.between(pose);
         self.last_step = d;
+        self.map_travel += d.translation().norm();
         self.travel.0 += d.translation().norm();
         self.travel.1 += d.phi.abs();
         self.last_pose = *pose;
@@ -647,7 +747,7 @@ impl Pipeline {
             self.ekf
                 .predict(&interval.displacement, &interval.covariance)
                 .map_err(PipelineError::Ekf)?;
-            let pose = self.ekf.robot();
+            let pose = self.chain_base.compose(&self.ekf.robot());
             self.grid
                 .update(&self.feature_scan, &pose)
                 .map_err(PipelineError::Grid)?;
@@ -664,15 +764,15 @@ impl Pipeline {
                 .update(self.segments.as_slice())
                 .map_err(PipelineError::Ekf)?;
             let estimation_time_s = t0.elapsed().as_secs_f64();
-            let robot = self.ekf.robot();
-            let cov = differential_to_additive(robot.phi, &self.ekf.map().robot_covariance());
-            out.push(ScanEstimate {
-                index: p.index,
-                stamp: p.stamp,
-                feature: true,
-                pose: robot,
-                covariance: cov,
-            });
+            let estimate = self.estimate(
+                p.index,
+                p.stamp,
+                true,
+                self.ekf.robot(),
+                &self.ekf.map().robot_covariance(),
+            );
+            out.push(estimate);
+            let closed_map = self.grow_local_map(Some(pose))?;
             out.ekf = Some(EkfStep {
                 index: p.index,
                 stamp: p.stamp,
@@ -681,20 +781,16 @@ impl Pipeline {
                 estimation_time_s,
                 wlsm_increments: interval.wlsm + interval.fused,
                 fallback_increments: interval.wheel + interval.prior,
+                closed_map,
             });
         }
-        let (pose, cov) = self.current_estimate();
+        let (local, cov) = self.local_estimate();
+        let pose = self.chain_base.compose(&local);
         self.grid
             .update(&self.scan, &pose)
             .map_err(PipelineError::Grid)?;
         self.note_motion(&pose);
-        out.push(ScanEstimate {
-            index: self.index,
-            stamp: self.scan.stamp,
-            feature: false,
-            pose,
-            covariance: cov,
-        });
+        out.push(self.estimate(self.index, self.scan.stamp, false, local, &cov));
         Ok(out)
     }
 
@@ -728,25 +824,29 @@ impl Pipeline {
                 .ekf
                 .update(self.segments.as_slice())
                 .map_err(PipelineError::Ekf)?;
+            let estimation_time_s = t0.elapsed().as_secs_f64();
+            // The scan's estimate belongs to the map it updated, closed or not.
+            let (local, cov) = self.local_estimate();
+            let estimate = self.estimate(self.index, self.scan.stamp, true, local, &cov);
+            let chain_pose = self.chain_base.compose(&local);
+            let closed_map = self.grow_local_map(None)?;
             out.ekf = Some(EkfStep {
                 index: self.index,
                 stamp: self.scan.stamp,
                 extraction,
                 update,
-                estimation_time_s: t0.elapsed().as_secs_f64(),
+                estimation_time_s,
                 wlsm_increments: 0,
                 fallback_increments: self.since_feature + 1,
+                closed_map,
             });
+            self.note_motion(&chain_pose);
+            out.push(estimate);
+            return Ok(out);
         }
-        let (pose, cov) = self.current_estimate();
-        self.note_motion(&pose);
-        out.push(ScanEstimate {
-            index: self.index,
-            stamp: self.scan.stamp,
-            feature,
-            pose,
-            covariance: cov,
-        });
+        let (local, cov) = self.local_estimate();
+        self.note_motion(&self.chain_base.compose(&local));
+        out.push(self.estimate(self.index, self.scan.stamp, feature, local, &cov));
         Ok(out)
     }
 }

@@ -287,6 +287,18 @@ impl StochasticMap {
         Some(self.features.len() - 1)
     }
 
+    /// Empties the map and puts the robot at the origin with zero uncertainty: the start of a
+    /// new local map, whose base frame is the robot's pose now (hierarchical SLAM, Estrada,
+    /// Neira and Tardós 2005). Feature ids go on from the previous map's. O(n²).
+    pub fn restart(&mut self) {
+        let (n, s) = (self.dim(), self.stride);
+        for r in 0..n {
+            self.p[r * s..r * s + n].fill(0.0);
+        }
+        self.features.clear();
+        self.robot = Pose2::IDENTITY;
+    }
+
     /// Removes feature `j` by marginalisation (deleting its rows and columns, exact for a
     /// Gaussian). The last feature moves into slot `j` (so indices change, ids do not). O(n).
     pub fn remove_feature(&mut self, j: usize) {

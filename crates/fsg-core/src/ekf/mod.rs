@@ -493,6 +493,13 @@ impl EkfSlam {
         &self.assoc
     }
 
+    /// Starts a new local map ([`StochasticMap::restart`]): the robot's pose now becomes the base
+    /// of an empty map, with zero uncertainty. Call it after reading the closed map's robot
+    /// estimate and covariance, which are the relative location of the new base in the old one.
+    pub fn start_local_map(&mut self) {
+        self.map.restart();
+    }
+
     /// Number of updates performed.
     pub fn steps(&self) -> u64 {
         self.steps

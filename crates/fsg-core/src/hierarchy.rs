@@ -1,0 +1,445 @@
+//! Hierarchical SLAM: bounded local maps of the paper's EKF under a global level of relative
+//! transforms (Estrada, Neira and Tardós, "Hierarchical SLAM: real-time accurate mapping of large
+//! environments", IEEE T-RO 21(4), 2005).
+//!
+//! The EKF of [`crate::ekf`] builds a *local map* whose frame is its base `B_i`, the robot's pose
+//! when the map was started. When the map has covered [`HierarchyConfig::local_map_travel_m`]
+//! (or holds [`HierarchyConfig::local_map_features`] features), it is closed: the robot's estimate
+//! in it, `x̂_{B_i B_{i+1}}` with its covariance `P_RR`, becomes the *sequential edge* from `B_i`
+//! to the next base, and the EKF starts an empty map there. Local maps are statistically
+//! independent (each starts with zero uncertainty and shares no measurement with the others), so
+//! the edges are independent measurements of a pose graph (`crate::graph`) over the bases.
+//!
+//! Each local map keeps a cloud of its points (the supported points of its feature scans, in
+//! `B_i`). A closed map is matched against older maps whose cloud lies near it under the current
+//! graph estimate (`crate::loopclose`, correlative matching); a match above
+//! [`HierarchyConfig::min_score`] is a *loop edge*. After new loop edges the graph is optimised,
+//! and loop edges that the optimum cannot reconcile with the rest (χ²₃ above
+//! [`HierarchyConfig::loop_gate_probability`]) are switched off and the graph optimised again.
+//!
+//! Why: one EKF map of a large, cluttered building becomes inconsistent (linearisation errors
+//! and wrong pairings accumulate; Castellanos et al. 2004, Bailey et al. 2006). Small local maps
+//! keep the EKF in its consistent regime, bound its O(n²) cost, and leave the loops to the
+//! global level, whose nonlinear optimisation re-linearises the whole trajectory.
+//!
+//! All buffers are sized in [`Hierarchy::new`]; closing a map and matching allocate nothing.
+
+use nalgebra::{Matrix3, Vector2};
+
+use crate::chi2::chi2_quantile;
+use crate::geometry::Pose2;
+use crate::graph::{EdgeKind, GraphError, OptimizeReport, PoseGraph, PoseGraphConfig};
+use crate::loopclose::{LoopError, LoopMatcher, LoopMatcherConfig};
+use crate::ConfigError;
+
+/// Configuration of the hierarchy: local maps and the global level.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
+pub struct HierarchyConfig {
+    /// Local maps and the global level on (true) or the paper's single EKF map (false).
+    /// Default false: the paper's system, whose experiments (small worlds, Figs. 6–8) use one
+    /// map. `fsg-cli` turns it on for logs of whole buildings.
+    pub enabled: bool,
+    /// A local map is closed at the first EKF step after the robot has travelled this far in it
+    /// (m). Default 2 m: on the Intel log the EKF's local accuracy is best for maps of 1–2 m
+    /// (relations under 10 s: 0.019 m at 2 m, 0.036 m at 10 m, 0.039 m with one map;
+    /// `docs/ekf.md`), and a 2 m map still holds several scans of its surroundings to match.
+    pub local_map_travel_m: f64,
+    /// … or when its EKF map holds this many features. Default 150: keeps the O(n²) update of
+    /// one step below a millisecond.
+    pub local_map_features: usize,
+    /// Largest number of points kept in one local map's cloud. Default 2048: several LMS 200
+    /// scans at the spacing below.
+    pub cloud_points: usize,
+    /// Along a scan, a point joins the cloud only this far from the last one kept (m).
+    /// Default 0.05 m: the loop matcher's cell size; denser points add cost, not information.
+    pub cloud_spacing_m: f64,
+    /// Loop closing between local maps on (true) or only the chain of sequential edges.
+    pub loop_closure: bool,
+    /// Older maps are matched when their cloud's centroid lies this close to the closed map's
+    /// under the current graph (m). Default 6 m: an LMS 200 map of a room or a corridor stretch
+    /// spans a few metres around its centroid; beyond that two clouds hardly overlap.
+    pub candidate_radius_m: f64,
+    /// At most this many candidates, the nearest first, per closed map. Default 3.
+    pub max_candidates: usize,
+    /// Maps closed just before the current one are not loop candidates: their overlap is
+    /// already in the sequential edges. Default 2 (the previous map).
+    pub min_separation: usize,
+    /// Smallest match score ([`crate::loopclose::LoopMatch::score`]) accepted as a loop edge.
+    pub min_score: f64,
+    /// Probability of the χ²₃ gate on an optimised loop edge's residual: above it the edge is
+    /// switched off as a false closure. Default 0.999 (16.3): a true closure fails it once in
+    /// a thousand.
+    pub loop_gate_probability: f64,
+    /// The global level.
+    pub graph: PoseGraphConfig,
+    /// The loop-closure matcher.
+    pub matcher: LoopMatcherConfig,
+}
+
+impl Default for HierarchyConfig {
+    fn default() -> Self {
+        let matcher = LoopMatcherConfig::default();
+        HierarchyConfig {
+            enabled: false,
+            local_map_travel_m: 2.0,
+            local_map_features: 150,
+            cloud_points: 2048,
+            cloud_spacing_m: 0.05,
+            loop_closure: true,
+            candidate_radius_m: 6.0,
+            max_candidates: 3,
+            min_separation: 2,
+            min_score: matcher.min_score,
+            loop_gate_probability: 0.999,
+            graph: PoseGraphConfig::default(),
+            matcher,
+        }
+    }
+}
+
+impl HierarchyConfig {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !positive(self.local_map_travel_m) {
+            return Err(ConfigError::new(
+                "hierarchy.local_map_travel_m",
+                "must be finite and > 0",
+            ));
+        }
+        if self.local_map_features == 0 {
+            return Err(ConfigError::new(
+                "hierarchy.local_map_features",
+                "must be ≥ 1",
+            ));
+        }
+        if self.cloud_points < 16 {
+            return Err(ConfigError::new("hierarchy.cloud_points", "must be ≥ 16"));
+        }
+        if !(self.cloud_spacing_m.is_finite() && self.cloud_spacing_m >= 0.0) {
+            return Err(ConfigError::new(
+                "hierarchy.cloud_spacing_m",
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !positive(self.candidate_radius_m) {
+            return Err(ConfigError::new(
+                "hierarchy.candidate_radius_m",
+                "must be finite and > 0",
+            ));
+        }
+        if self.max_candidates == 0 || self.max_candidates > MAX_CANDIDATES {
+            return Err(ConfigError::new(
+                "hierarchy.max_candidates",
+                "must be in 1..=16",
+            ));
+        }
+        if self.min_separation == 0 {
+            return Err(ConfigError::new("hierarchy.min_separation", "must be ≥ 1"));
+        }
+        if !(self.min_score.is_finite() && (0.0..=1.0).contains(&self.min_score)) {
+            return Err(ConfigError::new("hierarchy.min_score", "must be in [0, 1]"));
+        }
+        if !(self.loop_gate_probability > 0.0 && self.loop_gate_probability < 1.0) {
+            return Err(ConfigError::new(
+                "hierarchy.loop_gate_probability",
+                "must be in (0, 1)",
+            ));
+        }
+        if self.cloud_points > self.matcher.max_reference_points
+            || self.cloud_points > self.matcher.max_query_points
+        {
+            return Err(ConfigError::new(
+                "hierarchy.cloud_points",
+                "must fit the matcher's max_reference_points and max_query_points",
+            ));
+        }
+        self.graph.validate()?;
+        self.matcher.validate()
+    }
+}
+
+/// Largest `max_candidates` (the candidate list is a fixed array).
+const MAX_CANDIDATES: usize = 16;
+
+/// Why closing a local map failed. The hierarchy stays usable.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HierarchyError {
+    /// The global level refused a node or an edge, or its optimisation failed.
+    Graph(GraphError),
+}
+
+impl std::fmt::Display for HierarchyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HierarchyError::Graph(e) => write!(f, "global level: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for HierarchyError {}
+
+/// What closing a local map did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CloseReport {
+    /// Index of the new local map.
+    pub map: usize,
+    /// Older maps matched against the closed one.
+    pub candidates: usize,
+    /// Loop edges added (score at least [`HierarchyConfig::min_score`]).
+    pub loops_added: usize,
+    /// Loop edges switched off by the χ² gate after optimisation (over the whole graph).
+    pub loops_rejected: usize,
+    /// Best score among the candidates (0 without candidates).
+    pub best_score: f64,
+    /// The optimisation, when loop edges were added.
+    pub optimization: Option<OptimizeReport>,
+}
+
+/// Local maps and the global level.
+#[derive(Debug, Clone)]
+pub struct Hierarchy {
+    config: HierarchyConfig,
+    graph: PoseGraph,
+    matcher: LoopMatcher,
+    /// Every map's cloud, one after the other, each in its base frame (m).
+    points: Vec<Vector2<f64>>,
+    /// Start of each map's cloud in `points`; the current map's runs to the end.
+    starts: Vec<usize>,
+    /// Centroid of each closed map's cloud, in its base frame (m).
+    centroids: Vec<Vector2<f64>>,
+    /// True when the global level is full: the current map then just goes on.
+    full: bool,
+    gate_chi2: f64,
+}
+
+impl Hierarchy {
+    /// The hierarchy with map 0 started at W's origin; every buffer is allocated here.
+    pub fn new(config: HierarchyConfig) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let mut graph = PoseGraph::new(config.graph.clone())?;
+        let n = config.graph.max_nodes;
+        graph
+            .add_node(Pose2::IDENTITY)
+            .map_err(|_| ConfigError::new("hierarchy.graph.max_nodes", "must be ≥ 1"))?;
+        let mut starts = Vec::with_capacity(n);
+        starts.push(0);
+        Ok(Hierarchy {
+            matcher: LoopMatcher::new(config.matcher.clone())?,
+            points: Vec::with_capacity(n * config.cloud_points),
+            starts,
+            centroids: Vec::with_capacity(n),
+            full: false,
+            gate_chi2: chi2_quantile(config.loop_gate_probability, 3),
+            graph,
+            config,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &HierarchyConfig {
+        &self.config
+    }
+
+    /// The global level.
+    pub fn graph(&self) -> &PoseGraph {
+        &self.graph
+    }
+
+    /// Index of the current local map.
+    pub fn current(&self) -> usize {
+        self.graph.len() - 1
+    }
+
+    /// Number of local maps, the current one included.
+    pub fn maps(&self) -> usize {
+        self.graph.len()
+    }
+
+    /// The base of local map `i` in W under the current global estimate (m, rad).
+    pub fn base(&self, i: usize) -> Pose2 {
+        self.graph.node(i)
+    }
+
+    /// A pose given in local map `i`'s frame, in W under the current global estimate.
+    pub fn to_world(&self, i: usize, local: &Pose2) -> Pose2 {
+        self.graph.node(i).compose(local)
+    }
+
+    /// The cloud of local map `i`, in its base frame (m).
+    pub fn cloud(&self, i: usize) -> &[Vector2<f64>] {
+        let end = self.starts.get(i + 1).copied().unwrap_or(self.points.len());
+        &self.points[self.starts[i]..end]
+    }
+
+    /// True when the global level has no room for another map (the current one goes on).
+    pub fn is_full(&self) -> bool {
+        self.full
+    }
+
+    /// Adds the points of one scan, seen from `pose` in the current map's frame, to the current
+    /// map's cloud: `points` in the robot frame, in scan order; a point joins only when it lies
+    /// [`HierarchyConfig::cloud_spacing_m`] from the last one kept of the same scan. Points
+    /// beyond the cloud's capacity are dropped.
+    pub fn add_points(&mut self, pose: &Pose2, points: impl Iterator<Item = Vector2<f64>>) {
+        let start = self.starts[self.current()];
+        let spacing2 = self.config.cloud_spacing_m * self.config.cloud_spacing_m;
+        let mut last: Option<Vector2<f64>> = None;
+        for p in points {
+            if self.points.len() - start >= self.config.cloud_points {
+                break;
+            }
+            if last.is_some_and(|q| (p - q).norm_squared() < spacing2) {
+                continue;
+            }
+            last = Some(p);
+            self.points.push(pose.transform_point(&p));
+        }
+    }
+
+    /// True when the current map is due to be closed after `travel_m` (m) of motion in it with
+    /// `features` features in its EKF map.
+    pub fn due(&self, travel_m: f64, features: usize) -> bool {
+        !self.full
+            && (travel_m >= self.config.local_map_travel_m
+                || features >= self.config.local_map_features)
+    }
+
+    /// Closes the current local map: `end` is the robot's estimate in it and `covariance` its
+    /// differential covariance (the EKF's `x̂_{B_i R}`, `P_RR`), which become the base of the next
+    /// map and the sequential edge to it. Then the closed map is matched against older maps near
+    /// it, and the graph optimised when loop edges were added. Returns `Ok(None)` without
+    /// closing when the global level is full.
+    pub fn close(
+        &mut self,
+        end: &Pose2,
+        covariance: &Matrix3<f64>,
+    ) -> Result<Option<CloseReport>, HierarchyError> {
+        if self.full {
+            return Ok(None);
+        }
+        let closed = self.current();
+        if self.graph.len() >= self.config.graph.max_nodes
+            || self.graph.edges().len() + 1 + self.config.max_candidates
+                > self.config.graph.max_edges
+        {
+            self.full = true;
+            return Ok(None);
+        }
+        // A map with no motion and no update has a zero covariance: floor it so that the edge
+        // has an information matrix (1 µm, 1 µrad: far below any real uncertainty).
+        let mut cov = *covariance;
+        for k in 0..3 {
+            cov[(k, k)] = cov[(k, k)].max(1e-12);
+        }
+        let next = self
+            .graph
+            .add_node(self.graph.node(closed).compose(end))
+            .map_err(HierarchyError::Graph)?;
+        self.graph
+            .add_edge(closed, next, *end, &cov, EdgeKind::Sequential)
+            .map_err(HierarchyError::Graph)?;
+        let centroid = centroid(self.cloud(closed));
+        self.centroids.push(centroid);
+        self.starts.push(self.points.len());
+        let mut report = CloseReport {
+            map: next,
+            ..CloseReport::default()
+        };
+        if self.config.loop_closure {
+            self.close_loops(closed, &mut report)?;
+        }
+        Ok(Some(report))
+    }
+
+    /// Matches closed map `i` against the older maps near it; adds the loop edges and optimises.
+    fn close_loops(&mut self, i: usize, report: &mut CloseReport) -> Result<(), HierarchyError> {
+        if self.cloud(i).len() < 16 || i < self.config.min_separation {
+            return Ok(());
+        }
+        let here = self.graph.node(i).transform_point(&self.centroids[i]);
+        let r2 = self.config.candidate_radius_m * self.config.candidate_radius_m;
+        // The nearest candidates, kept sorted in a fixed array (no allocation).
+        let mut best = [(f64::INFINITY, usize::MAX); MAX_CANDIDATES];
+        let k = self.config.max_candidates;
+        for j in 0..=(i - self.config.min_separation) {
+            if self.cloud(j).len() < 16 {
+                continue;
+            }
+            let d2 = (self.graph.node(j).transform_point(&self.centroids[j]) - here).norm_squared();
+            if d2 > r2 || d2 >= best[k - 1].0 {
+                continue;
+            }
+            let mut slot = k - 1;
+            while slot > 0 && best[slot - 1].0 > d2 {
+                best[slot] = best[slot - 1];
+                slot -= 1;
+            }
+            best[slot] = (d2, j);
+        }
+        for &(_, j) in best[..k].iter().filter(|c| c.1 != usize::MAX) {
+            report.candidates += 1;
+            let guess = self.graph.node(j).between(&self.graph.node(i));
+            let (start_j, end_j) = (self.starts[j], self.starts[j + 1]);
+            let (start_i, end_i) = (self.starts[i], self.starts[i + 1]);
+            let m = match self
+                .matcher
+                .set_reference(&self.points[start_j..end_j])
+                .and_then(|()| {
+                    self.matcher
+                        .match_points(&self.points[start_i..end_i], &guess)
+                }) {
+                Ok(m) => m,
+                // Too few points or a degenerate cloud: no closure with this map.
+                Err(LoopError::TooFewPoints) => continue,
+                Err(_) => continue,
+            };
+            report.best_score = report.best_score.max(m.score);
+            if m.score < self.config.min_score || !m.pose.is_finite() {
+                continue;
+            }
+            self.graph
+                .add_edge(j, i, m.pose, &m.covariance, EdgeKind::Loop)
+                .map_err(HierarchyError::Graph)?;
+            report.loops_added += 1;
+        }
+        if report.loops_added == 0 {
+            return Ok(());
+        }
+        let mut opt = self.graph.optimize().map_err(HierarchyError::Graph)?;
+        // Switch off the loop edges the optimum cannot reconcile, worst first, one at a time:
+        // a false closure also inflates the residuals of the true edges around it.
+        loop {
+            let worst = (0..self.graph.edges().len())
+                .filter(|&e| {
+                    let edge = &self.graph.edges()[e];
+                    edge.active && edge.kind == EdgeKind::Loop
+                })
+                .map(|e| (self.graph.edge_chi2(e), e))
+                .fold(None, |acc: Option<(f64, usize)>, c| match acc {
+                    Some(a) if a.0 >= c.0 => Some(a),
+                    _ => Some(c),
+                });
+            match worst {
+                Some((chi2, e)) if chi2 > self.gate_chi2 => {
+                    self.graph.set_edge_active(e, false);
+                    report.loops_rejected += 1;
+                    opt = self.graph.optimize().map_err(HierarchyError::Graph)?;
+                }
+                _ => break,
+            }
+        }
+        report.optimization = Some(opt);
+        Ok(())
+    }
+}
+
+/// Mean of a cloud (the origin for an empty one).
+fn centroid(points: &[Vector2<f64>]) -> Vector2<f64> {
+    if points.is_empty() {
+        return Vector2::zeros();
+    }
+    points.iter().sum::<Vector2<f64>>() / points.len() as f64
+}
