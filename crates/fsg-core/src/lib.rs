@@ -15,6 +15,7 @@ pub mod cluster;
 pub mod ekf;
 pub mod frontend;
 pub mod geometry;
+pub mod graph;
 pub mod grid;
 pub mod iepf;
 pub mod linefit;

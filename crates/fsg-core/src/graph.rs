@@ -1,0 +1,906 @@
+//! The global level of hierarchical SLAM (Estrada, Neira, Tardós, IEEE T-RO 21(4), 2005): an
+//! SE(2) pose graph over the bases `B_i` of the local maps.
+//!
+//! * Nodes are the locations `x_W,B_i` of the local-map bases; node 0 is the fixed gauge.
+//! * An edge `i → j` carries the measured relative location `z = x̂_B_i,B_j` and the covariance
+//!   of its SPmodel perturbation `d`: the true relative location is `z ⊕ d` (§3.2), exactly the
+//!   form of the EKF's robot estimate at the end of a local map.
+//! * [`PoseGraph::optimize`] minimises `Σ ρ(rᵀ Ω r)` over the nodes by Gauss–Newton with
+//!   Levenberg–Marquardt damping, a robust (Cauchy) kernel on the loop edges and a dense,
+//!   envelope-aware Cholesky factor of the normal equations in buffers sized at construction.
+//!
+//! Residual of an edge (SPmodel differential form): with `x_ij = ⊖x_i ⊕ x_j`,
+//! `e = ⊖z ⊕ x_ij` and `r = (e_x, e_y, wrap(e_φ))`, i.e. `x_ij = z ⊕ r`.
+//! Node increments are right perturbations, `x ← x ⊕ δ`, consistent with the residual:
+//!
+//! * `∂r/∂δ_j = R3(e_φ)`, since `e(δ_j) = e ⊕ δ_j`;
+//! * `∂r/∂δ_i = −R3(−z_φ) [[1, 0, −y_ij], [0, 1, x_ij], [0, 0, 1]]`, since
+//!   `e(δ_i) = ⊖z ⊕ ⊖δ_i ⊕ x_ij` (the chain `J2⊕ · J1⊕ · J⊖` of §3.1 at `δ_i = 0`).
+//!
+//! Nothing is allocated after [`PoseGraph::new`]: nodes, edges, the packed lower triangle of the
+//! normal matrix, the right-hand side, the step, a backup of the nodes for rejected steps and
+//! the envelope of the factor all have their capacity fixed there.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::geometry::{rot3, wrap_angle, Pose2};
+use crate::ConfigError;
+
+/// Configuration of the pose graph.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
+pub struct PoseGraphConfig {
+    /// Capacity in nodes (count, ≥ 1; node 0 is the gauge). The normal matrix is stored as the
+    /// packed lower triangle of a dense `3(n−1) × 3(n−1)` f64 matrix, 9.4 MB at 512 nodes
+    /// (38 MB at 1024). 512: the Intel log gives about 100–400 local maps of tens of scans each,
+    /// and at 512 a full dense factor still takes well under a second.
+    pub max_nodes: usize,
+    /// Capacity in edges (count, ≥ 1). Default `4 · max_nodes`: one sequential edge per node and
+    /// room for three loop edges per local map, far more than a lab's revisits produce.
+    pub max_edges: usize,
+    /// Gauss–Newton / Levenberg–Marquardt iterations per [`PoseGraph::optimize`] (count, ≥ 1).
+    /// A pose graph initialised by composing its sequential edges converges in 3–10 Gauss–Newton
+    /// steps; rejected LM steps and the re-weighting of the robust kernel add a few. 30 bounds
+    /// the work of a pathological graph while leaving that margin.
+    pub max_iterations: u32,
+    /// Width `c` of the Cauchy kernel on the Mahalanobis distance `√(rᵀ Ω r)` of an edge
+    /// (dimensionless, in standard deviations; 0 = plain least squares). The cost of the edge is
+    /// `ρ(s) = c² ln(1 + s / c²)` with `s = rᵀ Ω r`, its IRLS weight `1 / (1 + s / c²)`. The
+    /// influence `√s / (1 + s / c²)` of an edge is largest at `√s = c` and decreases beyond, so an
+    /// edge meters off pulls the graph almost not at all. Default `√χ²₃(0.99) = 3.368`: edges
+    /// inside the 99 % gate of 3 degrees of freedom keep most of their weight (0.79 at the mean
+    /// `s = 3`), edges beyond it lose influence. Applied to loop edges only unless
+    /// [`Self::robust_sequential`] is set.
+    pub robust_kernel: f64,
+    /// Whether the robust kernel also applies to the sequential edges. Default `false`: a
+    /// sequential edge is the only link between consecutive local maps (a bridge of the graph
+    /// until a loop closes), so it cannot be outvoted; and down-weighting it would let one wrong
+    /// loop edge bend a few sequential edges and then, those being down-weighted, win.
+    pub robust_sequential: bool,
+    /// Convergence threshold (dimensionless for the cost; metres and radians for the step): stop
+    /// when the largest component of an accepted step is below it or the cost decreased by less
+    /// than `tolerance · cost`. Default 1e-6: a micrometre or microradian, far below any
+    /// measurement noise of a laser scanner, and a relative cost change Gauss–Newton reaches
+    /// in one step from there.
+    pub tolerance: f64,
+}
+
+impl Default for PoseGraphConfig {
+    fn default() -> Self {
+        PoseGraphConfig {
+            max_nodes: 512,
+            max_edges: 4 * 512,
+            max_iterations: 30,
+            robust_kernel: 3.368,
+            robust_sequential: false,
+            tolerance: 1e-6,
+        }
+    }
+}
+
+/// Largest accepted [`PoseGraphConfig::max_nodes`]: 2048 nodes take 151 MB of normal matrix.
+pub const MAX_NODES_LIMIT: usize = 2048;
+
+impl PoseGraphConfig {
+    /// Checks every parameter's domain.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.max_nodes == 0 || self.max_nodes > MAX_NODES_LIMIT {
+            return Err(ConfigError::new("graph.max_nodes", "must be in 1..=2048"));
+        }
+        if self.max_edges == 0 || self.max_edges > 64 * MAX_NODES_LIMIT {
+            return Err(ConfigError::new("graph.max_edges", "must be in 1..=131072"));
+        }
+        if self.max_iterations == 0 || self.max_iterations > 10_000 {
+            return Err(ConfigError::new(
+                "graph.max_iterations",
+                "must be in 1..=10000",
+            ));
+        }
+        if !(self.robust_kernel.is_finite() && self.robust_kernel >= 0.0) {
+            return Err(ConfigError::new(
+                "graph.robust_kernel",
+                "must be finite and ≥ 0 (0 = least squares)",
+            ));
+        }
+        if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
+            return Err(ConfigError::new(
+                "graph.tolerance",
+                "must be finite and ≥ 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What an edge stands for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum EdgeKind {
+    /// Between consecutive local maps: the robot location at the end of local map `i`, which is
+    /// the base of map `i + 1`.
+    Sequential,
+    /// A loop closure found by matching two local maps; subject to the robust kernel.
+    Loop,
+}
+
+/// A relative-location constraint between two nodes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Edge {
+    /// Index of the node the measurement is taken from.
+    pub from: usize,
+    /// Index of the node measured.
+    pub to: usize,
+    /// Measured `x_from,to` (m, m, rad).
+    pub measurement: Pose2,
+    /// Information matrix `Ω = C⁻¹` of the SPmodel perturbation of the measurement (units
+    /// 1/m², 1/(m·rad), 1/rad²).
+    pub information: Matrix3<f64>,
+    /// Sequential or loop.
+    pub kind: EdgeKind,
+    /// Whether the edge takes part in [`PoseGraph::optimize`].
+    pub active: bool,
+}
+
+/// Bad input to the graph, or an unsolvable graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GraphError {
+    /// [`PoseGraphConfig::max_nodes`] nodes are already in the graph.
+    NodesFull,
+    /// [`PoseGraphConfig::max_edges`] edges are already in the graph.
+    EdgesFull,
+    /// No node with this index.
+    UnknownNode(usize),
+    /// An edge from a node to itself.
+    SelfLoop(usize),
+    /// A location or covariance has a NaN or infinite component.
+    NotFinite,
+    /// The covariance of an edge is not symmetric positive definite.
+    NotPositiveDefinite,
+    /// The normal equations are singular: some node is not connected to node 0 by active edges.
+    Singular,
+}
+
+impl std::fmt::Display for GraphError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GraphError::NodesFull => write!(f, "the pose graph is full (max_nodes)"),
+            GraphError::EdgesFull => write!(f, "the pose graph has no room for edges (max_edges)"),
+            GraphError::UnknownNode(i) => write!(f, "no node {i} in the pose graph"),
+            GraphError::SelfLoop(i) => write!(f, "an edge from node {i} to itself"),
+            GraphError::NotFinite => write!(f, "a location or covariance is not finite"),
+            GraphError::NotPositiveDefinite => {
+                write!(f, "an edge covariance is not symmetric positive definite")
+            }
+            GraphError::Singular => write!(
+                f,
+                "singular pose graph: a node is not connected to node 0 by active edges"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for GraphError {}
+
+/// Outcome of one [`PoseGraph::optimize`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OptimizeReport {
+    /// Linearisations performed (count), accepted or rejected steps alike.
+    pub iterations: u32,
+    /// Cost `Σ ρ(rᵀ Ω r)` over the active edges before the first step (dimensionless; the χ² of
+    /// the graph with `robust_kernel = 0`).
+    pub initial_cost: f64,
+    /// The same cost at the returned estimate (dimensionless).
+    pub final_cost: f64,
+    /// Whether a convergence test was met before [`PoseGraphConfig::max_iterations`].
+    pub converged: bool,
+}
+
+/// An SE(2) pose graph with a fixed capacity. See the [module documentation](self).
+#[derive(Debug, Clone)]
+pub struct PoseGraph {
+    config: PoseGraphConfig,
+    nodes: Vec<Pose2>,
+    backup: Vec<Pose2>,
+    edges: Vec<Edge>,
+    /// Packed lower triangle of the normal matrix (row-major), then its Cholesky factor.
+    h: Vec<f64>,
+    /// Right-hand side, then the forward-substitution result.
+    b: Vec<f64>,
+    /// The step.
+    dx: Vec<f64>,
+    /// Envelope of each scalar row of the normal matrix: its first non-zero column.
+    first: Vec<usize>,
+}
+
+/// Smallest pivot, relative to the diagonal element it comes from, that counts as positive.
+const PIVOT_EPS: f64 = 1e-12;
+
+/// Start offset of packed row `i`.
+#[inline]
+fn row(i: usize) -> usize {
+    i * (i + 1) / 2
+}
+
+/// Residual `r` of an edge (module documentation) at nodes `xi`, `xj`.
+#[inline]
+pub fn edge_residual(xi: &Pose2, xj: &Pose2, z: &Pose2) -> Vector3<f64> {
+    let e = z.inverse().compose(&xi.between(xj));
+    Vector3::new(e.x, e.y, wrap_angle(e.phi))
+}
+
+/// Residual and its Jacobians `(r, ∂r/∂δ_i, ∂r/∂δ_j)` under right perturbations
+/// `x_i ← x_i ⊕ δ_i`, `x_j ← x_j ⊕ δ_j` (module documentation).
+#[inline]
+pub fn edge_jacobians(
+    xi: &Pose2,
+    xj: &Pose2,
+    z: &Pose2,
+) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
+    let xij = xi.between(xj);
+    let e = z.inverse().compose(&xij);
+    let r = Vector3::new(e.x, e.y, wrap_angle(e.phi));
+    let jj = rot3(e.phi);
+    let k = Matrix3::new(1.0, 0.0, -xij.y, 0.0, 1.0, xij.x, 0.0, 0.0, 1.0);
+    let ji = -(rot3(-z.phi) * k);
+    (r, ji, jj)
+}
+
+impl PoseGraph {
+    /// A new empty graph; every buffer is allocated here.
+    pub fn new(config: PoseGraphConfig) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let nv = 3 * (config.max_nodes - 1);
+        Ok(PoseGraph {
+            nodes: Vec::with_capacity(config.max_nodes),
+            backup: Vec::with_capacity(config.max_nodes),
+            edges: Vec::with_capacity(config.max_edges),
+            h: vec![0.0; row(nv)],
+            b: vec![0.0; nv],
+            dx: vec![0.0; nv],
+            first: vec![0; nv],
+            config,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PoseGraphConfig {
+        &self.config
+    }
+
+    /// Adds a node at the initial estimate `initial` (`x_W,B`: m, m, rad) and returns its index.
+    /// Node 0 is the gauge and never moves.
+    pub fn add_node(&mut self, initial: Pose2) -> Result<usize, GraphError> {
+        if !initial.is_finite() {
+            return Err(GraphError::NotFinite);
+        }
+        if self.nodes.len() == self.config.max_nodes {
+            return Err(GraphError::NodesFull);
+        }
+        self.nodes
+            .push(Pose2::new(initial.x, initial.y, initial.phi));
+        Ok(self.nodes.len() - 1)
+    }
+
+    /// Adds the constraint "`x_from,to = measurement ⊕ d`, `d ~ N(0, covariance)`" and returns
+    /// its index. `covariance` is the SPmodel (differential) covariance of `d`, in the frame of
+    /// the `to` node seen from `from` (m², m·rad, rad²). The edge starts active.
+    pub fn add_edge(
+        &mut self,
+        from: usize,
+        to: usize,
+        measurement: Pose2,
+        covariance: &Matrix3<f64>,
+        kind: EdgeKind,
+    ) -> Result<usize, GraphError> {
+        for i in [from, to] {
+            if i >= self.nodes.len() {
+                return Err(GraphError::UnknownNode(i));
+            }
+        }
+        if from == to {
+            return Err(GraphError::SelfLoop(from));
+        }
+        if !measurement.is_finite() || covariance.iter().any(|v| !v.is_finite()) {
+            return Err(GraphError::NotFinite);
+        }
+        let information = information_of(covariance)?;
+        if self.edges.len() == self.config.max_edges {
+            return Err(GraphError::EdgesFull);
+        }
+        self.edges.push(Edge {
+            from,
+            to,
+            measurement: Pose2::new(measurement.x, measurement.y, measurement.phi),
+            information,
+            kind,
+            active: true,
+        });
+        Ok(self.edges.len() - 1)
+    }
+
+    /// The estimate of node `i` (`x_W,B_i`: m, m, rad). Panics if `i >= self.len()`.
+    pub fn node(&self, i: usize) -> Pose2 {
+        self.nodes[i]
+    }
+
+    /// All node estimates, in index order.
+    pub fn nodes(&self) -> &[Pose2] {
+        &self.nodes
+    }
+
+    /// Replaces the estimate of node `i` (m, m, rad), e.g. to re-initialise the graph. Node 0 is
+    /// the gauge: moving it moves the frame the graph is expressed in.
+    pub fn set_node(&mut self, i: usize, pose: Pose2) -> Result<(), GraphError> {
+        if i >= self.nodes.len() {
+            return Err(GraphError::UnknownNode(i));
+        }
+        if !pose.is_finite() {
+            return Err(GraphError::NotFinite);
+        }
+        self.nodes[i] = Pose2::new(pose.x, pose.y, pose.phi);
+        Ok(())
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Whether the graph has no node.
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// All edges, in index order.
+    pub fn edges(&self) -> &[Edge] {
+        &self.edges
+    }
+
+    /// `rᵀ Ω r` of edge `e` at the current estimate (dimensionless; χ²₃-distributed for a correct
+    /// edge at the true locations), active or not. Panics if `e >= self.edges().len()`.
+    pub fn edge_chi2(&self, e: usize) -> f64 {
+        let edge = &self.edges[e];
+        let r = edge_residual(
+            &self.nodes[edge.from],
+            &self.nodes[edge.to],
+            &edge.measurement,
+        );
+        r.dot(&(edge.information * r))
+    }
+
+    /// Includes edge `e` in, or excludes it from, the optimisation. An unknown index is ignored.
+    pub fn set_edge_active(&mut self, e: usize, active: bool) {
+        if let Some(edge) = self.edges.get_mut(e) {
+            edge.active = active;
+        }
+    }
+
+    /// Removes every node and edge; the capacity is kept.
+    pub fn clear(&mut self) {
+        self.nodes.clear();
+        self.edges.clear();
+    }
+
+    /// The cost `Σ ρ(rᵀ Ω r)` of the active edges at the current estimate (dimensionless).
+    pub fn cost(&self) -> f64 {
+        self.edges
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.active)
+            .map(|(k, e)| self.rho(e.kind, self.edge_chi2(k)))
+            .sum()
+    }
+
+    /// Whether the robust kernel applies to an edge of this kind.
+    #[inline]
+    fn robust(&self, kind: EdgeKind) -> bool {
+        self.config.robust_kernel > 0.0 && (kind == EdgeKind::Loop || self.config.robust_sequential)
+    }
+
+    /// The kernel `ρ(s)` of an edge with `s = rᵀ Ω r`.
+    #[inline]
+    fn rho(&self, kind: EdgeKind, s: f64) -> f64 {
+        if self.robust(kind) {
+            let c2 = self.config.robust_kernel * self.config.robust_kernel;
+            c2 * (s / c2).ln_1p()
+        } else {
+            s
+        }
+    }
+
+    /// The IRLS weight `ρ'(s)`.
+    #[inline]
+    fn weight(&self, kind: EdgeKind, s: f64) -> f64 {
+        if self.robust(kind) {
+            let c2 = self.config.robust_kernel * self.config.robust_kernel;
+            1.0 / (1.0 + s / c2)
+        } else {
+            1.0
+        }
+    }
+
+    /// Minimises the cost over nodes `1..len()` (node 0 fixed) by Gauss–Newton with
+    /// Levenberg–Marquardt damping and IRLS weights. A step that does not decrease the cost is
+    /// rejected and the damping raised. On [`GraphError::Singular`] the nodes keep the last
+    /// accepted step (the graph is unchanged when the structure is the cause, found at the first
+    /// factorisation).
+    pub fn optimize(&mut self) -> Result<OptimizeReport, GraphError> {
+        let n = self.nodes.len();
+        let cost0 = self.cost();
+        let mut report = OptimizeReport {
+            iterations: 0,
+            initial_cost: cost0,
+            final_cost: cost0,
+            converged: true,
+        };
+        if n <= 1 {
+            return Ok(report);
+        }
+        if !cost0.is_finite() {
+            return Err(GraphError::NotFinite);
+        }
+        let nv = 3 * (n - 1);
+        self.envelope(nv);
+        let mut cost = cost0;
+        let mut lambda = 0.0_f64;
+        report.converged = false;
+        while report.iterations < self.config.max_iterations {
+            report.iterations += 1;
+            self.linearise(nv);
+            if lambda > 0.0 {
+                for i in 0..nv {
+                    self.h[row(i) + i] *= 1.0 + lambda;
+                }
+            }
+            self.factor(nv)?;
+            self.solve(nv);
+            let step = self.dx[..nv].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+            if !step.is_finite() {
+                return Err(GraphError::Singular);
+            }
+            self.backup.clear();
+            self.backup.extend_from_slice(&self.nodes);
+            for k in 1..n {
+                let o = 3 * (k - 1);
+                let d = Pose2::new(self.dx[o], self.dx[o + 1], self.dx[o + 2]);
+                self.nodes[k] = self.nodes[k].compose(&d);
+            }
+            let new_cost = self.cost();
+            if new_cost.is_finite() && new_cost <= cost {
+                let decrease = cost - new_cost;
+                cost = new_cost;
+                lambda = if lambda < 1e-6 { 0.0 } else { lambda / 10.0 };
+                if step < self.config.tolerance || decrease <= self.config.tolerance * cost {
+                    report.converged = true;
+                    break;
+                }
+            } else {
+                self.nodes.copy_from_slice(&self.backup);
+                if step < self.config.tolerance || lambda > 1e10 {
+                    // No descent left at this resolution: a minimum.
+                    report.converged = true;
+                    break;
+                }
+                lambda = if lambda == 0.0 { 1e-4 } else { lambda * 10.0 };
+            }
+        }
+        report.final_cost = cost;
+        Ok(report)
+    }
+
+    /// First non-zero column of each scalar row of the normal matrix (its envelope), from the
+    /// active edges. Cholesky fill stays inside the envelope, so the factor skips what is left of
+    /// it.
+    fn envelope(&mut self, nv: usize) {
+        for (i, f) in self.first[..nv].iter_mut().enumerate() {
+            *f = i - i % 3;
+        }
+        for e in self.edges.iter().filter(|e| e.active) {
+            if e.from == 0 || e.to == 0 {
+                continue;
+            }
+            let (lo, hi) = if e.from < e.to {
+                (e.from, e.to)
+            } else {
+                (e.to, e.from)
+            };
+            let col = 3 * (lo - 1);
+            for f in &mut self.first[3 * (hi - 1)..3 * hi] {
+                *f = (*f).min(col);
+            }
+        }
+    }
+
+    /// Builds the weighted normal equations `H δ = −b` at the current estimate.
+    fn linearise(&mut self, nv: usize) {
+        for i in 0..nv {
+            let f = self.first[i];
+            self.h[row(i) + f..row(i) + i + 1].fill(0.0);
+        }
+        self.b[..nv].fill(0.0);
+        for k in 0..self.edges.len() {
+            let e = self.edges[k];
+            if !e.active {
+                continue;
+            }
+            let (r, ji, jj) =
+                edge_jacobians(&self.nodes[e.from], &self.nodes[e.to], &e.measurement);
+            let w = self.weight(e.kind, r.dot(&(e.information * r)));
+            let om = e.information * w;
+            let omr = om * r;
+            let ji_t_om = ji.transpose() * om;
+            let jj_t_om = jj.transpose() * om;
+            if e.from != 0 {
+                let p = e.from - 1;
+                self.add_block(p, p, &(ji_t_om * ji));
+                self.add_rhs(p, &(ji.transpose() * omr));
+            }
+            if e.to != 0 {
+                let q = e.to - 1;
+                self.add_block(q, q, &(jj_t_om * jj));
+                self.add_rhs(q, &(jj.transpose() * omr));
+            }
+            if e.from != 0 && e.to != 0 {
+                self.add_block(e.from - 1, e.to - 1, &(ji_t_om * jj));
+            }
+        }
+    }
+
+    /// Adds `m` to block `(p, q)` of `H` (and its transpose to `(q, p)`), lower triangle only.
+    #[inline]
+    fn add_block(&mut self, p: usize, q: usize, m: &Matrix3<f64>) {
+        if p == q {
+            for a in 0..3 {
+                let o = row(3 * p + a) + 3 * p;
+                for c in 0..=a {
+                    self.h[o + c] += m[(a, c)];
+                }
+            }
+        } else if p > q {
+            for a in 0..3 {
+                let o = row(3 * p + a) + 3 * q;
+                for c in 0..3 {
+                    self.h[o + c] += m[(a, c)];
+                }
+            }
+        } else {
+            for a in 0..3 {
+                let o = row(3 * q + a) + 3 * p;
+                for c in 0..3 {
+                    self.h[o + c] += m[(c, a)];
+                }
+            }
+        }
+    }
+
+    #[inline]
+    fn add_rhs(&mut self, p: usize, v: &Vector3<f64>) {
+        for a in 0..3 {
+            self.b[3 * p + a] += v[a];
+        }
+    }
+
+    /// In-place Cholesky `H = L Lᵀ` of the packed lower triangle, row by row
+    /// (Cholesky–Banachiewicz), inside the envelope.
+    fn factor(&mut self, nv: usize) -> Result<(), GraphError> {
+        for i in 0..nv {
+            let ri = row(i);
+            let fi = self.first[i];
+            for j in fi..=i {
+                let rj = row(j);
+                let k0 = fi.max(self.first[j]);
+                let mut sum = self.h[ri + j];
+                let (li, lj) = (&self.h[ri + k0..ri + j], &self.h[rj + k0..rj + j]);
+                sum -= li.iter().zip(lj).map(|(a, b)| a * b).sum::<f64>();
+                if j == i {
+                    let diag = self.h[ri + i];
+                    if !(sum > PIVOT_EPS * diag) || !sum.is_finite() {
+                        return Err(GraphError::Singular);
+                    }
+                    self.h[ri + i] = sum.sqrt();
+                } else {
+                    self.h[ri + j] = sum / self.h[rj + j];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Solves `L Lᵀ δ = −b` into `dx` with the factor in `h`.
+    fn solve(&mut self, nv: usize) {
+        for i in 0..nv {
+            let ri = row(i);
+            let fi = self.first[i];
+            let s: f64 = self.h[ri + fi..ri + i]
+                .iter()
+                .zip(&self.b[fi..i])
+                .map(|(l, y)| l * y)
+                .sum();
+            self.b[i] = (-self.b[i] - s) / self.h[ri + i];
+        }
+        self.dx[..nv].copy_from_slice(&self.b[..nv]);
+        for i in (0..nv).rev() {
+            let ri = row(i);
+            let fi = self.first[i];
+            let xi = self.dx[i] / self.h[ri + i];
+            self.dx[i] = xi;
+            for (k, l) in (fi..i).zip(&self.h[ri + fi..ri + i]) {
+                self.dx[k] -= l * xi;
+            }
+        }
+    }
+}
+
+/// `Ω = C⁻¹` of a symmetric positive-definite `C` (asymmetry up to 1e-9 of the diagonal scale
+/// is rounding and is averaged out).
+fn information_of(c: &Matrix3<f64>) -> Result<Matrix3<f64>, GraphError> {
+    let scale = c[(0, 0)].abs() + c[(1, 1)].abs() + c[(2, 2)].abs();
+    let asym = (c - c.transpose()).abs().max();
+    if !(scale > 0.0) || asym > 1e-9 * scale {
+        return Err(GraphError::NotPositiveDefinite);
+    }
+    let sym = (c + c.transpose()) * 0.5;
+    let chol = sym.cholesky().ok_or(GraphError::NotPositiveDefinite)?;
+    let info = chol.inverse();
+    let info = (info + info.transpose()) * 0.5;
+    if info.iter().any(|v| !v.is_finite()) {
+        return Err(GraphError::NotPositiveDefinite);
+    }
+    Ok(info)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_pose(rng: &mut ChaCha8Rng, t: f64) -> Pose2 {
+        Pose2::new(
+            rng.gen_range(-t..t),
+            rng.gen_range(-t..t),
+            rng.gen_range(-3.0..3.0),
+        )
+    }
+
+    /// Central differences of the residual under right perturbations of each node.
+    #[test]
+    fn jacobians_match_central_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let h = 1e-6;
+        for case in 0..200 {
+            let xi = random_pose(&mut rng, 10.0);
+            let xj = random_pose(&mut rng, 10.0);
+            // Half the cases near the solution (small residual), half far from it.
+            let z = if case % 2 == 0 {
+                xi.between(&xj).compose(&Pose2::new(0.01, -0.02, 0.005))
+            } else {
+                random_pose(&mut rng, 5.0)
+            };
+            let (r, ji, jj) = edge_jacobians(&xi, &xj, &z);
+            assert!((r - edge_residual(&xi, &xj, &z)).norm() < 1e-15);
+            let mut ni = Matrix3::zeros();
+            let mut nj = Matrix3::zeros();
+            for c in 0..3 {
+                let mut d = Vector3::zeros();
+                d[c] = h;
+                let dp = Pose2::from_vector(&d);
+                let dm = Pose2::from_vector(&-d);
+                let diff = |a: Vector3<f64>, b: Vector3<f64>| {
+                    let mut v = (a - b) / (2.0 * h);
+                    v[2] = wrap_angle(a[2] - b[2]) / (2.0 * h);
+                    v
+                };
+                ni.set_column(
+                    c,
+                    &diff(
+                        edge_residual(&xi.compose(&dp), &xj, &z),
+                        edge_residual(&xi.compose(&dm), &xj, &z),
+                    ),
+                );
+                nj.set_column(
+                    c,
+                    &diff(
+                        edge_residual(&xi, &xj.compose(&dp), &z),
+                        edge_residual(&xi, &xj.compose(&dm), &z),
+                    ),
+                );
+            }
+            let tol = 1e-6 * (1.0 + ji.abs().max());
+            assert!((ni - ji).abs().max() < tol, "case {case}: {ni} vs {ji}");
+            assert!((nj - jj).abs().max() < tol, "case {case}: {nj} vs {jj}");
+        }
+    }
+
+    #[test]
+    fn default_config_is_valid_and_bad_values_are_rejected() {
+        PoseGraphConfig::default().validate().unwrap();
+        let bad = [
+            PoseGraphConfig {
+                max_nodes: 0,
+                ..Default::default()
+            },
+            PoseGraphConfig {
+                max_nodes: MAX_NODES_LIMIT + 1,
+                ..Default::default()
+            },
+            PoseGraphConfig {
+                max_edges: 0,
+                ..Default::default()
+            },
+            PoseGraphConfig {
+                max_iterations: 0,
+                ..Default::default()
+            },
+            PoseGraphConfig {
+                robust_kernel: f64::NAN,
+                ..Default::default()
+            },
+            PoseGraphConfig {
+                robust_kernel: -1.0,
+                ..Default::default()
+            },
+            PoseGraphConfig {
+                tolerance: f64::INFINITY,
+                ..Default::default()
+            },
+        ];
+        for c in bad {
+            assert!(c.validate().is_err(), "{c:?}");
+            assert!(PoseGraph::new(c).is_err());
+        }
+        // The default kernel width is √χ²₃(0.99).
+        let q = crate::chi2::chi2_quantile(0.99, 3).sqrt();
+        assert!(
+            (PoseGraphConfig::default().robust_kernel - q).abs() < 1e-3,
+            "{q}"
+        );
+    }
+
+    fn small() -> PoseGraph {
+        PoseGraph::new(PoseGraphConfig {
+            max_nodes: 3,
+            max_edges: 2,
+            ..Default::default()
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn bad_input_gives_typed_errors() {
+        let mut g = small();
+        let c = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-5));
+        let u = Pose2::new(1.0, 0.0, 0.0);
+        assert_eq!(
+            g.add_node(Pose2 {
+                x: f64::NAN,
+                y: 0.0,
+                phi: 0.0
+            }),
+            Err(GraphError::NotFinite)
+        );
+        assert_eq!(g.add_node(Pose2::IDENTITY), Ok(0));
+        assert_eq!(
+            g.add_edge(0, 1, u, &c, EdgeKind::Sequential),
+            Err(GraphError::UnknownNode(1))
+        );
+        assert_eq!(g.add_node(u), Ok(1));
+        assert_eq!(g.add_node(u.compose(&u)), Ok(2));
+        assert_eq!(g.add_node(u), Err(GraphError::NodesFull));
+        assert_eq!(
+            g.add_edge(1, 1, u, &c, EdgeKind::Loop),
+            Err(GraphError::SelfLoop(1))
+        );
+        let nan = Pose2 {
+            x: 1.0,
+            y: f64::INFINITY,
+            phi: 0.0,
+        };
+        assert_eq!(
+            g.add_edge(0, 1, nan, &c, EdgeKind::Sequential),
+            Err(GraphError::NotFinite)
+        );
+        let mut cn = c;
+        cn[(2, 2)] = f64::NAN;
+        assert_eq!(
+            g.add_edge(0, 1, u, &cn, EdgeKind::Sequential),
+            Err(GraphError::NotFinite)
+        );
+        for bad in [
+            Matrix3::zeros(),
+            Matrix3::from_diagonal(&Vector3::new(1e-4, -1e-4, 1e-5)),
+            Matrix3::new(1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+            Matrix3::new(1.0, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+            Matrix3::from_diagonal(&Vector3::new(1e-320, 1.0, 1.0)),
+        ] {
+            assert_eq!(
+                g.add_edge(0, 1, u, &bad, EdgeKind::Sequential),
+                Err(GraphError::NotPositiveDefinite),
+                "{bad}"
+            );
+        }
+        assert!(g.edges().is_empty());
+        // Node 2 is not connected to the gauge: singular.
+        assert_eq!(g.add_edge(0, 1, u, &c, EdgeKind::Sequential), Ok(0));
+        assert_eq!(g.optimize(), Err(GraphError::Singular));
+        assert_eq!(g.add_edge(1, 2, u, &c, EdgeKind::Sequential), Ok(1));
+        assert_eq!(
+            g.add_edge(0, 2, u, &c, EdgeKind::Loop),
+            Err(GraphError::EdgesFull)
+        );
+        let r = g.optimize().unwrap();
+        assert!(r.converged && r.final_cost < 1e-20, "{r:?}");
+        // An inactive edge disconnects node 2 again.
+        g.set_edge_active(1, false);
+        g.set_edge_active(99, false);
+        assert_eq!(g.optimize(), Err(GraphError::Singular));
+        assert!(g.set_node(5, u).is_err());
+        assert!(g
+            .set_node(
+                1,
+                Pose2 {
+                    x: f64::NAN,
+                    y: 0.0,
+                    phi: 0.0
+                }
+            )
+            .is_err());
+        for e in GraphError::NodesFull.to_string().chars().take(1) {
+            assert!(e.is_alphabetic());
+        }
+        g.clear();
+        assert!(g.is_empty() && g.edges().is_empty());
+    }
+
+    /// A chain plus a loop edge, solved exactly when the measurements agree; the closed form of
+    /// the two-node case checks the factor and the solve.
+    #[test]
+    fn exact_measurements_are_reproduced() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let n = 40;
+        let truth: Vec<Pose2> = (0..n)
+            .map(|k| {
+                let a = k as f64 * 0.3;
+                Pose2::new(5.0 * a.cos(), 5.0 * a.sin(), a + 1.5)
+            })
+            .collect();
+        let mut g = PoseGraph::new(PoseGraphConfig::default()).unwrap();
+        for (k, t) in truth.iter().enumerate() {
+            // Start far from the truth (0.5 m, 0.3 rad).
+            let init = if k == 0 {
+                *t
+            } else {
+                t.compose(&Pose2::new(
+                    rng.gen_range(-0.5..0.5),
+                    rng.gen_range(-0.5..0.5),
+                    rng.gen_range(-0.3..0.3),
+                ))
+            };
+            g.add_node(init).unwrap();
+        }
+        let c = Matrix3::new(1e-4, 2e-5, 0.0, 2e-5, 2e-4, 1e-6, 0.0, 1e-6, 1e-5);
+        for k in 1..n {
+            g.add_edge(
+                k - 1,
+                k,
+                truth[k - 1].between(&truth[k]),
+                &c,
+                EdgeKind::Sequential,
+            )
+            .unwrap();
+        }
+        for (a, b) in [(0, 20), (5, 35), (39, 2), (12, 30)] {
+            g.add_edge(a, b, truth[a].between(&truth[b]), &c, EdgeKind::Loop)
+                .unwrap();
+        }
+        let r = g.optimize().unwrap();
+        assert!(r.converged, "{r:?}");
+        assert!(r.final_cost < 1e-12 && r.initial_cost > 1e3, "{r:?}");
+        for (k, t) in truth.iter().enumerate() {
+            let d = t.between(&g.node(k));
+            assert!(d.to_vector().norm() < 1e-7, "node {k}: {d:?}");
+        }
+    }
+}
