@@ -9,14 +9,18 @@ static GLOBAL: fsg_tests::CountingAllocator = fsg_tests::CountingAllocator;
 
 use fsg_tests::allocations;
 
-fn check(config: PipelineConfig, lidar_only: bool) {
-    let scenario = Scenario::preset("corridor-people").unwrap();
+fn check(config: PipelineConfig, lidar_only: bool) -> Pipeline {
+    check_on("corridor-people", 400, config, lidar_only)
+}
+
+fn check_on(name: &str, scans: usize, config: PipelineConfig, lidar_only: bool) -> Pipeline {
+    let scenario = Scenario::preset(name).unwrap();
     let config = scenario.configure(config);
     let mut sim = Simulator::new(scenario, 7);
     // Frames are generated up front: only the pipeline is measured.
     let mut frames = Vec::new();
     let mut f = Frame::default();
-    while frames.len() < 400 && sim.next_frame(&mut f) {
+    while frames.len() < scans && sim.next_frame(&mut f) {
         frames.push(f.clone());
     }
     let mut pipeline = Pipeline::new(config).unwrap();
@@ -30,8 +34,12 @@ fn check(config: PipelineConfig, lidar_only: bool) {
     let _ = pipeline.finish();
     let allocs = allocations() - before;
     assert!(steps >= 30, "the run went through EKF steps ({steps})");
-    assert!(pipeline.ekf().map().len() > 5, "and built a map");
+    let closed = pipeline
+        .hierarchy()
+        .map_or(0, |h| (0..h.maps()).map(|i| h.map_segments(i).len()).sum());
+    assert!(pipeline.ekf().map().len() + closed > 5, "and built a map");
     assert_eq!(allocs, 0, "{allocs} allocations in the per-scan path");
+    pipeline
 }
 
 #[test]
@@ -39,9 +47,31 @@ fn the_paper_pipeline_allocates_nothing_per_scan() {
     check(PipelineConfig::paper(), false);
 }
 
+/// Local maps, loop matching and the graph optimisation included: the whole of `office-loops`,
+/// whose figure-eight revisits close loops.
+#[test]
+fn the_hierarchical_pipeline_allocates_nothing_per_scan() {
+    let p = check_on(
+        "office-loops",
+        usize::MAX,
+        PipelineConfig::hierarchical(),
+        false,
+    );
+    let h = p.hierarchy().unwrap();
+    let loops = h
+        .graph()
+        .edges()
+        .iter()
+        .filter(|e| e.kind == fsg_core::graph::EdgeKind::Loop)
+        .count();
+    assert!(h.maps() > 20, "local maps were closed ({})", h.maps());
+    assert!(loops > 0, "and loops matched");
+}
+
 #[test]
 fn the_lidar_only_pipeline_allocates_nothing_per_scan() {
     check(PipelineConfig::paper(), true);
+    check(PipelineConfig::hierarchical(), true);
 }
 
 #[test]

@@ -3,8 +3,10 @@
 //! (`fsg_io::relations`), as `fsg-cli replay` runs it: LMS in the cm mode, features every
 //! 10th scan, the grid scaled to the log's scan rate, the laser offset as mount.
 //!
-//! Heavy (the whole log, about 15–40 s in release): the target test is ignored while it fails,
-//! with the measured figure in its reason. Both skip cleanly without the shared data.
+//! The system is the hierarchical one (`PipelineConfig::hierarchical`, fsg-cli's default): local
+//! EKF maps under a pose graph with loop closing; each scan's final pose is its local pose on its
+//! map's base as the graph has it at the end. The whole log takes about 12 s in release.
+//! Skips cleanly without the shared data.
 
 use fsg_core::pipeline::{FeatureSchedule, PipelineConfig};
 use fsg_core::sensor::RangeMode;
@@ -24,7 +26,7 @@ fn run_intel() -> Option<(RelationsReport, usize)> {
             _ => None,
         })
         .collect();
-    let mut config = PipelineConfig::paper();
+    let mut config = PipelineConfig::hierarchical();
     config.sensor.range_mode = RangeMode::Cm80;
     config.schedule = FeatureSchedule::EveryScans(10);
     config.mount = scans[0].laser_offset;
@@ -37,33 +39,32 @@ fn run_intel() -> Option<(RelationsReport, usize)> {
     dt.sort_by(f64::total_cmp);
     config.grid = config.grid.scaled_to_rate(1.0 / dt[dt.len() / 2]);
     let mut p = Pipeline::new(config).unwrap();
-    let mut traj = Vec::with_capacity(scans.len());
+    let mut estimates = Vec::with_capacity(scans.len());
     let mut fed = f64::NEG_INFINITY;
     for s in &scans {
         // Stamps that go back are fed as the last one (fsg-cli's rule); poses keep their own.
         fed = fed.max(s.stamp);
         if let Ok(out) = p.step_ranges(&s.ranges, s.angle_min, s.angle_increment, fed, s.odom) {
-            for e in out.finished() {
-                traj.push(StampedPose::new(scans[e.index as usize].stamp, e.pose));
-            }
+            estimates.extend(out.finished().copied());
         }
     }
-    if let Some(e) = p.finish() {
-        traj.push(StampedPose::new(scans[e.index as usize].stamp, e.pose));
-    }
+    estimates.extend(p.finish());
+    let traj: Vec<StampedPose> = estimates
+        .iter()
+        .map(|e| StampedPose::new(scans[e.index as usize].stamp, p.smoothed_pose(e)))
+        .collect();
     let relations = read_relations(&rel).unwrap();
     let report = evaluate(&relations, &traj, &RelationsConfig::default()).unwrap();
-    Some((report, p.ekf().map().len()))
+    Some((report, p.hierarchy().map_or(1, |h| h.maps())))
 }
 
+/// The first target of issue #5: better than the RBPF figure on all relations. Measured
+/// 0.037 ± 0.051 m, 0.63 ± 0.98° (one EKF map: 1.53 m; graph mapping 0.031 ± 0.026 m).
 #[test]
-#[ignore = "heavy, and not met: measured 1.245 ± 1.780 m, 5.10 ± 7.38° over 2984 relations \
-            with the defaults (0.637 m with observation_model_error_m = 0.02; the alternative \
-            odometry alone about 0.31 m; RBPF about 0.070 m; graph mapping 0.031 m)"]
 fn intel_full_slam_beats_rbpf() {
     let Some((r, map)) = run_intel() else { return };
     eprintln!(
-        "Intel: {:.3} ± {:.3} m, {:.2} ± {:.2}° over {} relations; {map} map segments",
+        "Intel: {:.3} ± {:.3} m, {:.2} ± {:.2}° over {} relations; {map} local maps",
         r.translation_m.mean,
         r.translation_m.std,
         r.rotation_deg.mean,
@@ -72,4 +73,5 @@ fn intel_full_slam_beats_rbpf() {
     );
     assert!(r.unmatched.is_empty(), "every relation finds its scans");
     assert!(r.translation_m.mean < 0.070, "{}", r.translation_m.mean);
+    assert!(r.rotation_deg.mean < 1.3, "{}", r.rotation_deg.mean);
 }

@@ -6,7 +6,10 @@ use fsg_core::PipelineConfig;
 /// Which system runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ModeArg {
-    /// The paper's system: FSG-supported extraction and WLSM odometry.
+    /// The paper's system in local maps under a pose graph with loop closing (hierarchical
+    /// SLAM): the default, for whole buildings.
+    Hierarchical,
+    /// The paper's system with one EKF map: FSG-supported extraction and WLSM odometry.
     Paper,
     /// The baseline: split-and-merge on raw scans and wheel odometry.
     Baseline,
@@ -44,13 +47,14 @@ impl RangeModeArg {
 /// The pipeline configuration of a system.
 pub fn base_config(mode: ModeArg) -> PipelineConfig {
     match mode {
+        ModeArg::Hierarchical => PipelineConfig::hierarchical(),
         ModeArg::Paper => PipelineConfig::paper(),
         ModeArg::Baseline => PipelineConfig::baseline(),
     }
 }
 
 /// The base configuration of a run: the file's with `--config` (then `--mode` must not be
-/// given: the file says the mode), else the system `--mode` names (default the paper's).
+/// given: the file says the mode), else the system `--mode` names (default hierarchical).
 pub fn base_from(
     config: Option<&std::path::Path>,
     mode: Option<ModeArg>,
@@ -61,7 +65,7 @@ pub fn base_from(
                 .into(),
         ),
         (Some(path), None) => crate::config::load(path),
-        (None, m) => Ok(base_config(m.unwrap_or(ModeArg::Paper))),
+        (None, m) => Ok(base_config(m.unwrap_or(ModeArg::Hierarchical))),
     }
 }
 

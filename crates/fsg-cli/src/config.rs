@@ -17,7 +17,7 @@ use std::path::Path;
 use fsg_core::PipelineConfig;
 
 /// The fsg-core sources that define the configuration structs and enums.
-const SOURCES: [&str; 12] = [
+const SOURCES: [&str; 15] = [
     include_str!("../../fsg-core/src/pipeline.rs"),
     include_str!("../../fsg-core/src/sensor.rs"),
     include_str!("../../fsg-core/src/geometry.rs"),
@@ -30,6 +30,9 @@ const SOURCES: [&str; 12] = [
     include_str!("../../fsg-core/src/wlsm.rs"),
     include_str!("../../fsg-core/src/altodom.rs"),
     include_str!("../../fsg-core/src/ekf/mod.rs"),
+    include_str!("../../fsg-core/src/hierarchy.rs"),
+    include_str!("../../fsg-core/src/graph.rs"),
+    include_str!("../../fsg-core/src/loopclose/mod.rs"),
 ];
 
 /// A documented item (field or variant) of a struct or enum.

@@ -44,13 +44,13 @@ enum Command {
         /// Seed of the simulator.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Which system (default paper; not with --config).
+        /// Which system (default hierarchical; not with --config).
         #[arg(long, value_enum)]
         mode: Option<ModeArg>,
         /// Pipeline configuration file (TOML; `fsg-cli config` prints the defaults).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// Ignore the wheel odometry (lidar-only; paper mode only).
+        /// Ignore the wheel odometry (lidar-only; not with the baseline).
         #[arg(long)]
         lidar_only: bool,
         /// Results folder.
@@ -59,8 +59,11 @@ enum Command {
     },
     /// Prints the default pipeline configuration as commented TOML (for --config).
     Config {
-        /// The baseline's defaults instead of the paper's.
-        #[arg(long)]
+        /// Whose defaults (default hierarchical, the default system of every command).
+        #[arg(long, value_enum)]
+        mode: Option<ModeArg>,
+        /// The baseline's defaults (the same as `--mode baseline`).
+        #[arg(long, conflicts_with = "mode")]
         baseline: bool,
     },
     /// Lists the simulator scenarios.
@@ -148,12 +151,12 @@ fn main() -> ExitCode {
             out,
         } => args::base_from(config.as_deref(), mode)
             .and_then(|base| demo::demo(&scenario, seed, base, lidar_only, &out)),
-        Command::Config { baseline } => {
-            let c = if baseline {
-                fsg_core::PipelineConfig::baseline()
+        Command::Config { mode, baseline } => {
+            let c = args::base_config(if baseline {
+                ModeArg::Baseline
             } else {
-                fsg_core::PipelineConfig::paper()
-            };
+                mode.unwrap_or(ModeArg::Hierarchical)
+            });
             config::to_toml(&c, &config::defaults_header()).map(|t| println!("{t}"))
         }
         Command::Scenarios => {

@@ -15,14 +15,14 @@ pub struct ReplayArgs {
     /// Results folder.
     #[arg(long, default_value = "out/replay")]
     pub out: PathBuf,
-    /// Which system (default paper; not with --config, whose file says it).
+    /// Which system (default hierarchical; not with --config, whose file says it).
     #[arg(long, value_enum)]
     pub mode: Option<ModeArg>,
     /// Pipeline configuration file (TOML; `fsg-cli config` prints the defaults). The flags
     /// below that are given override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Ignore the log's odometry (lidar-only; paper mode only).
+    /// Ignore the log's odometry (lidar-only; not with the baseline).
     #[arg(long)]
     pub lidar_only: bool,
     /// Range mode of the scanner that recorded the log: the error codes it marks as

@@ -331,7 +331,27 @@ impl Runner {
         }
         self.snapshot(true);
         let map = self.pipeline.ekf().map();
-        self.result.map = (0..map.len()).map(|j| map.feature_segment(j)).collect();
+        let current: Vec<Segment> = (0..map.len()).map(|j| map.feature_segment(j)).collect();
+        match self.pipeline.hierarchy() {
+            // Local maps: every estimate and every map's features on their map's final base.
+            Some(h) => {
+                for e in &mut self.result.estimates {
+                    e.pose = self.pipeline.smoothed_pose(e);
+                }
+                self.result.map = (0..h.maps())
+                    .flat_map(|i| {
+                        let base = h.base(i);
+                        let segs = if i == h.current() {
+                            &current[..]
+                        } else {
+                            h.map_segments(i)
+                        };
+                        segs.iter().map(move |s| s.transformed(&base))
+                    })
+                    .collect();
+            }
+            None => self.result.map = current,
+        }
         self.result
     }
 }

@@ -29,7 +29,8 @@ use nalgebra::{Matrix3, Vector2};
 use crate::chi2::chi2_quantile;
 use crate::geometry::Pose2;
 use crate::graph::{EdgeKind, GraphError, OptimizeReport, PoseGraph, PoseGraphConfig};
-use crate::loopclose::{LoopError, LoopMatcher, LoopMatcherConfig};
+use crate::loopclose::{LoopMatcher, LoopMatcherConfig};
+use crate::segment::Segment;
 use crate::ConfigError;
 
 /// Configuration of the hierarchy: local maps and the global level.
@@ -210,6 +211,10 @@ pub struct Hierarchy {
     starts: Vec<usize>,
     /// Centroid of each closed map's cloud, in its base frame (m).
     centroids: Vec<Vector2<f64>>,
+    /// The features of every closed map, in its base frame, one map after the other.
+    segments: Vec<Segment>,
+    /// Start of each closed map's features in `segments`, and the end of the last.
+    segment_starts: Vec<usize>,
     /// True when the global level is full: the current map then just goes on.
     full: bool,
     gate_chi2: f64,
@@ -224,13 +229,17 @@ impl Hierarchy {
         graph
             .add_node(Pose2::IDENTITY)
             .map_err(|_| ConfigError::new("hierarchy.graph.max_nodes", "must be ≥ 1"))?;
-        let mut starts = Vec::with_capacity(n);
+        let mut starts = Vec::with_capacity(n + 1);
         starts.push(0);
+        let mut segment_starts = Vec::with_capacity(n + 1);
+        segment_starts.push(0);
         Ok(Hierarchy {
             matcher: LoopMatcher::new(config.matcher.clone())?,
             points: Vec::with_capacity(n * config.cloud_points),
             starts,
             centroids: Vec::with_capacity(n),
+            segments: Vec::with_capacity(n * config.local_map_features),
+            segment_starts,
             full: false,
             gate_chi2: chi2_quantile(config.loop_gate_probability, 3),
             graph,
@@ -274,6 +283,15 @@ impl Hierarchy {
         &self.points[self.starts[i]..end]
     }
 
+    /// The features of closed local map `i` in its base frame (empty for the current map, whose
+    /// features are the EKF's).
+    pub fn map_segments(&self, i: usize) -> &[Segment] {
+        match (self.segment_starts.get(i), self.segment_starts.get(i + 1)) {
+            (Some(&a), Some(&b)) => &self.segments[a..b],
+            _ => &[],
+        }
+    }
+
     /// True when the global level has no room for another map (the current one goes on).
     pub fn is_full(&self) -> bool {
         self.full
@@ -309,13 +327,15 @@ impl Hierarchy {
 
     /// Closes the current local map: `end` is the robot's estimate in it and `covariance` its
     /// differential covariance (the EKF's `x̂_{B_i R}`, `P_RR`), which become the base of the next
-    /// map and the sequential edge to it. Then the closed map is matched against older maps near
+    /// map and the sequential edge to it; `features` are the closed map's (kept for the global
+    /// map, at most [`HierarchyConfig::local_map_features`] of them). Then the closed map is matched against older maps near
     /// it, and the graph optimised when loop edges were added. Returns `Ok(None)` without
     /// closing when the global level is full.
     pub fn close(
         &mut self,
         end: &Pose2,
         covariance: &Matrix3<f64>,
+        features: impl Iterator<Item = Segment>,
     ) -> Result<Option<CloseReport>, HierarchyError> {
         if self.full {
             return Ok(None);
@@ -344,6 +364,10 @@ impl Hierarchy {
         let centroid = centroid(self.cloud(closed));
         self.centroids.push(centroid);
         self.starts.push(self.points.len());
+        let room = self.segments.capacity() - self.segments.len();
+        self.segments
+            .extend(features.take(room.min(self.config.local_map_features)));
+        self.segment_starts.push(self.segments.len());
         let mut report = CloseReport {
             map: next,
             ..CloseReport::default()
@@ -392,8 +416,7 @@ impl Hierarchy {
                         .match_points(&self.points[start_i..end_i], &guess)
                 }) {
                 Ok(m) => m,
-                // Too few points or a degenerate cloud: no closure with this map.
-                Err(LoopError::TooFewPoints) => continue,
+                // Too few points in the field or a degenerate match: no closure with this map.
                 Err(_) => continue,
             };
             report.best_score = report.best_score.max(m.score);

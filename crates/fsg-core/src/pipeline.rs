@@ -167,6 +167,31 @@ impl PipelineConfig {
         }
     }
 
+    /// The paper's system in local maps under a global level (hierarchical SLAM,
+    /// [`crate::hierarchy`]): for logs of whole buildings, where one EKF map becomes
+    /// inconsistent. On the Intel log the relations error falls from 1.53 m (one map) to
+    /// 0.034 m (`docs/ekf.md`).
+    ///
+    /// The prediction-fault test is off ([`EkfConfig::fault_sigma_m`] = 0): it was made for one
+    /// map that must not freeze a WLSM jump into duplicated walls; in a 2 m local map the jump is
+    /// left behind with the map, while the test's widened prior finds wrong pairings among the few
+    /// features of a young map (Intel, relations under 10 s: 0.035 m with it, 0.020 m without;
+    /// the simulator scenarios stay within 1 cm either way).
+    pub fn hierarchical() -> Self {
+        PipelineConfig {
+            ekf: EkfConfig {
+                fault_sigma_m: 0.0,
+                fault_sigma_rad: 0.0,
+                ..EkfConfig::default()
+            },
+            hierarchy: HierarchyConfig {
+                enabled: true,
+                ..HierarchyConfig::default()
+            },
+            ..PipelineConfig::default()
+        }
+    }
+
     /// Checks every stage's parameters.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.sensor.validate()?;
@@ -646,7 +671,10 @@ impl Pipeline {
     }
 
     /// The local maps (hierarchical SLAM), when on.
-    fn grow_local_map(&mut self, grid_pose: Option<Pose2>) -> Result<Option<CloseReport>, PipelineError> {
+    fn grow_local_map(
+        &mut self,
+        grid_pose: Option<Pose2>,
+    ) -> Result<Option<CloseReport>, PipelineError> {
         let Some(h) = self.hierarchy.as_mut() else {
             return Ok(None);
         };
@@ -669,8 +697,13 @@ impl Pipeline {
         if !h.due(self.map_travel, self.ekf.map().len()) {
             return Ok(None);
         }
+        let map = self.ekf.map();
         let report = h
-            .close(&local, &self.ekf.map().robot_covariance())
+            .close(
+                &local,
+                &map.robot_covariance(),
+                (0..map.len()).map(|j| map.feature_segment(j)),
+            )
             .map_err(PipelineError::Hierarchy)?;
         if report.is_some() {
             self.chain_base = self.chain_base.compose(&local);
