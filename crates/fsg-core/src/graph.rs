@@ -596,7 +596,7 @@ impl PoseGraph {
                 sum -= li.iter().zip(lj).map(|(a, b)| a * b).sum::<f64>();
                 if j == i {
                     let diag = self.h[ri + i];
-                    if !(sum > PIVOT_EPS * diag) || !sum.is_finite() {
+                    if sum.is_nan() || sum <= PIVOT_EPS * diag || sum.is_infinite() {
                         return Err(GraphError::Singular);
                     }
                     self.h[ri + i] = sum.sqrt();
@@ -638,7 +638,7 @@ impl PoseGraph {
 fn information_of(c: &Matrix3<f64>) -> Result<Matrix3<f64>, GraphError> {
     let scale = c[(0, 0)].abs() + c[(1, 1)].abs() + c[(2, 2)].abs();
     let asym = (c - c.transpose()).abs().max();
-    if !(scale > 0.0) || asym > 1e-9 * scale {
+    if scale.is_nan() || scale <= 0.0 || asym > 1e-9 * scale {
         return Err(GraphError::NotPositiveDefinite);
     }
     let sym = (c + c.transpose()) * 0.5;
