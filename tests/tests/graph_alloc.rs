@@ -1,5 +1,5 @@
-//! Zero allocation in add_node / add_edge / optimize / clear after construction (counting
-//! allocator).
+//! Zero allocation in add_node / add_edge / optimize / relative_covariance / innovation_chi2 /
+//! clear after construction (counting allocator).
 
 use fsg_core::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
 use fsg_core::Pose2;
@@ -51,6 +51,13 @@ fn graph_calls_allocate_nothing_after_construction() {
         assert!(g.edge_chi2(bad) > 100.0);
         g.set_edge_active(bad, false);
         g.optimize().unwrap();
+        // Covariances and candidate gating (the factor, then the solves).
+        let cov = g.relative_covariance(7, 33).unwrap();
+        assert!(cov[(0, 0)] > 0.0);
+        let d2 = g
+            .innovation_chi2(2, 50, &Pose2::new(1.0, 2.0, 0.1), &c)
+            .unwrap();
+        assert!(d2.is_finite());
         // Errors allocate nothing either.
         assert!(g.add_edge(0, N + 3, step, &c, EdgeKind::Loop).is_err());
         assert!(g

@@ -218,3 +218,93 @@ fn optimisation_is_deterministic() {
         assert_eq!(a.node(k), b.node(k));
     }
 }
+
+/// Differential error `d` of an estimate `est` of the relative location `truth` (`truth = est ⊕ d`).
+fn differential_error(est: &Pose2, truth: &Pose2) -> Vector3<f64> {
+    let d = est.between(truth);
+    Vector3::new(d.x, d.y, d.phi)
+}
+
+/// Monte Carlo NEES of relative locations with [`PoseGraph::relative_covariance`]: for each
+/// pair, Σ over runs of `dᵀ C⁻¹ d` is χ² with `3 · RUNS` degrees of freedom.
+#[test]
+fn relative_covariances_are_consistent() {
+    const RUNS: u64 = 40;
+    let truth = truth();
+    let pairs = [(0, 79), (15, 45), (30, 70), (5, 6), (0, 20)];
+    let mut nees = [0.0; 5];
+    for seed in 0..RUNS {
+        let mut g = build(least_squares(), &truth, 4, 200 + seed);
+        g.optimize().unwrap();
+        for (p, &(i, j)) in pairs.iter().enumerate() {
+            let c = g.relative_covariance(i, j).unwrap();
+            let d =
+                differential_error(&g.node(i).between(&g.node(j)), &truth[i].between(&truth[j]));
+            nees[p] += d.dot(&(c.try_inverse().unwrap() * d));
+        }
+    }
+    let dof = 3 * RUNS as u32;
+    let (lo, hi) = (chi2_quantile(0.001, dof), chi2_quantile(0.999, dof));
+    for (p, v) in nees.iter().enumerate() {
+        eprintln!("pair {:?}: NEES per dof {:.3}", pairs[p], v / dof as f64);
+        assert!(*v > lo && *v < hi, "{:?}: {lo} {v} {hi}", pairs[p]);
+    }
+}
+
+/// [`PoseGraph::innovation_chi2`] of correct loop candidates follows χ²₃ — on a graph of
+/// sequential edges only (pure drift) and on one with loops — while a wrong candidate stands
+/// out; a correct candidate's own `rᵀ Ω r` before the loop closes is far larger.
+#[test]
+fn innovation_chi2_gates_loop_candidates() {
+    const RUNS: u64 = 40;
+    let truth = truth();
+    let lap = 4 * SIDE;
+    for with_loops in [false, true] {
+        let (mut sum, mut own) = (0.0, 0.0);
+        let mut count = 0u32;
+        let mut min_wrong = f64::INFINITY;
+        for seed in 0..RUNS {
+            let mut g = build(least_squares(), &truth, 8, 300 + seed);
+            if !with_loops {
+                // Keep the sequential edges only.
+                for e in 0..g.edges().len() {
+                    if g.edges()[e].kind == EdgeKind::Loop {
+                        g.set_edge_active(e, false);
+                    }
+                }
+            }
+            g.optimize().unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
+            for k in [lap + 3, lap + 22, 2 * lap - 1] {
+                let (i, j) = (k - lap, k);
+                let z = measure(&truth[i].between(&truth[j]), &loop_cov(), &mut rng);
+                sum += g.innovation_chi2(i, j, &z, &loop_cov()).unwrap();
+                let r = g.node(i).between(&g.node(j));
+                let e = differential_error(&z, &r);
+                own += e.dot(&(loop_cov().try_inverse().unwrap() * e));
+                count += 1;
+            }
+            let wrong = truth[15]
+                .between(&truth[45])
+                .compose(&Pose2::new(2.0, -1.5, 0.4));
+            let d2 = g.innovation_chi2(15, 45, &wrong, &loop_cov()).unwrap();
+            min_wrong = min_wrong.min(d2);
+        }
+        let dof = 3 * count;
+        let (lo, hi) = (chi2_quantile(0.001, dof), chi2_quantile(0.999, dof));
+        eprintln!(
+            "loop edges {with_loops}: innovation χ² per dof {:.3}, edge-only {:.1}, wrong ≥ {min_wrong:.0}",
+            sum / dof as f64,
+            own / dof as f64
+        );
+        // A 2.5 m, 0.4 rad error is far beyond the 99.9 % gate even under pure drift.
+        assert!(
+            min_wrong > 5.0 * chi2_quantile(0.999, 3),
+            "wrong candidate: {min_wrong}"
+        );
+        assert!(sum > lo && sum < hi, "{lo} {sum} {hi}");
+        if !with_loops {
+            assert!(own > 10.0 * sum, "{own} vs {sum}");
+        }
+    }
+}

@@ -21,7 +21,7 @@
 //! normal matrix, the right-hand side, the step, a backup of the nodes for rejected steps and
 //! the envelope of the factor all have their capacity fixed there.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Matrix3x6, Matrix6, Vector3};
 
 use crate::geometry::{rot3, wrap_angle, Pose2};
 use crate::ConfigError;
@@ -212,6 +212,8 @@ pub struct PoseGraph {
     dx: Vec<f64>,
     /// Envelope of each scalar row of the normal matrix: its first non-zero column.
     first: Vec<usize>,
+    /// Whether `h` holds the undamped factor at the current estimate (for the covariances).
+    factored: bool,
 }
 
 /// Smallest pivot, relative to the diagonal element it comes from, that counts as positive.
@@ -247,6 +249,16 @@ pub fn edge_jacobians(
     (r, ji, jj)
 }
 
+/// Jacobians of the residual `r = ⊖(z ⊕ d_z) ⊕ x_ij ⊕ d_ij` with respect to `d_ij` and `d_z`
+/// at `d = 0`, given `e = ⊖z ⊕ x_ij`: `(R3(e_φ), −[[1, 0, −e_y], [0, 1, e_x], [0, 0, 1]])`.
+#[inline]
+fn innovation_jacobians(e: &Pose2) -> (Matrix3<f64>, Matrix3<f64>) {
+    (
+        rot3(e.phi),
+        -Matrix3::new(1.0, 0.0, -e.y, 0.0, 1.0, e.x, 0.0, 0.0, 1.0),
+    )
+}
+
 impl PoseGraph {
     /// A new empty graph; every buffer is allocated here.
     pub fn new(config: PoseGraphConfig) -> Result<Self, ConfigError> {
@@ -260,6 +272,7 @@ impl PoseGraph {
             b: vec![0.0; nv],
             dx: vec![0.0; nv],
             first: vec![0; nv],
+            factored: false,
             config,
         })
     }
@@ -272,6 +285,7 @@ impl PoseGraph {
     /// Adds a node at the initial estimate `initial` (`x_W,B`: m, m, rad) and returns its index.
     /// Node 0 is the gauge and never moves.
     pub fn add_node(&mut self, initial: Pose2) -> Result<usize, GraphError> {
+        self.factored = false;
         if !initial.is_finite() {
             return Err(GraphError::NotFinite);
         }
@@ -294,6 +308,7 @@ impl PoseGraph {
         covariance: &Matrix3<f64>,
         kind: EdgeKind,
     ) -> Result<usize, GraphError> {
+        self.factored = false;
         for i in [from, to] {
             if i >= self.nodes.len() {
                 return Err(GraphError::UnknownNode(i));
@@ -333,6 +348,7 @@ impl PoseGraph {
     /// Replaces the estimate of node `i` (m, m, rad), e.g. to re-initialise the graph. Node 0 is
     /// the gauge: moving it moves the frame the graph is expressed in.
     pub fn set_node(&mut self, i: usize, pose: Pose2) -> Result<(), GraphError> {
+        self.factored = false;
         if i >= self.nodes.len() {
             return Err(GraphError::UnknownNode(i));
         }
@@ -372,6 +388,7 @@ impl PoseGraph {
 
     /// Includes edge `e` in, or excludes it from, the optimisation. An unknown index is ignored.
     pub fn set_edge_active(&mut self, e: usize, active: bool) {
+        self.factored = false;
         if let Some(edge) = self.edges.get_mut(e) {
             edge.active = active;
         }
@@ -379,6 +396,7 @@ impl PoseGraph {
 
     /// Removes every node and edge; the capacity is kept.
     pub fn clear(&mut self) {
+        self.factored = false;
         self.nodes.clear();
         self.edges.clear();
     }
@@ -427,6 +445,7 @@ impl PoseGraph {
     /// accepted step (the graph is unchanged when the structure is the cause, found at the first
     /// factorisation).
     pub fn optimize(&mut self) -> Result<OptimizeReport, GraphError> {
+        self.factored = false;
         let n = self.nodes.len();
         let cost0 = self.cost();
         let mut report = OptimizeReport {
@@ -488,6 +507,92 @@ impl PoseGraph {
         }
         report.final_cost = cost;
         Ok(report)
+    }
+
+    /// SPmodel covariance of the relative location `x_ij = ⊖x_i ⊕ x_j` at the current estimate
+    /// (m², m·rad, rad²; the perturbation `d` of `x_ij ⊕ d`, in frame `j`), from the Laplace
+    /// approximation `Σ = H⁻¹` of the cost at the current estimate (the Gauss–Newton normal
+    /// matrix with the IRLS weights, node 0 fixed). With `i = 0` it is the covariance of node
+    /// `j` in the gauge frame. First-order: with `e = 0` the Jacobians of the residual of the
+    /// edge `z = x_ij` give `d ≈ ∂r/∂δ_i δ_i + δ_j`, so `C = [J_i I] Σ_ij,ij [J_i I]ᵀ`.
+    ///
+    /// The normal matrix is factored on the first call after a change of the graph (O of its
+    /// envelope, as one iteration of [`Self::optimize`]); each call then solves for six columns
+    /// of `H⁻¹`. Allocates nothing.
+    pub fn relative_covariance(&mut self, i: usize, j: usize) -> Result<Matrix3<f64>, GraphError> {
+        for k in [i, j] {
+            if k >= self.nodes.len() {
+                return Err(GraphError::UnknownNode(k));
+            }
+        }
+        if i == j {
+            return Ok(Matrix3::zeros());
+        }
+        let nv = 3 * (self.nodes.len() - 1);
+        if !self.factored {
+            self.envelope(nv);
+            self.linearise(nv);
+            self.factor(nv)?;
+            self.factored = true;
+        }
+        // Variable indices of δ_i and δ_j (node 0 has none) and the 6×6 block of H⁻¹.
+        let var = |k: usize, a: usize| (k > 0).then(|| 3 * (k - 1) + a);
+        let mut idx = [None; 6];
+        for a in 0..3 {
+            idx[a] = var(i, a);
+            idx[3 + a] = var(j, a);
+        }
+        let mut sigma = Matrix6::zeros();
+        for (c, col) in idx.iter().enumerate() {
+            let Some(col) = *col else { continue };
+            self.b[..nv].fill(0.0);
+            self.b[col] = -1.0;
+            self.solve(nv);
+            for (r, row) in idx.iter().enumerate() {
+                if let Some(row) = *row {
+                    sigma[(r, c)] = self.dx[row];
+                }
+            }
+        }
+        let sigma = (sigma + sigma.transpose()) * 0.5;
+        let (xi, xj) = (self.nodes[i], self.nodes[j]);
+        let (_, ji, jj) = edge_jacobians(&xi, &xj, &xi.between(&xj));
+        let mut jac = Matrix3x6::zeros();
+        jac.fixed_view_mut::<3, 3>(0, 0).copy_from(&ji);
+        jac.fixed_view_mut::<3, 3>(0, 3).copy_from(&jj);
+        let c = jac * sigma * jac.transpose();
+        Ok((c + c.transpose()) * 0.5)
+    }
+
+    /// Squared Mahalanobis distance of a candidate edge `i → j` (measurement `z = x_ij`, SPmodel
+    /// covariance `covariance`, as for [`Self::add_edge`]) against the current estimate and its
+    /// uncertainty: `rᵀ S⁻¹ r` with `r` the edge residual and
+    /// `S = R3(e_φ) C_ij R3(e_φ)ᵀ + J_z C_z J_zᵀ`, `C_ij` from [`Self::relative_covariance`] and
+    /// `J_z = ∂r/∂d_z = −[[1, 0, −e_y], [0, 1, e_x], [0, 0, 1]]` (`r = ⊖d_z ⊕ e ⊕ d_ij`).
+    /// χ²₃-distributed for a correct candidate. Unlike [`Self::edge_chi2`] of an added edge, it
+    /// accounts for the drift the graph allows between `i` and `j`, so it can gate loop
+    /// candidates before they enter the graph: a lone loop edge is absorbed by the sequential
+    /// edges once added, whatever its error. Allocates nothing.
+    pub fn innovation_chi2(
+        &mut self,
+        i: usize,
+        j: usize,
+        measurement: &Pose2,
+        covariance: &Matrix3<f64>,
+    ) -> Result<f64, GraphError> {
+        if !measurement.is_finite() || covariance.iter().any(|v| !v.is_finite()) {
+            return Err(GraphError::NotFinite);
+        }
+        information_of(covariance)?;
+        let cij = self.relative_covariance(i, j)?;
+        let (xi, xj) = (self.nodes[i], self.nodes[j]);
+        let e = measurement.inverse().compose(&xi.between(&xj));
+        let r = Vector3::new(e.x, e.y, wrap_angle(e.phi));
+        let (jr, jz) = innovation_jacobians(&e);
+        let s = jr * cij * jr.transpose() + jz * covariance * jz.transpose();
+        let s = (s + s.transpose()) * 0.5;
+        let chol = s.cholesky().ok_or(GraphError::NotPositiveDefinite)?;
+        Ok(r.dot(&chol.solve(&r)))
     }
 
     /// First non-zero column of each scalar row of the normal matrix (its envelope), from the
@@ -708,9 +813,26 @@ mod tests {
                     ),
                 );
             }
+            let mut nz = Matrix3::zeros();
+            for c in 0..3 {
+                let mut d = Vector3::zeros();
+                d[c] = h;
+                let (dp, dm) = (Pose2::from_vector(&d), Pose2::from_vector(&-d));
+                let (a, b) = (
+                    edge_residual(&xi, &xj, &z.compose(&dp)),
+                    edge_residual(&xi, &xj, &z.compose(&dm)),
+                );
+                let mut v = (a - b) / (2.0 * h);
+                v[2] = wrap_angle(a[2] - b[2]) / (2.0 * h);
+                nz.set_column(c, &v);
+            }
+            let e = z.inverse().compose(&xi.between(&xj));
+            let (jr, jz) = innovation_jacobians(&e);
             let tol = 1e-6 * (1.0 + ji.abs().max());
             assert!((ni - ji).abs().max() < tol, "case {case}: {ni} vs {ji}");
             assert!((nj - jj).abs().max() < tol, "case {case}: {nj} vs {jj}");
+            assert!((jr - jj).abs().max() < 1e-12);
+            assert!((nz - jz).abs().max() < tol, "case {case}: {nz} vs {jz}");
         }
     }
 
@@ -902,5 +1024,91 @@ mod tests {
             let d = t.between(&g.node(k));
             assert!(d.to_vector().norm() < 1e-7, "node {k}: {d:?}");
         }
+    }
+
+    /// The envelope factor and solve against nalgebra's dense Cholesky of the same normal
+    /// equations, and the covariance against the dense inverse.
+    #[test]
+    fn envelope_factor_matches_a_dense_reference() {
+        use nalgebra::{DMatrix, DVector};
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let n = 30;
+        let mut g = PoseGraph::new(PoseGraphConfig {
+            max_nodes: n,
+            ..Default::default()
+        })
+        .unwrap();
+        let c = Matrix3::new(1e-3, 1e-4, 2e-5, 1e-4, 5e-4, 1e-5, 2e-5, 1e-5, 1e-4);
+        for _ in 0..n {
+            g.add_node(random_pose(&mut rng, 5.0)).unwrap();
+        }
+        for k in 1..n {
+            let z = random_pose(&mut rng, 2.0);
+            g.add_edge(k - 1, k, z, &c, EdgeKind::Sequential).unwrap();
+        }
+        for _ in 0..8 {
+            let a = rng.gen_range(0..n);
+            let b = (a + rng.gen_range(2..n - 1)) % n;
+            let z = random_pose(&mut rng, 2.0);
+            g.add_edge(a, b, z, &c, EdgeKind::Loop).unwrap();
+        }
+        let nv = 3 * (n - 1);
+        g.envelope(nv);
+        g.linearise(nv);
+        let mut h = DMatrix::zeros(nv, nv);
+        for i in 0..nv {
+            for j in 0..=i {
+                h[(i, j)] = g.h[row(i) + j];
+                h[(j, i)] = g.h[row(i) + j];
+            }
+            // Outside the envelope the normal matrix is zero.
+            for j in 0..g.first[i] {
+                assert_eq!(g.h[row(i) + j], 0.0);
+            }
+        }
+        let b = DVector::from_column_slice(&g.b[..nv]);
+        g.factor(nv).unwrap();
+        g.solve(nv);
+        let chol = h.clone().cholesky().unwrap();
+        let dx = chol.solve(&(-b));
+        let err = (DVector::from_column_slice(&g.dx[..nv]) - &dx).amax();
+        assert!(err < 1e-9 * (1.0 + dx.amax()), "{err}");
+        // Covariance of node 7 (gauge frame) and of x_{4,19}.
+        let inv = chol.inverse();
+        let c7 = g.relative_covariance(0, 7).unwrap();
+        let block = inv.fixed_view::<3, 3>(18, 18).into_owned();
+        assert!(
+            (c7 - block).abs().max() < 1e-9 * block.abs().max(),
+            "{c7} {block}"
+        );
+        let c = g.relative_covariance(4, 19).unwrap();
+        let (xi, xj) = (g.node(4), g.node(19));
+        let (_, ji, jj) = edge_jacobians(&xi, &xj, &xi.between(&xj));
+        let mut s = DMatrix::zeros(6, 6);
+        for (r, rr) in [(0, 9), (3, 54)] {
+            for (q, qq) in [(0, 9), (3, 54)] {
+                for a in 0..3 {
+                    for bb in 0..3 {
+                        s[(r + a, q + bb)] = inv[(rr + a, qq + bb)];
+                    }
+                }
+            }
+        }
+        let mut jac = DMatrix::zeros(3, 6);
+        for a in 0..3 {
+            for bb in 0..3 {
+                jac[(a, bb)] = ji[(a, bb)];
+                jac[(a, 3 + bb)] = jj[(a, bb)];
+            }
+        }
+        let reference = &jac * s * jac.transpose();
+        let scale = reference.amax();
+        for a in 0..3 {
+            for bb in 0..3 {
+                assert!((c[(a, bb)] - reference[(a, bb)]).abs() < 1e-9 * scale);
+            }
+        }
+        assert_eq!(g.relative_covariance(3, 3).unwrap(), Matrix3::zeros());
+        assert_eq!(g.relative_covariance(3, n), Err(GraphError::UnknownNode(n)));
     }
 }
