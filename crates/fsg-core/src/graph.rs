@@ -17,6 +17,22 @@
 //! * `∂r/∂δ_i = −R3(−z_φ) [[1, 0, −y_ij], [0, 1, x_ij], [0, 0, 1]]`, since
 //!   `e(δ_i) = ⊖z ⊕ ⊖δ_i ⊕ x_ij` (the chain `J2⊕ · J1⊕ · J⊖` of §3.1 at `δ_i = 0`).
 //!
+//! [`PoseGraph::relative_covariance`] gives the covariance of `x_ij` from the Laplace
+//! approximation at the estimate, and [`PoseGraph::innovation_chi2`] the χ²₃ distance of a loop
+//! candidate to the graph's prediction with that covariance.
+//!
+//! Limits worth knowing when using it:
+//!
+//! * The kernel sees an edge's residual against its own covariance only. A **lone** loop edge,
+//!   right or wrong, is absorbed by the sequential edges (nothing contradicts it), and after a
+//!   long drift a correct loop edge looks as far off as a wrong one until the graph has moved.
+//!   Gate candidates with [`PoseGraph::innovation_chi2`] before adding them: it accounts for the
+//!   drift the graph allows between the two nodes.
+//! * From a chain initial guess, least squares converged from 2.4 rad of accumulated heading
+//!   error (two laps of a circle), the Cauchy kernel from 1.2 rad within the default 30
+//!   iterations (23 iterations from 2.4 rad, none from 4.8 rad); beyond 2π the wrapped loop
+//!   residuals have other minima. Optimising after every new loop keeps the drift small.
+//!
 //! Nothing is allocated after [`PoseGraph::new`]: nodes, edges, the packed lower triangle of the
 //! normal matrix, the right-hand side, the step, a backup of the nodes for rejected steps and
 //! the envelope of the factor all have their capacity fixed there.
@@ -1110,5 +1126,46 @@ mod tests {
         }
         assert_eq!(g.relative_covariance(3, 3).unwrap(), Matrix3::zeros());
         assert_eq!(g.relative_covariance(3, n), Err(GraphError::UnknownNode(n)));
+    }
+
+    /// Two laps of a 60-node circle with exact measurements, initialised from a chain whose
+    /// heading drifts 0.01 or 0.02 rad per node (1.2 or 2.4 rad by the end): the optimum is the
+    /// truth. Least squares converges from both; the robust kernel, which at first down-weights
+    /// the correct but far-off loop edges, from 1.2 rad within the default iterations (measured:
+    /// 11 iterations; 23 from 2.4 rad, and no convergence in 30 from 4.8 rad).
+    #[test]
+    fn converges_from_a_drifted_chain() {
+        let n = 60;
+        let step = Pose2::new(1.0, 0.0, 2.0 * std::f64::consts::PI / n as f64);
+        let c = Matrix3::from_diagonal(&Vector3::new(1e-3, 1e-3, 1e-4));
+        let cl = Matrix3::from_diagonal(&Vector3::new(4e-4, 4e-4, 2.5e-5));
+        for (bias, kernel) in [(0.01, 0.0), (0.02, 0.0), (0.01, 3.368)] {
+            let mut g = PoseGraph::new(PoseGraphConfig {
+                robust_kernel: kernel,
+                ..Default::default()
+            })
+            .unwrap();
+            let (mut x, mut t) = (Pose2::IDENTITY, Pose2::IDENTITY);
+            let mut truth = vec![t];
+            g.add_node(x).unwrap();
+            for k in 1..2 * n {
+                x = x.compose(&step.compose(&Pose2::new(0.0, 0.0, bias)));
+                t = t.compose(&step);
+                truth.push(t);
+                g.add_node(x).unwrap();
+                g.add_edge(k - 1, k, step, &c, EdgeKind::Sequential)
+                    .unwrap();
+            }
+            for k in (n..2 * n).step_by(6) {
+                g.add_edge(k - n, k, Pose2::IDENTITY, &cl, EdgeKind::Loop)
+                    .unwrap();
+            }
+            let r = g.optimize().unwrap();
+            assert!(r.converged, "bias {bias}, c {kernel}: {r:?}");
+            for (k, t) in truth.iter().enumerate() {
+                let d = t.between(&g.node(k)).to_vector().norm();
+                assert!(d < 1e-9, "bias {bias}, c {kernel}, node {k}: {d}");
+            }
+        }
     }
 }
