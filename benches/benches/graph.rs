@@ -1,5 +1,5 @@
 //! `PoseGraph::optimize` from the odometry-only initial guess, on 100 and 300 nodes with about
-//! 10 % loop edges.
+//! 10 % loop edges, and `PoseGraph::relative_covariance` after it.
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use fsg_core::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
@@ -82,6 +82,23 @@ fn bench(c: &mut Criterion) {
             b.iter_batched_ref(
                 || g.clone(),
                 |g| g.optimize().unwrap(),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    group.finish();
+
+    // One relative covariance after a change of the graph: the factor at the estimate and six
+    // solves.
+    let mut group = c.benchmark_group("graph_relative_covariance");
+    group.sample_size(10);
+    for n in [100usize, 300] {
+        let mut g = setup(n);
+        g.optimize().unwrap();
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter_batched_ref(
+                || g.clone(),
+                |g| g.relative_covariance(n / 3, n - 1).unwrap(),
                 BatchSize::LargeInput,
             )
         });

@@ -49,8 +49,10 @@ use crate::ConfigError;
 pub struct PoseGraphConfig {
     /// Capacity in nodes (count, ≥ 1; node 0 is the gauge). The normal matrix is stored as the
     /// packed lower triangle of a dense `3(n−1) × 3(n−1)` f64 matrix, 9.4 MB at 512 nodes
-    /// (38 MB at 1024). 512: the Intel log gives about 100–400 local maps of tens of scans each,
-    /// and at 512 a full dense factor still takes well under a second.
+    /// (38 MB at 1024). 512: the Intel log gives about 100–400 local maps of tens of scans each.
+    /// Time is not the limit: the factor works inside the envelope of the matrix (measured:
+    /// a whole [`PoseGraph::optimize`] of 300 nodes in 3.5 ms, against 375 ms with the full
+    /// dense factor; `benches/benches/graph.rs`).
     pub max_nodes: usize,
     /// Capacity in edges (count, ≥ 1). Default `4 · max_nodes`: one sequential edge per node and
     /// room for three loop edges per local map, far more than a lab's revisits produce.
