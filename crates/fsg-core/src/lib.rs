@@ -18,6 +18,7 @@ pub mod geometry;
 pub mod grid;
 pub mod iepf;
 pub mod linefit;
+pub mod loopclose;
 pub mod odometry;
 pub mod pipeline;
 pub mod scan;

@@ -1,0 +1,257 @@
+//! The rasterised reference of the loop matcher: a nearest-point grid, the likelihood field
+//! derived from it (Olson 2009 §III) and its max-pooled pyramid for branch and bound (Hess et
+//! al. 2016 §V, "precomputation grids").
+//!
+//! The fine grid has `n × n` cells of side `res` covering `[−extent, extent)²` around the
+//! reference origin. The pyramid grids are padded with `pad = 2^(levels−1) − 1` cells on the low
+//! side so that a block of level `k` may start up to `2^k − 1` cells before the fine grid.
+
+use nalgebra::Vector2;
+
+/// Marks a fine cell with no reference point within the splat radius.
+pub(crate) const NONE: u32 = u32::MAX;
+
+/// The fine grids and the pyramid (all buffers sized at construction).
+#[derive(Debug, Clone)]
+pub(crate) struct Field {
+    /// Cell side (m).
+    pub res: f64,
+    /// Half-size of the grid (m).
+    pub extent: f64,
+    /// Cells per side of the fine grid.
+    pub n: usize,
+    /// Low-side padding of the pyramid grids (cells).
+    pub pad: usize,
+    /// Cells per side of a pyramid grid, `n + pad`.
+    pub wp: usize,
+    /// Index of the reference point nearest to each fine cell's centre, or [`NONE`] (`n × n`,
+    /// row-major in y).
+    pub nearest: Vec<u32>,
+    /// `levels` grids of `wp × wp` likelihoods 0..=255; level `k` holds the maximum of the fine
+    /// likelihood over the block of `2^k × 2^k` cells starting at the cell.
+    pub pyramid: Vec<Vec<u8>>,
+    /// Fine-grid bounding box of the cells written by the last rasterisation (inclusive), so
+    /// that clearing and pooling touch only that part.
+    used: Option<(usize, usize, usize, usize)>,
+}
+
+impl Field {
+    /// Allocates every grid.
+    pub fn new(res: f64, extent: f64, levels: usize) -> Field {
+        let n = (2.0 * extent / res).ceil() as usize;
+        let pad = (1usize << (levels - 1)) - 1;
+        let wp = n + pad;
+        Field {
+            res,
+            extent,
+            n,
+            pad,
+            wp,
+            nearest: vec![NONE; n * n],
+            pyramid: (0..levels).map(|_| vec![0u8; wp * wp]).collect(),
+            used: None,
+        }
+    }
+
+    /// Fine cell of a point (may be out of the grid).
+    #[inline]
+    pub fn cell(&self, p: &Vector2<f64>) -> (i64, i64) {
+        (
+            ((p.x + self.extent) / self.res).floor() as i64,
+            ((p.y + self.extent) / self.res).floor() as i64,
+        )
+    }
+
+    /// Centre of fine cell `(i, j)` (m).
+    #[inline]
+    fn centre(&self, i: usize, j: usize) -> Vector2<f64> {
+        Vector2::new(
+            -self.extent + (i as f64 + 0.5) * self.res,
+            -self.extent + (j as f64 + 0.5) * self.res,
+        )
+    }
+
+    /// True when `p` lies inside the fine grid.
+    #[inline]
+    pub fn contains(&self, p: &Vector2<f64>) -> bool {
+        let (i, j) = self.cell(p);
+        i >= 0 && j >= 0 && (i as usize) < self.n && (j as usize) < self.n
+    }
+
+    /// The reference point nearest to the centre of the cell holding `p`, if any.
+    #[inline]
+    pub fn nearest_at(&self, p: &Vector2<f64>) -> Option<usize> {
+        let (i, j) = self.cell(p);
+        if i < 0 || j < 0 || i as usize >= self.n || j as usize >= self.n {
+            return None;
+        }
+        let k = self.nearest[j as usize * self.n + i as usize];
+        (k != NONE).then_some(k as usize)
+    }
+
+    /// Rasterises `points` (all inside the grid): the nearest point of every cell within
+    /// `radius` (m), the likelihood `255 exp(−d²/2σ²)` of its distance `d` for `d ≤ 3σ`, and the
+    /// pyramid above it.
+    pub fn rasterise(&mut self, points: &[Vector2<f64>], radius: f64, sigma: f64) {
+        self.clear();
+        if points.is_empty() {
+            return;
+        }
+        let r_cells = (radius / self.res).ceil() as i64;
+        let r2 = radius * radius;
+        let n = self.n as i64;
+        let (mut lo_i, mut lo_j, mut hi_i, mut hi_j) = (usize::MAX, usize::MAX, 0usize, 0usize);
+        for (k, p) in points.iter().enumerate() {
+            let (ci, cj) = self.cell(p);
+            let (i0, i1) = ((ci - r_cells).max(0), (ci + r_cells).min(n - 1));
+            let (j0, j1) = ((cj - r_cells).max(0), (cj + r_cells).min(n - 1));
+            if i0 > i1 || j0 > j1 {
+                continue;
+            }
+            lo_i = lo_i.min(i0 as usize);
+            hi_i = hi_i.max(i1 as usize);
+            lo_j = lo_j.min(j0 as usize);
+            hi_j = hi_j.max(j1 as usize);
+            for j in j0 as usize..=j1 as usize {
+                for i in i0 as usize..=i1 as usize {
+                    let c = self.centre(i, j);
+                    let d2 = (p - c).norm_squared();
+                    if d2 > r2 {
+                        continue;
+                    }
+                    let slot = &mut self.nearest[j * self.n + i];
+                    // Ties go to the lower index (points are visited in order): deterministic.
+                    if *slot == NONE || d2 < (points[*slot as usize] - c).norm_squared() {
+                        *slot = k as u32;
+                    }
+                }
+            }
+        }
+        if lo_i > hi_i {
+            return;
+        }
+        self.used = Some((lo_i, lo_j, hi_i, hi_j));
+        // Level 0: the likelihood of the nearest point (Olson's Gaussian-blurred rasterisation,
+        // with the max over points instead of the sum so that dense walls do not outweigh sparse
+        // ones).
+        let cut2 = 9.0 * sigma * sigma;
+        let inv = 1.0 / (2.0 * sigma * sigma);
+        for j in lo_j..=hi_j {
+            for i in lo_i..=hi_i {
+                let k = self.nearest[j * self.n + i];
+                if k == NONE {
+                    continue;
+                }
+                let d2 = (points[k as usize] - self.centre(i, j)).norm_squared();
+                if d2 <= cut2 {
+                    let v = (255.0 * (-d2 * inv).exp()).round() as u8;
+                    self.pyramid[0][(j + self.pad) * self.wp + i + self.pad] = v;
+                }
+            }
+        }
+        // Level k from level k−1: four blocks of side h = 2^(k−1) cover the block of side 2h.
+        for k in 1..self.pyramid.len() {
+            let h = 1usize << (k - 1);
+            let d = 1usize << k;
+            let (lo, hi) = self.pyramid.split_at_mut(k);
+            let (prev, cur) = (&lo[k - 1], &mut hi[0]);
+            // Padded rows/columns whose block may touch the used box.
+            let (x0, y0) = (
+                (lo_i + self.pad + 1).saturating_sub(d),
+                (lo_j + self.pad + 1).saturating_sub(d),
+            );
+            let (x1, y1) = (hi_i + self.pad, hi_j + self.pad);
+            let wp = self.wp;
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let at = |xx: usize, yy: usize| {
+                        if xx < wp && yy < wp {
+                            prev[yy * wp + xx]
+                        } else {
+                            0
+                        }
+                    };
+                    cur[y * wp + x] = at(x, y)
+                        .max(at(x + h, y))
+                        .max(at(x, y + h))
+                        .max(at(x + h, y + h));
+                }
+            }
+        }
+    }
+
+    /// Resets the cells written by the last rasterisation.
+    fn clear(&mut self) {
+        let Some((lo_i, lo_j, hi_i, hi_j)) = self.used.take() else {
+            return;
+        };
+        for j in lo_j..=hi_j {
+            self.nearest[j * self.n + lo_i..=j * self.n + hi_i].fill(NONE);
+        }
+        let levels = self.pyramid.len();
+        let d = 1usize << (levels - 1);
+        let (x0, y0) = (
+            (lo_i + self.pad + 1).saturating_sub(d),
+            (lo_j + self.pad + 1).saturating_sub(d),
+        );
+        let (x1, y1) = (hi_i + self.pad, hi_j + self.pad);
+        for g in &mut self.pyramid {
+            for y in y0..=y1 {
+                g[y * self.wp + x0..=y * self.wp + x1].fill(0);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pyramid_is_the_block_maximum_of_level_zero() {
+        let mut f = Field::new(0.1, 2.0, 4);
+        let pts = [
+            Vector2::new(0.33, -0.71),
+            Vector2::new(-1.2, 1.05),
+            Vector2::new(1.9, 1.9),
+        ];
+        f.rasterise(&pts, 0.3, 0.1);
+        let wp = f.wp as i64;
+        let g0 = |x: i64, y: i64| {
+            if x >= 0 && y >= 0 && x < wp && y < wp {
+                f.pyramid[0][(y * wp + x) as usize]
+            } else {
+                0
+            }
+        };
+        for k in 1..4 {
+            let d = 1i64 << k;
+            for y in 0..wp {
+                for x in 0..wp {
+                    let mut m = 0u8;
+                    for dy in 0..d {
+                        for dx in 0..d {
+                            m = m.max(g0(x + dx, y + dy));
+                        }
+                    }
+                    assert_eq!(
+                        f.pyramid[k][(y * wp + x) as usize],
+                        m,
+                        "level {k} at {x},{y}"
+                    );
+                }
+            }
+        }
+        // The cell holding a point has (nearly) the peak likelihood, and its nearest point is it.
+        assert_eq!(f.nearest_at(&pts[0]), Some(0));
+        let (i, j) = f.cell(&pts[0]);
+        assert!(f.pyramid[0][((j + f.pad as i64) * wp + i + f.pad as i64) as usize] > 150);
+        // Re-rasterising elsewhere leaves nothing of the first cloud.
+        f.rasterise(&[Vector2::new(-1.9, -1.9)], 0.3, 0.1);
+        assert_eq!(f.nearest_at(&pts[0]), None);
+        assert!(f
+            .pyramid
+            .iter()
+            .all(|g| g.iter().filter(|&&v| v > 0).count() < 200));
+    }
+}

@@ -1,0 +1,872 @@
+//! Loop-closure matching between local maps for hierarchical SLAM (Estrada, Neira and Tardós,
+//! T-RO 2005): find `x_ref_query`, the base of a newly closed local map seen from the base of an
+//! older one, from their point clouds and a rough guess from the global level.
+//!
+//! # Algorithm
+//!
+//! 1. **Reference** ([`LoopMatcher::set_reference`]): the reference points (base frame of the
+//!    older map, m) are rasterised into a grid of `resolution_m` cells over
+//!    `[−extent_m, extent_m)²`: every cell keeps its nearest reference point (within
+//!    `max(correspondence_m, 3 sigma_m)`) and a likelihood `255 exp(−d²/2σ²)` of the distance
+//!    `d` to it (Olson, "Real-time correlative scan matching", ICRA 2009, §III). Above it a
+//!    pyramid of max-pooled grids: level `k` holds the maximum over the `2^k × 2^k` block of
+//!    cells starting at each cell (Hess, Kohler, Rapp and Andor, ICRA 2016, §V-B). Every
+//!    reference point also gets a local surface model (line or point, see `refine`).
+//! 2. **Search** ([`LoopMatcher::match_points`]): an exhaustive correlative search over the
+//!    window `guess ⊕ (±search_xy_m, ±search_phi_rad)`, the translations on the fine grid and the
+//!    rotations at the step `δθ = resolution_m / d_max` (`d_max` the largest query range; the
+//!    farthest point then moves by at most one cell per step, Hess et al. eq. (7)), solved exactly
+//!    by depth-first branch and bound over the pyramid: the score of a block of translations at
+//!    level `k`, `Σ_i M_k(cell_i + offset)`, bounds the score of every translation in it
+//!    (Hess et al. §V-A). The result is the best discrete pose of the likelihood-field score.
+//! 3. **Refinement**: Gauss–Newton on the point-to-line / point-to-point residuals of the query
+//!    points against the reference surface models (associations by the nearest-point grid, gated
+//!    at `correspondence_m`), from the discrete optimum, to sub-cell accuracy.
+//! 4. **Covariance**: the inverse of the information `s⁻² Σ H_iᵀ W_i H_i + Λ_w`, with `s²` the
+//!    residual variance estimated from the final residuals (so that a noisy or slightly
+//!    non-rigid local map gets a larger covariance) and `Λ_w` the information of the search
+//!    window (variance `a²/3` of a uniform over a half-width `a`), centred on the search's
+//!    optimum: the search located the match to within the window. It keeps the covariance
+//!    finite and honest along unobservable directions, where the information of the data is
+//!    removed (`degeneracy_ratio`): in a featureless corridor the estimate along it stays the
+//!    search's and its covariance is the window's. The covariance is
+//!    **differential** (SPmodel, §3.2): the true `x_ref_query` is `pose ⊕ d`, `d ~ N(0, C)`, `d`
+//!    in the query frame.
+//! 5. **Score**: the fraction of query points within `inlier_distance_m` of a reference point at
+//!    the refined pose, in [0, 1]; the caller rejects closures below
+//!    [`LoopMatcherConfig::min_score`].
+//!
+//! Everything is allocated in [`LoopMatcher::new`]; `set_reference` and `match_points`
+//! allocate nothing.
+
+mod field;
+mod refine;
+
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+
+use crate::geometry::{j2_compose, symmetrize3, Pose2};
+use crate::ConfigError;
+use field::Field;
+use refine::{line_model, point_jacobian, Normal, MIN_LINE_NEIGHBOURS};
+
+/// Configuration of the loop matcher.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
+pub struct LoopMatcherConfig {
+    /// Fine cell size of the likelihood field and of the translation search (m). Default 0.05 m:
+    /// Olson's and Cartographer's indoor resolution; the refinement then recovers the sub-cell
+    /// part.
+    pub resolution_m: f64,
+    /// Width σ of the Gaussian likelihood field (m). Default 0.1 m: two cells, so that the
+    /// discretised search (half a cell in translation, one cell of rotation at the farthest
+    /// point) still lands on the peak, and a few times the σ_r ≈ 1–2 cm of the LMS 200 points.
+    pub sigma_m: f64,
+    /// Half-width of the translation window around the guess, per axis (m). Default 1.5 m: the
+    /// drift of the global level after a long loop (the task's bound).
+    pub search_xy_m: f64,
+    /// Half-width of the rotation window around the guess (rad). Default 20° (the task's bound).
+    pub search_phi_rad: f64,
+    /// Capacity of the reference cloud (points). Default 20 000: a local map of a few metres of
+    /// travel holds a few thousand points; this leaves room for dense ones.
+    pub max_reference_points: usize,
+    /// Capacity of the query cloud (points). Default 4 000. The search buffer holds the query's
+    /// cells for every rotation, `max_query_points × (2⌈search_phi_rad extent_m /
+    /// resolution_m⌉ + 1) × 4` bytes (4.5 MB with the defaults).
+    pub max_query_points: usize,
+    /// Half-size of the reference field around the reference origin (m); reference points beyond
+    /// are ignored. Default 20 m: local maps of the LMS 200 (8 m range) a few metres across fit
+    /// with room for the query's offset; 800 × 800 cells at the default resolution.
+    pub extent_m: f64,
+    /// Distance to the nearest reference point within which a query point counts as an inlier
+    /// of the score (m). Default 0.1 m: a few σ_r of the points plus the half-cell of the
+    /// nearest-point grid, well below the spacing of distinct walls.
+    pub inlier_distance_m: f64,
+    /// Advised acceptance threshold on [`LoopMatch::score`] for the caller. Default 0.9: in
+    /// `tests/tests/loopclose_matching.rs` revisits of the same stretch score 0.99–1.0, while a
+    /// query from another corridor of the same office (same widths, similar recesses) or from
+    /// another world, forced into the window, still scores up to 0.8: self-similar indoor
+    /// places explain most of each other's points. Partial overlaps score their overlap
+    /// fraction (0.5–0.7 in the tests) and are rejected at this threshold: a missed closure
+    /// costs less than a wrong one.
+    pub min_score: f64,
+    /// Gate of the refinement's associations (m): farther pairs are ignored. Default 0.25 m: the
+    /// discrete optimum is within half a cell and one rotation step of the likelihood peak,
+    /// so true pairs are within a few cm; 0.25 m keeps those of a σ-wide peak off by a cell.
+    pub correspondence_m: f64,
+    /// Radius of the neighbourhood of a reference point for its surface model (m). Default
+    /// 0.15 m: a few beams of a wall at the LMS 200's angular step, short enough to keep
+    /// corners apart.
+    pub normal_radius_m: f64,
+    /// Fewest points in each cloud (reference points inside the field; query points). Default
+    /// 20: fewer cannot make a trustworthy loop closure.
+    pub min_points: usize,
+    /// Maximum Gauss–Newton iterations of the refinement. Default 30 (it converges in 5–10).
+    pub max_iterations: usize,
+    /// Ratio `λ_min/λ_max` of the scaled information (`(x, y, ρφ)`, all in metres) below which
+    /// a direction counts as unobservable (dimensionless): the data claim nothing along it, the
+    /// estimate keeps the search's optimum there and the covariance is the window's. Default 1e-3, as
+    /// `WlsmConfig::degeneracy_ratio`: a standard deviation 30 times the best one. In a
+    /// featureless corridor the noise of the estimated wall normals alone gives ratios near
+    /// 1e-4 (normals of ±0.15 m of points with σ_r ≈ 4 mm tilt by ~0.01 rad).
+    pub degeneracy_ratio: f64,
+    /// Side of the blocks of the query frame for the cluster-robust covariance (m); 0 turns it
+    /// off (the model covariance `(s⁻²ΣHᵀWH + Λ_w)⁻¹` alone). Default 1 m.
+    pub block_m: f64,
+}
+
+impl Default for LoopMatcherConfig {
+    fn default() -> Self {
+        LoopMatcherConfig {
+            resolution_m: 0.05,
+            sigma_m: 0.1,
+            search_xy_m: 1.5,
+            search_phi_rad: 20f64.to_radians(),
+            max_reference_points: 20_000,
+            max_query_points: 4_000,
+            extent_m: 20.0,
+            inlier_distance_m: 0.1,
+            min_score: 0.9,
+            correspondence_m: 0.25,
+            normal_radius_m: 0.15,
+            min_points: 20,
+            max_iterations: 30,
+            degeneracy_ratio: 1e-3,
+            block_m: 1.0,
+        }
+    }
+}
+
+/// Largest fine grid side (cells) plus window: the search stores cells as `i16`.
+const MAX_CELLS: f64 = 12_000.0;
+
+impl LoopMatcherConfig {
+    /// Checks every parameter's domain.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let pos = |v: f64| v > 0.0 && v.is_finite();
+        if !pos(self.resolution_m) {
+            return Err(ConfigError::new(
+                "loop.resolution_m",
+                "must be finite and > 0",
+            ));
+        }
+        if !pos(self.sigma_m) {
+            return Err(ConfigError::new("loop.sigma_m", "must be finite and > 0"));
+        }
+        if !(self.search_xy_m >= 0.0 && self.search_xy_m.is_finite()) {
+            return Err(ConfigError::new(
+                "loop.search_xy_m",
+                "must be finite and >= 0",
+            ));
+        }
+        if !(self.search_phi_rad >= 0.0 && self.search_phi_rad <= std::f64::consts::PI) {
+            return Err(ConfigError::new(
+                "loop.search_phi_rad",
+                "must be in [0, pi]",
+            ));
+        }
+        if !pos(self.extent_m) {
+            return Err(ConfigError::new("loop.extent_m", "must be finite and > 0"));
+        }
+        if 2.0 * self.extent_m / self.resolution_m > MAX_CELLS / 2.0
+            || self.search_xy_m / self.resolution_m > MAX_CELLS / 4.0
+        {
+            return Err(ConfigError::new(
+                "loop.extent_m",
+                "the field (2 extent / resolution) must be at most 6000 cells and the window 3000",
+            ));
+        }
+        if self.max_reference_points == 0 || self.max_reference_points > 10_000_000 {
+            return Err(ConfigError::new(
+                "loop.max_reference_points",
+                "must be in 1..=10000000",
+            ));
+        }
+        if self.max_query_points == 0 || self.max_query_points > 1_000_000 {
+            return Err(ConfigError::new(
+                "loop.max_query_points",
+                "must be in 1..=1000000",
+            ));
+        }
+        if rotation_capacity(self) * self.max_query_points > 100_000_000 {
+            return Err(ConfigError::new(
+                "loop.max_query_points",
+                "query capacity times rotations of the window exceeds 1e8 (search buffer)",
+            ));
+        }
+        if !pos(self.inlier_distance_m) {
+            return Err(ConfigError::new(
+                "loop.inlier_distance_m",
+                "must be finite and > 0",
+            ));
+        }
+        if !(self.min_score >= 0.0 && self.min_score <= 1.0) {
+            return Err(ConfigError::new("loop.min_score", "must be in [0, 1]"));
+        }
+        if !pos(self.correspondence_m) {
+            return Err(ConfigError::new(
+                "loop.correspondence_m",
+                "must be finite and > 0",
+            ));
+        }
+        if !pos(self.normal_radius_m) || self.normal_radius_m < self.resolution_m {
+            return Err(ConfigError::new(
+                "loop.normal_radius_m",
+                "must be finite and >= resolution_m",
+            ));
+        }
+        if self.min_points < 3 {
+            return Err(ConfigError::new("loop.min_points", "must be >= 3"));
+        }
+        if !(self.degeneracy_ratio >= 0.0 && self.degeneracy_ratio < 1.0) {
+            return Err(ConfigError::new(
+                "loop.degeneracy_ratio",
+                "must be in [0, 1)",
+            ));
+        }
+        if !(self.block_m == 0.0 || (self.block_m >= self.resolution_m && self.block_m.is_finite()))
+        {
+            return Err(ConfigError::new(
+                "loop.block_m",
+                "must be 0 or finite and >= resolution_m",
+            ));
+        }
+        if self.max_iterations == 0 || self.max_iterations > 1000 {
+            return Err(ConfigError::new(
+                "loop.max_iterations",
+                "must be in 1..=1000",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Search window in fine cells (half-width).
+    fn window_cells(&self) -> i32 {
+        (self.search_xy_m / self.resolution_m).round() as i32
+    }
+
+    /// Number of pyramid levels: the top block spans about the window's half-width, so that the
+    /// top level has 2–3 candidates per axis.
+    fn levels(&self) -> usize {
+        let w = self.window_cells().max(1) as f64;
+        (1 + w.log2().ceil() as usize).clamp(1, 8)
+    }
+}
+
+/// Half the number of rotations at most: `d_max` is clamped to `extent_m`.
+fn rotation_half_capacity(c: &LoopMatcherConfig) -> usize {
+    (c.search_phi_rad * c.extent_m / c.resolution_m).ceil() as usize
+}
+
+fn rotation_capacity(c: &LoopMatcherConfig) -> usize {
+    2 * rotation_half_capacity(c) + 1
+}
+
+/// A loop-closure match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopMatch {
+    /// `x_ref_query`: the query frame seen from the reference frame (m, rad).
+    pub pose: Pose2,
+    /// Differential covariance of `pose` (m², m·rad, rad²): the true location is `pose ⊕ d`
+    /// with `d` in the query frame (SPmodel, §3.2).
+    pub covariance: Matrix3<f64>,
+    /// Fraction of the query points within `inlier_distance_m` of a reference point at `pose`,
+    /// in [0, 1].
+    pub score: f64,
+    /// Number of those inlier query points.
+    pub inliers: usize,
+    /// Normalised likelihood-field score of the best discrete pose of the search, in [0, 1]
+    /// (Olson's correlation score: mean of `exp(−d²/2σ²)` over the query points).
+    pub likelihood: f64,
+    /// Standard deviation of one residual at `pose`, estimated from the refinement (m).
+    pub residual_sigma_m: f64,
+    /// Gauss–Newton iterations of the refinement.
+    pub iterations: usize,
+    /// Number of unobservable directions found (0 normally; 1 in a featureless corridor): the
+    /// covariance along them is the search window's.
+    pub degenerate: usize,
+}
+
+/// Why a match failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopError {
+    /// Fewer points than `min_points` (the reference: inside the field).
+    TooFewPoints {
+        /// Points given (usable).
+        got: usize,
+        /// Points needed.
+        need: usize,
+    },
+    /// More points than the configured capacity.
+    TooManyPoints {
+        /// Points given.
+        got: usize,
+        /// Capacity.
+        capacity: usize,
+    },
+    /// A point or the guess is NaN or infinite.
+    NotFinite,
+    /// `match_points` before a successful `set_reference`.
+    NoReference,
+    /// No query point lands near the reference anywhere in the window.
+    NoOverlap,
+}
+
+impl std::fmt::Display for LoopError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LoopError::TooFewPoints { got, need } => {
+                write!(f, "too few points: {got} usable, {need} needed")
+            }
+            LoopError::TooManyPoints { got, capacity } => {
+                write!(f, "too many points: {got} given, capacity {capacity}")
+            }
+            LoopError::NotFinite => write!(f, "a point or the guess is not finite"),
+            LoopError::NoReference => write!(f, "no reference cloud set"),
+            LoopError::NoOverlap => {
+                write!(f, "the query does not overlap the reference in the window")
+            }
+        }
+    }
+}
+
+impl std::error::Error for LoopError {}
+
+/// A node of the branch and bound: a block of `2^level` translations at one rotation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Candidate {
+    score: u32,
+    rot: u32,
+    ix: i32,
+    iy: i32,
+}
+
+/// Best first; ties by rotation then offsets (deterministic).
+fn by_score(a: &Candidate, b: &Candidate) -> std::cmp::Ordering {
+    b.score
+        .cmp(&a.score)
+        .then(a.rot.cmp(&b.rot))
+        .then(a.ix.cmp(&b.ix))
+        .then(a.iy.cmp(&b.iy))
+}
+
+/// Cell coordinates of a point far outside the field (no offset of the window brings it in).
+const FAR: i16 = i16::MIN;
+
+/// The loop-closure matcher (see the module docs).
+#[derive(Debug, Clone)]
+pub struct LoopMatcher {
+    config: LoopMatcherConfig,
+    field: Field,
+    window: i32,
+    /// Reference points inside the field (m).
+    ref_points: Vec<Vector2<f64>>,
+    /// Anchor of each reference point's model: the neighbourhood centroid of a line, the point
+    /// itself otherwise (m).
+    ref_anchor: Vec<Vector2<f64>>,
+    /// Weight of each model (`n nᵀ` or `I`).
+    ref_w: Vec<Matrix2<f64>>,
+    /// Rank of each weight (1 line, 2 point, 0 no model).
+    ref_rank: Vec<u8>,
+    /// Buckets of side `normal_radius_m` for the neighbourhoods: start offsets (`nb² + 1`) and
+    /// the point indices sorted by bucket.
+    bucket_start: Vec<u32>,
+    bucket_items: Vec<u32>,
+    nb: usize,
+    /// Padded fine cells of the query points for every rotation of the search.
+    cells: Vec<[i16; 2]>,
+    /// Top-level candidates of the branch and bound.
+    top: Vec<Candidate>,
+    /// Blocks of the query frame for the cluster-robust covariance: cells per side, the
+    /// gradient of each block and the blocks touched.
+    nblock: usize,
+    block_grad: Vec<Vector3<f64>>,
+    block_used: Vec<u32>,
+    has_reference: bool,
+}
+
+impl LoopMatcher {
+    /// A matcher with every buffer allocated.
+    pub fn new(config: LoopMatcherConfig) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let levels = config.levels();
+        let field = Field::new(config.resolution_m, config.extent_m, levels);
+        let window = config.window_cells();
+        let nb = (2.0 * config.extent_m / config.normal_radius_m).ceil() as usize;
+        let top_axis = (2 * window as usize) / (1usize << (levels - 1)) + 1;
+        let n_rot = rotation_capacity(&config);
+        let nblock = if config.block_m > 0.0 {
+            (2.0 * config.extent_m / config.block_m).ceil() as usize
+        } else {
+            1
+        };
+        Ok(LoopMatcher {
+            field,
+            window,
+            ref_points: Vec::with_capacity(config.max_reference_points),
+            ref_anchor: Vec::with_capacity(config.max_reference_points),
+            ref_w: Vec::with_capacity(config.max_reference_points),
+            ref_rank: Vec::with_capacity(config.max_reference_points),
+            bucket_start: vec![0; nb * nb + 1],
+            bucket_items: vec![0; config.max_reference_points],
+            nb,
+            cells: vec![[FAR, FAR]; n_rot * config.max_query_points],
+            top: Vec::with_capacity(n_rot * top_axis * top_axis),
+            nblock,
+            block_grad: vec![Vector3::zeros(); nblock * nblock],
+            block_used: Vec::with_capacity(nblock * nblock),
+            has_reference: false,
+            config,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LoopMatcherConfig {
+        &self.config
+    }
+
+    /// Sets the reference cloud (points in the reference base frame, m). Points outside the
+    /// field (`|x|, |y| ≥ extent_m`) are ignored.
+    pub fn set_reference(&mut self, points: &[Vector2<f64>]) -> Result<(), LoopError> {
+        self.has_reference = false;
+        if points.len() > self.config.max_reference_points {
+            return Err(LoopError::TooManyPoints {
+                got: points.len(),
+                capacity: self.config.max_reference_points,
+            });
+        }
+        if points.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
+            return Err(LoopError::NotFinite);
+        }
+        self.ref_points.clear();
+        for p in points {
+            if self.field.contains(p) {
+                self.ref_points.push(*p);
+            }
+        }
+        if self.ref_points.len() < self.config.min_points {
+            return Err(LoopError::TooFewPoints {
+                got: self.ref_points.len(),
+                need: self.config.min_points,
+            });
+        }
+        let radius = self.config.correspondence_m.max(3.0 * self.config.sigma_m);
+        self.field
+            .rasterise(&self.ref_points, radius, self.config.sigma_m);
+        self.build_models();
+        self.has_reference = true;
+        Ok(())
+    }
+
+    fn bucket_of(&self, p: &Vector2<f64>) -> (usize, usize) {
+        let b = self.config.normal_radius_m;
+        let e = self.config.extent_m;
+        let i = (((p.x + e) / b).floor().max(0.0) as usize).min(self.nb - 1);
+        let j = (((p.y + e) / b).floor().max(0.0) as usize).min(self.nb - 1);
+        (i, j)
+    }
+
+    /// Surface models of the reference points from their neighbourhoods (counting sort into
+    /// buckets of side `normal_radius_m`, then the 3 × 3 buckets around each point).
+    fn build_models(&mut self) {
+        let nb = self.nb;
+        self.bucket_start.fill(0);
+        for k in 0..self.ref_points.len() {
+            let (i, j) = self.bucket_of(&self.ref_points[k]);
+            self.bucket_start[j * nb + i + 1] += 1;
+        }
+        for b in 0..nb * nb {
+            self.bucket_start[b + 1] += self.bucket_start[b];
+        }
+        // Fill using bucket_start as a running cursor, then shift back.
+        for k in 0..self.ref_points.len() {
+            let (i, j) = self.bucket_of(&self.ref_points[k]);
+            let slot = &mut self.bucket_start[j * nb + i];
+            self.bucket_items[*slot as usize] = k as u32;
+            *slot += 1;
+        }
+        for b in (1..=nb * nb).rev() {
+            self.bucket_start[b] = self.bucket_start[b - 1];
+        }
+        self.bucket_start[0] = 0;
+
+        let r2 = self.config.normal_radius_m * self.config.normal_radius_m;
+        self.ref_anchor.clear();
+        self.ref_w.clear();
+        self.ref_rank.clear();
+        for k in 0..self.ref_points.len() {
+            let p = self.ref_points[k];
+            let (bi, bj) = self.bucket_of(&p);
+            let (mut n, mut sum, mut sq) = (0u32, Vector2::zeros(), Matrix2::zeros());
+            for j in bj.saturating_sub(1)..=(bj + 1).min(nb - 1) {
+                for i in bi.saturating_sub(1)..=(bi + 1).min(nb - 1) {
+                    let b = j * nb + i;
+                    for &q in &self.bucket_items
+                        [self.bucket_start[b] as usize..self.bucket_start[b + 1] as usize]
+                    {
+                        let d = self.ref_points[q as usize] - p;
+                        if d.norm_squared() <= r2 {
+                            n += 1;
+                            sum += d;
+                            sq += d * d.transpose();
+                        }
+                    }
+                }
+            }
+            // Too few neighbours: an isolated return (a wall at grazing incidence, far away)
+            // defines no surface, and a point-to-point pair on it would claim information
+            // along the wall. It stays in the likelihood field but pairs with nothing.
+            if n < MIN_LINE_NEIGHBOURS {
+                self.ref_anchor.push(p);
+                self.ref_w.push(Matrix2::zeros());
+                self.ref_rank.push(0);
+                continue;
+            }
+            let mean = sum / n as f64;
+            let scatter = sq / n as f64 - mean * mean.transpose();
+            match line_model(&(p + mean), &scatter) {
+                Some((anchor, w)) => {
+                    self.ref_anchor.push(anchor);
+                    self.ref_w.push(w);
+                    self.ref_rank.push(1);
+                }
+                None => {
+                    self.ref_anchor.push(p);
+                    self.ref_w.push(Matrix2::zeros());
+                    self.ref_rank.push(0);
+                }
+            }
+        }
+    }
+
+    /// Matches a query cloud (points in the query base frame, m) against the reference, from
+    /// `guess` of `x_ref_query`.
+    pub fn match_points(
+        &mut self,
+        query: &[Vector2<f64>],
+        guess: &Pose2,
+    ) -> Result<LoopMatch, LoopError> {
+        if !self.has_reference {
+            return Err(LoopError::NoReference);
+        }
+        if query.len() > self.config.max_query_points {
+            return Err(LoopError::TooManyPoints {
+                got: query.len(),
+                capacity: self.config.max_query_points,
+            });
+        }
+        if !guess.is_finite() || query.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
+            return Err(LoopError::NotFinite);
+        }
+        if query.len() < self.config.min_points {
+            return Err(LoopError::TooFewPoints {
+                got: query.len(),
+                need: self.config.min_points,
+            });
+        }
+        let guess = Pose2::new(guess.x, guess.y, guess.phi);
+        let (discrete, best) = self.search(query, &guess).ok_or(LoopError::NoOverlap)?;
+        let (pose, covariance, sigma, iterations, degenerate) =
+            self.refine(query, &discrete).ok_or(LoopError::NoOverlap)?;
+        let inliers = self.inliers(query, &pose);
+        Ok(LoopMatch {
+            pose,
+            covariance,
+            score: inliers as f64 / query.len() as f64,
+            inliers,
+            likelihood: best as f64 / (255.0 * query.len() as f64),
+            residual_sigma_m: sigma,
+            iterations,
+            degenerate,
+        })
+    }
+
+    /// The branch-and-bound correlative search: the best discrete pose and its score (sum of
+    /// 0..=255 likelihoods), or `None` when nothing scores.
+    fn search(&mut self, query: &[Vector2<f64>], guess: &Pose2) -> Option<(Pose2, u32)> {
+        let res = self.config.resolution_m;
+        let ext = self.config.extent_m;
+        let d_max = query
+            .iter()
+            .map(|p| p.norm())
+            .fold(0.0f64, f64::max)
+            .clamp(res, ext);
+        let phi_w = self.config.search_phi_rad;
+        let n_half =
+            ((phi_w * d_max / res).ceil() as usize).min(rotation_half_capacity(&self.config));
+        let step = if n_half > 0 {
+            phi_w / n_half as f64
+        } else {
+            0.0
+        };
+        let n_rot = 2 * n_half + 1;
+        let nq = query.len();
+        let pad = self.field.pad as f64;
+        let lim = (self.field.wp as i64 + self.window as i64 + 1) as f64;
+        for r in 0..n_rot {
+            let phi = guess.phi + (r as f64 - n_half as f64) * step;
+            let x = Pose2 {
+                x: guess.x,
+                y: guess.y,
+                phi,
+            };
+            let cells = &mut self.cells[r * nq..(r + 1) * nq];
+            for (c, p) in cells.iter_mut().zip(query) {
+                let w = x.transform_point(p);
+                let ci = ((w.x + ext) / res).floor() + pad;
+                let cj = ((w.y + ext) / res).floor() + pad;
+                *c = if ci.abs() < lim && cj.abs() < lim {
+                    [ci as i16, cj as i16]
+                } else {
+                    [FAR, FAR]
+                };
+            }
+        }
+        let levels = self.field.pyramid.len();
+        let top_level = levels - 1;
+        let d = 1i32 << top_level;
+        let w = self.window;
+        self.top.clear();
+        for r in 0..n_rot {
+            let cells = &self.cells[r * nq..(r + 1) * nq];
+            let mut ix = -w;
+            while ix <= w {
+                let mut iy = -w;
+                while iy <= w {
+                    let score = self.score(top_level, cells, ix, iy);
+                    self.top.push(Candidate {
+                        score,
+                        rot: r as u32,
+                        ix,
+                        iy,
+                    });
+                    iy += d;
+                }
+                ix += d;
+            }
+        }
+        self.top.sort_unstable_by(by_score);
+        let mut best: Option<Candidate> = None;
+        for k in 0..self.top.len() {
+            let c = self.top[k];
+            if c.score == 0 || best.is_some_and(|b| c.score <= b.score) {
+                break;
+            }
+            self.branch(top_level, c, nq, &mut best);
+        }
+        let b = best?;
+        let phi = guess.phi + (b.rot as f64 - n_half as f64) * step;
+        Some((
+            Pose2::new(
+                guess.x + b.ix as f64 * res,
+                guess.y + b.iy as f64 * res,
+                phi,
+            ),
+            b.score,
+        ))
+    }
+
+    /// Depth-first branch and bound below candidate `c` of `level`.
+    fn branch(&self, level: usize, c: Candidate, nq: usize, best: &mut Option<Candidate>) {
+        if level == 0 {
+            if best.is_none_or(|b| c.score > b.score) {
+                *best = Some(c);
+            }
+            return;
+        }
+        let h = 1i32 << (level - 1);
+        let cells = &self.cells[c.rot as usize * nq..(c.rot as usize + 1) * nq];
+        let mut kids = [c; 4];
+        let mut n = 0;
+        for (ax, ay) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let (ix, iy) = (c.ix + ax * h, c.iy + ay * h);
+            if ix > self.window || iy > self.window {
+                continue;
+            }
+            kids[n] = Candidate {
+                score: self.score(level - 1, cells, ix, iy),
+                rot: c.rot,
+                ix,
+                iy,
+            };
+            n += 1;
+        }
+        let kids = &mut kids[..n];
+        kids.sort_unstable_by(by_score);
+        for k in kids.iter() {
+            if k.score == 0 || best.is_some_and(|b| k.score <= b.score) {
+                break;
+            }
+            self.branch(level - 1, *k, nq, best);
+        }
+    }
+
+    /// `Σ_i M_level(cell_i + (ix, iy))`.
+    #[inline]
+    fn score(&self, level: usize, cells: &[[i16; 2]], ix: i32, iy: i32) -> u32 {
+        let g = &self.field.pyramid[level];
+        let wp = self.field.wp as u32;
+        let mut s = 0u32;
+        for c in cells {
+            let x = (c[0] as i32 + ix) as u32;
+            let y = (c[1] as i32 + iy) as u32;
+            if x < wp && y < wp {
+                s += g[(y * wp + x) as usize] as u32;
+            }
+        }
+        s
+    }
+
+    /// Normal equations of the pairs at `x`: pairs within `correspondence_m` of their nearest
+    /// reference point whose residual `√(eᵀWe)` is at most [`RESIDUAL_GATE`]` × s` (`s` the
+    /// residual σ of the previous pass): query points on surfaces the reference never saw pair
+    /// with whatever lies near, and must not pull the estimate.
+    fn normal(&self, query: &[Vector2<f64>], x: &Pose2, s: f64) -> Normal {
+        let mut acc = Normal::zero();
+        for p in query {
+            if let Some(k) = self.pair(x, p, s) {
+                let rank = self.ref_rank[k] as usize;
+                acc.add(x, p, &self.ref_anchor[k], &self.ref_w[k], rank);
+            }
+        }
+        acc
+    }
+
+    /// The reference model paired with query point `p` at `x` (see [`Self::normal`]).
+    #[inline]
+    fn pair(&self, x: &Pose2, p: &Vector2<f64>, s: f64) -> Option<usize> {
+        let gate2 = self.config.correspondence_m * self.config.correspondence_m;
+        let w = x.transform_point(p);
+        let k = self.field.nearest_at(&w)?;
+        if self.ref_rank[k] == 0 || (w - self.ref_points[k]).norm_squared() > gate2 {
+            return None;
+        }
+        let e = w - self.ref_anchor[k];
+        ((e.transpose() * self.ref_w[k] * e)[0] <= (RESIDUAL_GATE * s).powi(2)).then_some(k)
+    }
+
+    /// `Σ_b ĝ_b ĝ_bᵀ` over blocks of side `block_m` of the query frame, `ĝ_b = P Σ_{i∈b} H_iᵀ
+    /// W_i e_i` the projected gradient of the block's pairs at `x` (m², m²·rad, ...).
+    fn block_scatter(
+        &mut self,
+        query: &[Vector2<f64>],
+        x: &Pose2,
+        s: f64,
+        pg: &Matrix3<f64>,
+    ) -> Matrix3<f64> {
+        let e = self.config.extent_m;
+        let l = self.config.block_m;
+        let nb = self.nblock;
+        for p in query {
+            let Some(k) = self.pair(x, p, s) else {
+                continue;
+            };
+            let i = (((p.x + e) / l).floor().max(0.0) as usize).min(nb - 1);
+            let j = (((p.y + e) / l).floor().max(0.0) as usize).min(nb - 1);
+            let b = j * nb + i;
+            let r = x.transform_point(p) - self.ref_anchor[k];
+            let hj = point_jacobian(x.phi, p);
+            let g = hj.transpose() * (self.ref_w[k] * r);
+            if self.block_grad[b] == Vector3::zeros() {
+                self.block_used.push(b as u32);
+            }
+            self.block_grad[b] += g;
+        }
+        let mut m = Matrix3::zeros();
+        for &b in &self.block_used {
+            let g = pg * self.block_grad[b as usize];
+            m += g * g.transpose();
+            self.block_grad[b as usize] = Vector3::zeros();
+        }
+        self.block_used.clear();
+        m
+    }
+
+    /// Information of the window term at `x` (in the differential coordinates of `x`), and its
+    /// gradient: `v = ⊖x₀ ⊕ x` for the search's optimum `x₀`, `∂v/∂d = J2⊕(v, 0) = R3(φ_v)`.
+    fn prior(&self, x0: &Pose2, x: &Pose2) -> (Matrix3<f64>, Vector3<f64>) {
+        let v = x0.between(x);
+        let j = j2_compose(&v, &Pose2::IDENTITY);
+        let a2 = (self.config.search_xy_m.max(self.config.resolution_m)).powi(2) / 3.0;
+        let b2 = (self.config.search_phi_rad.max(1e-3)).powi(2) / 3.0;
+        let lambda = Matrix3::from_diagonal(&Vector3::new(1.0 / a2, 1.0 / a2, 1.0 / b2));
+        (
+            j.transpose() * lambda * j,
+            j.transpose() * lambda * v.to_vector(),
+        )
+    }
+
+    /// Gauss–Newton from `start`: the pose, its differential covariance, the residual σ and
+    /// the iterations, or `None` without enough pairs.
+    fn refine(
+        &mut self,
+        query: &[Vector2<f64>],
+        start: &Pose2,
+    ) -> Option<(Pose2, Matrix3<f64>, f64, usize, usize)> {
+        let mut x = *start;
+        let mut iterations = 0;
+        // The first pass admits every pair within the association gate.
+        let mut s = self.config.correspondence_m;
+        for it in 0..self.config.max_iterations {
+            let acc = self.normal(query, &x, s);
+            if acc.dof <= 3 {
+                return None;
+            }
+            // A 3σ-truncated Gaussian underestimates σ by 1.4 %: no correction.
+            let s2 = (acc.cost / (acc.dof - 3) as f64).max(SIGMA_FLOOR_M * SIGMA_FLOOR_M);
+            let (hp, gp) = self.prior(start, &x);
+            let (h, g, _, _) = acc.observable(self.config.degeneracy_ratio);
+            let hi = (h / s2 + hp).try_inverse()?;
+            let d = -(hi * (g / s2 + gp));
+            iterations = it + 1;
+            x = x.compose(&Pose2::from_vector(&d));
+            let s_new = s2.sqrt();
+            let settled = (s_new - s).abs() < 0.01 * s;
+            s = s_new;
+            if settled && d.x.abs() < 1e-7 && d.y.abs() < 1e-7 && d.z.abs() < 1e-8 {
+                break;
+            }
+        }
+        // The covariance at the final pose, from one more pass.
+        let acc = self.normal(query, &x, s);
+        if acc.dof <= 3 {
+            return None;
+        }
+        let s2 = (acc.cost / (acc.dof - 3) as f64).max(SIGMA_FLOOR_M * SIGMA_FLOOR_M);
+        let (hp, _) = self.prior(start, &x);
+        let (h, _, degenerate, pg) = acc.observable(self.config.degeneracy_ratio);
+        let hi = (h / s2 + hp).try_inverse()?;
+        // Cluster-robust ("sandwich") covariance: the spread of the blocks' gradients replaces
+        // the model's information where it is larger (correlated errors within a block: the
+        // pose errors of the scans of a local map), the window term stays as modelled.
+        let mut cov = if self.config.block_m > 0.0 {
+            let scatter = self.block_scatter(query, &x, s, &pg);
+            hi * (scatter / (s2 * s2) + hp) * hi
+        } else {
+            hi
+        };
+        symmetrize3(&mut cov);
+        Some((x, cov, s2.sqrt(), iterations, degenerate))
+    }
+
+    /// Query points within `inlier_distance_m` of their cell's nearest reference point at `x`.
+    fn inliers(&self, query: &[Vector2<f64>], x: &Pose2) -> usize {
+        let d2 = self.config.inlier_distance_m * self.config.inlier_distance_m;
+        query
+            .iter()
+            .filter(|p| {
+                let w = x.transform_point(p);
+                self.field
+                    .nearest_at(&w)
+                    .is_some_and(|k| (w - self.ref_points[k]).norm_squared() <= d2)
+            })
+            .count()
+    }
+}
+
+/// Floor of the residual σ (m): the LMS 200's range resolution in millimetre mode; below it the
+/// estimated residual variance says more about rounding than about the map.
+pub const SIGMA_FLOOR_M: f64 = 0.001;
+
+/// Gate of a pair's residual in units of the residual σ (3σ: a Gaussian keeps 99.7 %).
+pub const RESIDUAL_GATE: f64 = 3.0;

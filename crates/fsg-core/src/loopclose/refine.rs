@@ -1,0 +1,201 @@
+//! Local surface models of the reference cloud and the Gauss–Newton refinement of a loop match.
+//!
+//! Every reference point gets a local model from its neighbours within `normal_radius_m`
+//! (principal axes of their scatter): on a line-like neighbourhood the residual of a query point
+//! is its distance along the line's normal `n` to the neighbourhood's centroid `c`
+//! (`W = n nᵀ`, point-to-line, as §8.4's limit of an infinite tangent variance); elsewhere
+//! (corners, pillars, isolated points) the 2-D residual to the point itself (`W = I`).
+//!
+//! The unknown is the differential location `d` of the query frame (SPmodel, §3.2):
+//! `x = x̂ ⊕ d`. A query point `p` maps to `x̂ ⊕ d ⊕ p ≈ x̂ p + R(φ̂)[I | J p] d` with
+//! `J p = (−p_y, p_x)`, so the residual Jacobian is `H_i = R(φ̂) [I₂ | J p_i]` (2×3).
+
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, SymmetricEigen, Vector2, Vector3};
+
+use crate::geometry::{rot2, Pose2};
+
+/// Neighbourhoods whose smaller principal variance is below this fraction of the larger one are
+/// line-like. 0.1: a straight wall seen with σ_r = 1 cm over ±0.15 m has a ratio near 0.013, a
+/// right-angle corner near 0.3–1, so 0.1 separates them with margin.
+pub(crate) const LINE_RATIO: f64 = 0.1;
+
+/// Fewest neighbours (the point included) for a line model; fewer give a point model.
+pub(crate) const MIN_LINE_NEIGHBOURS: u32 = 4;
+
+/// `H_i = R(φ) [I₂ | J p]` of a query point `p` (query frame) for the pose angle `phi`.
+#[inline]
+pub(crate) fn point_jacobian(phi: f64, p: &Vector2<f64>) -> Matrix2x3<f64> {
+    let r = rot2(phi);
+    let jp = r * Vector2::new(-p.y, p.x);
+    Matrix2x3::new(r[(0, 0)], r[(0, 1)], jp.x, r[(1, 0)], r[(1, 1)], jp.y)
+}
+
+/// The surface model of a neighbourhood with centroid `mean` and scatter `s`, or `None` when it
+/// is not line-like: `(centroid, n nᵀ)`.
+pub(crate) fn line_model(
+    mean: &Vector2<f64>,
+    s: &Matrix2<f64>,
+) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+    let e = SymmetricEigen::new(*s);
+    let (lo, hi) = if e.eigenvalues[0] <= e.eigenvalues[1] {
+        (0, 1)
+    } else {
+        (1, 0)
+    };
+    let (l_lo, l_hi) = (e.eigenvalues[lo], e.eigenvalues[hi]);
+    if l_hi.is_nan() || l_hi <= 0.0 || l_lo > LINE_RATIO * l_hi {
+        return None;
+    }
+    let n: Vector2<f64> = e.eigenvectors.column(lo).into_owned();
+    // Sign-free: n nᵀ does not depend on the eigenvector's sign (deterministic anyway).
+    Some((*mean, n * n.transpose()))
+}
+
+/// Accumulated normal equations of one pass.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Normal {
+    /// `Σ H_iᵀ W_i H_i`.
+    pub h: Matrix3<f64>,
+    /// `Σ H_iᵀ W_i e_i`.
+    pub g: Vector3<f64>,
+    /// `Σ e_iᵀ W_i e_i` (m²).
+    pub cost: f64,
+    /// Number of scalar residuals (rank of `W_i` summed).
+    pub dof: usize,
+    /// Paired query points.
+    pub pairs: usize,
+    /// `Σ |p_i|²` of the paired query points (m²), for the scale of the rotation.
+    pub r2: f64,
+}
+
+impl Normal {
+    pub(crate) fn zero() -> Normal {
+        Normal {
+            h: Matrix3::zeros(),
+            g: Vector3::zeros(),
+            cost: 0.0,
+            dof: 0,
+            pairs: 0,
+            r2: 0.0,
+        }
+    }
+
+    /// Adds the pair of query point `p` (query frame) mapped by `x` to `x p`, against a model
+    /// `(anchor, w, rank)`.
+    #[inline]
+    pub(crate) fn add(
+        &mut self,
+        x: &Pose2,
+        p: &Vector2<f64>,
+        anchor: &Vector2<f64>,
+        w: &Matrix2<f64>,
+        rank: usize,
+    ) {
+        let e = x.transform_point(p) - anchor;
+        let hj = point_jacobian(x.phi, p);
+        let wh = w * hj;
+        self.h += hj.transpose() * wh;
+        self.g += wh.transpose() * e;
+        self.cost += (e.transpose() * w * e)[0];
+        self.dof += rank;
+        self.pairs += 1;
+        self.r2 += p.norm_squared();
+    }
+
+    /// The information and gradient without their unobservable directions: in the scaled
+    /// coordinates `(x, y, ρφ)` (`ρ` the RMS range of the paired points, so all three are in
+    /// metres), eigen-directions of `h` with an eigenvalue below `ratio` times the largest carry
+    /// no information (Zhang, Kaess and Singh, ICRA 2016: their apparent information comes from
+    /// the noise of the estimated normals, not from the scene). Returns the cleaned `(h, g)` and
+    /// the number of directions removed, and the projection `P` with `g_clean = P g` (for the
+    /// gradients of parts of the pairs).
+    pub(crate) fn observable(
+        &self,
+        ratio: f64,
+    ) -> (Matrix3<f64>, Vector3<f64>, usize, Matrix3<f64>) {
+        let rho = (self.r2 / self.pairs.max(1) as f64).sqrt().max(1e-3);
+        let s = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0 / rho));
+        let si = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, rho));
+        let hs = s * self.h * s;
+        let e = SymmetricEigen::new(hs);
+        let max = e.eigenvalues.max();
+        let mut keep = Vector3::zeros();
+        let mut removed = 0;
+        for k in 0..3 {
+            if e.eigenvalues[k] >= ratio * max && max > 0.0 {
+                keep[k] = 1.0;
+            } else {
+                removed += 1;
+            }
+        }
+        if removed == 0 {
+            return (self.h, self.g, 0, Matrix3::identity());
+        }
+        let v = e.eigenvectors;
+        let lam = Matrix3::from_diagonal(&e.eigenvalues.component_mul(&keep));
+        let proj = v * Matrix3::from_diagonal(&keep) * v.transpose();
+        let pg = si * proj * s;
+        (si * v * lam * v.transpose() * si, pg * self.g, removed, pg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn point_jacobian_matches_central_differences() {
+        let x = Pose2::new(1.3, -0.4, 2.1);
+        let p = Vector2::new(3.2, -1.7);
+        let h = point_jacobian(x.phi, &p);
+        let eps = 1e-6;
+        for k in 0..3 {
+            let mut d = Vector3::zeros();
+            d[k] = eps;
+            let plus = x.compose(&Pose2::from_vector(&d)).transform_point(&p);
+            let minus = x.compose(&Pose2::from_vector(&(-d))).transform_point(&p);
+            let num = (plus - minus) / (2.0 * eps);
+            for r in 0..2 {
+                assert!(
+                    (num[r] - h[(r, k)]).abs() < 1e-8,
+                    "{k} {r}: {} vs {}",
+                    num[r],
+                    h[(r, k)]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn line_model_of_a_wall_and_none_of_a_corner() {
+        let mut s = Matrix2::zeros();
+        let mut m = Vector2::zeros();
+        let pts: Vec<Vector2<f64>> = (0..11)
+            .map(|i| Vector2::new(i as f64 * 0.03, 0.5 + 0.001 * ((i * 7) % 3) as f64))
+            .collect();
+        for p in &pts {
+            m += p;
+        }
+        m /= pts.len() as f64;
+        for p in &pts {
+            s += (p - m) * (p - m).transpose();
+        }
+        let (_, w) = line_model(&m, &s).expect("a wall is line-like");
+        assert!((w[(1, 1)] - 1.0).abs() < 1e-3 && w[(0, 0)] < 1e-3);
+        // An L: as many points along x as along y.
+        let mut s = Matrix2::zeros();
+        let mut m = Vector2::zeros();
+        let pts: Vec<Vector2<f64>> = (0..11)
+            .map(|i| Vector2::new(i as f64 * 0.03, 0.0))
+            .chain((1..11).map(|i| Vector2::new(0.0, i as f64 * 0.03)))
+            .collect();
+        for p in &pts {
+            m += p;
+        }
+        m /= pts.len() as f64;
+        for p in &pts {
+            s += (p - m) * (p - m).transpose();
+        }
+        assert!(line_model(&m, &s).is_none());
+    }
+}
