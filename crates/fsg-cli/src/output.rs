@@ -112,6 +112,11 @@ pub fn summary(r: &RunResult) -> Value {
             "observed_segments_mostly_dynamic_or_mixed": t.spurious_observations,
         });
     }
+    if let Some(h) = &r.local_maps {
+        s["local_maps"] = json!({
+            "maps": h.maps, "loop_edges": h.loop_edges, "loop_edges_rejected": h.loop_edges_rejected,
+        });
+    }
     if let Some((i, why)) = r.skipped.first() {
         s["first_skipped"] = json!({"scan": i, "reason": why});
     }
@@ -269,6 +274,14 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String
                 "observations": e.update.observations, "matched": e.update.matched,
                 "matching_ratio": e.update.matching_ratio, "map_size": e.update.map_size,
                 "nis": e.update.nis, "nis_dof": e.update.nis_dof,
+                "closed_map": e.closed_map.map(|c| json!({
+                    "new_map": c.map, "candidates": c.candidates, "loops_added": c.loops_added,
+                    "loops_rejected": c.loops_rejected, "best_score": c.best_score,
+                    "optimization": c.optimization.map(|o| json!({
+                        "iterations": o.iterations, "initial_cost": o.initial_cost,
+                        "final_cost": o.final_cost, "converged": o.converged,
+                    })),
+                })),
             })
         })
         .collect();

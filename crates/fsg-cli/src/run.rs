@@ -1,6 +1,7 @@
 //! Running the pipeline over a source of scans (the simulator or a log) and collecting what the
 //! outputs need. The pipeline does the work; this only drives it and keeps the results.
 
+use fsg_core::graph::EdgeKind;
 use fsg_core::pipeline::EkfStep;
 use fsg_core::{Pipeline, PipelineConfig, Pose2, ScanEstimate, Segment};
 use fsg_io::record::StampedPose;
@@ -139,6 +140,19 @@ pub struct RunResult {
     pub config: Option<PipelineConfig>,
     /// How the run adapted the given configuration to its input (comments of `config.toml`).
     pub config_notes: Vec<String>,
+    /// The global level at the end, with local maps on.
+    pub local_maps: Option<LocalMapsSummary>,
+}
+
+/// The global level of a run with local maps.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LocalMapsSummary {
+    /// Local maps (nodes of the pose graph).
+    pub maps: usize,
+    /// Loop edges in use.
+    pub loop_edges: usize,
+    /// Loop edges switched off as false closures.
+    pub loop_edges_rejected: usize,
 }
 
 /// Drives a pipeline, keeping results.
@@ -335,6 +349,18 @@ impl Runner {
         match self.pipeline.hierarchy() {
             // Local maps: every estimate and every map's features on their map's final base.
             Some(h) => {
+                let loops = |active: bool| {
+                    h.graph()
+                        .edges()
+                        .iter()
+                        .filter(|e| e.kind == EdgeKind::Loop && e.active == active)
+                        .count()
+                };
+                self.result.local_maps = Some(LocalMapsSummary {
+                    maps: h.maps(),
+                    loop_edges: loops(true),
+                    loop_edges_rejected: loops(false),
+                });
                 for e in &mut self.result.estimates {
                     e.pose = self.pipeline.smoothed_pose(e);
                 }
