@@ -12,9 +12,12 @@ use fsg_core::altodom::{AltOdomConfig, LidarOnlyGuess};
 use fsg_core::cluster::ClusterConfig;
 use fsg_core::ekf::{EkfConfig, FeatureValidation};
 use fsg_core::frontend::ExtractorConfig;
+use fsg_core::graph::PoseGraphConfig;
 use fsg_core::grid::GridConfig;
+use fsg_core::hierarchy::HierarchyConfig;
 use fsg_core::iepf::{SplitConfig, SplitMethod};
 use fsg_core::linefit::FitConfig;
+use fsg_core::loopclose::LoopMatcherConfig;
 use fsg_core::odometry::OdometryNoise;
 use fsg_core::pipeline::{FeatureSchedule, Mode, PipelineConfig};
 use fsg_core::sensor::{BiasCorrection, FieldOfView, RangeMode, Resolution, SensorConfig, Variant};
@@ -621,10 +624,111 @@ config_class! {
 }
 
 config_class! {
+    /// The global level's pose graph (`fsg_core::graph::PoseGraphConfig`): SE(2) nodes at the
+    /// local-map bases, Gauss–Newton/Levenberg–Marquardt with a Cauchy kernel on loop edges.
+    PyPoseGraphConfig = "PoseGraphConfig" mirrors PoseGraphConfig, validate |v| v.validate();
+    {
+        /// Capacity in nodes, node 0 the gauge (count, 1..=2048); the dense normal matrix takes
+        /// 9.4 MB at 512 nodes.
+        max_nodes: usize,
+        /// Capacity in edges (count, ≥ 1).
+        max_edges: usize,
+        /// Gauss–Newton / Levenberg–Marquardt iterations per optimisation (count, ≥ 1).
+        max_iterations: u32,
+        /// Width c of the Cauchy kernel on an edge's Mahalanobis distance (standard deviations,
+        /// dimensionless; 0 = plain least squares).
+        robust_kernel: f64,
+        /// Whether the robust kernel also applies to the sequential edges.
+        robust_sequential: bool,
+        /// Convergence threshold on the step (m, rad) and the relative cost change
+        /// (dimensionless).
+        tolerance: f64,
+    }
+}
+
+config_class! {
+    /// Loop-closure matching between local maps (`fsg_core::loopclose::LoopMatcherConfig`):
+    /// correlative branch-and-bound search over a likelihood field, point-to-line refinement.
+    PyLoopMatcherConfig = "LoopMatcherConfig" mirrors LoopMatcherConfig, validate |v| v.validate();
+    {
+        /// Fine cell size of the likelihood field and of the translation search (m).
+        resolution_m: f64,
+        /// Width σ of the Gaussian likelihood field (m).
+        sigma_m: f64,
+        /// Half-width of the translation window around the guess, per axis (m).
+        search_xy_m: f64,
+        /// Half-width of the rotation window around the guess (rad).
+        search_phi_rad: f64,
+        /// Capacity of the reference cloud (points).
+        max_reference_points: usize,
+        /// Capacity of the query cloud (points).
+        max_query_points: usize,
+        /// Half-size of the reference field around the reference origin (m).
+        extent_m: f64,
+        /// Distance to the nearest reference point within which a query point is an inlier of
+        /// the score (m).
+        inlier_distance_m: f64,
+        /// Advised acceptance threshold on a match's score (inlier fraction, dimensionless, in
+        /// [0, 1]).
+        min_score: f64,
+        /// Gate of the refinement's associations (m).
+        correspondence_m: f64,
+        /// Radius of a reference point's neighbourhood for its surface model (m).
+        normal_radius_m: f64,
+        /// Fewest points in each cloud (points).
+        min_points: usize,
+        /// Most Gauss–Newton iterations of the refinement (count).
+        max_iterations: usize,
+        /// Ratio λ_min/λ_max of the scaled information below which a direction is
+        /// unobservable (dimensionless).
+        degeneracy_ratio: f64,
+        /// Side of the query blocks of the cluster-robust covariance (m; 0 = off).
+        block_m: f64,
+    }
+}
+
+config_class! {
+    /// Hierarchical SLAM (`fsg_core::hierarchy::HierarchyConfig`; Estrada, Neira and Tardós
+    /// 2005): bounded local EKF maps under a global pose graph with loop closing.
+    PyHierarchyConfig = "HierarchyConfig" mirrors HierarchyConfig, validate |v| v.validate();
+    {
+        /// Local maps and the global level on (True) or the paper's single EKF map (False).
+        enabled: bool,
+        /// A local map closes once the robot has travelled this far in it (m).
+        local_map_travel_m: f64,
+        /// … or once its EKF map holds this many features (count).
+        local_map_features: usize,
+        /// Most points kept in one local map's cloud (points).
+        cloud_points: usize,
+        /// Along a scan, a point joins the cloud only this far from the last one kept (m).
+        cloud_spacing_m: f64,
+        /// Loop closing between local maps on (True) or only the chain of sequential edges.
+        loop_closure: bool,
+        /// Older maps are loop candidates when their cloud's centroid lies this close to the
+        /// closed map's under the current graph (m).
+        candidate_radius_m: f64,
+        /// Most candidates per closed map, nearest first (count, 1..=16).
+        max_candidates: usize,
+        /// Maps closed just before the current one that are not candidates (count, ≥ 1).
+        min_separation: usize,
+        /// Smallest match score accepted as a loop edge (dimensionless, in [0, 1]).
+        min_score: f64,
+        /// Probability of the χ²₃ gate on an optimised loop edge's residual (dimensionless,
+        /// in (0, 1)).
+        loop_gate_probability: f64,
+        /// The global level.
+        graph: PoseGraphConfig,
+        /// The loop-closure matcher.
+        matcher: LoopMatcherConfig,
+    }
+
+}
+
+config_class! {
     /// The whole pipeline (`fsg_core::pipeline::PipelineConfig`).
     PyPipelineConfig = "PipelineConfig" mirrors PipelineConfig, validate |v| v.validate();
     {
-        /// 'paper' or 'baseline'.
+        /// 'paper' or 'baseline' (hierarchical SLAM is `hierarchy.enabled` on top of 'paper').
         mode: Mode,
         /// Sensor model.
         sensor: SensorConfig,
@@ -651,6 +755,8 @@ config_class! {
         free_space_veto: f64,
         /// EKF-SLAM.
         ekf: EkfConfig,
+        /// Local maps under a global level (hierarchical SLAM); off by default.
+        hierarchy: HierarchyConfig,
     }
 
     /// The paper's system with the defaults.
@@ -663,6 +769,13 @@ config_class! {
     #[staticmethod]
     fn baseline(py: Python<'_>) -> PyResult<Self> {
         PyPipelineConfig::from_rust(py, &PipelineConfig::baseline())
+    }
+
+    /// The paper's system in local maps under a pose graph with loop closing (hierarchical
+    /// SLAM), the default system of `fsg-cli` for logs of whole buildings.
+    #[staticmethod]
+    fn hierarchical(py: Python<'_>) -> PyResult<Self> {
+        PyPipelineConfig::from_rust(py, &PipelineConfig::hierarchical())
     }
 }
 
@@ -679,6 +792,9 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyWlsmConfig>()?;
     m.add_class::<PyAltOdomConfig>()?;
     m.add_class::<PyEkfConfig>()?;
+    m.add_class::<PyPoseGraphConfig>()?;
+    m.add_class::<PyLoopMatcherConfig>()?;
+    m.add_class::<PyHierarchyConfig>()?;
     m.add_class::<PyPipelineConfig>()?;
     Ok(())
 }
