@@ -721,7 +721,6 @@ config_class! {
         /// The loop-closure matcher.
         matcher: LoopMatcherConfig,
     }
-
 }
 
 config_class! {
@@ -777,6 +776,13 @@ config_class! {
     fn hierarchical(py: Python<'_>) -> PyResult<Self> {
         PyPipelineConfig::from_rust(py, &PipelineConfig::hierarchical())
     }
+
+    /// The system this configuration runs: 'paper', 'hierarchical' (the paper's mode with
+    /// `hierarchy.enabled`) or 'baseline'.
+    #[getter]
+    fn system(&self, py: Python<'_>) -> PyResult<&'static str> {
+        Ok(system_name(&self.to_rust(py)?))
+    }
 }
 
 /// Registers the configuration classes.
@@ -797,4 +803,30 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyHierarchyConfig>()?;
     m.add_class::<PyPipelineConfig>()?;
     Ok(())
+}
+
+/// The names of the systems a `mode` argument selects.
+pub(crate) const SYSTEMS: &str = "'paper', 'hierarchical' or 'baseline'";
+
+/// The configuration of the system `mode` names: 'paper' (one EKF map), 'hierarchical' (local
+/// maps under a pose graph) or 'baseline'.
+pub(crate) fn system_config(mode: &str) -> PyResult<PipelineConfig> {
+    match mode {
+        "paper" => Ok(PipelineConfig::paper()),
+        "hierarchical" => Ok(PipelineConfig::hierarchical()),
+        "baseline" => Ok(PipelineConfig::baseline()),
+        other => Err(PyValueError::new_err(format!(
+            "mode must be {SYSTEMS}, not {other:?}"
+        ))),
+    }
+}
+
+/// The system a configuration runs, by the names of [`system_config`] ('hierarchical' for the
+/// paper's mode with local maps; the baseline's name with or without them).
+pub(crate) fn system_name(c: &PipelineConfig) -> &'static str {
+    match (c.mode, c.hierarchy.enabled) {
+        (Mode::Baseline, _) => "baseline",
+        (Mode::Paper, true) => "hierarchical",
+        (Mode::Paper, false) => "paper",
+    }
 }

@@ -3,12 +3,15 @@
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 
 use fsg_core::altodom::IncrementSource;
-use fsg_core::pipeline::{EkfStep, Pipeline, PipelineConfig, ScanEstimate, StepOutput};
+use fsg_core::graph::EdgeKind;
+use fsg_core::hierarchy::CloseReport;
+use fsg_core::pipeline::{EkfStep, Pipeline, ScanEstimate, StepOutput};
+use fsg_core::{Pose2, Segment};
 
-use crate::config::PyPipelineConfig;
+use crate::config::{system_config, system_name, PyPipelineConfig};
 use crate::convert::{
     describe, mat3_array, pose_arg, pose_array, segment_arrays, slice_or_copy, Ranges,
     SegmentArrays,
@@ -44,21 +47,34 @@ impl PyEstimate {
     fn pose<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         pose_array(py, &self.inner.pose)
     }
-    /// Additive covariance of the pose (m², m·rad, rad²), shape (3, 3).
+    /// Additive covariance of the pose (m², m·rad, rad²), shape (3, 3). With local maps
+    /// (hierarchical SLAM) it is the uncertainty relative to the local map's base.
     #[getter]
     fn covariance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         mat3_array(py, &self.inner.covariance)
     }
+    /// Index of the local map the scan belongs to (0 with the paper's single map).
+    #[getter]
+    fn local_map(&self) -> u32 {
+        self.inner.local_map
+    }
+    /// The pose `[x, y, phi]` in its local map's base frame (m, m, rad), shape (3,); equal to
+    /// `pose` with one map. `Pipeline.smoothed_pose` puts it on the base's final estimate.
+    #[getter]
+    fn local_pose<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        pose_array(py, &self.inner.local_pose)
+    }
     fn __repr__(&self) -> String {
         let p = self.inner.pose;
         format!(
-            "Estimate(index={}, stamp={}, feature={}, pose=[{}, {}, {}])",
+            "Estimate(index={}, stamp={}, feature={}, pose=[{}, {}, {}], local_map={})",
             self.inner.index,
             self.inner.stamp,
             if self.inner.feature { "True" } else { "False" },
             p.x,
             p.y,
-            p.phi
+            p.phi,
+            self.inner.local_map
         )
     }
 }
@@ -131,6 +147,19 @@ impl PyEkfStep {
         d.set_item("jcbb_budget_exhausted", u.jcbb_budget_exhausted)?;
         Ok(d)
     }
+    /// The local map closed after this step (hierarchical SLAM), else None: new_map (index of
+    /// the map started), candidates (older maps matched), loops_added, loops_rejected (loop
+    /// edges switched off by the χ² gate, whole graph) (counts), best_score (dimensionless, 0
+    /// without candidates) and optimization (None, or iterations (count), initial_cost and
+    /// final_cost (dimensionless), converged), the keys of `fsg-cli`'s ekf_steps.json.
+    #[getter]
+    fn closed_map<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.inner
+            .closed_map
+            .as_ref()
+            .map(|c| close_report(py, c))
+            .transpose()
+    }
     fn __repr__(&self) -> String {
         format!(
             "EkfStep(index={}, observations={}, matched={}, map_size={})",
@@ -172,6 +201,29 @@ impl PyStepResult {
     }
 }
 
+/// A [`CloseReport`] as a dict (the keys of `fsg-cli`'s ekf_steps.json).
+fn close_report<'py>(py: Python<'py>, c: &CloseReport) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("new_map", c.map)?;
+    d.set_item("candidates", c.candidates)?;
+    d.set_item("loops_added", c.loops_added)?;
+    d.set_item("loops_rejected", c.loops_rejected)?;
+    d.set_item("best_score", c.best_score)?;
+    let o = c
+        .optimization
+        .map(|o| -> PyResult<Bound<'py, PyDict>> {
+            let od = PyDict::new(py);
+            od.set_item("iterations", o.iterations)?;
+            od.set_item("initial_cost", o.initial_cost)?;
+            od.set_item("final_cost", o.final_cost)?;
+            od.set_item("converged", o.converged)?;
+            Ok(od)
+        })
+        .transpose()?;
+    d.set_item("optimization", o)?;
+    Ok(d)
+}
+
 fn source_name(s: IncrementSource) -> &'static str {
     match s {
         IncrementSource::Wlsm => "wlsm",
@@ -197,13 +249,34 @@ fn step_result(py: Python<'_>, out: StepOutput) -> PyResult<PyStepResult> {
     })
 }
 
-/// Indices (K,), stamps (K,) (s), poses (K, 3) (m, m, rad) and the count of refused scans.
-type ManyArrays<'py> = (
-    Bound<'py, PyArray1<u64>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray2<f64>>,
-    usize,
-);
+/// A (K, 3) array of poses (m, m, rad).
+fn poses_array<'py>(py: Python<'py>, poses: &[Pose2]) -> Bound<'py, PyArray2<f64>> {
+    let a = numpy::ndarray::Array2::from_shape_fn((poses.len(), 3), |(i, j)| {
+        let p = poses[i];
+        [p.x, p.y, p.phi][j]
+    });
+    numpy::IntoPyArray::into_pyarray(a, py)
+}
+
+/// A (K, 3) float64 array argument as poses (m, m, rad).
+fn poses_arg(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Pose2>> {
+    let bad = || {
+        PyValueError::new_err(format!(
+            "{name} must be a (K, 3) array of float64 (m, m, rad), got {}",
+            describe(a)
+        ))
+    };
+    let arr: numpy::PyReadonlyArray2<'_, f64> = a.extract().map_err(|_| bad())?;
+    let arr = arr.as_array();
+    if arr.ncols() != 3 {
+        return Err(bad());
+    }
+    Ok(arr
+        .rows()
+        .into_iter()
+        .map(|r| Pose2::new(r[0], r[1], r[2]))
+        .collect())
+}
 
 /// The whole SLAM pipeline of the paper (or the baseline).
 #[pyclass(name = "Pipeline", module = "fsgslam._native")]
@@ -213,8 +286,10 @@ pub struct PyPipeline {
 
 #[pymethods]
 impl PyPipeline {
-    /// A pipeline for `config` (default: the paper's, or the baseline's with
-    /// `mode="baseline"`). A `mode` that disagrees with `config.mode` is a ValueError.
+    /// A pipeline for `config`, else for the system `mode` names: 'paper' (the default, the
+    /// paper's single EKF map), 'hierarchical' (local maps under a pose graph with loop
+    /// closing) or 'baseline'. A `mode` that disagrees with the system of `config`
+    /// (`PipelineConfig.system`) is a ValueError.
     #[new]
     #[pyo3(signature = (config = None, mode = None))]
     fn new(
@@ -226,22 +301,18 @@ impl PyPipeline {
             (Some(c), m) => {
                 let c = c.to_rust(py)?;
                 if let Some(m) = m {
-                    let want = <fsg_core::Mode as crate::config::Mirror>::from_py(&m.into(), py)?;
-                    if want != c.mode {
-                        return Err(PyValueError::new_err(
-                            "mode disagrees with config.mode: give one of them",
-                        ));
+                    system_config(m)?;
+                    if m != system_name(&c) {
+                        return Err(PyValueError::new_err(format!(
+                            "mode {m:?} disagrees with the configuration's system {:?}: \
+                             give one of them",
+                            system_name(&c)
+                        )));
                     }
                 }
                 c
             }
-            (None, None | Some("paper")) => PipelineConfig::paper(),
-            (None, Some("baseline")) => PipelineConfig::baseline(),
-            (None, Some(m)) => {
-                return Err(PyValueError::new_err(format!(
-                    "mode must be 'paper' or 'baseline', not {m:?}"
-                )))
-            }
+            (None, m) => system_config(m.unwrap_or("paper"))?,
         };
         // Building allocates the whole EKF covariance: no GIL needed.
         let inner = py
@@ -314,8 +385,11 @@ impl PyPipeline {
     /// (m, float64/float32, bearings from `angle_min` by `angle_increment` (rad)) or of LMS 200
     /// words (uint16), stamps (M,) (s), cumulative odometry (M, 3) (m, m, rad) or None.
     /// Refused scans are skipped (counted in the returned `skipped`). Returns
-    /// `(indices (K,), stamps (K,), poses (K, 3), skipped)` of the estimates that became final.
-    #[pyo3(signature = (scans, stamps, odometry = None, angle_min = 0.0, angle_increment = 0.0))]
+    /// `(indices (K,), stamps (K,), poses (K, 3), skipped)` of the estimates that became final;
+    /// with `local=True` also `local_maps (K,)` and `local_poses (K, 3)` (m, m, rad), for
+    /// `to_world` once the run is over (hierarchical SLAM).
+    #[pyo3(signature = (scans, stamps, odometry = None, angle_min = 0.0, angle_increment = 0.0, *, local = false))]
+    #[allow(clippy::too_many_arguments)]
     fn step_many<'py>(
         &mut self,
         py: Python<'py>,
@@ -324,7 +398,8 @@ impl PyPipeline {
         odometry: Option<numpy::PyReadonlyArray2<'py, f64>>,
         angle_min: f64,
         angle_increment: f64,
-    ) -> PyResult<ManyArrays<'py>> {
+        local: bool,
+    ) -> PyResult<Bound<'py, PyTuple>> {
         let stamps = stamps.as_array();
         let m = stamps.len();
         let odo = odometry.as_ref().map(|o| o.as_array());
@@ -402,16 +477,20 @@ impl PyPipeline {
         }
         let idx: Vec<u64> = done.iter().map(|e| e.index).collect();
         let st: Vec<f64> = done.iter().map(|e| e.stamp).collect();
-        let poses = numpy::ndarray::Array2::from_shape_fn((done.len(), 3), |(i, j)| {
-            let p = done[i].pose;
-            [p.x, p.y, p.phi][j]
-        });
-        Ok((
-            PyArray1::from_vec(py, idx),
-            PyArray1::from_vec(py, st),
-            numpy::IntoPyArray::into_pyarray(poses, py),
-            skipped,
-        ))
+        let poses: Vec<Pose2> = done.iter().map(|e| e.pose).collect();
+        let mut items: Vec<Bound<'py, PyAny>> = vec![
+            PyArray1::from_vec(py, idx).into_any(),
+            PyArray1::from_vec(py, st).into_any(),
+            poses_array(py, &poses).into_any(),
+            skipped.into_pyobject(py)?.into_any(),
+        ];
+        if local {
+            let maps: Vec<u32> = done.iter().map(|e| e.local_map).collect();
+            let locals: Vec<Pose2> = done.iter().map(|e| e.local_pose).collect();
+            items.push(PyArray1::from_vec(py, maps).into_any());
+            items.push(poses_array(py, &locals).into_any());
+        }
+        PyTuple::new(py, items)
     }
 
     /// Closes a feature scan still waiting at the end of the input; its estimate, or None.
@@ -420,10 +499,185 @@ impl PyPipeline {
     }
 
     /// The map in the world frame: segment endpoints (N, 4) `[x0, y0, x1, y1]` (m) and the
-    /// covariances (N, 2, 2) of their `(d_y, d_phi)` perturbations (m², m·rad, rad²).
+    /// covariances (N, 2, 2) of their `(d_y, d_phi)` perturbations (m², m·rad, rad²). With local
+    /// maps, every map's features on its base as the global level has it now (covariances
+    /// relative to that base), map after map, as `fsg-cli` writes map.json.
     fn map_segments<'py>(&self, py: Python<'py>) -> SegmentArrays<'py> {
         let map = self.inner.ekf().map();
-        segment_arrays(py, (0..map.len()).map(|j| map.feature_segment(j)))
+        let current = (0..map.len()).map(|j| map.feature_segment(j));
+        match self.inner.hierarchy() {
+            None => segment_arrays(py, current),
+            Some(h) => {
+                let mut all: Vec<Segment> = Vec::new();
+                for i in 0..h.maps() {
+                    let base = h.base(i);
+                    if i == h.current() {
+                        all.extend(current.clone().map(|s| s.transformed(&base)));
+                    } else {
+                        all.extend(h.map_segments(i).iter().map(|s| s.transformed(&base)));
+                    }
+                }
+                segment_arrays(py, all.into_iter())
+            }
+        }
+    }
+
+    /// The final pose `[x, y, phi]` of a scan estimate (m, m, rad), shape (3,): its local pose
+    /// on its map's base as the global level has it now (the estimate's own pose with one
+    /// map). After the last scan this is the smoothed trajectory `fsg-cli` writes.
+    fn smoothed_pose<'py>(
+        &self,
+        py: Python<'py>,
+        estimate: PyRef<'_, PyEstimate>,
+    ) -> Bound<'py, PyArray1<f64>> {
+        pose_array(py, &self.inner.smoothed_pose(&estimate.inner))
+    }
+
+    /// `smoothed_pose` of every estimate of a sequence, as a (K, 3) array (m, m, rad).
+    fn smoothed_poses<'py>(
+        &self,
+        py: Python<'py>,
+        estimates: Vec<PyRef<'_, PyEstimate>>,
+    ) -> Bound<'py, PyArray2<f64>> {
+        let p: Vec<Pose2> = estimates
+            .iter()
+            .map(|e| self.inner.smoothed_pose(&e.inner))
+            .collect();
+        poses_array(py, &p)
+    }
+
+    /// Poses given in local maps' frames, in the world frame under the current global estimate:
+    /// `local_maps` (K,) integer map indices and `local_poses` (K, 3) (m, m, rad), as
+    /// `step_many(..., local=True)` returns them; a (K, 3) array (m, m, rad). With one map the
+    /// poses come back unchanged (map 0 is the world). An unknown map index is a ValueError.
+    fn to_world<'py>(
+        &self,
+        py: Python<'py>,
+        local_maps: numpy::PyReadonlyArray1<'py, i64>,
+        local_poses: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let maps = local_maps.as_array();
+        let locals = poses_arg(local_poses, "local_poses")?;
+        if maps.len() != locals.len() {
+            return Err(PyValueError::new_err(format!(
+                "local_maps has {} elements and local_poses {} rows",
+                maps.len(),
+                locals.len()
+            )));
+        }
+        let n = self.inner.hierarchy().map_or(1, |h| h.maps());
+        let out = maps
+            .iter()
+            .zip(&locals)
+            .map(|(&m, l)| {
+                if m < 0 || m as usize >= n {
+                    return Err(PyValueError::new_err(format!(
+                        "local map {m} does not exist ({n} maps)"
+                    )));
+                }
+                Ok(match self.inner.hierarchy() {
+                    Some(h) => h.to_world(m as usize, l),
+                    None => *l,
+                })
+            })
+            .collect::<PyResult<Vec<Pose2>>>()?;
+        Ok(poses_array(py, &out))
+    }
+
+    /// The bases of the local maps `[x, y, phi]` in the world frame under the current global
+    /// estimate (M, 3) (m, m, rad), the current map's last; one row of zeros with one map.
+    fn local_map_bases<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        match self.inner.hierarchy() {
+            Some(h) => poses_array(py, h.graph().nodes()),
+            None => poses_array(py, &[Pose2::IDENTITY]),
+        }
+    }
+
+    /// The cloud of local map `i` (P, 2) in the world frame under the current global estimate
+    /// (m): the points the loop closing matches. An empty (0, 2) array with one map; an unknown
+    /// map is a ValueError.
+    fn local_map_cloud<'py>(
+        &self,
+        py: Python<'py>,
+        i: usize,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let Some(h) = self.inner.hierarchy() else {
+            return Ok(numpy::IntoPyArray::into_pyarray(
+                numpy::ndarray::Array2::<f64>::zeros((0, 2)),
+                py,
+            ));
+        };
+        if i >= h.maps() {
+            return Err(PyValueError::new_err(format!(
+                "local map {i} does not exist ({} maps)",
+                h.maps()
+            )));
+        }
+        let base = h.base(i);
+        let c = h.cloud(i);
+        let a = numpy::ndarray::Array2::from_shape_fn((c.len(), 2), |(k, j)| {
+            base.transform_point(&c[k])[j]
+        });
+        Ok(numpy::IntoPyArray::into_pyarray(a, py))
+    }
+
+    /// The loop edges of the global level: `(from (L,), to (L,), measurements (L, 3), active
+    /// (L,))` — map indices, the measured base of `to` seen from `from` `[x, y, phi]` (m, m,
+    /// rad), and whether the edge is in use (False: switched off as a false closure). Empty
+    /// arrays with one map.
+    fn loop_edges<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let edges: Vec<_> = self
+            .inner
+            .hierarchy()
+            .map(|h| {
+                h.graph()
+                    .edges()
+                    .iter()
+                    .filter(|e| e.kind == EdgeKind::Loop)
+                    .copied()
+                    .collect()
+            })
+            .unwrap_or_default();
+        let from: Vec<u64> = edges.iter().map(|e| e.from as u64).collect();
+        let to: Vec<u64> = edges.iter().map(|e| e.to as u64).collect();
+        let z: Vec<Pose2> = edges.iter().map(|e| e.measurement).collect();
+        let active: Vec<bool> = edges.iter().map(|e| e.active).collect();
+        PyTuple::new(
+            py,
+            [
+                PyArray1::from_vec(py, from).into_any(),
+                PyArray1::from_vec(py, to).into_any(),
+                poses_array(py, &z).into_any(),
+                PyArray1::from_vec(py, active).into_any(),
+            ],
+        )
+    }
+
+    /// Statistics of the local maps and the global level, as `fsg-cli` writes them in
+    /// summary.json: maps (local maps, the current one included), loop_edges (in use),
+    /// loop_edges_rejected (switched off as false closures), sequential_edges (counts) and full
+    /// (the global level has no room for another map). None with the paper's single map.
+    fn hierarchy_stats<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(h) = self.inner.hierarchy() else {
+            return Ok(None);
+        };
+        let count = |kind: EdgeKind, active: bool| {
+            h.graph()
+                .edges()
+                .iter()
+                .filter(|e| e.kind == kind && e.active == active)
+                .count()
+        };
+        let d = PyDict::new(py);
+        d.set_item("maps", h.maps())?;
+        d.set_item("loop_edges", count(EdgeKind::Loop, true))?;
+        d.set_item("loop_edges_rejected", count(EdgeKind::Loop, false))?;
+        d.set_item(
+            "sequential_edges",
+            count(EdgeKind::Sequential, true) + count(EdgeKind::Sequential, false),
+        )?;
+        d.set_item("full", h.is_full())?;
+        Ok(Some(d))
     }
 
     /// The segments of the last feature scan in its robot frame, as `map_segments`.
@@ -431,7 +685,8 @@ impl PyPipeline {
         segment_arrays(py, self.inner.last_segments().as_slice().iter().copied())
     }
 
-    /// The EKF robot pose `[x, y, phi]` at the last EKF step (m, m, rad).
+    /// The EKF robot pose `[x, y, phi]` at the last EKF step (m, m, rad), in the current local
+    /// map's base frame with local maps.
     #[getter]
     fn robot<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         pose_array(py, &self.inner.ekf().robot())

@@ -4,10 +4,9 @@ use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use fsg_core::PipelineConfig;
 use fsg_sim::{BeamLabel, Frame, Scenario, Simulator};
 
-use crate::config::{PyPipelineConfig, PySensorConfig};
+use crate::config::{system_config, PyPipelineConfig, PySensorConfig};
 use crate::convert::pose_array;
 use crate::errors::config_err;
 
@@ -128,21 +127,13 @@ impl PySimulation {
         numpy::IntoPyArray::into_pyarray(a, py)
     }
 
-    /// The pipeline configuration for this scenario, as `fsg-cli demo` builds it: the paper's
-    /// (or the baseline's) with the scenario's sensor, mount and nominal odometry noise, and
-    /// the grid's per-update evidence scaled to the scenario's scan rate.
+    /// The pipeline configuration for this scenario, as `fsg-cli demo --mode M` builds it: the
+    /// system `mode` names ('paper', the default here: the paper's experiments; 'hierarchical'
+    /// or 'baseline') with the scenario's sensor, mount and nominal odometry noise, and the
+    /// grid's per-update evidence scaled to the scenario's scan rate.
     #[pyo3(signature = (mode = "paper"))]
     fn pipeline_config(&self, py: Python<'_>, mode: &str) -> PyResult<PyPipelineConfig> {
-        let c = match mode {
-            "paper" => PipelineConfig::paper(),
-            "baseline" => PipelineConfig::baseline(),
-            _ => {
-                return Err(PyValueError::new_err(format!(
-                    "mode must be 'paper' or 'baseline', not {mode:?}"
-                )))
-            }
-        };
-        let c = self.sim.scenario().configure(c);
+        let c = self.sim.scenario().configure(system_config(mode)?);
         PyPipelineConfig::from_rust(py, &c)
     }
 }
