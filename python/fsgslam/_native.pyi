@@ -2,7 +2,7 @@
 
 from collections.abc import Iterator, Sequence
 from os import PathLike
-from typing import Any, Optional, Union, final
+from typing import Any, Literal, Optional, Union, final, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -22,6 +22,9 @@ __all__ = [
     "WlsmConfig",
     "AltOdomConfig",
     "EkfConfig",
+    "PoseGraphConfig",
+    "LoopMatcherConfig",
+    "HierarchyConfig",
     "PipelineConfig",
     "SensorModel",
     "FuzzyGrid",
@@ -57,6 +60,7 @@ _F64 = npt.NDArray[np.float64]
 _Ranges = Union[npt.NDArray[np.float64], npt.NDArray[np.float32]]
 _Pose = Union[Sequence[float], npt.NDArray[np.float64]]
 _Path = Union[str, PathLike[str]]
+_Scans = Union[npt.NDArray[np.float64], npt.NDArray[np.float32], npt.NDArray[np.uint16]]
 
 class FsgError(Exception):
     """Base class of fsgslam errors."""
@@ -362,11 +366,106 @@ class EkfConfig:
     def __eq__(self, other: object, /) -> bool: ...
 
 @final
+class PoseGraphConfig:
+    """The global level's pose graph (`fsg_core::graph::PoseGraphConfig`): SE(2) nodes at the local-map bases, Gauss–Newton/Levenberg–Marquardt with a Cauchy kernel on loop edges."""
+
+    max_nodes: int
+    """Capacity in nodes, node 0 the gauge (count, 1..=2048); the dense normal matrix takes 9.4 MB at 512 nodes."""
+    max_edges: int
+    """Capacity in edges (count, ≥ 1)."""
+    max_iterations: int
+    """Gauss–Newton / Levenberg–Marquardt iterations per optimisation (count, ≥ 1)."""
+    robust_kernel: float
+    """Width c of the Cauchy kernel on an edge's Mahalanobis distance (standard deviations, dimensionless; 0 = plain least squares)."""
+    robust_sequential: bool
+    """Whether the robust kernel also applies to the sequential edges."""
+    tolerance: float
+    """Convergence threshold on the step (m, rad) and the relative cost change (dimensionless)."""
+    def __new__(cls, *, max_nodes: int = ..., max_edges: int = ..., max_iterations: int = ..., robust_kernel: float = ..., robust_sequential: bool = ..., tolerance: float = ...) -> PoseGraphConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class LoopMatcherConfig:
+    """Loop-closure matching between local maps (`fsg_core::loopclose::LoopMatcherConfig`): correlative branch-and-bound search over a likelihood field, point-to-line refinement."""
+
+    resolution_m: float
+    """Fine cell size of the likelihood field and of the translation search (m)."""
+    sigma_m: float
+    """Width σ of the Gaussian likelihood field (m)."""
+    search_xy_m: float
+    """Half-width of the translation window around the guess, per axis (m)."""
+    search_phi_rad: float
+    """Half-width of the rotation window around the guess (rad)."""
+    max_reference_points: int
+    """Capacity of the reference cloud (points)."""
+    max_query_points: int
+    """Capacity of the query cloud (points)."""
+    extent_m: float
+    """Half-size of the reference field around the reference origin (m)."""
+    inlier_distance_m: float
+    """Distance to the nearest reference point within which a query point is an inlier of the score (m)."""
+    min_score: float
+    """Advised acceptance threshold on a match's score (inlier fraction, dimensionless, in [0, 1])."""
+    correspondence_m: float
+    """Gate of the refinement's associations (m)."""
+    normal_radius_m: float
+    """Radius of a reference point's neighbourhood for its surface model (m)."""
+    min_points: int
+    """Fewest points in each cloud (points)."""
+    max_iterations: int
+    """Most Gauss–Newton iterations of the refinement (count)."""
+    degeneracy_ratio: float
+    """Ratio λ_min/λ_max of the scaled information below which a direction is unobservable (dimensionless)."""
+    block_m: float
+    """Side of the query blocks of the cluster-robust covariance (m; 0 = off)."""
+    def __new__(cls, *, resolution_m: float = ..., sigma_m: float = ..., search_xy_m: float = ..., search_phi_rad: float = ..., max_reference_points: int = ..., max_query_points: int = ..., extent_m: float = ..., inlier_distance_m: float = ..., min_score: float = ..., correspondence_m: float = ..., normal_radius_m: float = ..., min_points: int = ..., max_iterations: int = ..., degeneracy_ratio: float = ..., block_m: float = ...) -> LoopMatcherConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class HierarchyConfig:
+    """Hierarchical SLAM (`fsg_core::hierarchy::HierarchyConfig`; Estrada, Neira and Tardós 2005): bounded local EKF maps under a global pose graph with loop closing."""
+
+    enabled: bool
+    """Local maps and the global level on (True) or the paper's single EKF map (False)."""
+    local_map_travel_m: float
+    """A local map closes once the robot has travelled this far in it (m)."""
+    local_map_features: int
+    """… or once its EKF map holds this many features (count)."""
+    cloud_points: int
+    """Most points kept in one local map's cloud (points)."""
+    cloud_spacing_m: float
+    """Along a scan, a point joins the cloud only this far from the last one kept (m)."""
+    loop_closure: bool
+    """Loop closing between local maps on (True) or only the chain of sequential edges."""
+    candidate_radius_m: float
+    """Older maps are loop candidates when their cloud's centroid lies this close to the closed map's under the current graph (m)."""
+    max_candidates: int
+    """Most candidates per closed map, nearest first (count, 1..=16)."""
+    min_separation: int
+    """Maps closed just before the current one that are not candidates (count, ≥ 1)."""
+    min_score: float
+    """Smallest match score accepted as a loop edge (dimensionless, in [0, 1])."""
+    loop_gate_probability: float
+    """Probability of the χ²₃ gate on an optimised loop edge's residual (dimensionless, in (0, 1))."""
+    graph: PoseGraphConfig
+    """The global level."""
+    matcher: LoopMatcherConfig
+    """The loop-closure matcher."""
+    def __new__(cls, *, enabled: bool = ..., local_map_travel_m: float = ..., local_map_features: int = ..., cloud_points: int = ..., cloud_spacing_m: float = ..., loop_closure: bool = ..., candidate_radius_m: float = ..., max_candidates: int = ..., min_separation: int = ..., min_score: float = ..., loop_gate_probability: float = ..., graph: PoseGraphConfig = ..., matcher: LoopMatcherConfig = ...) -> HierarchyConfig: ...
+    def validate(self) -> None: ...
+    def to_dict(self) -> dict[str, Any]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
 class PipelineConfig:
     """The whole pipeline (`fsg_core::pipeline::PipelineConfig`)."""
 
     mode: str
-    """'paper' or 'baseline'."""
+    """'paper' or 'baseline' (hierarchical SLAM is `hierarchy.enabled` on top of 'paper')."""
     sensor: SensorConfig
     """Sensor model."""
     mount: tuple[float, float, float]
@@ -391,14 +490,20 @@ class PipelineConfig:
     """Scan matching leaves out beams ending in cells with μ_E at least this (dimensionless; > 1 disables)."""
     ekf: EkfConfig
     """EKF-SLAM."""
-    def __new__(cls, *, mode: str = ..., sensor: SensorConfig = ..., mount: tuple[float, float, float] = ..., max_beams: int = ..., max_segments: int = ..., schedule: tuple[str, int] | tuple[str, float] | tuple[str, float, float] = ..., odometry: OdometryNoise = ..., grid: GridConfig = ..., extractor: ExtractorConfig = ..., wlsm: WlsmConfig = ..., altodom: AltOdomConfig = ..., free_space_veto: float = ..., ekf: EkfConfig = ...) -> PipelineConfig: ...
+    hierarchy: HierarchyConfig
+    """Local maps under a global level (hierarchical SLAM); off by default."""
+    def __new__(cls, *, mode: str = ..., sensor: SensorConfig = ..., mount: tuple[float, float, float] = ..., max_beams: int = ..., max_segments: int = ..., schedule: tuple[str, int] | tuple[str, float] | tuple[str, float, float] = ..., odometry: OdometryNoise = ..., grid: GridConfig = ..., extractor: ExtractorConfig = ..., wlsm: WlsmConfig = ..., altodom: AltOdomConfig = ..., free_space_veto: float = ..., ekf: EkfConfig = ..., hierarchy: HierarchyConfig = ...) -> PipelineConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...
+    @property
+    def system(self) -> str: ...
     @staticmethod
     def paper() -> PipelineConfig: ...
     @staticmethod
     def baseline() -> PipelineConfig: ...
+    @staticmethod
+    def hierarchical() -> PipelineConfig: ...
 
 @final
 class SensorModel:
@@ -469,6 +574,10 @@ class Estimate:
     def pose(self) -> _F64: ...
     @property
     def covariance(self) -> _F64: ...
+    @property
+    def local_map(self) -> int: ...
+    @property
+    def local_pose(self) -> _F64: ...
 
 @final
 class EkfStep:
@@ -488,6 +597,8 @@ class EkfStep:
     def extraction(self) -> dict[str, int]: ...
     @property
     def update(self) -> dict[str, Any]: ...
+    @property
+    def closed_map(self) -> Optional[dict[str, Any]]: ...
 
 @final
 class StepResult:
@@ -519,16 +630,39 @@ class Pipeline:
     def step_words(
         self, words: npt.NDArray[np.uint16], stamp: float, odometry: Optional[_Pose] = None
     ) -> StepResult: ...
+    @overload
     def step_many(
         self,
-        scans: Union[npt.NDArray[np.float64], npt.NDArray[np.float32], npt.NDArray[np.uint16]],
+        scans: _Scans,
         stamps: npt.NDArray[np.float64],
         odometry: Optional[npt.NDArray[np.float64]] = None,
         angle_min: float = 0.0,
         angle_increment: float = 0.0,
+        *,
+        local: Literal[False] = False,
     ) -> tuple[npt.NDArray[np.uint64], _F64, _F64, int]: ...
+    @overload
+    def step_many(
+        self,
+        scans: _Scans,
+        stamps: npt.NDArray[np.float64],
+        odometry: Optional[npt.NDArray[np.float64]] = None,
+        angle_min: float = 0.0,
+        angle_increment: float = 0.0,
+        *,
+        local: Literal[True],
+    ) -> tuple[npt.NDArray[np.uint64], _F64, _F64, int, npt.NDArray[np.uint32], _F64]: ...
     def finish(self) -> Optional[Estimate]: ...
     def map_segments(self) -> tuple[_F64, _F64]: ...
+    def smoothed_pose(self, estimate: Estimate) -> _F64: ...
+    def smoothed_poses(self, estimates: Sequence[Estimate]) -> _F64: ...
+    def to_world(self, local_maps: npt.NDArray[np.int64], local_poses: _F64) -> _F64: ...
+    def local_map_bases(self) -> _F64: ...
+    def local_map_cloud(self, i: int) -> _F64: ...
+    def loop_edges(
+        self,
+    ) -> tuple[npt.NDArray[np.uint64], npt.NDArray[np.uint64], _F64, npt.NDArray[np.bool_]]: ...
+    def hierarchy_stats(self) -> Optional[dict[str, Any]]: ...
     def last_segments(self) -> tuple[_F64, _F64]: ...
     @property
     def robot(self) -> _F64: ...

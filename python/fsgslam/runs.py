@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Optional, Union
+from typing import Any, Optional, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -41,9 +41,13 @@ class Run:
     pipeline: Pipeline
     #: Time stamps (N,) (s): each scan's own.
     stamps: npt.NDArray[np.float64]
-    #: Robot poses (N, 3) ``[x, y, phi]`` in the frame of the first pose (m, m, rad).
+    #: The final robot poses (N, 3) ``[x, y, phi]`` in the frame of the first pose (m, m, rad):
+    #: with local maps (hierarchical SLAM) each scan's local pose on its map's base as the
+    #: global level has it at the end (``Pipeline.smoothed_pose``), the trajectory ``fsg-cli``
+    #: writes to trajectory.tum; else the estimates as the pipeline gave them.
     poses: npt.NDArray[np.float64]
-    #: Additive pose covariances (N, 3, 3) (m², m·rad, rad²).
+    #: Additive pose covariances (N, 3, 3) (m², m·rad, rad²); with local maps relative to the
+    #: scan's local map base.
     covariances: npt.NDArray[np.float64]
     #: True for feature scans (N,).
     features: npt.NDArray[np.bool_]
@@ -55,6 +59,16 @@ class Run:
     skipped: list[tuple[int, str]] = field(default_factory=list)
     #: True poses (N, 3) in the frame of the first true pose (simulator only).
     truth: Optional[npt.NDArray[np.float64]] = None
+    #: The poses (N, 3) as the pipeline gave them scan by scan, before the global level's later
+    #: corrections (m, m, rad); equal to ``poses`` with one map.
+    online_poses: Optional[npt.NDArray[np.float64]] = None
+    #: Local map of each scan (N,) (0 with one map).
+    local_maps: Optional[npt.NDArray[np.int64]] = None
+    #: Each scan's pose in its local map's base frame (N, 3) (m, m, rad).
+    local_poses: Optional[npt.NDArray[np.float64]] = None
+    #: ``Pipeline.hierarchy_stats()`` at the end (maps, loop_edges, loop_edges_rejected, ...);
+    #: None with one map.
+    hierarchy: Optional[dict[str, Any]] = None
 
 
 class _Collector:
@@ -92,10 +106,27 @@ class _Collector:
         n = len(self.estimates)
         idx = np.array([e.index for e in self.estimates], dtype=np.int64)
         stamps = np.array([self.stamps[i] for i in idx], dtype=np.float64)
-        poses = np.array([e.pose for e in self.estimates]).reshape(n, 3)
+        online = np.array([e.pose for e in self.estimates]).reshape(n, 3)
+        smoothed = self.pipeline.smoothed_poses(self.estimates).reshape(n, 3)
         covs = np.array([e.covariance for e in self.estimates]).reshape(n, 3, 3)
         feats = np.array([e.feature for e in self.estimates], dtype=bool)
-        return Run(name, self.pipeline, stamps, poses, covs, feats, idx, self.ekf, self.skipped)
+        maps = np.array([e.local_map for e in self.estimates], dtype=np.int64)
+        local = np.array([e.local_pose for e in self.estimates]).reshape(n, 3)
+        return Run(
+            name,
+            self.pipeline,
+            stamps,
+            smoothed,
+            covs,
+            feats,
+            idx,
+            self.ekf,
+            self.skipped,
+            online_poses=online,
+            local_maps=maps,
+            local_poses=local,
+            hierarchy=self.pipeline.hierarchy_stats(),
+        )
 
 
 def _relative(poses: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
@@ -109,9 +140,15 @@ def _relative(poses: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
 
 
 def run_scenario(scenario: str, seed: int = 1, mode: str = "paper", lidar_only: bool = False) -> Run:
-    """Full SLAM on a simulator scenario, as ``fsg-cli demo --scenario S --seed N``."""
+    """Full SLAM on a simulator scenario, as ``fsg-cli demo --scenario S --seed N --mode M``.
+
+    ``mode``: 'paper' (the default here: the paper's single EKF map, the system of its
+    experiments; ``fsg-cli demo``'s default is 'hierarchical'), 'hierarchical' (local maps under
+    a pose graph with loop closing) or 'baseline'."""
     if lidar_only and mode == "baseline":
-        raise ValueError("the baseline needs wheel odometry: lidar_only goes with mode='paper'")
+        raise ValueError(
+            "the baseline needs wheel odometry: lidar_only goes with mode='paper' or 'hierarchical'"
+        )
     sim = simulate(scenario, seed)
     c = _Collector(Pipeline(sim.pipeline_config(mode)))
     truth = []
@@ -128,13 +165,16 @@ def run_scenario(scenario: str, seed: int = 1, mode: str = "paper", lidar_only: 
 
 def replay_log(
     path: Union[str, os.PathLike[str]],
-    mode: str = "paper",
+    mode: str = "hierarchical",
     lidar_only: bool = False,
     range_mode: Optional[str] = None,
     feature_every: int = 10,
     max_scans: Optional[int] = None,
 ) -> Run:
-    """SLAM offline on a log, as ``fsg-cli replay LOG``: the grid's evidence scaled to the log's
+    """SLAM offline on a log, as ``fsg-cli replay LOG --mode M``: by default the system
+    ``fsg-cli`` replays logs with, 'hierarchical' (local maps under a pose graph with loop
+    closing; ``Run.poses`` is then the smoothed trajectory fsg-cli writes to trajectory.tum),
+    else 'paper' (one EKF map) or 'baseline'. The grid's evidence is scaled to the log's
     scan rate (from its first 50 scans), the first scan's laser offset as the mount, and (when
     ``range_mode`` is None) the range mode the first scan's valid-range limit says
     (``range_mode_covering``: '8m' for a LaserScan with range_max 8.182 m, '80m' for CARMEN).
@@ -143,7 +183,10 @@ def replay_log(
     nav_msgs/Odometry or /tf) interpolated at their stamps, by the same code as ``fsg-cli
     replay`` (``read_scans``, ``fsg_io::replay::OdomSync``)."""
     if lidar_only and mode == "baseline":
-        raise ValueError("the baseline needs wheel odometry: lidar_only goes with mode='paper'")
+        raise ValueError(
+            "the baseline needs wheel odometry: lidar_only goes with mode='paper' or 'hierarchical'"
+        )
+    config = _system(mode)
     scans = iter(read_scans(path))
     head: list[ScanRecord] = []
     for s in scans:
@@ -152,7 +195,6 @@ def replay_log(
             break
     if not head:
         raise InputError(f"{os.fspath(path)}: no laser scan in the log")
-    config = PipelineConfig.baseline() if mode == "baseline" else PipelineConfig.paper()
     config.sensor.range_mode = range_mode or range_mode_covering(head[0].range_max)
     config.schedule = ("every", feature_every)
     config.grid = config.grid.scaled_to_rate(scan_rate_hz(np.array([s.stamp for s in head])))
@@ -168,6 +210,18 @@ def replay_log(
         odo = None if lidar_only else s.odometry
         c.collect(lambda: c.pipeline.step(s.ranges, s.angle_min, s.angle_increment, fed, odo))
     return c.finish(os.fspath(path))
+
+
+def _system(mode: str) -> PipelineConfig:
+    """The configuration of the system ``mode`` names."""
+    systems = {
+        "paper": PipelineConfig.paper,
+        "hierarchical": PipelineConfig.hierarchical,
+        "baseline": PipelineConfig.baseline,
+    }
+    if mode not in systems:
+        raise ValueError(f"mode must be 'paper', 'hierarchical' or 'baseline', not {mode!r}")
+    return systems[mode]()
 
 
 def _chain(head, rest):  # type: ignore[no-untyped-def]
