@@ -14,6 +14,9 @@ CLASSES = [
     fsgslam.WlsmConfig,
     fsgslam.AltOdomConfig,
     fsgslam.EkfConfig,
+    fsgslam.PoseGraphConfig,
+    fsgslam.LoopMatcherConfig,
+    fsgslam.HierarchyConfig,
     fsgslam.PipelineConfig,
 ]
 
