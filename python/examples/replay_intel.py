@@ -1,9 +1,12 @@
 """Replay of the Intel Research Lab log (CARMEN) and a plot of the trajectory.
 
-    python3 python/examples/replay_intel.py [LOG] [--max-scans N] [--lidar-only] [--out intel.png]
+    python3 python/examples/replay_intel.py [LOG] [--mode hierarchical|paper|baseline]
+        [--max-scans N] [--lidar-only] [--out intel.png]
 
 LOG defaults to /work/shared/data/intel/intel.clf.bz2. With the Kümmerle relations next to
 the log (intel.relations), prints the relations metric of the estimate and of the odometry.
+The default system is fsg-cli's for logs, 'hierarchical' (local maps under a pose graph with
+loop closing; the trajectory is the smoothed one); 'paper' is the paper's single EKF map.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import fsgslam
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("log", nargs="?", default="/work/shared/data/intel/intel.clf.bz2")
+    ap.add_argument("--mode", default="hierarchical", choices=["hierarchical", "paper", "baseline"])
     ap.add_argument("--max-scans", type=int, default=None)
     ap.add_argument("--lidar-only", action="store_true")
     ap.add_argument("--out", default="intel.png")
@@ -27,13 +31,21 @@ def main() -> None:
     log = Path(args.log)
 
     t0 = time.perf_counter()
-    run = fsgslam.replay_log(log, lidar_only=args.lidar_only, max_scans=args.max_scans)
+    run = fsgslam.replay_log(
+        log, mode=args.mode, lidar_only=args.lidar_only, max_scans=args.max_scans
+    )
     dt = time.perf_counter() - t0
     ends, _ = run.pipeline.map_segments()
     print(
         f"{log.name}: {len(run.stamps)} scans in {dt:.1f} s ({len(run.stamps) / dt:.0f} scans/s), "
         f"{len(run.skipped)} refused, map of {len(ends)} segments"
     )
+    if run.hierarchy is not None:
+        h = run.hierarchy
+        print(
+            f"local maps: {h['maps']}, loop edges {h['loop_edges']} in use, "
+            f"{h['loop_edges_rejected']} rejected"
+        )
 
     rel = log.with_name(log.name.split(".clf")[0] + ".relations")
     if rel.exists():

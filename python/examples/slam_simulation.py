@@ -1,11 +1,14 @@
 """SLAM on a simulator scenario and a plot of the map.
 
     python3 python/examples/slam_simulation.py [--scenario corridor-people] [--seed 1]
-        [--mode paper|baseline] [--lidar-only] [--out map.png]
+        [--mode paper|hierarchical|baseline] [--lidar-only] [--out map.png]
 
 Prints the trajectory error against the simulator's ground truth; with matplotlib installed,
 draws the map segments, the true walls, the estimated and true trajectories and the fuzzy
-support grid around the last pose.
+support grid around the last pose. With ``--mode hierarchical`` (local maps under a pose graph
+with loop closing) the trajectory is the smoothed one, and the plot shows the local maps' bases
+and the loop edges instead of the grid (whose frame is the chain of local maps, before the loop
+corrections).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="corridor-people", choices=fsgslam.scenarios())
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--mode", default="paper", choices=["paper", "baseline"])
+    ap.add_argument("--mode", default="paper", choices=["paper", "hierarchical", "baseline"])
     ap.add_argument("--lidar-only", action="store_true")
     ap.add_argument("--out", default="map.png")
     args = ap.parse_args()
@@ -35,6 +38,12 @@ def main() -> None:
         f"{len(run.ekf_steps)} EKF steps, map of {len(ends)} segments; position error "
         f"mean {err.mean():.3f} m, max {err.max():.3f} m, final {err[-1]:.3f} m"
     )
+    if run.hierarchy is not None:
+        h = run.hierarchy
+        print(
+            f"local maps: {h['maps']}, loop edges {h['loop_edges']} in use, "
+            f"{h['loop_edges_rejected']} rejected"
+        )
 
     try:
         import matplotlib
@@ -56,7 +65,19 @@ def main() -> None:
 
     fig, ax = plt.subplots(figsize=(10, 7))
     grid = run.pipeline.grid()
-    if grid.origin is not None:
+    if run.hierarchy is not None:
+        bases = run.pipeline.local_map_bases()
+        ax.plot(bases[:, 0], bases[:, 1], "o", color="tab:purple", ms=3, label="local map bases")
+        fr, to, _, active = run.pipeline.loop_edges()
+        for i, j, a in zip(fr, to, active):
+            ax.plot(
+                [bases[i, 0], bases[j, 0]],
+                [bases[i, 1], bases[j, 1]],
+                color="tab:green" if a else "tab:orange",
+                lw=0.8,
+                zorder=4,
+            )
+    elif grid.origin is not None:
         # The supported cells (mu_S > 0.3) of the grid's window around the last pose.
         support = grid.sets()["support"]
         rows, cols = np.nonzero(support > 0.3)

@@ -614,7 +614,7 @@ class StepResult:
 
 @final
 class Pipeline:
-    """The whole SLAM pipeline of the paper (or the baseline)."""
+    """The whole SLAM pipeline of the paper (one EKF map, or local maps under a pose graph), or the baseline."""
 
     def __new__(
         cls, config: Optional[PipelineConfig] = None, mode: Optional[str] = None

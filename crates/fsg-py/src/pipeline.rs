@@ -278,7 +278,8 @@ fn poses_arg(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Pose2>> {
         .collect())
 }
 
-/// The whole SLAM pipeline of the paper (or the baseline).
+/// The whole SLAM pipeline of the paper (one EKF map, or local maps under a pose graph), or the
+/// baseline.
 #[pyclass(name = "Pipeline", module = "fsgslam._native")]
 pub struct PyPipeline {
     inner: Pipeline,
