@@ -58,6 +58,11 @@ pub struct HierarchyConfig {
     pub cloud_spacing_m: f64,
     /// Loop closing between local maps on (true) or only the chain of sequential edges.
     pub loop_closure: bool,
+    /// Add to a loop match's covariance the uncertainty of the two clouds' own scan poses
+    /// (half the robot covariance at each map's end, see `cloud_spread`). Default true: the
+    /// matcher treats each cloud as rigid, but its scans sit at EKF poses that carry their own
+    /// errors, which the match inherits.
+    pub cloud_uncertainty: bool,
     /// Older maps are matched when their cloud's centroid lies this close to the closed map's
     /// under the current graph (m). Default 6 m: an LMS 200 map of a room or a corridor stretch
     /// spans a few metres around its centroid; beyond that two clouds hardly overlap.
@@ -89,6 +94,7 @@ impl Default for HierarchyConfig {
             cloud_points: 2048,
             cloud_spacing_m: 0.05,
             loop_closure: true,
+            cloud_uncertainty: true,
             candidate_radius_m: 6.0,
             max_candidates: 3,
             min_separation: 2,
@@ -211,6 +217,9 @@ pub struct Hierarchy {
     starts: Vec<usize>,
     /// Centroid of each closed map's cloud, in its base frame (m).
     centroids: Vec<Vector2<f64>>,
+    /// Per closed map, the isotropic spread of its cloud's scan poses: half the robot's
+    /// covariance at the map's end (m², m², rad², diagonal).
+    spreads: Vec<Matrix3<f64>>,
     /// The features of every closed map, in its base frame, one map after the other.
     segments: Vec<Segment>,
     /// Start of each closed map's features in `segments`, and the end of the last.
@@ -238,6 +247,7 @@ impl Hierarchy {
             points: Vec::with_capacity(n * config.cloud_points),
             starts,
             centroids: Vec::with_capacity(n),
+            spreads: Vec::with_capacity(n),
             segments: Vec::with_capacity(n * config.local_map_features),
             segment_starts,
             full: false,
@@ -361,8 +371,12 @@ impl Hierarchy {
         self.graph
             .add_edge(closed, next, *end, &cov, EdgeKind::Sequential)
             .map_err(HierarchyError::Graph)?;
+        if std::env::var("FSG_DIAG").is_ok() {
+            eprintln!("SEQ {closed} end {:.3} {:.3} {:.2}deg sig {:.4} {:.4} {:.3}deg", end.x, end.y, end.phi.to_degrees(), cov[(0,0)].sqrt(), cov[(1,1)].sqrt(), cov[(2,2)].sqrt().to_degrees());
+        }
         let centroid = centroid(self.cloud(closed));
         self.centroids.push(centroid);
+        self.spreads.push(cloud_spread(&cov));
         self.starts.push(self.points.len());
         let room = self.segments.capacity() - self.segments.len();
         self.segments
@@ -408,7 +422,7 @@ impl Hierarchy {
             let guess = self.graph.node(j).between(&self.graph.node(i));
             let (start_j, end_j) = (self.starts[j], self.starts[j + 1]);
             let (start_i, end_i) = (self.starts[i], self.starts[i + 1]);
-            let m = match self
+            let mut m = match self
                 .matcher
                 .set_reference(&self.points[start_j..end_j])
                 .and_then(|()| {
@@ -420,6 +434,16 @@ impl Hierarchy {
                 Err(_) => continue,
             };
             report.best_score = report.best_score.max(m.score);
+            // The clouds are not rigid: their scans sit at EKF poses with their own errors.
+            if self.config.cloud_uncertainty {
+                m.covariance += self.spreads[i] + self.spreads[j];
+            }
+            if std::env::var("FSG_DIAG").is_ok() {
+                let ic = self.graph.innovation_chi2(j, i, &m.pose, &m.covariance);
+                let g = self.graph.node(j).between(&self.graph.node(i));
+                let d = g.between(&m.pose);
+                eprintln!("DIAG cand {j}->{i} score {:.3} innov {:?} corr {:.3} {:.3} {:.2}deg sig {:.4} {:.4} {:.3}deg", m.score, ic, d.x, d.y, d.phi.to_degrees(), m.covariance[(0,0)].sqrt(), m.covariance[(1,1)].sqrt(), m.covariance[(2,2)].sqrt().to_degrees());
+            }
             if m.score < self.config.min_score || !m.pose.is_finite() {
                 continue;
             }
@@ -457,6 +481,15 @@ impl Hierarchy {
         report.optimization = Some(opt);
         Ok(())
     }
+}
+
+/// The uncertainty a local map's cloud carries from its scan poses, as a diagonal covariance
+/// that does not depend on the frame: the robot's uncertainty grows from zero at the base to
+/// `end` (differential, at the map's end), so a scan's pose has on average half of it; its
+/// translation part is spread evenly over both axes.
+fn cloud_spread(end: &Matrix3<f64>) -> Matrix3<f64> {
+    let xy = 0.25 * (end[(0, 0)] + end[(1, 1)]);
+    Matrix3::from_diagonal(&nalgebra::Vector3::new(xy, xy, 0.5 * end[(2, 2)]))
 }
 
 /// Mean of a cloud (the origin for an empty one).
