@@ -194,7 +194,22 @@ fn bad_configurations_are_refused() {
             degeneracy_ratio: 1.0,
             ..d
         },
-        LoopMatcherConfig { block_m: 0.01, ..d },
+        LoopMatcherConfig {
+            covariance_inflation: 0.5,
+            ..d
+        },
+        LoopMatcherConfig {
+            map_sigma_m: -0.1,
+            ..d
+        },
+        LoopMatcherConfig {
+            map_sigma_rad: f64::NAN,
+            ..d
+        },
+        LoopMatcherConfig {
+            point_sigma_m: f64::INFINITY,
+            ..d
+        },
     ];
     for c in bad {
         assert!(c.validate().is_err(), "{c:?}");

@@ -11,7 +11,8 @@
 //!    `d` to it (Olson, "Real-time correlative scan matching", ICRA 2009, §III). Above it a
 //!    pyramid of max-pooled grids: level `k` holds the maximum over the `2^k × 2^k` block of
 //!    cells starting at each cell (Hess, Kohler, Rapp and Andor, ICRA 2016, §V-B). Every
-//!    reference point also gets a local surface model (line or point, see `refine`).
+//!    reference point also gets a local surface model: a line through its neighbourhood's
+//!    centroid when the neighbourhood is line-like, none otherwise (see `refine`).
 //! 2. **Search** ([`LoopMatcher::match_points`]): an exhaustive correlative search over the
 //!    window `guess ⊕ (±search_xy_m, ±search_phi_rad)`, the translations on the fine grid and the
 //!    rotations at the step `δθ = resolution_m / d_max` (`d_max` the largest query range; the
@@ -19,19 +20,27 @@
 //!    by depth-first branch and bound over the pyramid: the score of a block of translations at
 //!    level `k`, `Σ_i M_k(cell_i + offset)`, bounds the score of every translation in it
 //!    (Hess et al. §V-A). The result is the best discrete pose of the likelihood-field score.
-//! 3. **Refinement**: Gauss–Newton on the point-to-line / point-to-point residuals of the query
-//!    points against the reference surface models (associations by the nearest-point grid, gated
-//!    at `correspondence_m`), from the discrete optimum, to sub-cell accuracy.
-//! 4. **Covariance**: the inverse of the information `s⁻² Σ H_iᵀ W_i H_i + Λ_w`, with `s²` the
-//!    residual variance estimated from the final residuals (so that a noisy or slightly
-//!    non-rigid local map gets a larger covariance) and `Λ_w` the information of the search
-//!    window (variance `a²/3` of a uniform over a half-width `a`), centred on the search's
-//!    optimum: the search located the match to within the window. It keeps the covariance
-//!    finite and honest along unobservable directions, where the information of the data is
-//!    removed (`degeneracy_ratio`): in a featureless corridor the estimate along it stays the
-//!    search's and its covariance is the window's. The covariance is
-//!    **differential** (SPmodel, §3.2): the true `x_ref_query` is `pose ⊕ d`, `d ~ N(0, C)`, `d`
-//!    in the query frame.
+//! 3. **Refinement**: Gauss–Newton on the point-to-line residuals of the query points against
+//!    the reference lines (associations by the nearest-point grid within `correspondence_m`,
+//!    then residuals beyond `max(3 s, 2.5 cm)` dropped, `s` the residual σ of the previous
+//!    pass), from the discrete optimum, to sub-cell accuracy. Corners and isolated points get
+//!    no model: a point-to-point pair on a sampled surface claims information along it (the
+//!    samples of the two clouds differ), which biased the matches in the tests.
+//! 4. **Covariance**: `C = (κ⁻¹ s⁻² Σ H_iᵀ W_i H_i + Λ_w)⁻¹ + C_distortion`, differential.
+//!    * `s²` the residual variance of the final pairs and κ = `covariance_inflation` the
+//!      measured optimism of treating the pairs as independent;
+//!    * `Λ_w` the information of the search window (variance `a²/3` of a uniform over a
+//!      half-width `a`), centred on the search's optimum: the search located the match to
+//!      within the window. Along unobservable directions the information of the data is removed
+//!      (`degeneracy_ratio`, in scaled coordinates `(x, y, ρφ)`): in a featureless corridor the
+//!      estimate along it stays the search's and its covariance is the window's;
+//!    * `C_distortion`: the local maps are not rigid (their scans carry pose errors correlated
+//!      over whole scans, which no count of pairs averages away): the excess residual variance
+//!      `s² − point_sigma_m²` as a displacement `diag(v, v, v/ρ²)` of the query map, plus the
+//!      caller's `2 diag(map_sigma_m², map_sigma_m², map_sigma_rad²)`.
+//!
+//!    The covariance is **differential** (SPmodel, §3.2): the true `x_ref_query` is
+//!    `pose ⊕ d`, `d ~ N(0, C)`, `d` in the query frame.
 //! 5. **Score**: the fraction of query points within `inlier_distance_m` of a reference point at
 //!    the refined pose, in [0, 1]; the caller rejects closures below
 //!    [`LoopMatcherConfig::min_score`].
@@ -47,7 +56,7 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use crate::geometry::{j2_compose, symmetrize3, Pose2};
 use crate::ConfigError;
 use field::Field;
-use refine::{line_model, point_jacobian, Normal, MIN_LINE_NEIGHBOURS};
+use refine::{line_model, Normal, MIN_LINE_NEIGHBOURS};
 
 /// Configuration of the loop matcher.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -110,9 +119,32 @@ pub struct LoopMatcherConfig {
     /// featureless corridor the noise of the estimated wall normals alone gives ratios near
     /// 1e-4 (normals of ±0.15 m of points with σ_r ≈ 4 mm tilt by ~0.01 rad).
     pub degeneracy_ratio: f64,
-    /// Side of the blocks of the query frame for the cluster-robust covariance (m); 0 turns it
-    /// off (the model covariance `(s⁻²ΣHᵀWH + Λ_w)⁻¹` alone). Default 1 m.
-    pub block_m: f64,
+    /// Factor κ on the covariance of the data (dimensionless, ≥ 1): the information
+    /// `s⁻² ΣHᵀWH` of independent pairs is optimistic, because query points pair with
+    /// overlapping reference neighbourhoods (their anchors' and normals' errors are shared) and
+    /// the residual σ is estimated. Default 2.4: the mean NEES / 3 measured once by Monte Carlo
+    /// on rigid local maps of another world (`corridor-people`: 60 matches in 3 scenes, mean
+    /// NEES 7.2, per scene 10.2 / 6.8 / 4.7; `tests/tests/loopclose_calibration.rs`, an ignored
+    /// test) with the distortion term off, and checked, not re-tuned, by the NEES tests on the
+    /// office (`tests/tests/loopclose_matching.rs`).
+    pub covariance_inflation: f64,
+    /// Typical displacement of the parts of a local map relative to its base (m, per axis): the
+    /// local maps' own estimation error, which makes them non-rigid in a way the residuals
+    /// cannot reveal (it is correlated over whole scans). Added for both maps,
+    /// `2 diag(σ_m², σ_m², σ_θ²)`. Default 0 (rigid maps); the caller sets it from its local
+    /// maps' covariance (e.g. half the final robot-pose covariance of a local map).
+    pub map_sigma_m: f64,
+    /// Typical rotation of the parts of a local map relative to its base (rad); see
+    /// [`Self::map_sigma_m`]. Default 0.
+    pub map_sigma_rad: f64,
+    /// Standard deviation of a point of a rigid local map along its surface normal (m): the
+    /// expected point-to-line residual σ without map distortion. A larger residual σ `s` is
+    /// taken as distortion of the maps, and `s² − point_sigma_m²` is added to the covariance as
+    /// a displacement of the query map (and `/ρ²` as its rotation, `ρ` the RMS range of the
+    /// pairs). Default 0.004 m: σ_r of eq. (3) is 4.3–4.5 mm at 1–4 m, a little less along the
+    /// normal of a wall seen obliquely; rigid simulated maps give `s` ≈ 3.5–4.5 mm. Set it
+    /// large to turn the term off.
+    pub point_sigma_m: f64,
 }
 
 impl Default for LoopMatcherConfig {
@@ -132,7 +164,10 @@ impl Default for LoopMatcherConfig {
             min_points: 20,
             max_iterations: 30,
             degeneracy_ratio: 1e-3,
-            block_m: 1.0,
+            covariance_inflation: 2.4,
+            map_sigma_m: 0.0,
+            map_sigma_rad: 0.0,
+            point_sigma_m: 0.004,
         }
     }
 }
@@ -224,11 +259,28 @@ impl LoopMatcherConfig {
                 "must be in [0, 1)",
             ));
         }
-        if !(self.block_m == 0.0 || (self.block_m >= self.resolution_m && self.block_m.is_finite()))
-        {
+        if !(self.covariance_inflation >= 1.0 && self.covariance_inflation <= 1e6) {
             return Err(ConfigError::new(
-                "loop.block_m",
-                "must be 0 or finite and >= resolution_m",
+                "loop.covariance_inflation",
+                "must be in [1, 1e6]",
+            ));
+        }
+        if !(self.map_sigma_m >= 0.0 && self.map_sigma_m.is_finite()) {
+            return Err(ConfigError::new(
+                "loop.map_sigma_m",
+                "must be finite and >= 0",
+            ));
+        }
+        if !(self.point_sigma_m >= 0.0 && self.point_sigma_m.is_finite()) {
+            return Err(ConfigError::new(
+                "loop.point_sigma_m",
+                "must be finite and >= 0",
+            ));
+        }
+        if !(self.map_sigma_rad >= 0.0 && self.map_sigma_rad.is_finite()) {
+            return Err(ConfigError::new(
+                "loop.map_sigma_rad",
+                "must be finite and >= 0",
             ));
         }
         if self.max_iterations == 0 || self.max_iterations > 1000 {
@@ -377,11 +429,6 @@ pub struct LoopMatcher {
     cells: Vec<[i16; 2]>,
     /// Top-level candidates of the branch and bound.
     top: Vec<Candidate>,
-    /// Blocks of the query frame for the cluster-robust covariance: cells per side, the
-    /// gradient of each block and the blocks touched.
-    nblock: usize,
-    block_grad: Vec<Vector3<f64>>,
-    block_used: Vec<u32>,
     has_reference: bool,
 }
 
@@ -395,11 +442,6 @@ impl LoopMatcher {
         let nb = (2.0 * config.extent_m / config.normal_radius_m).ceil() as usize;
         let top_axis = (2 * window as usize) / (1usize << (levels - 1)) + 1;
         let n_rot = rotation_capacity(&config);
-        let nblock = if config.block_m > 0.0 {
-            (2.0 * config.extent_m / config.block_m).ceil() as usize
-        } else {
-            1
-        };
         Ok(LoopMatcher {
             field,
             window,
@@ -412,9 +454,6 @@ impl LoopMatcher {
             nb,
             cells: vec![[FAR, FAR]; n_rot * config.max_query_points],
             top: Vec::with_capacity(n_rot * top_axis * top_axis),
-            nblock,
-            block_grad: vec![Vector3::zeros(); nblock * nblock],
-            block_used: Vec::with_capacity(nblock * nblock),
             has_reference: false,
             config,
         })
@@ -742,44 +781,8 @@ impl LoopMatcher {
             return None;
         }
         let e = w - self.ref_anchor[k];
-        ((e.transpose() * self.ref_w[k] * e)[0] <= (RESIDUAL_GATE * s).powi(2)).then_some(k)
-    }
-
-    /// `Σ_b ĝ_b ĝ_bᵀ` over blocks of side `block_m` of the query frame, `ĝ_b = P Σ_{i∈b} H_iᵀ
-    /// W_i e_i` the projected gradient of the block's pairs at `x` (m², m²·rad, ...).
-    fn block_scatter(
-        &mut self,
-        query: &[Vector2<f64>],
-        x: &Pose2,
-        s: f64,
-        pg: &Matrix3<f64>,
-    ) -> Matrix3<f64> {
-        let e = self.config.extent_m;
-        let l = self.config.block_m;
-        let nb = self.nblock;
-        for p in query {
-            let Some(k) = self.pair(x, p, s) else {
-                continue;
-            };
-            let i = (((p.x + e) / l).floor().max(0.0) as usize).min(nb - 1);
-            let j = (((p.y + e) / l).floor().max(0.0) as usize).min(nb - 1);
-            let b = j * nb + i;
-            let r = x.transform_point(p) - self.ref_anchor[k];
-            let hj = point_jacobian(x.phi, p);
-            let g = hj.transpose() * (self.ref_w[k] * r);
-            if self.block_grad[b] == Vector3::zeros() {
-                self.block_used.push(b as u32);
-            }
-            self.block_grad[b] += g;
-        }
-        let mut m = Matrix3::zeros();
-        for &b in &self.block_used {
-            let g = pg * self.block_grad[b as usize];
-            m += g * g.transpose();
-            self.block_grad[b as usize] = Vector3::zeros();
-        }
-        self.block_used.clear();
-        m
+        ((e.transpose() * self.ref_w[k] * e)[0] <= (RESIDUAL_GATE * s).max(GATE_FLOOR).powi(2))
+            .then_some(k)
     }
 
     /// Information of the window term at `x` (in the differential coordinates of `x`), and its
@@ -799,7 +802,7 @@ impl LoopMatcher {
     /// Gauss–Newton from `start`: the pose, its differential covariance, the residual σ and
     /// the iterations, or `None` without enough pairs.
     fn refine(
-        &mut self,
+        &self,
         query: &[Vector2<f64>],
         start: &Pose2,
     ) -> Option<(Pose2, Matrix3<f64>, f64, usize, usize)> {
@@ -834,17 +837,19 @@ impl LoopMatcher {
         }
         let s2 = (acc.cost / (acc.dof - 3) as f64).max(SIGMA_FLOOR_M * SIGMA_FLOOR_M);
         let (hp, _) = self.prior(start, &x);
-        let (h, _, degenerate, pg) = acc.observable(self.config.degeneracy_ratio);
-        let hi = (h / s2 + hp).try_inverse()?;
-        // Cluster-robust ("sandwich") covariance: the spread of the blocks' gradients replaces
-        // the model's information where it is larger (correlated errors within a block: the
-        // pose errors of the scans of a local map), the window term stays as modelled.
-        let mut cov = if self.config.block_m > 0.0 {
-            let scatter = self.block_scatter(query, &x, s, &pg);
-            hi * (scatter / (s2 * s2) + hp) * hi
-        } else {
-            hi
-        };
+        let (h, _, degenerate, _) = acc.observable(self.config.degeneracy_ratio);
+        // The data's information deflated by the measured optimism of the independent-pairs
+        // model; the window term as modelled; the local maps' own distortion added.
+        let kappa = self.config.covariance_inflation;
+        let mut cov = (h / (kappa * s2) + hp).try_inverse()?;
+        let (sm, sr) = (self.config.map_sigma_m, self.config.map_sigma_rad);
+        cov += Matrix3::from_diagonal(&Vector3::new(sm * sm, sm * sm, sr * sr)) * 2.0;
+        // Residuals wider than the points' own noise reveal distorted maps: the excess
+        // variance, as a displacement of the query map as a whole (one independent part per
+        // map: conservative) and as a rotation at the pairs' RMS range.
+        let excess = (s2 - self.config.point_sigma_m.powi(2)).max(0.0);
+        let rho2 = (acc.r2 / acc.pairs.max(1) as f64).max(1e-6);
+        cov += Matrix3::from_diagonal(&Vector3::new(excess, excess, excess / rho2));
         symmetrize3(&mut cov);
         Some((x, cov, s2.sqrt(), iterations, degenerate))
     }
@@ -870,3 +875,8 @@ pub const SIGMA_FLOOR_M: f64 = 0.001;
 
 /// Gate of a pair's residual in units of the residual σ (3σ: a Gaussian keeps 99.7 %).
 pub const RESIDUAL_GATE: f64 = 3.0;
+
+/// Floor of the residual gate (m): with a gate of a few σ only, a weakly constrained direction
+/// (a few walls across it) is trapped where its pairs agree, the disagreeing ones gated out.
+/// 2.5 cm: several σ_r, half a cell.
+const GATE_FLOOR: f64 = 0.025;

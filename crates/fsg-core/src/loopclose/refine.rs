@@ -3,8 +3,8 @@
 //! Every reference point gets a local model from its neighbours within `normal_radius_m`
 //! (principal axes of their scatter): on a line-like neighbourhood the residual of a query point
 //! is its distance along the line's normal `n` to the neighbourhood's centroid `c`
-//! (`W = n nᵀ`, point-to-line, as §8.4's limit of an infinite tangent variance); elsewhere
-//! (corners, pillars, isolated points) the 2-D residual to the point itself (`W = I`).
+//! (`W = n nᵀ`, point-to-line, as §8.4's limit of an infinite tangent variance). Other
+//! neighbourhoods (corners, pillars, isolated points) get no model.
 //!
 //! The unknown is the differential location `d` of the query frame (SPmodel, §3.2):
 //! `x = x̂ ⊕ d`. A query point `p` maps to `x̂ ⊕ d ⊕ p ≈ x̂ p + R(φ̂)[I | J p] d` with
@@ -15,11 +15,14 @@ use nalgebra::{Matrix2, Matrix2x3, Matrix3, SymmetricEigen, Vector2, Vector3};
 use crate::geometry::{rot2, Pose2};
 
 /// Neighbourhoods whose smaller principal variance is below this fraction of the larger one are
-/// line-like. 0.1: a straight wall seen with σ_r = 1 cm over ±0.15 m has a ratio near 0.013, a
-/// right-angle corner near 0.3–1, so 0.1 separates them with margin.
-pub(crate) const LINE_RATIO: f64 = 0.1;
+/// line-like. A straight wall over ±0.15 m (variance 7.5e-3 m² along it) has a ratio of 0.002
+/// with σ = 4 mm across it, 0.013 with 1 cm (several scans of a distorted map); a right-angle
+/// corner 0.3–1, and a wall end with a few points of the next wall in between. 0.03 keeps the
+/// distorted walls; 0.1 let corner-tilted normals through, whose along-wall information biased
+/// the matches (NEES ×1.5 on the calibration scenes).
+pub(crate) const LINE_RATIO: f64 = 0.03;
 
-/// Fewest neighbours (the point included) for a line model; fewer give a point model.
+/// Fewest neighbours (the point included) for a line model; fewer give no model.
 pub(crate) const MIN_LINE_NEIGHBOURS: u32 = 4;
 
 /// `H_i = R(φ) [I₂ | J p]` of a query point `p` (query frame) for the pose angle `phi`.
