@@ -27,7 +27,7 @@
 use nalgebra::{Matrix3, Vector2};
 
 use crate::chi2::chi2_quantile;
-use crate::geometry::Pose2;
+use crate::geometry::{spmodel_jacobian, Pose2};
 use crate::graph::{EdgeKind, GraphError, OptimizeReport, PoseGraph, PoseGraphConfig};
 use crate::loopclose::{LoopMatcher, LoopMatcherConfig};
 use crate::segment::Segment;
@@ -63,6 +63,16 @@ pub struct HierarchyConfig {
     /// matcher treats each cloud as rigid, but its scans sit at EKF poses that carry their own
     /// errors, which the match inherits.
     pub cloud_uncertainty: bool,
+    /// A loop match enters the graph only when another one between the same two
+    /// neighbourhoods (within [`Self::confirm_window`] maps) agrees with it through the chain.
+    /// Default true: one look-alike place (the rooms and doors of an office repeat) is enough
+    /// to bend the whole graph, and a single loop edge can never be caught afterwards, since
+    /// the sequential edges absorb it.
+    pub confirm_loops: bool,
+    /// Neighbourhood of the confirmation, in maps along the chain (count). Default 3: 6 m of
+    /// travel at the default map size, short enough for the chain between the two matches to
+    /// be accurate.
+    pub confirm_window: usize,
     /// Older maps are matched when their cloud's centroid lies this close to the closed map's
     /// under the current graph (m). Default 6 m: an LMS 200 map of a room or a corridor stretch
     /// spans a few metres around its centroid; beyond that two clouds hardly overlap.
@@ -95,6 +105,8 @@ impl Default for HierarchyConfig {
             cloud_spacing_m: 0.05,
             loop_closure: true,
             cloud_uncertainty: true,
+            confirm_loops: true,
+            confirm_window: 3,
             candidate_radius_m: 6.0,
             max_candidates: 3,
             min_separation: 2,
@@ -171,6 +183,9 @@ impl HierarchyConfig {
 /// Largest `max_candidates` (the candidate list is a fixed array).
 const MAX_CANDIDATES: usize = 16;
 
+/// Loop matches that can wait for confirmation at once (the oldest is dropped beyond).
+const PENDING: usize = 64;
+
 /// Why closing a local map failed. The hierarchy stays usable.
 #[derive(Debug, Clone, PartialEq)]
 pub enum HierarchyError {
@@ -226,6 +241,8 @@ pub struct Hierarchy {
     segment_starts: Vec<usize>,
     /// True when the global level is full: the current map then just goes on.
     full: bool,
+    /// Loop matches waiting for a consistent partner ([`HierarchyConfig::confirm_loops`]).
+    pending: Vec<Candidate>,
     gate_chi2: f64,
 }
 
@@ -251,6 +268,7 @@ impl Hierarchy {
             segments: Vec::with_capacity(n * config.local_map_features),
             segment_starts,
             full: false,
+            pending: Vec::with_capacity(PENDING),
             gate_chi2: chi2_quantile(config.loop_gate_probability, 3),
             graph,
             config,
@@ -392,6 +410,92 @@ impl Hierarchy {
         Ok(Some(report))
     }
 
+    /// Adds `c` to the graph when another loop edge or waiting candidate between the same two
+    /// neighbourhoods agrees with it (a cycle of two loop matches and two short chains of
+    /// sequential edges closes within the χ²₃ gate): one match can be a look-alike place, two
+    /// mutually consistent ones at neighbouring maps hardly are (pairwise consistency, Olson
+    /// 2009). Otherwise `c` waits for a partner. Returns the number of loop edges added.
+    fn confirm(&mut self, c: Candidate) -> Result<usize, HierarchyError> {
+        if !self.config.confirm_loops {
+            self.add_loop(&c)?;
+            return Ok(1);
+        }
+        for e in 0..self.graph.edges().len() {
+            let edge = self.graph.edges()[e];
+            if !(edge.active && edge.kind == EdgeKind::Loop) {
+                continue;
+            }
+            let Some(cov) = edge.information.try_inverse() else {
+                continue;
+            };
+            let other = Candidate {
+                from: edge.from,
+                to: edge.to,
+                measurement: edge.measurement,
+                covariance: cov,
+            };
+            if self.near(&c, &other) && self.consistent(&c, &other)? {
+                self.add_loop(&c)?;
+                return Ok(1);
+            }
+        }
+        for k in 0..self.pending.len() {
+            let other = self.pending[k];
+            if self.near(&c, &other) && self.consistent(&c, &other)? {
+                self.pending.swap_remove(k);
+                self.add_loop(&other)?;
+                self.add_loop(&c)?;
+                return Ok(2);
+            }
+        }
+        if self.pending.len() == self.pending.capacity() {
+            self.pending.remove(0);
+        }
+        self.pending.push(c);
+        Ok(0)
+    }
+
+    /// True when two loop matches leave from nearby maps of the chain (their old ends may be
+    /// anywhere: the graph knows how they are related, and with what uncertainty).
+    fn near(&self, a: &Candidate, b: &Candidate) -> bool {
+        a.to.abs_diff(b.to) <= self.config.confirm_window && (a.to, a.from) != (b.to, b.from)
+    }
+
+    /// The χ²₃ test of the cycle `a.from → a.to → b.to → b.from → a.from`: `a ⊕ x_{a.to b.to}`
+    /// against `x_{a.from b.from} ⊕ b`, with the chains' relative locations and covariances from
+    /// the graph (first order, every perturbation moved into the frame of `b.to`).
+    fn consistent(&mut self, a: &Candidate, b: &Candidate) -> Result<bool, HierarchyError> {
+        let chain_to = self.graph.node(a.to).between(&self.graph.node(b.to));
+        let chain_from = self.graph.node(a.from).between(&self.graph.node(b.from));
+        let c_to = self
+            .graph
+            .relative_covariance(a.to, b.to)
+            .map_err(HierarchyError::Graph)?;
+        let c_from = self
+            .graph
+            .relative_covariance(a.from, b.from)
+            .map_err(HierarchyError::Graph)?;
+        let left = a.measurement.compose(&chain_to);
+        let right = chain_from.compose(&b.measurement);
+        let d = right.between(&left);
+        let r = nalgebra::Vector3::new(d.x, d.y, crate::geometry::wrap_angle(d.phi));
+        let ja = spmodel_jacobian(&chain_to.inverse());
+        let jf = spmodel_jacobian(&b.measurement.inverse());
+        let s = ja * a.covariance * ja.transpose()
+            + c_to
+            + b.covariance
+            + jf * c_from * jf.transpose();
+        Ok(s.try_inverse()
+            .is_some_and(|si| (r.transpose() * si * r)[(0, 0)] <= self.gate_chi2))
+    }
+
+    fn add_loop(&mut self, c: &Candidate) -> Result<(), HierarchyError> {
+        self.graph
+            .add_edge(c.from, c.to, c.measurement, &c.covariance, EdgeKind::Loop)
+            .map(|_| ())
+            .map_err(HierarchyError::Graph)
+    }
+
     /// Matches closed map `i` against the older maps near it; adds the loop edges and optimises.
     fn close_loops(&mut self, i: usize, report: &mut CloseReport) -> Result<(), HierarchyError> {
         if self.cloud(i).len() < 16 || i < self.config.min_separation {
@@ -447,11 +551,17 @@ impl Hierarchy {
             if m.score < self.config.min_score || !m.pose.is_finite() {
                 continue;
             }
-            self.graph
-                .add_edge(j, i, m.pose, &m.covariance, EdgeKind::Loop)
-                .map_err(HierarchyError::Graph)?;
-            report.loops_added += 1;
+            let candidate = Candidate {
+                from: j,
+                to: i,
+                measurement: m.pose,
+                covariance: m.covariance,
+            };
+            report.loops_added += self.confirm(candidate)?;
         }
+        // Unconfirmed candidates that fell out of the window are forgotten.
+        let w = self.config.confirm_window;
+        self.pending.retain(|c| c.to + w >= i);
         if report.loops_added == 0 {
             return Ok(());
         }
@@ -481,6 +591,17 @@ impl Hierarchy {
         report.optimization = Some(opt);
         Ok(())
     }
+}
+
+/// A loop match waiting for confirmation, or being checked.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    from: usize,
+    to: usize,
+    /// `x_{B_from B_to}` (m, rad).
+    measurement: Pose2,
+    /// Differential covariance of the measurement (m², m·rad, rad²).
+    covariance: Matrix3<f64>,
 }
 
 /// The uncertainty a local map's cloud carries from its scan poses, as a diagonal covariance
