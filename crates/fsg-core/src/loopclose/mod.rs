@@ -880,3 +880,95 @@ pub const RESIDUAL_GATE: f64 = 3.0;
 /// (a few walls across it) is trapped where its pairs agree, the disagreeing ones gated out.
 /// 2.5 cm: several σ_r, half a cell.
 const GATE_FLOOR: f64 = 0.025;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points every 2 cm along the walls of a 6 × 4 m room with a box and a partition (m).
+    fn room() -> Vec<Vector2<f64>> {
+        let walls = [
+            ((-3.0, -2.0), (3.0, -2.0)),
+            ((3.0, -2.0), (3.0, 2.0)),
+            ((3.0, 2.0), (-3.0, 2.0)),
+            ((-3.0, 2.0), (-3.0, -2.0)),
+            ((0.5, 0.5), (1.3, 0.5)),
+            ((1.3, 0.5), (1.3, 1.0)),
+            ((-1.5, -2.0), (-1.5, -0.8)),
+        ];
+        let mut v = Vec::new();
+        for ((ax, ay), (bx, by)) in walls {
+            let (a, b) = (Vector2::new(ax, ay), Vector2::new(bx, by));
+            let n = ((b - a).norm() / 0.02) as usize;
+            v.extend((0..n).map(|i| a + (b - a) * (i as f64 / n as f64)));
+        }
+        v
+    }
+
+    #[test]
+    fn branch_and_bound_finds_the_exhaustive_optimum() {
+        let config = LoopMatcherConfig {
+            extent_m: 5.0,
+            search_xy_m: 0.4,
+            search_phi_rad: 0.15,
+            max_reference_points: 2000,
+            max_query_points: 2000,
+            ..LoopMatcherConfig::default()
+        };
+        let mut m = LoopMatcher::new(config).unwrap();
+        let r = room();
+        m.set_reference(&r).unwrap();
+        let truth = Pose2::new(0.3, -0.2, 0.1);
+        // Every third reference point seen from the query frame.
+        let q: Vec<_> = r
+            .iter()
+            .step_by(3)
+            .map(|p| truth.inverse_transform_point(p))
+            .collect();
+        for guess in [
+            Pose2::new(0.5, -0.1, 0.0),
+            Pose2::new(0.1, 0.1, 0.2),
+            Pose2::new(-1.0, 1.0, 1.0),
+        ] {
+            let (_, best) = m.search(&q, &guess).unwrap();
+            // The same rotations as the search, every translation of the window.
+            let d_max = q.iter().map(|p| p.norm()).fold(0.0f64, f64::max);
+            let n_half = (config.search_phi_rad * d_max / config.resolution_m).ceil() as usize;
+            let w = m.window;
+            let mut brute = 0;
+            for rot in 0..2 * n_half + 1 {
+                let cells = &m.cells[rot * q.len()..(rot + 1) * q.len()];
+                for ix in -w..=w {
+                    for iy in -w..=w {
+                        brute = brute.max(m.score(0, cells, ix, iy));
+                    }
+                }
+            }
+            assert_eq!(best, brute, "guess {guess:?}");
+        }
+        // And the match itself lands on the truth.
+        let res = m.match_points(&q, &Pose2::new(0.5, -0.1, 0.0)).unwrap();
+        let e = res.pose.between(&truth);
+        assert!(e.translation().norm() < 1e-3 && e.phi.abs() < 1e-4, "{e:?}");
+        assert!(res.score > 0.99 && res.degenerate == 0);
+    }
+
+    #[test]
+    fn unobservable_directions_are_removed_from_the_information() {
+        // Pairs on two walls along x only: x is unobservable.
+        let mut acc = Normal::zero();
+        let w = Matrix2::new(0.0, 0.0, 0.0, 1.0);
+        for i in 0..50 {
+            let p = Vector2::new(-2.0 + 0.08 * i as f64, if i % 2 == 0 { 1.0 } else { -1.0 });
+            acc.add(&Pose2::IDENTITY, &p, &(p + Vector2::new(0.0, 0.001)), &w, 1);
+        }
+        // A tiny spurious x component, as noisy normals give.
+        acc.h[(0, 0)] += 1e-6 * acc.h[(1, 1)];
+        let (h, g, removed, pg) = acc.observable(1e-3);
+        assert_eq!(removed, 1);
+        assert!(h[(0, 0)].abs() < 1e-9 * acc.h[(1, 1)] && (g[0]).abs() < 1e-12);
+        // The observable part is kept: y and φ information, and the projection is idempotent.
+        assert!((h[(1, 1)] - acc.h[(1, 1)]).abs() < 1e-6 * acc.h[(1, 1)]);
+        assert!(((pg * pg) - pg).norm() < 1e-9);
+    }
+}
