@@ -39,14 +39,11 @@ fn bad_points_and_calls_give_typed_errors() {
     );
     assert!(matches!(
         m.set_reference(&corner(501)),
-        Err(LoopError::TooManyPoints {
-            got: 501,
-            capacity: 500
-        })
+        Err(LoopError::TooManyPoints)
     ));
     assert!(matches!(
         m.set_reference(&r[..10]),
-        Err(LoopError::TooFewPoints { got: 10, need: 20 })
+        Err(LoopError::TooFewPoints)
     ));
     let mut bad = r.clone();
     bad[7].x = f64::NAN;
@@ -57,7 +54,7 @@ fn bad_points_and_calls_give_typed_errors() {
     let far: Vec<_> = r.iter().map(|p| p + Vector2::new(100.0, 0.0)).collect();
     assert!(matches!(
         m.set_reference(&far),
-        Err(LoopError::TooFewPoints { got: 0, .. })
+        Err(LoopError::TooFewPoints)
     ));
     // A failed set_reference leaves no reference behind.
     assert_eq!(
@@ -68,15 +65,15 @@ fn bad_points_and_calls_give_typed_errors() {
     m.set_reference(&r).unwrap();
     assert!(matches!(
         m.match_points(&corner(301), &Pose2::IDENTITY),
-        Err(LoopError::TooManyPoints { .. })
+        Err(LoopError::TooManyPoints)
     ));
     assert!(matches!(
         m.match_points(&q[..3], &Pose2::IDENTITY),
-        Err(LoopError::TooFewPoints { .. })
+        Err(LoopError::TooFewPoints)
     ));
     assert!(matches!(
         m.match_points(&[], &Pose2::IDENTITY),
-        Err(LoopError::TooFewPoints { .. })
+        Err(LoopError::TooFewPoints)
     ));
     let mut bq = q.clone();
     bq[0].y = f64::NEG_INFINITY;
@@ -126,11 +123,8 @@ fn bad_points_and_calls_give_typed_errors() {
         LoopError::NoReference,
         LoopError::NotFinite,
         LoopError::NoOverlap,
-        LoopError::TooFewPoints { got: 1, need: 2 },
-        LoopError::TooManyPoints {
-            got: 3,
-            capacity: 2,
-        },
+        LoopError::TooFewPoints,
+        LoopError::TooManyPoints,
     ] {
         assert!(!e.to_string().is_empty());
         let _: &dyn std::error::Error = &e;

@@ -343,19 +343,10 @@ pub struct LoopMatch {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LoopError {
     /// Fewer points than `min_points` (the reference: inside the field).
-    TooFewPoints {
-        /// Points given (usable).
-        got: usize,
-        /// Points needed.
-        need: usize,
-    },
-    /// More points than the configured capacity.
-    TooManyPoints {
-        /// Points given.
-        got: usize,
-        /// Capacity.
-        capacity: usize,
-    },
+    TooFewPoints,
+    /// More points than the configured capacity (`max_reference_points`,
+    /// `max_query_points`).
+    TooManyPoints,
     /// A point or the guess is NaN or infinite.
     NotFinite,
     /// `match_points` before a successful `set_reference`.
@@ -367,12 +358,8 @@ pub enum LoopError {
 impl std::fmt::Display for LoopError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            LoopError::TooFewPoints { got, need } => {
-                write!(f, "too few points: {got} usable, {need} needed")
-            }
-            LoopError::TooManyPoints { got, capacity } => {
-                write!(f, "too many points: {got} given, capacity {capacity}")
-            }
+            LoopError::TooFewPoints => write!(f, "too few usable points (min_points)"),
+            LoopError::TooManyPoints => write!(f, "more points than the configured capacity"),
             LoopError::NotFinite => write!(f, "a point or the guess is not finite"),
             LoopError::NoReference => write!(f, "no reference cloud set"),
             LoopError::NoOverlap => {
@@ -469,10 +456,7 @@ impl LoopMatcher {
     pub fn set_reference(&mut self, points: &[Vector2<f64>]) -> Result<(), LoopError> {
         self.has_reference = false;
         if points.len() > self.config.max_reference_points {
-            return Err(LoopError::TooManyPoints {
-                got: points.len(),
-                capacity: self.config.max_reference_points,
-            });
+            return Err(LoopError::TooManyPoints);
         }
         if points.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
             return Err(LoopError::NotFinite);
@@ -484,10 +468,7 @@ impl LoopMatcher {
             }
         }
         if self.ref_points.len() < self.config.min_points {
-            return Err(LoopError::TooFewPoints {
-                got: self.ref_points.len(),
-                need: self.config.min_points,
-            });
+            return Err(LoopError::TooFewPoints);
         }
         let radius = self.config.correspondence_m.max(3.0 * self.config.sigma_m);
         self.field
@@ -589,19 +570,13 @@ impl LoopMatcher {
             return Err(LoopError::NoReference);
         }
         if query.len() > self.config.max_query_points {
-            return Err(LoopError::TooManyPoints {
-                got: query.len(),
-                capacity: self.config.max_query_points,
-            });
+            return Err(LoopError::TooManyPoints);
         }
         if !guess.is_finite() || query.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
             return Err(LoopError::NotFinite);
         }
         if query.len() < self.config.min_points {
-            return Err(LoopError::TooFewPoints {
-                got: query.len(),
-                need: self.config.min_points,
-            });
+            return Err(LoopError::TooFewPoints);
         }
         let guess = Pose2::new(guess.x, guess.y, guess.phi);
         let (discrete, best) = self.search(query, &guess).ok_or(LoopError::NoOverlap)?;
