@@ -88,6 +88,7 @@ fn intel_revisits_are_matched_to_the_relations() {
     let (mut r, mut q) = (Vec::new(), Vec::new());
     let (mut errors, mut nees, mut accepted, mut good_accepted) = (Vec::new(), Vec::new(), 0, 0);
     let mut failed = 0;
+    let mut nees_xy = Vec::new();
     let step = (revisits.len() / 40).max(1);
     for rel in revisits.iter().step_by(step) {
         let d1 = local_map(&scans, rel.t1, 1.0, &mut r);
@@ -132,6 +133,8 @@ fn intel_revisits_are_matched_to_the_relations() {
             accepted += 1;
             good_accepted += usize::from(good);
             nees.push((e.transpose() * res.covariance.try_inverse().unwrap() * e)[0]);
+            let cxy = res.covariance.fixed_view::<2, 2>(0, 0).into_owned();
+            nees_xy.push((e.xy().transpose() * cxy.try_inverse().unwrap() * e.xy())[0]);
         }
         println!(
             "t {:.1} -> {:.1}: {} / {} points, err {:.3} m {:.2}°, score {:.3}, sd ({:.3}, {:.3}) m {:.2}°, s {:.4}",
@@ -143,6 +146,12 @@ fn intel_revisits_are_matched_to_the_relations() {
     }
     errors.sort_by(f64::total_cmp);
     nees.sort_by(f64::total_cmp);
+    nees_xy.sort_by(f64::total_cmp);
+    println!(
+        "translation-only NEES of the accepted (2 is consistent): median {:.2}, mean {:.2}",
+        nees_xy.get(nees_xy.len() / 2).copied().unwrap_or(f64::NAN),
+        nees_xy.iter().sum::<f64>() / nees_xy.len().max(1) as f64
+    );
     let median = errors[errors.len() / 2];
     let within = errors.iter().filter(|&&e| e < 0.1).count();
     let mean_nees = nees.iter().sum::<f64>() / nees.len().max(1) as f64;

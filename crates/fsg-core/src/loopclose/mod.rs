@@ -420,7 +420,9 @@ pub struct LoopMatcher {
 }
 
 impl LoopMatcher {
-    /// A matcher with every buffer allocated.
+    /// A matcher with every buffer allocated. With the defaults about 13 MB: the nearest-point
+    /// grid (800² × 4 B), six pyramid levels (831² B each), the query cells of 281 rotations
+    /// (281 × 4000 × 4 B) and the reference models (20 000 × 65 B).
     pub fn new(config: LoopMatcherConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         let levels = config.levels();
