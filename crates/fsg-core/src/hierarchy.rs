@@ -110,7 +110,7 @@ impl Default for HierarchyConfig {
             candidate_radius_m: 6.0,
             max_candidates: 3,
             min_separation: 2,
-            min_score: matcher.min_score,
+            min_score: 0.5,
             loop_gate_probability: 0.999,
             graph: PoseGraphConfig::default(),
             matcher,
@@ -154,6 +154,9 @@ impl HierarchyConfig {
                 "hierarchy.max_candidates",
                 "must be in 1..=16",
             ));
+        }
+        if self.confirm_window == 0 {
+            return Err(ConfigError::new("hierarchy.confirm_window", "must be ≥ 1"));
         }
         if self.min_separation == 0 {
             return Err(ConfigError::new("hierarchy.min_separation", "must be ≥ 1"));
@@ -389,9 +392,6 @@ impl Hierarchy {
         self.graph
             .add_edge(closed, next, *end, &cov, EdgeKind::Sequential)
             .map_err(HierarchyError::Graph)?;
-        if std::env::var("FSG_DIAG").is_ok() {
-            eprintln!("SEQ {closed} end {:.3} {:.3} {:.2}deg sig {:.4} {:.4} {:.3}deg", end.x, end.y, end.phi.to_degrees(), cov[(0,0)].sqrt(), cov[(1,1)].sqrt(), cov[(2,2)].sqrt().to_degrees());
-        }
         let centroid = centroid(self.cloud(closed));
         self.centroids.push(centroid);
         self.spreads.push(cloud_spread(&cov));
@@ -541,12 +541,6 @@ impl Hierarchy {
             // The clouds are not rigid: their scans sit at EKF poses with their own errors.
             if self.config.cloud_uncertainty {
                 m.covariance += self.spreads[i] + self.spreads[j];
-            }
-            if std::env::var("FSG_DIAG").is_ok() {
-                let ic = self.graph.innovation_chi2(j, i, &m.pose, &m.covariance);
-                let g = self.graph.node(j).between(&self.graph.node(i));
-                let d = g.between(&m.pose);
-                eprintln!("DIAG cand {j}->{i} score {:.3} innov {:?} corr {:.3} {:.3} {:.2}deg sig {:.4} {:.4} {:.3}deg", m.score, ic, d.x, d.y, d.phi.to_degrees(), m.covariance[(0,0)].sqrt(), m.covariance[(1,1)].sqrt(), m.covariance[(2,2)].sqrt().to_degrees());
             }
             if m.score < self.config.min_score || !m.pose.is_finite() {
                 continue;
