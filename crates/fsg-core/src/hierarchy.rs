@@ -13,7 +13,10 @@
 //! Each local map keeps a cloud of its points (the supported points of its feature scans, in
 //! `B_i`). A closed map is matched against older maps whose cloud lies near it under the current
 //! graph estimate (`crate::loopclose`, correlative matching); a match above
-//! [`HierarchyConfig::min_score`] is a *loop edge*. After new loop edges the graph is optimised,
+//! [`HierarchyConfig::min_score`] becomes a *loop edge* once a second match from a nearby map
+//! agrees with it through the graph (pairwise consistency of the cycle they close, χ²₃; the
+//! score alone cannot tell a look-alike room from the same room). After new loop edges the
+//! graph is optimised,
 //! and loop edges that the optimum cannot reconcile with the rest (χ²₃ above
 //! [`HierarchyConfig::loop_gate_probability`]) are switched off and the graph optimised again.
 //!
@@ -82,7 +85,12 @@ pub struct HierarchyConfig {
     /// Maps closed just before the current one are not loop candidates: their overlap is
     /// already in the sequential edges. Default 2 (the previous map).
     pub min_separation: usize,
-    /// Smallest match score ([`crate::loopclose::LoopMatch::score`]) accepted as a loop edge.
+    /// Smallest match score ([`crate::loopclose::LoopMatch::score`], the fraction of query
+    /// points explained) of a loop candidate. Default 0.5: on the simulator, correct matches of
+    /// partly overlapping maps score their overlap, 0.5–0.7, while a wrong corridor of the same
+    /// office reaches 0.8 (`tests/tests/loopclose_*.rs`), so the score only screens out
+    /// matches that explain less than half the cloud; [`Self::confirm_loops`] separates right
+    /// from wrong.
     pub min_score: f64,
     /// Probability of the χ²₃ gate on an optimised loop edge's residual: above it the edge is
     /// switched off as a false closure. Default 0.999 (16.3): a true closure fails it once in
