@@ -13,7 +13,10 @@
 //! Each local map keeps a cloud of its points (the supported points of its feature scans, in
 //! `B_i`). A closed map is matched against older maps whose cloud lies near it under the current
 //! graph estimate (`crate::loopclose`, correlative matching); a match above
-//! [`HierarchyConfig::min_score`] is a *loop edge*. After new loop edges the graph is optimised,
+//! [`HierarchyConfig::min_score`] becomes a *loop edge* once a second match from a nearby map
+//! agrees with it through the graph (pairwise consistency of the cycle they close, χ²₃; the
+//! score alone cannot tell a look-alike room from the same room). After new loop edges the
+//! graph is optimised,
 //! and loop edges that the optimum cannot reconcile with the rest (χ²₃ above
 //! [`HierarchyConfig::loop_gate_probability`]) are switched off and the graph optimised again.
 //!
@@ -27,7 +30,7 @@
 use nalgebra::{Matrix3, Vector2};
 
 use crate::chi2::chi2_quantile;
-use crate::geometry::Pose2;
+use crate::geometry::{spmodel_jacobian, Pose2};
 use crate::graph::{EdgeKind, GraphError, OptimizeReport, PoseGraph, PoseGraphConfig};
 use crate::loopclose::{LoopMatcher, LoopMatcherConfig};
 use crate::segment::Segment;
@@ -58,6 +61,21 @@ pub struct HierarchyConfig {
     pub cloud_spacing_m: f64,
     /// Loop closing between local maps on (true) or only the chain of sequential edges.
     pub loop_closure: bool,
+    /// Add to a loop match's covariance the uncertainty of the two clouds' own scan poses
+    /// (half the robot covariance at each map's end, see `cloud_spread`). Default true: the
+    /// matcher treats each cloud as rigid, but its scans sit at EKF poses that carry their own
+    /// errors, which the match inherits.
+    pub cloud_uncertainty: bool,
+    /// A loop match enters the graph only when another one between the same two
+    /// neighbourhoods (within [`Self::confirm_window`] maps) agrees with it through the chain.
+    /// Default true: one look-alike place (the rooms and doors of an office repeat) is enough
+    /// to bend the whole graph, and a single loop edge can never be caught afterwards, since
+    /// the sequential edges absorb it.
+    pub confirm_loops: bool,
+    /// Neighbourhood of the confirmation, in maps along the chain (count). Default 3: 6 m of
+    /// travel at the default map size, short enough for the chain between the two matches to
+    /// be accurate.
+    pub confirm_window: usize,
     /// Older maps are matched when their cloud's centroid lies this close to the closed map's
     /// under the current graph (m). Default 6 m: an LMS 200 map of a room or a corridor stretch
     /// spans a few metres around its centroid; beyond that two clouds hardly overlap.
@@ -67,7 +85,12 @@ pub struct HierarchyConfig {
     /// Maps closed just before the current one are not loop candidates: their overlap is
     /// already in the sequential edges. Default 2 (the previous map).
     pub min_separation: usize,
-    /// Smallest match score ([`crate::loopclose::LoopMatch::score`]) accepted as a loop edge.
+    /// Smallest match score ([`crate::loopclose::LoopMatch::score`], the fraction of query
+    /// points explained) of a loop candidate. Default 0.5: on the simulator, correct matches of
+    /// partly overlapping maps score their overlap, 0.5–0.7, while a wrong corridor of the same
+    /// office reaches 0.8 (`tests/tests/loopclose_*.rs`), so the score only screens out
+    /// matches that explain less than half the cloud; [`Self::confirm_loops`] separates right
+    /// from wrong.
     pub min_score: f64,
     /// Probability of the χ²₃ gate on an optimised loop edge's residual: above it the edge is
     /// switched off as a false closure. Default 0.999 (16.3): a true closure fails it once in
@@ -89,10 +112,13 @@ impl Default for HierarchyConfig {
             cloud_points: 2048,
             cloud_spacing_m: 0.05,
             loop_closure: true,
+            cloud_uncertainty: true,
+            confirm_loops: true,
+            confirm_window: 3,
             candidate_radius_m: 6.0,
             max_candidates: 3,
             min_separation: 2,
-            min_score: matcher.min_score,
+            min_score: 0.5,
             loop_gate_probability: 0.999,
             graph: PoseGraphConfig::default(),
             matcher,
@@ -137,6 +163,9 @@ impl HierarchyConfig {
                 "must be in 1..=16",
             ));
         }
+        if self.confirm_window == 0 {
+            return Err(ConfigError::new("hierarchy.confirm_window", "must be ≥ 1"));
+        }
         if self.min_separation == 0 {
             return Err(ConfigError::new("hierarchy.min_separation", "must be ≥ 1"));
         }
@@ -164,6 +193,9 @@ impl HierarchyConfig {
 
 /// Largest `max_candidates` (the candidate list is a fixed array).
 const MAX_CANDIDATES: usize = 16;
+
+/// Loop matches that can wait for confirmation at once (the oldest is dropped beyond).
+const PENDING: usize = 64;
 
 /// Why closing a local map failed. The hierarchy stays usable.
 #[derive(Debug, Clone, PartialEq)]
@@ -211,12 +243,17 @@ pub struct Hierarchy {
     starts: Vec<usize>,
     /// Centroid of each closed map's cloud, in its base frame (m).
     centroids: Vec<Vector2<f64>>,
+    /// Per closed map, the isotropic spread of its cloud's scan poses: half the robot's
+    /// covariance at the map's end (m², m², rad², diagonal).
+    spreads: Vec<Matrix3<f64>>,
     /// The features of every closed map, in its base frame, one map after the other.
     segments: Vec<Segment>,
     /// Start of each closed map's features in `segments`, and the end of the last.
     segment_starts: Vec<usize>,
     /// True when the global level is full: the current map then just goes on.
     full: bool,
+    /// Loop matches waiting for a consistent partner ([`HierarchyConfig::confirm_loops`]).
+    pending: Vec<Candidate>,
     gate_chi2: f64,
 }
 
@@ -238,9 +275,11 @@ impl Hierarchy {
             points: Vec::with_capacity(n * config.cloud_points),
             starts,
             centroids: Vec::with_capacity(n),
+            spreads: Vec::with_capacity(n),
             segments: Vec::with_capacity(n * config.local_map_features),
             segment_starts,
             full: false,
+            pending: Vec::with_capacity(PENDING),
             gate_chi2: chi2_quantile(config.loop_gate_probability, 3),
             graph,
             config,
@@ -363,6 +402,7 @@ impl Hierarchy {
             .map_err(HierarchyError::Graph)?;
         let centroid = centroid(self.cloud(closed));
         self.centroids.push(centroid);
+        self.spreads.push(cloud_spread(&cov));
         self.starts.push(self.points.len());
         let room = self.segments.capacity() - self.segments.len();
         self.segments
@@ -376,6 +416,92 @@ impl Hierarchy {
             self.close_loops(closed, &mut report)?;
         }
         Ok(Some(report))
+    }
+
+    /// Adds `c` to the graph when another loop edge or waiting candidate between the same two
+    /// neighbourhoods agrees with it (a cycle of two loop matches and two short chains of
+    /// sequential edges closes within the χ²₃ gate): one match can be a look-alike place, two
+    /// mutually consistent ones at neighbouring maps hardly are (pairwise consistency, Olson
+    /// 2009). Otherwise `c` waits for a partner. Returns the number of loop edges added.
+    fn confirm(&mut self, c: Candidate) -> Result<usize, HierarchyError> {
+        if !self.config.confirm_loops {
+            self.add_loop(&c)?;
+            return Ok(1);
+        }
+        for e in 0..self.graph.edges().len() {
+            let edge = self.graph.edges()[e];
+            if !(edge.active && edge.kind == EdgeKind::Loop) {
+                continue;
+            }
+            let Some(cov) = edge.information.try_inverse() else {
+                continue;
+            };
+            let other = Candidate {
+                from: edge.from,
+                to: edge.to,
+                measurement: edge.measurement,
+                covariance: cov,
+            };
+            if self.near(&c, &other) && self.consistent(&c, &other)? {
+                self.add_loop(&c)?;
+                return Ok(1);
+            }
+        }
+        for k in 0..self.pending.len() {
+            let other = self.pending[k];
+            if self.near(&c, &other) && self.consistent(&c, &other)? {
+                self.pending.swap_remove(k);
+                self.add_loop(&other)?;
+                self.add_loop(&c)?;
+                return Ok(2);
+            }
+        }
+        if self.pending.len() == self.pending.capacity() {
+            self.pending.remove(0);
+        }
+        self.pending.push(c);
+        Ok(0)
+    }
+
+    /// True when two loop matches leave from nearby maps of the chain (their old ends may be
+    /// anywhere: the graph knows how they are related, and with what uncertainty).
+    fn near(&self, a: &Candidate, b: &Candidate) -> bool {
+        a.to.abs_diff(b.to) <= self.config.confirm_window && (a.to, a.from) != (b.to, b.from)
+    }
+
+    /// The χ²₃ test of the cycle `a.from → a.to → b.to → b.from → a.from`: `a ⊕ x_{a.to b.to}`
+    /// against `x_{a.from b.from} ⊕ b`, with the chains' relative locations and covariances from
+    /// the graph (first order, every perturbation moved into the frame of `b.to`).
+    fn consistent(&mut self, a: &Candidate, b: &Candidate) -> Result<bool, HierarchyError> {
+        let chain_to = self.graph.node(a.to).between(&self.graph.node(b.to));
+        let chain_from = self.graph.node(a.from).between(&self.graph.node(b.from));
+        let c_to = self
+            .graph
+            .relative_covariance(a.to, b.to)
+            .map_err(HierarchyError::Graph)?;
+        let c_from = self
+            .graph
+            .relative_covariance(a.from, b.from)
+            .map_err(HierarchyError::Graph)?;
+        let left = a.measurement.compose(&chain_to);
+        let right = chain_from.compose(&b.measurement);
+        let d = right.between(&left);
+        let r = nalgebra::Vector3::new(d.x, d.y, crate::geometry::wrap_angle(d.phi));
+        let ja = spmodel_jacobian(&chain_to.inverse());
+        let jf = spmodel_jacobian(&b.measurement.inverse());
+        let s = ja * a.covariance * ja.transpose()
+            + c_to
+            + b.covariance
+            + jf * c_from * jf.transpose();
+        Ok(s.try_inverse()
+            .is_some_and(|si| (r.transpose() * si * r)[(0, 0)] <= self.gate_chi2))
+    }
+
+    fn add_loop(&mut self, c: &Candidate) -> Result<(), HierarchyError> {
+        self.graph
+            .add_edge(c.from, c.to, c.measurement, &c.covariance, EdgeKind::Loop)
+            .map(|_| ())
+            .map_err(HierarchyError::Graph)
     }
 
     /// Matches closed map `i` against the older maps near it; adds the loop edges and optimises.
@@ -408,7 +534,7 @@ impl Hierarchy {
             let guess = self.graph.node(j).between(&self.graph.node(i));
             let (start_j, end_j) = (self.starts[j], self.starts[j + 1]);
             let (start_i, end_i) = (self.starts[i], self.starts[i + 1]);
-            let m = match self
+            let mut m = match self
                 .matcher
                 .set_reference(&self.points[start_j..end_j])
                 .and_then(|()| {
@@ -420,14 +546,24 @@ impl Hierarchy {
                 Err(_) => continue,
             };
             report.best_score = report.best_score.max(m.score);
+            // The clouds are not rigid: their scans sit at EKF poses with their own errors.
+            if self.config.cloud_uncertainty {
+                m.covariance += self.spreads[i] + self.spreads[j];
+            }
             if m.score < self.config.min_score || !m.pose.is_finite() {
                 continue;
             }
-            self.graph
-                .add_edge(j, i, m.pose, &m.covariance, EdgeKind::Loop)
-                .map_err(HierarchyError::Graph)?;
-            report.loops_added += 1;
+            let candidate = Candidate {
+                from: j,
+                to: i,
+                measurement: m.pose,
+                covariance: m.covariance,
+            };
+            report.loops_added += self.confirm(candidate)?;
         }
+        // Unconfirmed candidates that fell out of the window are forgotten.
+        let w = self.config.confirm_window;
+        self.pending.retain(|c| c.to + w >= i);
         if report.loops_added == 0 {
             return Ok(());
         }
@@ -457,6 +593,26 @@ impl Hierarchy {
         report.optimization = Some(opt);
         Ok(())
     }
+}
+
+/// A loop match waiting for confirmation, or being checked.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    from: usize,
+    to: usize,
+    /// `x_{B_from B_to}` (m, rad).
+    measurement: Pose2,
+    /// Differential covariance of the measurement (m², m·rad, rad²).
+    covariance: Matrix3<f64>,
+}
+
+/// The uncertainty a local map's cloud carries from its scan poses, as a diagonal covariance
+/// that does not depend on the frame: the robot's uncertainty grows from zero at the base to
+/// `end` (differential, at the map's end), so a scan's pose has on average half of it; its
+/// translation part is spread evenly over both axes.
+fn cloud_spread(end: &Matrix3<f64>) -> Matrix3<f64> {
+    let xy = 0.25 * (end[(0, 0)] + end[(1, 1)]);
+    Matrix3::from_diagonal(&nalgebra::Vector3::new(xy, xy, 0.5 * end[(2, 2)]))
 }
 
 /// Mean of a cloud (the origin for an empty one).
