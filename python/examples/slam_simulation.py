@@ -68,7 +68,7 @@ def main() -> None:
     if run.hierarchy is not None:
         bases = run.pipeline.local_map_bases()
         ax.plot(bases[:, 0], bases[:, 1], "o", color="tab:purple", ms=3, label="local map bases")
-        fr, to, _, active = run.pipeline.loop_edges()
+        fr, to, _, active, _ = run.pipeline.loop_edges()
         for i, j, a in zip(fr, to, active):
             ax.plot(
                 [bases[i, 0], bases[j, 0]],

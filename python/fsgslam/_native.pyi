@@ -418,9 +418,15 @@ class LoopMatcherConfig:
     """Most Gauss–Newton iterations of the refinement (count)."""
     degeneracy_ratio: float
     """Ratio λ_min/λ_max of the scaled information below which a direction is unobservable (dimensionless)."""
-    block_m: float
-    """Side of the query blocks of the cluster-robust covariance (m; 0 = off)."""
-    def __new__(cls, *, resolution_m: float = ..., sigma_m: float = ..., search_xy_m: float = ..., search_phi_rad: float = ..., max_reference_points: int = ..., max_query_points: int = ..., extent_m: float = ..., inlier_distance_m: float = ..., min_score: float = ..., correspondence_m: float = ..., normal_radius_m: float = ..., min_points: int = ..., max_iterations: int = ..., degeneracy_ratio: float = ..., block_m: float = ...) -> LoopMatcherConfig: ...
+    covariance_inflation: float
+    """Factor κ on the covariance of the data, ≥ 1 (dimensionless)."""
+    map_sigma_m: float
+    """Typical displacement of the parts of a local map relative to its base, per axis, added for both maps (m; 0 = rigid maps)."""
+    map_sigma_rad: float
+    """Typical rotation of the parts of a local map relative to its base (rad; 0 = rigid)."""
+    point_sigma_m: float
+    """Standard deviation of a rigid map's point along its surface normal: a larger residual σ counts as map distortion (m)."""
+    def __new__(cls, *, resolution_m: float = ..., sigma_m: float = ..., search_xy_m: float = ..., search_phi_rad: float = ..., max_reference_points: int = ..., max_query_points: int = ..., extent_m: float = ..., inlier_distance_m: float = ..., min_score: float = ..., correspondence_m: float = ..., normal_radius_m: float = ..., min_points: int = ..., max_iterations: int = ..., degeneracy_ratio: float = ..., covariance_inflation: float = ..., map_sigma_m: float = ..., map_sigma_rad: float = ..., point_sigma_m: float = ...) -> LoopMatcherConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...
@@ -441,6 +447,12 @@ class HierarchyConfig:
     """Along a scan, a point joins the cloud only this far from the last one kept (m)."""
     loop_closure: bool
     """Loop closing between local maps on (True) or only the chain of sequential edges."""
+    cloud_uncertainty: bool
+    """Add the uncertainty of the two clouds' own scan poses to a loop match's covariance."""
+    confirm_loops: bool
+    """A loop match enters the graph only when another one between the same two neighbourhoods agrees with it through the chain."""
+    confirm_window: int
+    """Neighbourhood of the confirmation, in maps along the chain (count, ≥ 1)."""
     candidate_radius_m: float
     """Older maps are loop candidates when their cloud's centroid lies this close to the closed map's under the current graph (m)."""
     max_candidates: int
@@ -448,14 +460,14 @@ class HierarchyConfig:
     min_separation: int
     """Maps closed just before the current one that are not candidates (count, ≥ 1)."""
     min_score: float
-    """Smallest match score accepted as a loop edge (dimensionless, in [0, 1])."""
+    """Smallest match score (fraction of query points explained) of a loop candidate (dimensionless, in [0, 1])."""
     loop_gate_probability: float
     """Probability of the χ²₃ gate on an optimised loop edge's residual (dimensionless, in (0, 1))."""
     graph: PoseGraphConfig
     """The global level."""
     matcher: LoopMatcherConfig
     """The loop-closure matcher."""
-    def __new__(cls, *, enabled: bool = ..., local_map_travel_m: float = ..., local_map_features: int = ..., cloud_points: int = ..., cloud_spacing_m: float = ..., loop_closure: bool = ..., candidate_radius_m: float = ..., max_candidates: int = ..., min_separation: int = ..., min_score: float = ..., loop_gate_probability: float = ..., graph: PoseGraphConfig = ..., matcher: LoopMatcherConfig = ...) -> HierarchyConfig: ...
+    def __new__(cls, *, enabled: bool = ..., local_map_travel_m: float = ..., local_map_features: int = ..., cloud_points: int = ..., cloud_spacing_m: float = ..., loop_closure: bool = ..., cloud_uncertainty: bool = ..., confirm_loops: bool = ..., confirm_window: int = ..., candidate_radius_m: float = ..., max_candidates: int = ..., min_separation: int = ..., min_score: float = ..., loop_gate_probability: float = ..., graph: PoseGraphConfig = ..., matcher: LoopMatcherConfig = ...) -> HierarchyConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...
@@ -661,7 +673,9 @@ class Pipeline:
     def local_map_cloud(self, i: int) -> _F64: ...
     def loop_edges(
         self,
-    ) -> tuple[npt.NDArray[np.uint64], npt.NDArray[np.uint64], _F64, npt.NDArray[np.bool_]]: ...
+    ) -> tuple[
+        npt.NDArray[np.uint64], npt.NDArray[np.uint64], _F64, npt.NDArray[np.bool_], _F64
+    ]: ...
     def hierarchy_stats(self) -> Optional[dict[str, Any]]: ...
     def last_segments(self) -> tuple[_F64, _F64]: ...
     @property

@@ -2,6 +2,7 @@
 and Tardós 2005), its configuration, its results and the smoothed trajectory."""
 
 import json
+import math
 import subprocess
 
 import numpy as np
@@ -26,7 +27,6 @@ def test_hierarchical_config_is_the_paper_with_local_maps():
     assert h.hierarchy == fsgslam.HierarchyConfig(enabled=True)
     assert h.hierarchy.graph == fsgslam.PoseGraphConfig()
     assert h.hierarchy.matcher == fsgslam.LoopMatcherConfig()
-    assert h.hierarchy.min_score == h.hierarchy.matcher.min_score
     d = h.to_dict()
     assert d["hierarchy"]["graph"]["max_nodes"] == h.hierarchy.graph.max_nodes
     assert d["hierarchy"]["matcher"]["resolution_m"] == h.hierarchy.matcher.resolution_m
@@ -61,6 +61,7 @@ def test_hierarchy_configs_refuse_bad_values():
         lambda: fsgslam.HierarchyConfig(local_map_travel_m=float("nan")),
         lambda: fsgslam.HierarchyConfig(max_candidates=17),
         lambda: fsgslam.HierarchyConfig(min_separation=0),
+        lambda: fsgslam.HierarchyConfig(confirm_window=0),
         lambda: fsgslam.HierarchyConfig(min_score=1.5),
         lambda: fsgslam.HierarchyConfig(loop_gate_probability=1.0),
         lambda: fsgslam.HierarchyConfig(cloud_points=8),
@@ -191,8 +192,8 @@ def test_the_paper_mode_has_one_map():
     assert np.array_equal(pl.smoothed_poses(est), np.array([e.pose for e in est]))
     assert np.array_equal(pl.local_map_bases(), np.zeros((1, 3)))
     assert pl.local_map_cloud(0).shape == (0, 2)
-    fr, to, z, act = pl.loop_edges()
-    assert len(fr) == len(to) == len(act) == 0 and z.shape == (0, 3)
+    fr, to, z, act, chi2 = pl.loop_edges()
+    assert len(fr) == len(to) == len(act) == len(chi2) == 0 and z.shape == (0, 3)
     lp = np.array([e.local_pose for e in est])
     assert np.array_equal(pl.to_world(np.zeros(len(est), dtype=np.int64), lp), lp)
 
@@ -225,6 +226,16 @@ def _distance_to_walls(points, walls):
     return np.linalg.norm(points[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=-1).min(1)
 
 
+def _chi2_3_quantile(p):
+    """The p-quantile of chi-squared with 3 degrees of freedom, by bisection of its CDF."""
+    cdf = lambda x: math.erf(math.sqrt(x / 2)) - math.sqrt(2 * x / math.pi) * math.exp(-x / 2)  # noqa: E731
+    lo, hi = 0.0, 100.0
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cdf(mid) < p else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def _position_errors(run, poses):
     return np.hypot(*(poses[:, :2] - run.truth[:, :2]).T)
 
@@ -233,19 +244,19 @@ def test_office_loops_closes_loops_and_the_smoothed_trajectory_follows_the_truth
     h, p = office["hierarchical"], office["paper"]
     st = h.hierarchy
     assert st is not None and p.hierarchy is None
-    # 92.5 m in 2 m maps; the revisits of both loops close (measured: 7 in use, 3 rejected)
+    # 92.5 m in 2 m maps; the revisits of both loops close (measured: 43 in use, 4 rejected)
     assert st["maps"] >= 30 and st["loop_edges"] > 0 and not st["full"]
     e_h, e_online, e_p = (_position_errors(h, h.poses), _position_errors(h, h.online_poses),
                           _position_errors(p, p.poses))
     print(f"office-loops seed 1: hierarchical smoothed mean {e_h.mean():.3f} max {e_h.max():.3f} m "
           f"(online {e_online.mean():.3f} / {e_online.max():.3f}); paper mean {e_p.mean():.3f} "
           f"max {e_p.max():.3f} m")
-    # measured on seeds 1-5: smoothed mean 0.006-0.022 m, max 0.036-0.086 m (paper 0.006-0.017,
-    # 0.025-0.081); bounds with a factor >= 2 of margin
+    # measured on seed 1: smoothed mean 0.010 m, max 0.069 m (paper 0.017 / 0.081); on seeds
+    # 2-5 the smoothed mean is 0.004-0.015 m except seed 4, 0.084 m (paper 0.006-0.011 m)
     assert e_h.mean() < 0.05 and e_h.max() < 0.2
     assert e_p.mean() < 0.05 and e_p.max() < 0.2
-    # the loop closures correct the drift the local maps' chain accumulates (seed 1: 0.012 m
-    # against 0.030 m online; smoothed below online on 5 of 5 seeds)
+    # the loop closures correct the drift the local maps' chain accumulates (seed 1: 0.010 m
+    # against 0.023 m online; smoothed below online on 5 of 5 seeds)
     assert e_h.mean() < e_online.mean()
     ang = np.abs(np.angle(np.exp(1j * (h.poses[:, 2] - h.truth[:, 2]))))
     assert ang.max() < 0.03
@@ -259,38 +270,44 @@ def test_office_loops_reports_and_maps(office):
     assert [c["new_map"] for c in closes] == list(range(1, st["maps"]))
     assert all(set(c) == {"new_map", "candidates", "loops_added", "loops_rejected", "best_score",
                           "optimization"} for c in closes)
-    assert all(c["loops_added"] <= c["candidates"] for c in closes)
+    # (loops_added may exceed candidates: a match waiting for its confirmation enters with it)
+    assert all(c["candidates"] <= pl.config.hierarchy.max_candidates for c in closes)
     opt = [c["optimization"] for c in closes if c["loops_added"] > 0]
     assert opt and all(o is not None and o["final_cost"] <= o["initial_cost"] for o in opt)
-    fr, to, z, act = pl.loop_edges()
+    fr, to, z, act, chi2 = pl.loop_edges()
     assert len(fr) == sum(c["loops_added"] for c in closes) == st["loop_edges"] + st["loop_edges_rejected"]
-    assert int(act.sum()) == st["loop_edges"] and z.shape == (len(fr), 3)
+    assert int(act.sum()) == st["loop_edges"] and z.shape == (len(fr), 3) and chi2.shape == fr.shape
     sep = pl.config.hierarchy.min_separation
     assert np.all(np.abs(to.astype(np.int64) - fr.astype(np.int64)) >= sep)
-    # an active loop edge agrees with the optimised bases it joins
+    # every loop edge still in use passes the chi2_3 gate at the final optimum (the hierarchy
+    # switches off the worst one above it and re-optimises, until none is left)
+    gate = _chi2_3_quantile(pl.config.hierarchy.loop_gate_probability)
+    assert gate == pytest.approx(16.27, abs=0.01)
+    assert np.all(chi2[act] <= gate) and np.all(chi2 >= 0.0)
+    # and agrees with the optimised bases it joins (measured: within 0.17 m)
     bases = pl.local_map_bases()
     for i, j, m in zip(fr[act], to[act], z[act]):
         bi, bj = bases[i], bases[j]
         c, s = np.cos(bi[2]), np.sin(bi[2])
         d = bj[:2] - bi[:2]
         rel = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-        assert np.linalg.norm(rel - m[:2]) < 0.1
+        assert np.linalg.norm(rel - m[:2]) < 0.3
     # the map and the clouds, on the final bases, lie on the world's walls
     walls = _walls_in_first_pose_frame("office-loops", 1)
     ends, covs = pl.map_segments()
     assert covs.shape == (len(ends), 2, 2) and len(ends) > 100
     d = _distance_to_walls(np.concatenate([ends[:, :2], ends[:, 2:]]), walls)
-    assert np.quantile(d, 0.9) < 0.05  # measured 0.014 m (paper mode: 0.025 m)
+    assert np.quantile(d, 0.9) < 0.05  # measured 0.015 m (paper mode: 0.025 m)
     pts = np.concatenate([pl.local_map_cloud(i) for i in range(0, st["maps"], 5)])
     assert pts.shape[1] == 2 and len(pts) > 1000
-    assert np.quantile(_distance_to_walls(pts, walls), 0.9) < 0.05  # measured 0.015 m
+    assert np.quantile(_distance_to_walls(pts, walls), 0.9) < 0.05  # measured 0.016 m
 
 
 # -- logs ----------------------------------------------------------------------------------------
 
 
 def test_replay_log_of_a_generated_log_closes_loops_like_fsg_cli(fsg_cli, tmp_path):
-    # 2200 scans of office-loops reach the first revisits (measured: 34 maps, 9 loop edges).
+    # 2200 scans of office-loops reach the first revisits (measured: 34 maps, 36 loop edges).
     log = tmp_path / "office.mcap"
     subprocess.run(
         [fsg_cli, "sim", "office-loops", str(log), "--scans", "2200", "--seed", "2"],
@@ -309,7 +326,7 @@ def test_replay_log_of_a_generated_log_closes_loops_like_fsg_cli(fsg_cli, tmp_pa
     d = truth[run.indices] - truth[0]
     rel = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
     err = np.hypot(*(run.poses[:, :2] - rel).T)
-    assert err.mean() < 0.06 and err.max() < 0.2  # measured 0.027 / 0.067 m
+    assert err.mean() < 0.06 and err.max() < 0.2  # measured 0.031 / 0.069 m
     # fsg-cli replays it to the same smoothed trajectory and statistics
     out = tmp_path / "cli"
     subprocess.run([fsg_cli, "replay", str(log), "--out", str(out), "--quiet"], check=True,

@@ -682,8 +682,16 @@ config_class! {
         /// Ratio λ_min/λ_max of the scaled information below which a direction is
         /// unobservable (dimensionless).
         degeneracy_ratio: f64,
-        /// Side of the query blocks of the cluster-robust covariance (m; 0 = off).
-        block_m: f64,
+        /// Factor κ on the covariance of the data, ≥ 1 (dimensionless).
+        covariance_inflation: f64,
+        /// Typical displacement of the parts of a local map relative to its base, per axis,
+        /// added for both maps (m; 0 = rigid maps).
+        map_sigma_m: f64,
+        /// Typical rotation of the parts of a local map relative to its base (rad; 0 = rigid).
+        map_sigma_rad: f64,
+        /// Standard deviation of a rigid map's point along its surface normal: a larger
+        /// residual σ counts as map distortion (m).
+        point_sigma_m: f64,
     }
 }
 
@@ -704,6 +712,13 @@ config_class! {
         cloud_spacing_m: f64,
         /// Loop closing between local maps on (True) or only the chain of sequential edges.
         loop_closure: bool,
+        /// Add the uncertainty of the two clouds' own scan poses to a loop match's covariance.
+        cloud_uncertainty: bool,
+        /// A loop match enters the graph only when another one between the same two
+        /// neighbourhoods agrees with it through the chain.
+        confirm_loops: bool,
+        /// Neighbourhood of the confirmation, in maps along the chain (count, ≥ 1).
+        confirm_window: usize,
         /// Older maps are loop candidates when their cloud's centroid lies this close to the
         /// closed map's under the current graph (m).
         candidate_radius_m: f64,
@@ -711,7 +726,8 @@ config_class! {
         max_candidates: usize,
         /// Maps closed just before the current one that are not candidates (count, ≥ 1).
         min_separation: usize,
-        /// Smallest match score accepted as a loop edge (dimensionless, in [0, 1]).
+        /// Smallest match score (fraction of query points explained) of a loop candidate
+        /// (dimensionless, in [0, 1]).
         min_score: f64,
         /// Probability of the χ²₃ gate on an optimised loop edge's residual (dimensionless,
         /// in (0, 1)).

@@ -623,22 +623,21 @@ impl PyPipeline {
     }
 
     /// The loop edges of the global level: `(from (L,), to (L,), measurements (L, 3), active
-    /// (L,))` — map indices, the measured base of `to` seen from `from` `[x, y, phi]` (m, m,
-    /// rad), and whether the edge is in use (False: switched off as a false closure). Empty
+    /// (L,), chi2 (L,))` — map indices, the measured base of `to` seen from `from` `[x, y, phi]`
+    /// (m, m, rad), whether the edge is in use (False: switched off as a false closure), and
+    /// its `rᵀ Ω r` at the current estimate (dimensionless; χ²₃ for a correct edge). Empty
     /// arrays with one map.
     fn loop_edges<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        let edges: Vec<_> = self
-            .inner
-            .hierarchy()
-            .map(|h| {
-                h.graph()
-                    .edges()
-                    .iter()
-                    .filter(|e| e.kind == EdgeKind::Loop)
-                    .copied()
-                    .collect()
-            })
-            .unwrap_or_default();
+        let (edges, chi2): (Vec<_>, Vec<f64>) = match self.inner.hierarchy() {
+            Some(h) => {
+                let g = h.graph();
+                (0..g.edges().len())
+                    .filter(|&e| g.edges()[e].kind == EdgeKind::Loop)
+                    .map(|e| (g.edges()[e], g.edge_chi2(e)))
+                    .unzip()
+            }
+            None => (Vec::new(), Vec::new()),
+        };
         let from: Vec<u64> = edges.iter().map(|e| e.from as u64).collect();
         let to: Vec<u64> = edges.iter().map(|e| e.to as u64).collect();
         let z: Vec<Pose2> = edges.iter().map(|e| e.measurement).collect();
@@ -650,6 +649,7 @@ impl PyPipeline {
                 PyArray1::from_vec(py, to).into_any(),
                 poses_array(py, &z).into_any(),
                 PyArray1::from_vec(py, active).into_any(),
+                PyArray1::from_vec(py, chi2).into_any(),
             ],
         )
     }
