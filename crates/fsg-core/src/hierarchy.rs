@@ -489,10 +489,8 @@ impl Hierarchy {
         let r = nalgebra::Vector3::new(d.x, d.y, crate::geometry::wrap_angle(d.phi));
         let ja = spmodel_jacobian(&chain_to.inverse());
         let jf = spmodel_jacobian(&b.measurement.inverse());
-        let s = ja * a.covariance * ja.transpose()
-            + c_to
-            + b.covariance
-            + jf * c_from * jf.transpose();
+        let s =
+            ja * a.covariance * ja.transpose() + c_to + b.covariance + jf * c_from * jf.transpose();
         Ok(s.try_inverse()
             .is_some_and(|si| (r.transpose() * si * r)[(0, 0)] <= self.gate_chi2))
     }
@@ -621,4 +619,182 @@ fn centroid(points: &[Vector2<f64>]) -> Vector2<f64> {
         return Vector2::zeros();
     }
     points.iter().sum::<Vector2<f64>>() / points.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A hierarchy whose graph holds `n` bases along a straight line 2 m apart, joined by exact
+    /// sequential edges with σ 1 cm, 0.2°.
+    fn chain(n: usize) -> Hierarchy {
+        let mut h = Hierarchy::new(HierarchyConfig {
+            enabled: true,
+            ..HierarchyConfig::default()
+        })
+        .unwrap();
+        let step = Pose2::new(2.0, 0.0, 0.1);
+        let cov = Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            1e-4,
+            1e-4,
+            0.2f64.to_radians().powi(2),
+        ));
+        for k in 1..n {
+            let prev = h.graph.node(k - 1);
+            h.graph.add_node(prev.compose(&step)).unwrap();
+            h.graph
+                .add_edge(k - 1, k, step, &cov, EdgeKind::Sequential)
+                .unwrap();
+        }
+        h
+    }
+
+    fn exact(h: &Hierarchy, from: usize, to: usize) -> Candidate {
+        Candidate {
+            from,
+            to,
+            measurement: h.graph.node(from).between(&h.graph.node(to)),
+            covariance: Matrix3::from_diagonal(&nalgebra::Vector3::new(
+                4e-4,
+                4e-4,
+                0.5f64.to_radians().powi(2),
+            )),
+        }
+    }
+
+    #[test]
+    fn a_cycle_of_two_right_matches_is_consistent_and_a_wrong_one_is_not() {
+        let mut h = chain(30);
+        let a = exact(&h, 2, 20);
+        let b = exact(&h, 3, 21);
+        assert!(h.consistent(&a, &b).unwrap());
+        // The second match off by 30 cm: a look-alike place.
+        let mut wrong = b;
+        wrong.measurement = wrong.measurement.compose(&Pose2::new(0.3, 0.0, 0.0));
+        assert!(!h.consistent(&a, &wrong).unwrap());
+        // Off by 3°.
+        let mut turned = b;
+        turned.measurement = turned.measurement.compose(&Pose2::new(0.0, 0.0, 0.05));
+        assert!(!h.consistent(&a, &turned).unwrap());
+    }
+
+    #[test]
+    fn a_lone_match_waits_for_a_partner_and_a_wrong_one_never_enters() {
+        let mut h = chain(30);
+        let loops = |h: &Hierarchy| {
+            h.graph
+                .edges()
+                .iter()
+                .filter(|e| e.kind == EdgeKind::Loop)
+                .count()
+        };
+        assert_eq!(h.confirm(exact(&h, 2, 20)).unwrap(), 0, "waits");
+        assert_eq!(loops(&h), 0);
+        let mut wrong = exact(&h, 9, 21);
+        wrong.measurement = wrong.measurement.compose(&Pose2::new(0.5, 0.2, 0.1));
+        assert_eq!(h.confirm(wrong).unwrap(), 0, "no partner agrees");
+        assert_eq!(h.confirm(exact(&h, 3, 21)).unwrap(), 2, "both enter");
+        assert_eq!(loops(&h), 2);
+        // Agrees with an edge already in the graph: enters at once.
+        assert_eq!(h.confirm(exact(&h, 4, 22)).unwrap(), 1);
+        // A match far along the chain from every other one waits.
+        assert_eq!(h.confirm(exact(&h, 0, 28)).unwrap(), 0);
+        assert_eq!(loops(&h), 3);
+    }
+
+    #[test]
+    fn without_confirmation_every_match_enters() {
+        let mut h = chain(10);
+        h.config.confirm_loops = false;
+        assert_eq!(h.confirm(exact(&h, 1, 8)).unwrap(), 1);
+    }
+
+    #[test]
+    fn clouds_keep_their_spacing_and_capacity() {
+        let mut h = Hierarchy::new(HierarchyConfig {
+            enabled: true,
+            cloud_points: 16,
+            ..HierarchyConfig::default()
+        })
+        .unwrap();
+        let pose = Pose2::new(1.0, 0.0, std::f64::consts::FRAC_PI_2);
+        // Points 1 cm apart along x: one in five is kept at 5 cm spacing.
+        h.add_points(&pose, (0..40).map(|k| Vector2::new(0.01 * k as f64, 0.0)));
+        let c = h.cloud(0);
+        assert_eq!(c.len(), 8);
+        assert!(
+            (c[1] - Vector2::new(1.0, 0.05)).norm() < 1e-12,
+            "{:?}",
+            c[1]
+        );
+        h.add_points(&pose, (0..400).map(|k| Vector2::new(0.1 * k as f64, 1.0)));
+        assert_eq!(h.cloud(0).len(), 16, "capped at cloud_points");
+    }
+
+    #[test]
+    fn closing_a_map_adds_the_sequential_edge_and_keeps_its_features() {
+        let mut h = Hierarchy::new(HierarchyConfig {
+            enabled: true,
+            ..HierarchyConfig::default()
+        })
+        .unwrap();
+        let end = Pose2::new(2.0, 0.5, 0.3);
+        let seg = Segment {
+            location: Pose2::new(1.0, 1.0, 0.0),
+            covariance: nalgebra::Matrix2::identity() * 1e-4,
+            s_min: -1.0,
+            s_max: 1.0,
+            points: 20,
+            first_beam: 0,
+            last_beam: 19,
+        };
+        let r = h
+            .close(&end, &(Matrix3::identity() * 1e-4), std::iter::once(seg))
+            .unwrap()
+            .unwrap();
+        assert_eq!((r.map, h.maps(), h.current()), (1, 2, 1));
+        assert_eq!(h.base(1), end);
+        assert_eq!(h.map_segments(0), &[seg]);
+        assert!(h.map_segments(1).is_empty());
+        let local = Pose2::new(1.0, 0.0, 0.0);
+        assert_eq!(h.to_world(1, &local), end.compose(&local));
+    }
+
+    #[test]
+    fn bad_values_are_rejected() {
+        let ok = HierarchyConfig::default();
+        assert!(ok.validate().is_ok());
+        for bad in [
+            HierarchyConfig {
+                local_map_travel_m: 0.0,
+                ..ok.clone()
+            },
+            HierarchyConfig {
+                local_map_travel_m: f64::NAN,
+                ..ok.clone()
+            },
+            HierarchyConfig {
+                confirm_window: 0,
+                ..ok.clone()
+            },
+            HierarchyConfig {
+                max_candidates: 17,
+                ..ok.clone()
+            },
+            HierarchyConfig {
+                min_score: 1.5,
+                ..ok.clone()
+            },
+            HierarchyConfig {
+                loop_gate_probability: 1.0,
+                ..ok.clone()
+            },
+            HierarchyConfig {
+                cloud_points: 1 << 20,
+                ..ok.clone()
+            },
+        ] {
+            assert!(bad.validate().is_err(), "{bad:?}");
+        }
+    }
 }

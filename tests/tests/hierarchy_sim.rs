@@ -1,0 +1,93 @@
+//! Hierarchical SLAM (`PipelineConfig::hierarchical`) against the simulator's ground truth:
+//! local maps are closed, loops between them are found and kept, and the final (smoothed)
+//! trajectory stays at the single map's accuracy on the office with revisits, and in the
+//! corridor with people.
+
+use fsg_core::graph::EdgeKind;
+use fsg_core::{Pipeline, PipelineConfig, Pose2, ScanEstimate};
+use fsg_sim::{Frame, Scenario, Simulator};
+
+struct Run {
+    /// RMS translation error of the final poses against the truth (m).
+    rms_m: f64,
+    maps: usize,
+    loops: usize,
+    rejected: usize,
+}
+
+fn run(preset: &str, seed: u64, config: PipelineConfig) -> Run {
+    let scenario = Scenario::preset(preset).unwrap();
+    let config = scenario.configure(config);
+    let mut pipeline = Pipeline::new(config).unwrap();
+    let mut sim = Simulator::new(scenario, seed);
+    let mut frame = Frame::default();
+    let (mut truth, mut estimates): (Vec<Pose2>, Vec<ScanEstimate>) = (Vec::new(), Vec::new());
+    let mut origin = None;
+    while sim.next_frame(&mut frame) {
+        let o: Pose2 = *origin.get_or_insert(frame.true_pose);
+        truth.push(o.between(&frame.true_pose));
+        let step = pipeline
+            .step_words(&frame.words, frame.stamp, Some(frame.odometry))
+            .expect("simulated scans are valid");
+        estimates.extend(step.finished().copied());
+    }
+    estimates.extend(pipeline.finish());
+    assert_eq!(estimates.len(), truth.len(), "every scan gets a pose");
+    let sq: f64 = estimates
+        .iter()
+        .map(|e| {
+            let d = truth[e.index as usize].between(&pipeline.smoothed_pose(e));
+            d.x * d.x + d.y * d.y
+        })
+        .sum();
+    let (maps, loops, rejected) = pipeline.hierarchy().map_or((1, 0, 0), |h| {
+        let count = |active: bool| {
+            h.graph()
+                .edges()
+                .iter()
+                .filter(|e| e.kind == EdgeKind::Loop && e.active == active)
+                .count()
+        };
+        (h.maps(), count(true), count(false))
+    });
+    Run {
+        rms_m: (sq / truth.len() as f64).sqrt(),
+        maps,
+        loops,
+        rejected,
+    }
+}
+
+/// `office-loops` drives a figure eight twice: its revisits are loops between local maps.
+/// Measured: 0.013 m RMS with 42 maps and 43 loop edges (the single map: 0.021 m).
+#[test]
+fn office_loops_are_closed_between_local_maps() {
+    let single = run("office-loops", 1, PipelineConfig::paper());
+    let h = run("office-loops", 1, PipelineConfig::hierarchical());
+    eprintln!(
+        "office-loops: hierarchical {:.4} m ({} maps, {} loops, {} rejected), single map {:.4} m",
+        h.rms_m, h.maps, h.loops, h.rejected, single.rms_m
+    );
+    assert!(h.maps > 30, "maps of 2 m over 92 m ({})", h.maps);
+    assert!(h.loops >= 4, "the revisits close loops ({})", h.loops);
+    assert!(h.rms_m < 0.05, "{}", h.rms_m);
+    assert!(
+        h.rms_m < 2.0 * single.rms_m + 0.01,
+        "{} vs {}",
+        h.rms_m,
+        single.rms_m
+    );
+}
+
+/// People walking by must not break the chain of local maps (their points are not in the
+/// clouds: only the grid's supported points are). Measured 0.008 m RMS (single map 0.009 m).
+#[test]
+fn corridor_people_with_local_maps() {
+    let h = run("corridor-people", 1, PipelineConfig::hierarchical());
+    eprintln!(
+        "corridor-people: {:.4} m, {} maps, {} loops",
+        h.rms_m, h.maps, h.loops
+    );
+    assert!(h.maps > 5);
+    assert!(h.rms_m < 0.03, "{}", h.rms_m);
+}
