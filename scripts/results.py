@@ -98,13 +98,31 @@ def main():
                   f"![matching ratio](results/{sc}-matching.svg)", "",
                   f"![estimation time](results/{sc}-time.svg)", ""]
 
+    lines += ["## The hierarchical system on the simulator", "",
+              "fsg-cli's default system (`PipelineConfig::hierarchical`): the paper's system in local maps of 2 m under a "
+              "pose graph with loop closing. Final (smoothed) trajectory against the truth, seed 1.", "",
+              "| scenario | local maps | loop edges | RMS translation (m) | paper, one map (m) |", "|---|---|---|---|---|"]
+    for sc in SCENARIOS:
+        d = OUT / f"{sc}-hierarchical"
+        run(["demo", "--scenario", sc, "--mode", "hierarchical", "--out", str(d)])
+        s = load(d / "summary.json")
+        single = load(OUT / f"{sc}-paper" / "summary.json")
+        lines.append(f"| {sc} | {s['local_maps']['maps']} | {s['local_maps']['loop_edges']} | "
+                     f"{s['truth']['trajectory_error']['rms_translation_m']:.3f} | "
+                     f"{single['truth']['trajectory_error']['rms_translation_m']:.3f} |")
+    lines.append("")
+
     intel = ROOT.parent / "shared" / "data" / "intel" / "intel.clf.bz2"
     if intel.exists():
         lines += ["## Intel Research Lab (real data)", "",
                   "Relation errors of Kümmerle et al. 2009 over all 2,984 relations (mean ± std).", "",
                   "| run | translation (m) | rotation (deg) |", "|---|---|---|"]
-        for name, extra in [("paper, with odometry", []), ("paper, lidar-only", ["--lidar-only"]), ("baseline", ["--mode", "baseline"])]:
-            d = OUT / ("intel-" + name.replace(", ", "-").replace(" ", "-"))
+        for name, extra in [("hierarchical (default), with odometry", []),
+                            ("hierarchical, lidar-only", ["--lidar-only"]),
+                            ("paper (one EKF map), with odometry", ["--mode", "paper"]),
+                            ("paper (one EKF map), lidar-only", ["--mode", "paper", "--lidar-only"]),
+                            ("baseline", ["--mode", "baseline"])]:
+            d = OUT / ("intel-" + "".join(c if c.isalnum() else "-" for c in name))
             run(["replay", str(intel), "--out", str(d), "--quiet", *extra])
             s = load(d / "summary.json")
             r = s["relations"]["estimate"]
@@ -134,9 +152,11 @@ def main():
               "(figures in docs/ekf.md).",
               "* The baseline keeps the paper's EKF (no prediction-fault test): with the test, the baseline also re-localises "
               "on `poor-odometry-loop`, and the paper's Figs. 7–8 comparison of front ends would no longer be the paper's.",
-              "* Intel: the scan-matching odometry alone is evaluated in docs/wlsm.md (`tests/tests/wlsm_intel.rs`). The "
-              "full SLAM is worse than that odometry and far from the published RBPF and graph-mapping figures: the EKF's "
-              "segment map of the cluttered lab is not consistent (bent walls, rotated duplicates; docs/ekf.md).", ""]
+              "* Intel: one EKF map of the whole lab is not consistent (bent walls, rotated duplicates; docs/ekf.md) and is "
+              "worse than its own scan-matching odometry (docs/wlsm.md). The hierarchical system (fsg-cli's default: the "
+              "paper's EKF in local maps of 2 m under a pose graph, loops found by matching the maps' clouds and confirmed "
+              "pairwise) is better than the published RBPF figure and near graph mapping's. Lidar-only, a few "
+              "scan-matching failures of the front end remain (docs/wlsm.md).", ""]
     (DOCS / "results.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'results.md'}")
 

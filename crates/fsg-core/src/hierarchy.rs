@@ -271,7 +271,7 @@ impl Hierarchy {
         let mut segment_starts = Vec::with_capacity(n + 1);
         segment_starts.push(0);
         Ok(Hierarchy {
-            matcher: LoopMatcher::new(config.matcher.clone())?,
+            matcher: LoopMatcher::new(config.matcher)?,
             points: Vec::with_capacity(n * config.cloud_points),
             starts,
             centroids: Vec::with_capacity(n),
