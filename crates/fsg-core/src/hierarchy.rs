@@ -466,7 +466,7 @@ impl Hierarchy {
     /// True when two loop matches leave from nearby maps of the chain (their old ends may be
     /// anywhere: the graph knows how they are related, and with what uncertainty).
     fn near(&self, a: &Candidate, b: &Candidate) -> bool {
-        a.to.abs_diff(b.to) <= self.config.confirm_window && (a.to, a.from) != (b.to, b.from)
+        a.to != b.to && a.to.abs_diff(b.to) <= self.config.confirm_window
     }
 
     /// The χ²₃ test of the cycle `a.from → a.to → b.to → b.from → a.from`: `a ⊕ x_{a.to b.to}`
