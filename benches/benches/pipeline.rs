@@ -20,6 +20,7 @@ fn pipeline(c: &mut Criterion) {
         g.throughput(Throughput::Elements(frames.len() as u64));
         for (mode, base) in [
             ("paper", PipelineConfig::paper()),
+            ("hierarchical", PipelineConfig::hierarchical()),
             ("baseline", PipelineConfig::baseline()),
         ] {
             let config = scenario.configure(base);
