@@ -105,3 +105,28 @@ fn the_paper_system_stays_consistent_where_the_baseline_does_not() {
         "the 6-run average NEES is inside its 95% bounds at most steps: {inside}"
     );
 }
+
+/// The hierarchical system's online covariance (the local one compounded with the base's from
+/// the graph) on the same runs, against the same 95 % bounds of the 6-run average. Measured
+/// 2.44 (per run 2.82, 3.48, 1.59, 4.30, 1.41, 1.05; 0.6 % of the steps above the 99 % bound).
+#[test]
+fn the_hierarchical_system_reports_its_pose_nees() {
+    let runs: Vec<_> = (1..=6u64)
+        .map(|s| run_nees(s, PipelineConfig::hierarchical()))
+        .collect();
+    let nees = runs.iter().map(|r| r.0).sum::<f64>() / runs.len() as f64;
+    let above = runs.iter().map(|r| r.1).sum::<f64>() / runs.len() as f64;
+    let (lo, hi) = nees_bounds_95(runs.len());
+    eprintln!(
+        "hierarchical: mean NEES {nees:.2} (95% bounds of the 6-run average [{lo:.2}, {hi:.2}]), \
+         {:.1}% of steps above the 99% bound; per run {:?}",
+        100.0 * above,
+        runs.iter()
+            .map(|r| (r.0 * 100.0).round() / 100.0)
+            .collect::<Vec<_>>()
+    );
+    assert!(
+        (lo..=hi).contains(&nees),
+        "the hierarchical system is consistent: mean NEES {nees} outside [{lo}, {hi}]"
+    );
+}

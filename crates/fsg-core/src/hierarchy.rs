@@ -252,6 +252,8 @@ pub struct Hierarchy {
     segment_starts: Vec<usize>,
     /// True when the global level is full: the current map then just goes on.
     full: bool,
+    /// See [`Hierarchy::base_covariance`].
+    base_covariance: Matrix3<f64>,
     /// Loop matches waiting for a consistent partner ([`HierarchyConfig::confirm_loops`]).
     pending: Vec<Candidate>,
     gate_chi2: f64,
@@ -279,6 +281,7 @@ impl Hierarchy {
             segments: Vec::with_capacity(n * config.local_map_features),
             segment_starts,
             full: false,
+            base_covariance: Matrix3::zeros(),
             pending: Vec::with_capacity(PENDING),
             gate_chi2: chi2_quantile(config.loop_gate_probability, 3),
             graph,
@@ -415,7 +418,19 @@ impl Hierarchy {
         if self.config.loop_closure {
             self.close_loops(closed, &mut report)?;
         }
+        // The new base's uncertainty in W, for the online estimates of the scans in its map.
+        self.base_covariance = self
+            .graph
+            .relative_covariance(0, next)
+            .map_err(HierarchyError::Graph)?;
         Ok(Some(report))
+    }
+
+    /// Differential covariance of the current map's base in W (m², m·rad, rad²), from the
+    /// global level when the map was started (Laplace approximation of the graph; zero for
+    /// map 0, whose base is W's origin).
+    pub fn base_covariance(&self) -> Matrix3<f64> {
+        self.base_covariance
     }
 
     /// Adds `c` to the graph when another loop edge or waiting candidate between the same two

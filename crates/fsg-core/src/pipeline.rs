@@ -315,7 +315,9 @@ pub struct ScanEstimate {
     /// Robot pose in W, the frame of the initial pose (m, m, rad).
     pub pose: Pose2,
     /// Covariance of the pose, additive in W (m², m·rad, rad²). With local maps
-    /// ([`HierarchyConfig::enabled`]) it is the uncertainty relative to the local map's base.
+    /// ([`HierarchyConfig::enabled`]): the uncertainty in the local map compounded with its
+    /// base's in W as the global level had it when the map was started
+    /// ([`Hierarchy::base_covariance`]).
     pub covariance: Matrix3<f64>,
     /// The local map the scan belongs to (0 with the paper's single map).
     pub local_map: u32,
@@ -655,16 +657,20 @@ impl Pipeline {
         local: Pose2,
         cov_d: &Matrix3<f64>,
     ) -> ScanEstimate {
-        let (map, pose) = match &self.hierarchy {
-            Some(h) => (h.current(), h.to_world(h.current(), &local)),
-            None => (0, local),
+        let (map, pose, cov_d) = match &self.hierarchy {
+            Some(h) => {
+                let base = h.base(h.current());
+                let (pose, cov) = compound_differential(&base, &h.base_covariance(), &local, cov_d);
+                (h.current(), pose, cov)
+            }
+            None => (0, local, *cov_d),
         };
         ScanEstimate {
             index,
             stamp,
             feature,
             pose,
-            covariance: differential_to_additive(pose.phi, cov_d),
+            covariance: differential_to_additive(pose.phi, &cov_d),
             local_map: map as u32,
             local_pose: local,
         }
