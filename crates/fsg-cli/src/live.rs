@@ -13,8 +13,18 @@
 //! started, read when the port read that completed the telegram returned (resolution: one read,
 //! ≤ 10 ms of blocking). The LMS 200 has no clock of its own to stamp scans with.
 //!
-//! The port is not reopened if it vanishes (the run finishes and writes its results); the
-//! `lms200` driver's reconnection cannot be used because it does not expose the bytes.
+//! Reconnection: when the port fails (a USB adapter unplugged: the read or write errors, or
+//! the read hits end of file and the path is gone), the run keeps its pipeline, recording and
+//! results folder, reports the loss and tries to reopen the same path after 0.5 s, then at
+//! intervals doubling to 5 s ([`Backoff`]), forever or until `--reconnect-timeout`. On the
+//! reopened port the whole `lms200` set-up runs again (baud detection, target baud, variant,
+//! continuous mode) and the same pipeline is fed on, with stamps on the same clock. Everything
+//! read before the failure was already handled (each read goes to the session and the tap as it
+//! returns); a telegram cut by the loss can never complete and is dropped, counted in the
+//! summary (`live.partial_telegrams_dropped`). The same outage logic covers a device that stops
+//! answering while the port stays (its power lost): once the pipeline runs, "no answer at any
+//! baud" probes on instead of ending the run. The `lms200` driver's own reconnection is not used
+//! because it does not expose the bytes the tap needs.
 
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
@@ -70,6 +80,11 @@ pub struct RunArgs {
     /// an LMS 200 switched on with the host needs about 30 s of self-test before it answers.
     #[arg(long, default_value_t = 40.0)]
     pub connect_timeout: f64,
+    /// Give up (write the results and exit with an error) when the scanner is lost for longer
+    /// than this (s): the port gone and not back, or the device not answering again. Default:
+    /// retry forever (Ctrl-C ends the run).
+    #[arg(long)]
+    pub reconnect_timeout: Option<f64>,
     /// No status line.
     #[arg(long)]
     pub quiet: bool,
@@ -172,6 +187,113 @@ fn no_answer(port: &str) -> String {
     )
 }
 
+/// First wait before reopening a lost port: a quick replug, or a USB adapter re-enumerating
+/// (about a second), is caught on the first or second attempt.
+const REOPEN_FIRST: Duration = Duration::from_millis(500);
+/// Longest wait between reopening attempts: a replug is noticed within 5 s, while a long
+/// outage costs one `open` (and one log line) per 5 s.
+const REOPEN_MAX: Duration = Duration::from_secs(5);
+
+/// When to try reopening a lost port next: [`REOPEN_FIRST`] after the loss, then intervals
+/// doubling up to [`REOPEN_MAX`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Backoff {
+    next_at: Duration,
+    delay: Duration,
+}
+
+impl Backoff {
+    fn start(now: Duration) -> Self {
+        Backoff {
+            next_at: now + REOPEN_FIRST,
+            delay: REOPEN_FIRST,
+        }
+    }
+
+    fn due(&self, now: Duration) -> bool {
+        now >= self.next_at
+    }
+
+    /// An attempt at `now` failed: wait twice as long (at most [`REOPEN_MAX`]).
+    fn failed(&mut self, now: Duration) {
+        self.delay = (self.delay * 2).min(REOPEN_MAX);
+        self.next_at = now + self.delay;
+    }
+}
+
+/// One loss of the scanner (times since the run started), for the summary.
+#[derive(Debug, Clone)]
+struct Outage {
+    cause: String,
+    lost_at: Duration,
+    reopen_attempts: u32,
+    reopened_at: Option<Duration>,
+    ready_at: Option<Duration>,
+}
+
+impl Outage {
+    fn json(&self) -> serde_json::Value {
+        let s = |d: Option<Duration>| d.map(|d| d.as_secs_f64());
+        serde_json::json!({
+            "cause": self.cause,
+            "lost_at_s": self.lost_at.as_secs_f64(),
+            "reopen_attempts": self.reopen_attempts,
+            "reopened_at_s": s(self.reopened_at),
+            "ready_at_s": s(self.ready_at),
+        })
+    }
+}
+
+/// The link to the scanner across losses.
+struct Link {
+    /// Every loss; the last is in progress while its `ready_at` is `None`.
+    outages: Vec<Outage>,
+    /// Until when "no answer at any baud" just probes again: the connect timeout from the
+    /// start, and again from every reopening (a replugged LMS may be booting).
+    probe_until: Duration,
+    /// Range mode and line rate the pipeline was built for.
+    built_for: Option<(RangeMode, u32)>,
+    /// Ports reopened.
+    reopened: u64,
+    /// Telegrams cut by a loss of the port (begun, never completed).
+    partial_dropped: u64,
+    /// Bytes buffered in the tap when the port was lost (the cut telegrams' beginnings).
+    bytes_dropped: u64,
+}
+
+impl Link {
+    fn in_outage(&self) -> Option<&Outage> {
+        self.outages.last().filter(|o| o.ready_at.is_none())
+    }
+
+    /// Starts an outage at `now` unless one is in progress; true when it started one.
+    fn lose(&mut self, now: Duration, cause: String) -> bool {
+        if self.in_outage().is_some() {
+            return false;
+        }
+        self.outages.push(Outage {
+            cause,
+            lost_at: now,
+            reopen_attempts: 0,
+            reopened_at: None,
+            ready_at: None,
+        });
+        true
+    }
+}
+
+/// Whether a session failure after the pipeline was built is worth another set-up: the line
+/// or device may have been in transition (replug, reboot). Refusals are final.
+fn retriable(e: SessionError) -> bool {
+    matches!(
+        e,
+        SessionError::NoAnswer
+            | SessionError::Timeout { .. }
+            | SessionError::Nak { .. }
+            | SessionError::BadReply { .. }
+    )
+}
+
 /// Runs `run`.
 pub fn run(a: &RunArgs) -> Result<(), String> {
     let baud = Baud::from_bits_per_second(a.baud).ok_or_else(|| {
@@ -188,6 +310,12 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     if !a.connect_timeout.is_finite() || a.connect_timeout < 0.0 {
         return Err(format!("invalid connect timeout {}", a.connect_timeout));
     }
+    let reconnect_timeout = match a.reconnect_timeout {
+        Some(t) if !t.is_finite() || t < 0.0 => {
+            return Err(format!("invalid reconnect timeout {t}"))
+        }
+        t => t.map(Duration::from_secs_f64),
+    };
     let port_name = a
         .port
         .to_str()
@@ -206,8 +334,10 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
             .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))?;
     }
-    let mut port =
-        lms200::driver::open_port(&port_name, scfg.probe_order()[0]).map_err(|e| e.to_string())?;
+    // A wrong path fails fast; only a port that was open is waited for.
+    let mut port = Some(
+        lms200::driver::open_port(&port_name, scfg.probe_order()[0]).map_err(|e| e.to_string())?,
+    );
     let rec = match &a.record {
         Some(p) => Some(TelegramWriter::create(p)?),
         None => None,
@@ -227,6 +357,15 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         not_scans: 0,
         error: None,
     };
+    let mut link = Link {
+        outages: Vec::new(),
+        probe_until: Duration::from_secs_f64(a.connect_timeout),
+        built_for: None,
+        reopened: 0,
+        partial_dropped: 0,
+        bytes_dropped: 0,
+    };
+    let mut backoff = Backoff::start(Duration::ZERO);
     let mut buf = [0u8; 1024];
     let mut status_at = Duration::ZERO;
     let mut status_fed = 0u64;
@@ -250,17 +389,72 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             failure = Some(e);
             break;
         }
+        if let (Some(o), Some(t)) = (link.in_outage(), reconnect_timeout) {
+            if epoch.elapsed() >= o.lost_at + t {
+                failure = Some(format!(
+                    "{port_name}: scanner lost at {:.1} s ({}) and not back within the \
+                     reconnect timeout of {:.1} s",
+                    o.lost_at.as_secs_f64(),
+                    o.cause,
+                    t.as_secs_f64()
+                ));
+                break;
+            }
+        }
+        let Some(p) = port.as_mut() else {
+            // Lost: reopen the same path when the backoff says so.
+            let now = epoch.elapsed();
+            if !backoff.due(now) {
+                let left = backoff.next_at.saturating_sub(now);
+                // Short sleeps: Ctrl-C and the limits stay responsive.
+                std::thread::sleep(left.min(Duration::from_millis(20)));
+                continue;
+            }
+            if let Some(o) = link.outages.last_mut() {
+                o.reopen_attempts += 1;
+            }
+            match lms200::driver::open_port(&port_name, session.baud()) {
+                Ok(p) => {
+                    port = Some(p);
+                    link.reopened += 1;
+                    link.probe_until = now + Duration::from_secs_f64(a.connect_timeout);
+                    if let Some(o) = link.outages.last_mut() {
+                        o.reopened_at = Some(now);
+                    }
+                    // The whole set-up again: the device may have been power-cycled too.
+                    tap.decoder.clear();
+                    session.restart(now);
+                    if !a.quiet {
+                        eprintln!("\n{port_name} reopened: set-up restarts");
+                    }
+                }
+                Err(e) => {
+                    backoff.failed(now);
+                    if !a.quiet {
+                        eprint!(
+                            "\r{port_name} lost ({e}); next attempt in {:.1} s   ",
+                            backoff.delay.as_secs_f64()
+                        );
+                    }
+                }
+            }
+            continue;
+        };
         // Line output the session asks for.
         let mut port_error = None;
+        // When the line was last seen (the read's return): the session's timers (inter-byte,
+        // ACK, stream watchdog) are judged at that instant, not after the pipeline's work on
+        // the bytes, which would count processing time as line silence.
+        let mut line_seen = epoch.elapsed();
         while let Some(t) = session.poll_transmit() {
             let r = match t {
                 Transmit::SetBaud(b) => {
                     tap.decoder.clear();
-                    port.set_baud_rate(b.bits_per_second())
-                        .and_then(|_| port.clear(serialport::ClearBuffer::Input))
+                    p.set_baud_rate(b.bits_per_second())
+                        .and_then(|_| p.clear(serialport::ClearBuffer::Input))
                         .map_err(std::io::Error::from)
                 }
-                Transmit::Write(e) => port.write_all(e.as_bytes()).and_then(|_| port.flush()),
+                Transmit::Write(e) => p.write_all(e.as_bytes()).and_then(|_| p.flush()),
             };
             if let Err(e) = r {
                 port_error = Some(e);
@@ -273,13 +467,22 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             .map_or(Duration::from_millis(10), |t| t.saturating_sub(now))
             .clamp(Duration::from_millis(1), Duration::from_millis(10));
         if port_error.is_none() {
-            let _ = port.set_timeout(wait);
-            match port.read(&mut buf) {
+            let _ = p.set_timeout(wait);
+            let r = p.read(&mut buf);
+            line_seen = epoch.elapsed();
+            match r {
+                // End of file: a hung-up tty whose device node is gone (unplugged).
+                Ok(0) if !a.port.exists() => {
+                    port_error = Some(std::io::Error::new(
+                        std::io::ErrorKind::UnexpectedEof,
+                        "end of file, and the port is gone",
+                    ))
+                }
                 Ok(0) => {}
                 Ok(n) => {
-                    let now = epoch.elapsed();
+                    let now = line_seen;
                     session.handle_input(now, &buf[..n]);
-                    if let Err(e) = drain(&mut session, &mut tap, a, &port_name, epoch.elapsed()) {
+                    if let Err(e) = drain(&mut session, &mut tap, &mut link, a, &port_name, now) {
                         failure = Some(e);
                         break;
                     }
@@ -296,11 +499,28 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
             }
         }
         if let Some(e) = port_error {
-            failure = Some(format!("{port_name}: {e}"));
-            break;
+            // Everything read so far has been handled; only a telegram the loss cut is lost.
+            let now = epoch.elapsed();
+            if tap.decoder.has_partial() {
+                link.partial_dropped += 1;
+            }
+            link.bytes_dropped += tap.decoder.buffered() as u64;
+            tap.decoder.clear();
+            port = None;
+            backoff = Backoff::start(now);
+            let cause = format!("{port_name}: {e}");
+            if !a.quiet {
+                eprintln!(
+                    "\n{cause}: scanner lost after {} scans; the map is kept, reopening in {:.1} s",
+                    tap.fed,
+                    REOPEN_FIRST.as_secs_f64()
+                );
+            }
+            link.lose(now, cause);
+            continue;
         }
-        session.handle_timeout(epoch.elapsed());
-        if let Err(e) = drain(&mut session, &mut tap, a, &port_name, epoch.elapsed()) {
+        session.handle_timeout(line_seen);
+        if let Err(e) = drain(&mut session, &mut tap, &mut link, a, &port_name, line_seen) {
             failure = Some(e);
             break;
         }
@@ -368,6 +588,10 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         "measurements": st.measurements,
         "setup_telegrams_not_recorded": tap.setup_dropped,
         "record": a.record.as_ref().map(|p| p.display().to_string()),
+        "reconnects": link.reopened,
+        "partial_telegrams_dropped": link.partial_dropped,
+        "bytes_dropped_at_losses": link.bytes_dropped,
+        "outages": link.outages.iter().map(Outage::json).collect::<Vec<_>>(),
     });
     let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
     std::fs::write(a.out.join("summary.json"), &text).map_err(|e| e.to_string())?;
@@ -385,25 +609,71 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
 }
 
 /// Handles the session's events; builds the pipeline (and opens the recording's channel) when
-/// the session becomes ready.
+/// the session becomes ready, and tracks losses of the device while the port stays.
 fn drain(
     session: &mut Session,
     tap: &mut Tap,
+    link: &mut Link,
     a: &RunArgs,
     port: &str,
     now: Duration,
 ) -> Result<(), String> {
     while let Some(e) = session.poll_event() {
         match e {
-            SessionEvent::Failed(SessionError::NoAnswer)
-                if tap.runner.is_none() && now.as_secs_f64() < a.connect_timeout =>
-            {
+            SessionEvent::Failed(SessionError::NoAnswer) if now < link.probe_until => {
                 // Not answering yet (still booting): probe again.
+                session.restart(now);
+            }
+            SessionEvent::Failed(e) if tap.runner.is_some() && retriable(e) => {
+                // The pipeline runs: keep its state and set up again until the device is back
+                // (or the reconnect timeout ends the run).
+                let cause = match e {
+                    SessionError::NoAnswer => no_answer(port),
+                    e => format!("{port}: {e}"),
+                };
+                if !a.quiet {
+                    eprintln!("\n{cause}; set-up restarts");
+                }
+                link.lose(now, cause);
                 session.restart(now);
             }
             SessionEvent::Failed(SessionError::NoAnswer) => return Err(no_answer(port)),
             SessionEvent::Failed(e) => return Err(format!("{port}: {e}")),
-            SessionEvent::Ready if tap.runner.is_none() => {
+            SessionEvent::Ready if tap.runner.is_some() => {
+                // Back after a loss (of the port, the stream or the device's power): the same
+                // pipeline goes on, if the device still measures the same way.
+                let cfg = session
+                    .device_config()
+                    .ok_or_else(|| format!("{port}: ready without a device configuration"))?;
+                let units = cfg.unit().unwrap_or(lms200::Units::Millimetres);
+                let mode = cfg
+                    .mode()
+                    .unwrap_or(lms200::MeasuringMode::Bits13FieldsAbDazzle);
+                let now_built = (range_mode(units, mode), session.baud().bits_per_second());
+                if let Some((range, baud)) = link.built_for {
+                    if now_built != (Some(range), baud) {
+                        return Err(format!(
+                            "{port}: after the reconnection the LMS measures in mode {:#04x} \
+                             ({units:?}) at {} Bd, not the {} range at {baud} Bd the map was \
+                             built with",
+                            mode.code(),
+                            now_built.1,
+                            range_mode_name(range)
+                        ));
+                    }
+                }
+                if let Some(o) = link.outages.last_mut().filter(|o| o.ready_at.is_none()) {
+                    o.ready_at = Some(now);
+                    if !a.quiet {
+                        eprintln!(
+                            "\nscanner back after {:.1} s: {port}, run continues at scan {}",
+                            (now - o.lost_at).as_secs_f64(),
+                            tap.fed
+                        );
+                    }
+                }
+            }
+            SessionEvent::Ready => {
                 let cfg = session
                     .device_config()
                     .ok_or_else(|| format!("{port}: ready without a device configuration"))?;
@@ -422,6 +692,11 @@ fn drain(
                 let base = base_from(a.config.as_deref(), a.mode)?;
                 let config = live_config(base.clone(), a.variant, range, baud);
                 tap.runner = Some(run::Runner::new(config, port)?);
+                link.built_for = Some((range, baud));
+                // A loss during the first set-up ends here too.
+                if let Some(o) = link.outages.last_mut().filter(|o| o.ready_at.is_none()) {
+                    o.ready_at = Some(now);
+                }
                 if let Some(w) = tap.rec.as_mut() {
                     let fed_from = u64::from(w.sequence()) + tap.setup.len() as u64;
                     let meta: BTreeMap<String, String> = [
@@ -459,6 +734,18 @@ fn drain(
                         a.variant,
                         mode.code()
                     );
+                }
+            }
+            SessionEvent::PowerOn if tap.runner.is_some() => {
+                link.lose(now, format!("{port}: LMS power-on (90h)"));
+                if !a.quiet {
+                    eprintln!("\nLMS power-on: set-up restarts");
+                }
+            }
+            SessionEvent::StreamLost if tap.runner.is_some() => {
+                link.lose(now, format!("{port}: no scan within the stream timeout"));
+                if !a.quiet {
+                    eprintln!("\nno scan within the stream timeout: set-up restarts");
                 }
             }
             SessionEvent::PowerOn if !a.quiet => eprintln!("\nLMS power-on: set-up restarts"),
