@@ -1,0 +1,301 @@
+//! `fsg-cli run` across an unplugged scanner: the emulator's pseudo-terminal is closed mid-run
+//! and its path (a symbolic link, as a udev rule would give) vanishes; a new emulator appears at
+//! the same path. The run must report the loss, reopen the port, set the LMS up again and go on
+//! with the same pipeline, results folder and recording.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_fsg-cli");
+
+fn tmp(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fsg-cli-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Kills the child even when an assertion fails.
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// An emulated LMS (clean line, quick power-on) reachable at `link`; returns once it is up.
+fn emulator(link: &Path) -> Guard {
+    let mut c = Command::new(BIN)
+        .args(["emulate", "--power-on-delay-ms", "100", "--link"])
+        .arg(link)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(c.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.starts_with("/dev/"), "emulator printed {line:?}");
+    assert!(link.exists());
+    Guard(c)
+}
+
+/// "Unplugs" the emulator: its process (and pty) ends at once and the path vanishes.
+fn unplug(mut e: Guard, link: &Path) {
+    let _ = e.0.kill();
+    let _ = e.0.wait();
+    let _ = std::fs::remove_file(link);
+}
+
+/// A live run with its standard error collected as it comes (status lines end in `\r`).
+struct LiveRun {
+    child: Guard,
+    err: Arc<Mutex<String>>,
+}
+
+impl LiveRun {
+    fn start(args: &[&str]) -> Self {
+        let mut c = Command::new(BIN)
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let err = Arc::new(Mutex::new(String::new()));
+        let (mut pipe, sink) = (c.stderr.take().unwrap(), err.clone());
+        std::thread::spawn(move || {
+            let mut b = [0u8; 4096];
+            while let Ok(n) = pipe.read(&mut b) {
+                if n == 0 {
+                    break;
+                }
+                sink.lock()
+                    .unwrap()
+                    .push_str(&String::from_utf8_lossy(&b[..n]));
+            }
+        });
+        LiveRun {
+            child: Guard(c),
+            err,
+        }
+    }
+
+    fn stderr(&self) -> String {
+        self.err.lock().unwrap().clone()
+    }
+
+    /// Waits until `pred` holds on the standard error so far.
+    fn wait_for(&self, what: &str, limit: Duration, pred: impl Fn(&str) -> bool) {
+        let start = Instant::now();
+        while !pred(&self.stderr()) {
+            assert!(
+                start.elapsed() < limit,
+                "no {what} within {limit:?}; stderr:\n{}",
+                self.stderr()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Waits for the exit; returns success.
+    fn finish(mut self, limit: Duration) -> (bool, String) {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.child.0.try_wait().unwrap() {
+                // Let the reader thread take the last bytes.
+                std::thread::sleep(Duration::from_millis(50));
+                return (s.success(), self.stderr());
+            }
+            assert!(
+                start.elapsed() < limit,
+                "run did not end within {limit:?}; stderr:\n{}",
+                self.stderr()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Scans fed so far, from the last status line (`\r123 scans, ...`).
+fn scans_so_far(err: &str) -> u64 {
+    err.rsplit('\r')
+        .find_map(|s| s.split_once(" scans, ").and_then(|(n, _)| n.parse().ok()))
+        .unwrap_or(0)
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// The stamps (s) of a TUM trajectory.
+fn stamps(p: &Path) -> Vec<f64> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn run_survives_an_unplug_and_continues_on_the_replugged_scanner() {
+    let d = tmp("reconnect");
+    let link = d.join("lms");
+    let (rec, out, replayed) = (d.join("r.mcap"), d.join("live"), d.join("replay"));
+    let e1 = emulator(&link);
+    let run = LiveRun::start(&[
+        "run",
+        "--port",
+        link.to_str().unwrap(),
+        "--baud",
+        "500000",
+        "--max-scans",
+        "150",
+        "--reconnect-timeout",
+        "30",
+        "--record",
+        rec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let limit = Duration::from_secs(30);
+    run.wait_for("40 scans", limit, |e| scans_so_far(e) >= 40);
+    unplug(e1, &link);
+    run.wait_for("loss report", limit, |e| e.contains("scanner lost"));
+    // The path is gone: at least the first reopening attempt fails.
+    run.wait_for("failed reopening", limit, |e| e.contains("next attempt in"));
+    let e2 = emulator(&link);
+    run.wait_for("reconnection", limit, |e| e.contains("scanner back after"));
+    let (ok, err) = run.finish(limit);
+    drop(e2);
+    assert!(ok, "run failed: {err}");
+
+    let s = summary(&out);
+    let live = &s["live"];
+    assert_eq!(live["end"], "max-scans", "{live}");
+    assert_eq!(live["scans_fed"], 150, "{live}");
+    assert_eq!(live["reconnects"], 1, "{live}");
+    assert!(live["partial_telegrams_dropped"].as_u64().unwrap() <= 1);
+    let outages = live["outages"].as_array().unwrap();
+    assert_eq!(outages.len(), 1, "{live}");
+    let o = &outages[0];
+    let lost = o["lost_at_s"].as_f64().unwrap();
+    let reopened = o["reopened_at_s"].as_f64().unwrap();
+    let ready = o["ready_at_s"].as_f64().unwrap();
+    assert!(o["reopen_attempts"].as_u64().unwrap() >= 2, "{o}");
+    assert!(lost < reopened && reopened < ready, "{o}");
+
+    // Every fed scan is in the trajectory once, in receive order: the stamps rise strictly,
+    // and split at the outage into the two sessions, both substantial.
+    let t = stamps(&out.join("trajectory.tum"));
+    assert_eq!(t.len(), 150);
+    assert_eq!(s["scans"], 150);
+    assert!(
+        t.windows(2).all(|w| w[0] < w[1]),
+        "a stamp repeats or falls"
+    );
+    let before = t.iter().filter(|&&x| x <= lost).count();
+    let after = t.iter().filter(|&&x| x >= reopened).count();
+    assert_eq!(before + after, 150, "a scan between loss and reopening");
+    assert!(before >= 40 && after >= 40, "{before} + {after} scans");
+    // At 500 kBd every scan period (26.64 ms) brings a scan: only the outage leaves a gap.
+    let gaps = t.windows(2).filter(|w| w[1] - w[0] > 0.5).count();
+    assert_eq!(gaps, 1, "gaps in the stamps");
+
+    // The recording went on across the reconnection: its replay is the live run.
+    let r = Command::new(BIN)
+        .args(["replay", rec.to_str().unwrap(), "--out"])
+        .arg(&replayed)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        r.status.success(),
+        "replay: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    for f in ["trajectory.tum", "map.json"] {
+        assert!(
+            std::fs::read(out.join(f)).unwrap() == std::fs::read(replayed.join(f)).unwrap(),
+            "replayed {f} differs from the live one"
+        );
+    }
+}
+
+#[test]
+fn a_scanner_lost_for_good_ends_the_run_with_its_results() {
+    let d = tmp("reconnect-timeout");
+    let link = d.join("lms");
+    let out = d.join("live");
+    let e = emulator(&link);
+    let run = LiveRun::start(&[
+        "run",
+        "--port",
+        link.to_str().unwrap(),
+        "--baud",
+        "500000",
+        "--reconnect-timeout",
+        "1.5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let limit = Duration::from_secs(30);
+    run.wait_for("20 scans", limit, |e| scans_so_far(e) >= 20);
+    unplug(e, &link);
+    let (ok, err) = run.finish(limit);
+    assert!(
+        !ok,
+        "the run should fail once the reconnect timeout is over"
+    );
+    assert!(err.contains("not back within"), "{err}");
+    let s = summary(&out);
+    let live = &s["live"];
+    assert_eq!(live["end"], "error");
+    assert_eq!(live["reconnects"], 0);
+    let o = &live["outages"][0];
+    assert!(o["ready_at_s"].is_null() && o["reopen_attempts"].as_u64().unwrap() >= 1);
+    // What came before the loss is processed and written.
+    let n = live["scans_fed"].as_u64().unwrap();
+    assert!(n >= 20, "{live}");
+    assert_eq!(stamps(&out.join("trajectory.tum")).len() as u64, n);
+}
+
+#[test]
+fn ctrl_c_while_the_scanner_is_lost_writes_the_results() {
+    let d = tmp("reconnect-ctrlc");
+    let link = d.join("lms");
+    let out = d.join("live");
+    let e = emulator(&link);
+    let run = LiveRun::start(&[
+        "run",
+        "--port",
+        link.to_str().unwrap(),
+        "--baud",
+        "500000",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let limit = Duration::from_secs(30);
+    run.wait_for("20 scans", limit, |e| scans_so_far(e) >= 20);
+    unplug(e, &link);
+    run.wait_for("loss report", limit, |e| e.contains("scanner lost"));
+    let pid = run.child.0.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let (ok, err) = run.finish(limit);
+    assert!(ok, "{err}");
+    let live = &summary(&out)["live"];
+    assert_eq!(live["end"], "ctrl-c", "{live}");
+    assert_eq!(live["outages"].as_array().unwrap().len(), 1);
+    assert!(live["scans_fed"].as_u64().unwrap() >= 20);
+}
