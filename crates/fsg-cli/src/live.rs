@@ -764,6 +764,46 @@ mod tests {
     use super::*;
 
     #[test]
+    fn reopening_waits_half_a_second_then_doubling_to_five() {
+        let t0 = Duration::from_secs(10);
+        let mut b = Backoff::start(t0);
+        assert!(!b.due(t0 + Duration::from_millis(499)));
+        assert!(b.due(t0 + Duration::from_millis(500)));
+        let mut now = b.next_at;
+        let mut waits = Vec::new();
+        for _ in 0..6 {
+            b.failed(now);
+            waits.push((b.next_at - now).as_secs_f64());
+            now = b.next_at;
+        }
+        assert_eq!(waits, [1.0, 2.0, 4.0, 5.0, 5.0, 5.0]);
+    }
+
+    #[test]
+    fn one_outage_until_the_session_is_ready_again() {
+        let mut l = Link {
+            outages: Vec::new(),
+            probe_until: Duration::ZERO,
+            built_for: None,
+            reopened: 0,
+            partial_dropped: 0,
+            bytes_dropped: 0,
+        };
+        assert!(l.in_outage().is_none());
+        assert!(l.lose(Duration::from_secs(1), "port".into()));
+        // The stream watchdog or a failed set-up during the same outage adds none.
+        assert!(!l.lose(Duration::from_secs(2), "stream".into()));
+        assert_eq!(l.in_outage().map(|o| o.cause.as_str()), Some("port"));
+        l.outages[0].ready_at = Some(Duration::from_secs(3));
+        assert!(l.in_outage().is_none());
+        assert!(l.lose(Duration::from_secs(4), "power-on".into()));
+        assert_eq!(l.outages.len(), 2);
+        assert!(retriable(SessionError::NoAnswer));
+        assert!(!retriable(SessionError::ConfigRejected));
+        assert!(!retriable(SessionError::VariantRefused));
+    }
+
+    #[test]
     fn delivered_rate_follows_the_wire_time() {
         let v = core_variant("180/0.5".parse().unwrap());
         // 732 bytes: 14.6 ms at 500 kBd < one 26.64 ms scan period → every scan.
