@@ -302,6 +302,8 @@ impl Driver {
             };
             let _ = port.set_timeout(wait);
             match port.read(&mut buf) {
+                // End of file on a hung-up tty whose device node is gone (unplugged).
+                Ok(0) if !std::path::Path::new(&self.cfg.path).exists() => self.disconnect(),
                 Ok(0) => {}
                 Ok(n) => {
                     let now = self.now();
