@@ -608,6 +608,28 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     }
 }
 
+/// How a ready session's device measures: units, measuring mode and their range mode.
+fn measuring(
+    session: &Session,
+    port: &str,
+) -> Result<(lms200::Units, lms200::MeasuringMode, RangeMode), String> {
+    let cfg = session
+        .device_config()
+        .ok_or_else(|| format!("{port}: ready without a device configuration"))?;
+    let units = cfg.unit().unwrap_or(lms200::Units::Millimetres);
+    let mode = cfg
+        .mode()
+        .unwrap_or(lms200::MeasuringMode::Bits13FieldsAbDazzle);
+    let range = range_mode(units, mode).ok_or_else(|| {
+        format!(
+            "{port}: measuring mode {:#04x} in {units:?} is not a range mode the sensor model \
+             knows",
+            mode.code()
+        )
+    })?;
+    Ok((units, mode, range))
+}
+
 /// Handles the session's events; builds the pipeline (and opens the recording's channel) when
 /// the session becomes ready, and tracks losses of the device while the port stays.
 fn drain(
@@ -642,25 +664,15 @@ fn drain(
             SessionEvent::Ready if tap.runner.is_some() => {
                 // Back after a loss (of the port, the stream or the device's power): the same
                 // pipeline goes on, if the device still measures the same way.
-                let cfg = session
-                    .device_config()
-                    .ok_or_else(|| format!("{port}: ready without a device configuration"))?;
-                let units = cfg.unit().unwrap_or(lms200::Units::Millimetres);
-                let mode = cfg
-                    .mode()
-                    .unwrap_or(lms200::MeasuringMode::Bits13FieldsAbDazzle);
-                let now_built = (range_mode(units, mode), session.baud().bits_per_second());
-                if let Some((range, baud)) = link.built_for {
-                    if now_built != (Some(range), baud) {
-                        return Err(format!(
-                            "{port}: after the reconnection the LMS measures in mode {:#04x} \
-                             ({units:?}) at {} Bd, not the {} range at {baud} Bd the map was \
-                             built with",
-                            mode.code(),
-                            now_built.1,
-                            range_mode_name(range)
-                        ));
-                    }
+                let (_, _, range) = measuring(session, port)?;
+                let baud = session.baud().bits_per_second();
+                if let Some((r0, b0)) = link.built_for.filter(|b| *b != (range, baud)) {
+                    return Err(format!(
+                        "{port}: after the reconnection the LMS measures in the {} range at \
+                         {baud} Bd, not the {} range at {b0} Bd the map was built with",
+                        range_mode_name(range),
+                        range_mode_name(r0)
+                    ));
                 }
                 if let Some(o) = link.outages.last_mut().filter(|o| o.ready_at.is_none()) {
                     o.ready_at = Some(now);
@@ -674,20 +686,7 @@ fn drain(
                 }
             }
             SessionEvent::Ready => {
-                let cfg = session
-                    .device_config()
-                    .ok_or_else(|| format!("{port}: ready without a device configuration"))?;
-                let units = cfg.unit().unwrap_or(lms200::Units::Millimetres);
-                let mode = cfg
-                    .mode()
-                    .unwrap_or(lms200::MeasuringMode::Bits13FieldsAbDazzle);
-                let range = range_mode(units, mode).ok_or_else(|| {
-                    format!(
-                        "{port}: measuring mode {:#04x} in {units:?} is not a range mode the \
-                         sensor model knows",
-                        mode.code()
-                    )
-                })?;
+                let (units, mode, range) = measuring(session, port)?;
                 let baud = session.baud().bits_per_second();
                 let base = base_from(a.config.as_deref(), a.mode)?;
                 let config = live_config(base.clone(), a.variant, range, baud);
