@@ -299,3 +299,110 @@ fn ctrl_c_while_the_scanner_is_lost_writes_the_results() {
     assert_eq!(live["outages"].as_array().unwrap().len(), 1);
     assert!(live["scans_fed"].as_u64().unwrap() >= 20);
 }
+
+/// A rectangular room seen from inside (x ∈ [−2, 3] m, y up to 4 m), in mm, beams over 0…180°.
+fn room(words: &mut [u16]) {
+    let n = words.len();
+    for (i, w) in words.iter_mut().enumerate() {
+        let th = std::f64::consts::PI * i as f64 / (n - 1) as f64;
+        let (c, s) = (th.cos(), th.sin());
+        let mut r = f64::INFINITY;
+        if c > 1e-9 {
+            r = r.min(3.0 / c);
+        }
+        if c < -1e-9 {
+            r = r.min(-2.0 / c);
+        }
+        if s > 1e-9 {
+            r = r.min(4.0 / s);
+        }
+        *w = (r * 1000.0).min(8000.0) as u16;
+    }
+}
+
+#[test]
+fn run_survives_a_cable_unplug_while_the_lms_streams_on() {
+    use lms200::driver::PtyEmulator;
+    use lms200::emulator::{EmulatorConfig, FnSource};
+    let d = tmp("reconnect-cable");
+    let link = d.join("lms");
+    let (rec, out, replayed) = (d.join("r.mcap"), d.join("live"), d.join("replay"));
+    let mut emu = PtyEmulator::spawn(
+        EmulatorConfig {
+            power_on_delay: Duration::from_millis(100),
+            ..EmulatorConfig::default()
+        },
+        FnSource(room),
+    )
+    .unwrap();
+    std::os::unix::fs::symlink(emu.path(), &link).unwrap();
+    let run = LiveRun::start(&[
+        "run",
+        "--port",
+        link.to_str().unwrap(),
+        "--baud",
+        "500000",
+        "--max-scans",
+        "150",
+        "--reconnect-timeout",
+        "30",
+        "--record",
+        rec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let limit = Duration::from_secs(30);
+    run.wait_for("40 scans", limit, |e| scans_so_far(e) >= 40);
+    let writes = emu.stats().config_writes;
+    // The cable comes out; the LMS keeps its 500 kBd and streams on.
+    emu.unplug();
+    std::fs::remove_file(&link).unwrap();
+    run.wait_for("loss report", limit, |e| e.contains("scanner lost"));
+    run.wait_for("failed reopening", limit, |e| e.contains("next attempt in"));
+    let path = emu.replug().unwrap().to_owned();
+    std::os::unix::fs::symlink(&path, &link).unwrap();
+    run.wait_for("reconnection", limit, |e| e.contains("scanner back after"));
+    let (ok, err) = run.finish(limit);
+    assert!(ok, "run failed: {err}");
+    // The device was found at its running rate and already configured: no EEPROM write.
+    assert_eq!(emu.stats().config_writes, writes);
+    emu.stop();
+
+    let s = summary(&out);
+    let live = &s["live"];
+    assert_eq!(live["end"], "max-scans", "{live}");
+    assert_eq!(live["reconnects"], 1, "{live}");
+    let o = &live["outages"][0];
+    let (lost, reopened) = (
+        o["lost_at_s"].as_f64().unwrap(),
+        o["reopened_at_s"].as_f64().unwrap(),
+    );
+    assert!(o["ready_at_s"].as_f64().unwrap() > reopened, "{o}");
+    let t = stamps(&out.join("trajectory.tum"));
+    assert_eq!(t.len(), 150);
+    assert!(
+        t.windows(2).all(|w| w[0] < w[1]),
+        "a stamp repeats or falls"
+    );
+    let before = t.iter().filter(|&&x| x <= lost).count();
+    let after = t.iter().filter(|&&x| x >= reopened).count();
+    assert_eq!(before + after, 150);
+    assert!(before >= 40 && after >= 40, "{before} + {after} scans");
+    let r = Command::new(BIN)
+        .args(["replay", rec.to_str().unwrap(), "--out"])
+        .arg(&replayed)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        r.status.success(),
+        "replay: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    for f in ["trajectory.tum", "map.json"] {
+        assert!(
+            std::fs::read(out.join(f)).unwrap() == std::fs::read(replayed.join(f)).unwrap(),
+            "replayed {f} differs from the live one"
+        );
+    }
+}

@@ -325,11 +325,40 @@ impl Driver {
     }
 }
 
+/// What the emulator thread is told.
+enum Control {
+    Fault(Fault),
+    /// Close the pseudo-terminal, keep the device running; acknowledged when closed.
+    Unplug(mpsc::Sender<()>),
+    /// Open a new pseudo-terminal on the same device; answered with its path.
+    Plug(mpsc::Sender<io::Result<String>>),
+}
+
+/// A new pseudo-terminal pair: master (1 ms read timeout), slave, slave path.
+///
+/// Both ends are replaced by close-on-exec duplicates: `TTYPort::pair` opens them inheritable,
+/// and a child process started meanwhile (the host program in a test) would otherwise keep
+/// the master open, so that closing it here would never hang the host's port up. (A child
+/// forked in the few system calls between `pair` and the duplication still inherits them.)
+fn pty_pair() -> io::Result<(serialport::TTYPort, serialport::TTYPort, String)> {
+    use serialport::SerialPort;
+    let (master, slave) = serialport::TTYPort::pair().map_err(io::Error::from)?;
+    let mut master = master.try_clone_native().map_err(io::Error::from)?;
+    let slave = slave.try_clone_native().map_err(io::Error::from)?;
+    let path = slave
+        .name()
+        .ok_or_else(|| io::Error::other("pseudo-terminal without a name"))?;
+    master
+        .set_timeout(Duration::from_millis(1))
+        .map_err(io::Error::from)?;
+    Ok((master, slave, path))
+}
+
 /// Control of an emulator running on a pseudo-terminal in its own thread.
 pub struct PtyEmulator {
     path: String,
     stop: Arc<AtomicBool>,
-    faults: mpsc::Sender<Fault>,
+    control: mpsc::Sender<Control>,
     stats: Arc<Mutex<EmulatorStats>>,
     thread: Option<JoinHandle<()>>,
 }
@@ -349,16 +378,10 @@ impl PtyEmulator {
         source: S,
     ) -> io::Result<Self> {
         use serialport::SerialPort;
-        let (mut master, slave) = serialport::TTYPort::pair().map_err(io::Error::from)?;
-        let path = slave
-            .name()
-            .ok_or_else(|| io::Error::other("pseudo-terminal without a name"))?;
-        master
-            .set_timeout(Duration::from_millis(1))
-            .map_err(io::Error::from)?;
+        let (master, slave, path) = pty_pair()?;
         let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::new(Mutex::new(EmulatorStats::default()));
-        let (tx, rx) = mpsc::channel::<Fault>();
+        let (tx, rx) = mpsc::channel::<Control>();
         let (stop2, stats2) = (stop.clone(), stats.clone());
         let thread = std::thread::Builder::new()
             .name("lms200-emulator".into())
@@ -366,10 +389,31 @@ impl PtyEmulator {
                 let epoch = Instant::now();
                 let mut dev = EmulatorCore::new(cfg, source, Duration::ZERO);
                 let mut buf = [0u8; 4096];
+                let mut line = Some((master, slave));
                 while !stop2.load(Ordering::Relaxed) {
-                    while let Ok(f) = rx.try_recv() {
-                        dev.inject(f);
+                    while let Ok(c) = rx.try_recv() {
+                        match c {
+                            Control::Fault(f) => dev.inject(f),
+                            Control::Unplug(ack) => {
+                                line = None;
+                                let _ = ack.send(());
+                            }
+                            Control::Plug(ack) => {
+                                let r = pty_pair().map(|(m, s, p)| {
+                                    line = Some((m, s));
+                                    p
+                                });
+                                let _ = ack.send(r);
+                            }
+                        }
                     }
+                    let Some((master, slave)) = line.as_mut() else {
+                        // Unplugged: the device runs on; what it sends is lost.
+                        dev.set_host_baud(None);
+                        let _ = dev.poll_transmit(epoch.elapsed(), &mut buf);
+                        std::thread::sleep(Duration::from_millis(1));
+                        continue;
+                    };
                     // The host's termios on the shared slave tells its baud.
                     dev.set_host_baud(slave.baud_rate().ok());
                     match master.read(&mut buf) {
@@ -385,15 +429,38 @@ impl PtyEmulator {
                         *s = dev.stats();
                     }
                 }
-                drop(slave);
+                drop(line);
             })?;
         Ok(PtyEmulator {
             path,
             stop,
-            faults: tx,
+            control: tx,
             stats,
             thread: Some(thread),
         })
+    }
+
+    /// Unplugs the cable: closes the pseudo-terminal (the host's port hangs up and its path
+    /// vanishes) while the emulated LMS stays powered, keeping its baud, configuration and
+    /// mode (a streaming device streams on, into the void). Returns once closed.
+    pub fn unplug(&self) {
+        let (ack, done) = mpsc::channel();
+        if self.control.send(Control::Unplug(ack)).is_ok() {
+            let _ = done.recv();
+        }
+    }
+
+    /// Plugs the cable back in: a new pseudo-terminal on the same emulated device; returns its
+    /// path (also [`PtyEmulator::path`] from now on).
+    pub fn replug(&mut self) -> io::Result<&str> {
+        let (ack, answer) = mpsc::channel();
+        self.control
+            .send(Control::Plug(ack))
+            .map_err(|_| io::Error::other("emulator stopped"))?;
+        self.path = answer
+            .recv()
+            .map_err(|_| io::Error::other("emulator stopped"))??;
+        Ok(&self.path)
     }
 
     /// The port path for the host (the pty's slave end, e.g. `/dev/pts/7`).
@@ -403,7 +470,7 @@ impl PtyEmulator {
 
     /// Injects a one-shot fault.
     pub fn inject(&self, f: Fault) {
-        let _ = self.faults.send(f);
+        let _ = self.control.send(Control::Fault(f));
     }
 
     /// The emulator's counters.
