@@ -85,13 +85,29 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use nalgebra::Vector2;
+
 use crate::geometry::{
     additive_to_differential, compound, compound_differential, differential_to_additive,
     inverse_covariance, symmetrize3, wrap_angle, Pose2,
 };
+use crate::loopclose::{LoopMatcher, LoopMatcherConfig};
 use crate::scan::Scan;
 use crate::wlsm::{se2_exp, se2_log, Match, MatchError, Matcher, WlsmConfig};
 use crate::ConfigError;
+
+/// Half-size of the recovery's likelihood field around the keyframe (m): the LMS 200's 8 m mode
+/// with room for the window; farther keyframe points are left out of the search (not of WLSM).
+const RECOVERY_EXTENT_M: f64 = 10.0;
+/// Largest distance between a match and the recovery search's refined optimum for the two to
+/// agree (m): two cells of the search's 5 cm grid. Two estimates of the same minimum agree to
+/// about a centimetre; a distinct minimum of a scan is at least a wall spacing or a beam
+/// spacing away.
+const RECOVERY_AGREEMENT_M: f64 = 0.1;
+/// Largest rotation between a match and the recovery's optimum for the two to agree (rad):
+/// about 3°, twice the search's rotation step at the field's 10 m (`0.05 m / 10 m` per step
+/// at the farthest point, 0.3°) many times over, and well below a false rotational minimum.
+const RECOVERY_AGREEMENT_RAD: f64 = 0.05;
 
 /// What a pushed scan is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -239,6 +255,26 @@ pub struct AltOdomConfig {
     /// when it was). Cost: a second reference preparation per keyframe, twice the points to
     /// search.
     pub local_map: bool,
+    /// Lidar-only recovery (`docs/wlsm.md`, round 3): when a match cannot be trusted from its
+    /// guess alone (it failed, left the usability or jump gates, or follows a fallback, so that
+    /// the guess is no prediction), an exact correlative search of the scan against the
+    /// keyframe over [`AltOdomConfig::recovery_search_m`] × [`AltOdomConfig::recovery_search_rad`]
+    /// around the guess ([`crate::loopclose::LoopMatcher`]) arbitrates: the match is kept when
+    /// it agrees with the search's optimum, else WLSM is run again from that optimum, and only
+    /// when neither agrees does the increment fall back to the prior. Default true: without it
+    /// the constant-increment guess is the only start, and on the Intel log a real acceleration
+    /// (or a dropped scan) that the 5 cm jump gate rejects became a prior increment, then a
+    /// keyframe at the wrong pose, and a false match after it was accepted unchecked. With
+    /// wheel odometry it is not used (the wheels are the guess and the fallback).
+    pub lidar_only_recovery: bool,
+    /// Half-width of the recovery's translation window around the guess, per axis (m).
+    /// Default 0.5 m, the prior's standard deviation [`AltOdomConfig::prior_sigma_m`]: the
+    /// guess of one scan period's motion is not off by more at indoor speeds (≤ 1 m/s at 5 Hz is
+    /// 0.2 m per scan, and a dropped scan doubles it).
+    pub recovery_search_m: f64,
+    /// Half-width of the recovery's rotation window (rad). Default 0.35 rad (20°), the prior's
+    /// [`AltOdomConfig::prior_sigma_rad`].
+    pub recovery_search_rad: f64,
 }
 
 impl Default for AltOdomConfig {
@@ -262,6 +298,9 @@ impl Default for AltOdomConfig {
             keyframe_rotation_rad: 0.35,
             keyframe_min_overlap: 0.6,
             local_map: true,
+            lidar_only_recovery: true,
+            recovery_search_m: 0.5,
+            recovery_search_rad: 0.35,
         }
     }
 }
@@ -296,6 +335,7 @@ impl AltOdomConfig {
             (self.deskew_max_speed_m_s, "altodom.deskew_max_speed_m_s"),
             (self.deskew_max_rate_rad_s, "altodom.deskew_max_rate_rad_s"),
             (self.max_jump_m, "altodom.max_jump_m"),
+            (self.recovery_search_m, "altodom.recovery_search_m"),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ConfigError::new(name, "must be finite and > 0"));
@@ -321,6 +361,18 @@ impl AltOdomConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::new(name, "must be finite and ≥ 0"));
             }
+        }
+        if !(self.recovery_search_rad > 0.0 && self.recovery_search_rad <= std::f64::consts::PI) {
+            return Err(ConfigError::new(
+                "altodom.recovery_search_rad",
+                "must be in (0, π]",
+            ));
+        }
+        if self.recovery_search_m > RECOVERY_EXTENT_M / 2.0 {
+            return Err(ConfigError::new(
+                "altodom.recovery_search_m",
+                "must be at most half the recovery field (5 m)",
+            ));
         }
         Ok(())
     }
@@ -551,6 +603,8 @@ struct Attempt {
     degenerate: bool,
     matched: Option<Match>,
     error: Option<MatchError>,
+    /// A recovery moved the match off the guess by more than the jump gate.
+    jumped: bool,
 }
 
 /// The alternative odometry: a WLSM matcher, the keyframe it holds as reference, and the
@@ -579,6 +633,8 @@ pub struct AltOdometry {
     velocity: Option<Vector3<f64>>,
     /// The last increment was a match (the velocity is current).
     velocity_fresh: bool,
+    /// The last increment was a recovery's jump off the guess (its step set no velocity).
+    after_jump: bool,
     /// The last good increment per scan period (the constant-increment guess).
     last_step: Option<Pose2>,
     /// Pose of the keyframe in the frame of the first scan (dead reckoning).
@@ -607,6 +663,38 @@ pub struct AltOdometry {
     old_kf_twist: Vector3<f64>,
     old_kf_pose: Pose2,
     has_old_kf: bool,
+    /// [`AltOdomConfig::lidar_only_recovery`]: the correlative matcher, whether its reference is
+    /// the current keyframe (set lazily, at the first recovery against it), and the point
+    /// buffers (robot frame, m; capacities fixed at construction).
+    recovery: Option<LoopMatcher>,
+    recovery_ref: Option<bool>,
+    ref_points: Vec<Vector2<f64>>,
+    query_points: Vec<Vector2<f64>>,
+    recoveries: RecoveryCounts,
+}
+
+/// Outcomes of the lidar-only recovery ([`AltOdomConfig::lidar_only_recovery`]) so far.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RecoveryCounts {
+    /// The match from the guess agreed with the correlative search and was kept (count).
+    pub confirmed: u64,
+    /// The match from the search's optimum replaced it (count).
+    pub rematched: u64,
+    /// Neither agreed: the increment fell back to the prior (count).
+    pub rejected: u64,
+    /// The search could not decide (too few points, no overlap, a degenerate scene, or a
+    /// score below [`AltOdomConfig::min_overlap`]): the old rule applied (count).
+    pub undecided: u64,
+}
+
+/// The verdict of a recovery.
+enum Recovery {
+    /// A match consistent with the correlative search's optimum.
+    Agree(Match),
+    /// No match agrees with the search's optimum.
+    Reject,
+    /// The search cannot decide.
+    Undecided,
 }
 
 impl AltOdometry {
@@ -632,6 +720,22 @@ impl AltOdometry {
             old_kf_twist: Vector3::zeros(),
             old_kf_pose: Pose2::IDENTITY,
             has_old_kf: false,
+            recovery: if config.lidar_only_recovery {
+                Some(LoopMatcher::new(LoopMatcherConfig {
+                    search_xy_m: config.recovery_search_m,
+                    search_phi_rad: config.recovery_search_rad,
+                    max_reference_points: capacity.max(1),
+                    max_query_points: capacity.max(1),
+                    extent_m: RECOVERY_EXTENT_M,
+                    ..LoopMatcherConfig::default()
+                })?)
+            } else {
+                None
+            },
+            recovery_ref: None,
+            ref_points: Vec::with_capacity(capacity),
+            query_points: Vec::with_capacity(capacity),
+            recoveries: RecoveryCounts::default(),
             chain: Chain::new(0.0),
             has_keyframe: false,
             rel: Pose2::IDENTITY,
@@ -643,6 +747,7 @@ impl AltOdometry {
             wheel: Wheel::NONE,
             velocity: None,
             velocity_fresh: false,
+            after_jump: false,
             last_step: None,
             keyframe_pose: Pose2::IDENTITY,
             keyframes: 0,
@@ -693,6 +798,11 @@ impl AltOdometry {
     /// Re-keyings whose two matches of the scan disagreed, one being a false minimum (count).
     pub fn disagreements(&self) -> u64 {
         self.disagreements
+    }
+
+    /// Outcomes of the lidar-only recovery so far.
+    pub fn recoveries(&self) -> RecoveryCounts {
+        self.recoveries
     }
 
     /// Beam times relative to the scan stamp (s), to correct the scans for the robot's motion
@@ -858,11 +968,17 @@ impl AltOdometry {
         // scans 1 ms apart that were taken 0.2 s apart), and a velocity from such a dt would
         // throw the next lidar-only guess metres off.
         let step_twist = self.twist(&step, dt);
-        if matched && dt > 0.0 && step_twist != Vector3::zeros() {
+        // A recovery that moved the scan off the guess corrected the previous pose, or the
+        // velocity changed: one step cannot tell, so it sets no velocity, and the next step,
+        // from the corrected pose, is verified by a recovery again and sets it.
+        let correction = attempt.jumped && !self.after_jump;
+        self.after_jump = correction;
+        let matched_velocity = matched && !correction;
+        if matched_velocity && dt > 0.0 && step_twist != Vector3::zeros() {
             self.velocity = Some(step_twist);
         }
-        self.velocity_fresh = matched;
-        if matched {
+        self.velocity_fresh = matched_velocity;
+        if matched_velocity {
             // Per scan period: a step across a feature scan spans two.
             let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
             self.last_step = Some(interpolate(&step, 1.0 / periods));
@@ -954,18 +1070,30 @@ impl AltOdometry {
             degenerate: false,
             matched: None,
             error: None,
+            jumped: false,
         };
         let (k, sk, src) = match result {
             Ok(m) => {
                 out.matched = Some(m);
                 out.degenerate = m.degenerate;
                 out.overlap = m.pairs as f64 / (m.current_points.max(1)) as f64;
-                let usable = m.converged
-                    && out.overlap >= self.config.min_overlap
-                    && m.mean_chi2 <= self.config.max_mean_chi2
+                let fits = self.fits(&m);
+                let usable = fits
                     && (!total_wheel.present || self.agrees(&m, total_wheel))
                     && self.plausible_jump(&m, total_wheel, step_guess);
-                if !usable {
+                let verdict = if total_wheel.present || (usable && self.predicted(total_wheel)) {
+                    Recovery::Undecided
+                } else {
+                    // Lidar-only and the match cannot be trusted from its guess alone.
+                    self.recover(scan, &guess, twist, fits.then_some(&m))
+                };
+                if let Recovery::Agree(r) = verdict {
+                    out.jumped = self.jumps(&r, &guess);
+                    out.matched = Some(r);
+                    out.degenerate = r.degenerate;
+                    out.overlap = r.pairs as f64 / (r.current_points.max(1)) as f64;
+                    (r.displacement, r.covariance, IncrementSource::Wlsm)
+                } else if matches!(verdict, Recovery::Reject) || !usable {
                     self.fallback_relative(total_wheel, dt)
                 } else if total_wheel.present
                     && (self.config.fuse_wheel || (m.degenerate && self.config.fuse_degenerate))
@@ -1001,7 +1129,22 @@ impl AltOdometry {
             }
             Err(e) => {
                 out.error = Some(e);
-                self.fallback_relative(total_wheel, dt)
+                let verdict = if total_wheel.present {
+                    Recovery::Undecided
+                } else {
+                    self.recover(scan, &guess, twist, None)
+                };
+                match verdict {
+                    Recovery::Agree(r) => {
+                        out.jumped = self.jumps(&r, &guess);
+                        out.matched = Some(r);
+                        out.error = None;
+                        out.degenerate = r.degenerate;
+                        out.overlap = r.pairs as f64 / (r.current_points.max(1)) as f64;
+                        (r.displacement, r.covariance, IncrementSource::Wlsm)
+                    }
+                    _ => self.fallback_relative(total_wheel, dt),
+                }
             }
         };
         out.pose = k;
@@ -1039,9 +1182,12 @@ impl AltOdometry {
                 self.old_kf_pose = l.inverse();
                 self.has_old_kf = true;
             }
+        }
+        if self.local_map || self.recovery.is_some() {
             self.kf_scan.copy_from(scan);
             self.kf_twist = *twist;
         }
+        self.recovery_ref = None;
         self.anchored_at_feature = false;
         self.wheel = Wheel::NONE;
         self.wheel.present = true;
@@ -1120,18 +1266,110 @@ impl AltOdometry {
         }
     }
 
-    /// The jump gate ([`AltOdomConfig::max_jump_m`]): the match's increment since the previous
-    /// scan must lie within `max_jump_m` of the guessed increment, when the guess is a
-    /// prediction (wheel odometry, or a constant velocity already estimated).
-    fn plausible_jump(&self, m: &Match, wheel: &Wheel, step_guess: &Pose2) -> bool {
-        let predicted = wheel.present
+    /// Whether a match converged, overlaps enough and fits the noise model.
+    fn fits(&self, m: &Match) -> bool {
+        m.converged
+            && m.pairs as f64 / (m.current_points.max(1)) as f64 >= self.config.min_overlap
+            && m.mean_chi2 <= self.config.max_mean_chi2
+    }
+
+    /// Whether the guess is a prediction: wheel odometry, or a constant velocity (increment)
+    /// estimated by the previous scan's match.
+    fn predicted(&self, wheel: &Wheel) -> bool {
+        wheel.present
             || (self.velocity_fresh
                 && match self.config.lidar_only_guess {
                     LidarOnlyGuess::ConstantIncrement => self.last_step.is_some(),
                     LidarOnlyGuess::ConstantVelocity => self.velocity.is_some(),
                     LidarOnlyGuess::Identity => false,
-                });
-        if !predicted {
+                })
+    }
+
+    /// The lidar-only recovery ([`AltOdomConfig::lidar_only_recovery`]): an exact correlative
+    /// search of `scan` against the keyframe around `guess` (both in the keyframe's frame),
+    /// refined; `first`, the match from the guess when it fits, is kept if it agrees with the
+    /// search's optimum, else WLSM is run from that optimum and kept if it fits and agrees.
+    fn recover(
+        &mut self,
+        scan: &Scan,
+        guess: &Pose2,
+        twist: &Vector3<f64>,
+        first: Option<&Match>,
+    ) -> Recovery {
+        let verdict = self.recover_inner(scan, guess, twist, first);
+        let c = &mut self.recoveries;
+        match &verdict {
+            Recovery::Agree(m) if first.is_some_and(|f| f == m) => c.confirmed += 1,
+            Recovery::Agree(_) => c.rematched += 1,
+            Recovery::Reject => c.rejected += 1,
+            Recovery::Undecided => c.undecided += 1,
+        }
+        verdict
+    }
+
+    fn recover_inner(
+        &mut self,
+        scan: &Scan,
+        guess: &Pose2,
+        twist: &Vector3<f64>,
+        first: Option<&Match>,
+    ) -> Recovery {
+        let Some(search) = self.recovery.as_mut() else {
+            return Recovery::Undecided;
+        };
+        if self.recovery_ref.is_none() {
+            // Capacities: the keyframe and the scan hold at most `capacity` beams.
+            self.ref_points.clear();
+            self.ref_points.extend(
+                self.kf_scan
+                    .beams()
+                    .iter()
+                    .filter(|b| b.is_valid())
+                    .map(|b| b.point),
+            );
+            self.recovery_ref = Some(search.set_reference(&self.ref_points).is_ok());
+        }
+        if self.recovery_ref != Some(true) {
+            return Recovery::Undecided;
+        }
+        self.query_points.clear();
+        self.query_points.extend(
+            scan.beams()
+                .iter()
+                .filter(|b| b.is_valid())
+                .map(|b| b.point),
+        );
+        let found = match search.match_points(&self.query_points, guess) {
+            Ok(f) if f.degenerate == 0 && f.score >= self.config.min_overlap => f,
+            _ => return Recovery::Undecided,
+        };
+        let agrees = |x: &Pose2| {
+            (x.translation() - found.pose.translation()).norm() <= RECOVERY_AGREEMENT_M
+                && wrap_angle(x.phi - found.pose.phi).abs() <= RECOVERY_AGREEMENT_RAD
+        };
+        let chosen = match first {
+            Some(m) if agrees(&m.displacement) => *m,
+            _ => match self
+                .matcher
+                .match_to_reference_moving(scan, &found.pose, twist)
+            {
+                Ok(m) if self.fits(&m) && agrees(&m.displacement) => m,
+                _ => return Recovery::Reject,
+            },
+        };
+        Recovery::Agree(chosen)
+    }
+
+    /// Whether match `m` is off `guess` (both in the keyframe's frame) by more than the jump gate.
+    fn jumps(&self, m: &Match, guess: &Pose2) -> bool {
+        (m.displacement.translation() - guess.translation()).norm() > self.config.max_jump_m
+    }
+
+    /// The jump gate ([`AltOdomConfig::max_jump_m`]): the match's increment since the previous
+    /// scan must lie within `max_jump_m` of the guessed increment, when the guess is a
+    /// prediction (wheel odometry, or a constant velocity already estimated).
+    fn plausible_jump(&self, m: &Match, wheel: &Wheel, step_guess: &Pose2) -> bool {
+        if !self.predicted(wheel) {
             return true;
         }
         let step = self.rel.between(&m.displacement);

@@ -489,10 +489,8 @@ impl Hierarchy {
         let r = nalgebra::Vector3::new(d.x, d.y, crate::geometry::wrap_angle(d.phi));
         let ja = spmodel_jacobian(&chain_to.inverse());
         let jf = spmodel_jacobian(&b.measurement.inverse());
-        let s = ja * a.covariance * ja.transpose()
-            + c_to
-            + b.covariance
-            + jf * c_from * jf.transpose();
+        let s =
+            ja * a.covariance * ja.transpose() + c_to + b.covariance + jf * c_from * jf.transpose();
         Ok(s.try_inverse()
             .is_some_and(|si| (r.transpose() * si * r)[(0, 0)] <= self.gate_chi2))
     }
