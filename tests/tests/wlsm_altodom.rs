@@ -33,6 +33,18 @@ fn path(
     w: impl Fn(f64) -> f64,
     seed: u64,
 ) -> Vec<Step> {
+    path_with_speed(world, start, n, |_| v, w, seed)
+}
+
+/// As [`path`], with the forward speed `v(t)` (m/s) varying too.
+fn path_with_speed(
+    world: &World,
+    start: Pose2,
+    n: usize,
+    v: impl Fn(f64) -> f64,
+    w: impl Fn(f64) -> f64,
+    seed: u64,
+) -> Vec<Step> {
     let model = SensorModel::default();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let dt = 0.2;
@@ -43,7 +55,7 @@ fn path(
         let inc = if i == 0 {
             Pose2::IDENTITY
         } else {
-            let (ds, dth) = (v * dt, w(t) * dt);
+            let (ds, dth) = (v(t) * dt, w(t) * dt);
             Pose2::new(ds * (dth / 2.0).cos(), ds * (dth / 2.0).sin(), dth)
         };
         truth = truth.compose(&inc);
@@ -478,4 +490,52 @@ fn degenerate_fusion_with_a_singular_wheel_covariance_never_exceeds_the_wheels()
         intervals >= 3 && fused >= 20,
         "{intervals} intervals, {fused} fused"
     );
+}
+
+/// Lidar-only, the robot starts off abruptly (standing, then 0.4 m/s on a 0.8 m circle: the
+/// constant-increment guess is 8 cm and 5.7° off, beyond the 5 cm jump gate). The recovery's
+/// correlative search confirms the match, so no increment falls back to the prior; without it
+/// the start's increment is the prior's guess and its error stays in the chain.
+#[test]
+fn lidar_only_recovery_follows_a_sudden_start() {
+    let speed = |t: f64| if t < 2.0 { 0.0 } else { 0.4 };
+    let steps = path_with_speed(
+        &World::office(),
+        Pose2::new(3.0, 4.2, 0.0),
+        60,
+        speed,
+        |t| speed(t) / 0.8,
+        5,
+    );
+    let run = |recovery: bool| {
+        let config = AltOdomConfig {
+            lidar_only_recovery: recovery,
+            ..AltOdomConfig::default()
+        };
+        let mut alt = AltOdometry::new(config, WlsmConfig::default(), BEAMS).unwrap();
+        let mut sources = [0usize; 4];
+        for s in &steps {
+            let r = alt.push(&s.scan, ScanRole::Matching, None).unwrap();
+            if let Some(src) = r.source {
+                sources[src as usize] += 1;
+            }
+        }
+        let truth = steps[0].truth.between(&steps.last().unwrap().truth);
+        let e = alt.pose().between(&truth);
+        println!(
+            "recovery {recovery}: end error {:.4} m {:.3} deg; sources {sources:?}; {:?}",
+            e.translation().norm(),
+            e.phi.to_degrees(),
+            alt.recoveries()
+        );
+        (e.translation().norm(), sources, alt.recoveries())
+    };
+    let (e_on, src_on, rec_on) = run(true);
+    let (e_off, src_off, _) = run(false);
+    assert_eq!(src_on[IncrementSource::Prior as usize], 0, "{src_on:?}");
+    assert!(rec_on.confirmed + rec_on.rematched >= 1, "{rec_on:?}");
+    assert!(e_on < 0.02, "{e_on}");
+    // The test can fail: without the recovery the start is a prior increment.
+    assert!(src_off[IncrementSource::Prior as usize] >= 1, "{src_off:?}");
+    assert!(e_off > 2.0 * e_on, "{e_off} vs {e_on}");
 }

@@ -687,7 +687,8 @@ pub struct RecoveryCounts {
     pub undecided: u64,
 }
 
-/// The verdict of a recovery.
+/// The verdict of a recovery (a short-lived value on the stack: the size of `Match` is fine).
+#[allow(clippy::large_enum_variant)]
 enum Recovery {
     /// A match consistent with the correlative search's optimum.
     Agree(Match),
