@@ -124,3 +124,49 @@ fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
     let v: Vec<u64> = std::hint::black_box(vec![1, 2, 3]);
     assert!(ALLOCS.load(Ordering::SeqCst) > 0 && v.len() == 3);
 }
+
+/// The lidar-only recovery (a correlative search against the keyframe) allocates nothing
+/// either: the robot stands, then starts off abruptly (8 cm per scan, beyond the jump gate),
+/// so that the match from the guess is arbitrated by the search.
+#[test]
+fn lidar_only_recovery_allocates_nothing() {
+    let world = World::office();
+    let model = SensorModel::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let mut scans: Vec<Scan> = (0..10).map(|_| Scan::with_capacity(BEAMS)).collect();
+    let mut pose = Pose2::new(1.5, 1.5, 0.4);
+    for (i, s) in scans.iter_mut().enumerate() {
+        scan_at(
+            &world,
+            &model,
+            &pose,
+            &Pose2::IDENTITY,
+            &mut rng,
+            s,
+            i as f64 * 0.2,
+        );
+        if i >= 4 {
+            pose = pose.compose(&Pose2::new(0.08, 0.0, 0.05));
+        }
+    }
+    let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
+    // Warm up.
+    alt.push(&scans[0], ScanRole::Matching, None).unwrap();
+    alt.push(&scans[1], ScanRole::Matching, None).unwrap();
+
+    ALLOCS.store(0, Ordering::SeqCst);
+    COUNTING.with(|c| c.set(true));
+    for (i, s) in scans.iter().enumerate().skip(2) {
+        let role = if i == 7 {
+            ScanRole::Feature
+        } else {
+            ScanRole::Matching
+        };
+        let _ = alt.push(s, role, None).unwrap();
+    }
+    let n = ALLOCS.load(Ordering::SeqCst);
+    COUNTING.with(|c| c.set(false));
+    let r = alt.recoveries();
+    assert!(r.confirmed + r.rematched >= 1, "{r:?}");
+    assert_eq!(n, 0, "{n} allocations with the recovery");
+}
