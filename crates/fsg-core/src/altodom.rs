@@ -108,6 +108,12 @@ const RECOVERY_AGREEMENT_M: f64 = 0.1;
 /// about 3°, twice the search's rotation step at the field's 10 m (`0.05 m / 10 m` per step
 /// at the farthest point, 0.3°) many times over, and well below a false rotational minimum.
 const RECOVERY_AGREEMENT_RAD: f64 = 0.05;
+/// Largest distance between two WLSM matches of the same scan, from different starts, for them
+/// to have converged to the same minimum (m): they stop within a few per cent of a standard
+/// deviation (1–5 mm) of it, pair sets frozen apart can add a few millimetres.
+const RECOVERY_SAME_MINIMUM_M: f64 = 0.01;
+/// Largest rotation between two WLSM matches in the same minimum (rad), about 0.3°.
+const RECOVERY_SAME_MINIMUM_RAD: f64 = 0.005;
 
 /// What a pushed scan is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -1315,6 +1321,11 @@ impl AltOdometry {
         twist: &Vector3<f64>,
         first: Option<&Match>,
     ) -> Recovery {
+        if first.is_some_and(|m| m.degenerate) {
+            // Along its weak direction a degenerate match keeps its start: neither it nor a
+            // match from the optimum measures the motion there.
+            return Recovery::Undecided;
+        }
         let Some(search) = self.recovery.as_mut() else {
             return Recovery::Undecided;
         };
@@ -1344,21 +1355,57 @@ impl AltOdometry {
             Ok(f) if f.degenerate == 0 && f.score >= self.config.min_overlap => f,
             _ => return Recovery::Undecided,
         };
-        let agrees = |x: &Pose2| {
-            (x.translation() - found.pose.translation()).norm() <= RECOVERY_AGREEMENT_M
-                && wrap_angle(x.phi - found.pose.phi).abs() <= RECOVERY_AGREEMENT_RAD
+        // A match agrees with the search's optimum when it is within two cells and 3° of it
+        // and consistent with it under both covariances (the search's, differential in the
+        // scan's frame, made additive in the keyframe's like the matches'), at the χ²₃ gate of
+        // the re-keying cross-check.
+        let found_cov = differential_to_additive(found.pose.phi, &found.covariance);
+        let gate = if self.cross_gate.is_finite() {
+            self.cross_gate
+        } else {
+            crate::chi2::chi2_quantile(0.9999, 3)
         };
-        let chosen = match first {
-            Some(m) if agrees(&m.displacement) => *m,
-            _ => match self
-                .matcher
-                .match_to_reference_moving(scan, &found.pose, twist)
-            {
-                Ok(m) if self.fits(&m) && agrees(&m.displacement) => m,
-                _ => return Recovery::Reject,
-            },
+        let agrees = |m: &Match| {
+            let x = &m.displacement;
+            let d = Vector3::new(
+                x.x - found.pose.x,
+                x.y - found.pose.y,
+                wrap_angle(x.phi - found.pose.phi),
+            );
+            let consistent = match (found_cov + m.covariance).try_inverse() {
+                Some(inv) => (d.transpose() * inv * d)[0] <= gate,
+                None => false,
+            };
+            d.fixed_rows::<2>(0).norm() <= RECOVERY_AGREEMENT_M
+                && d[2].abs() <= RECOVERY_AGREEMENT_RAD
+                && consistent
         };
-        Recovery::Agree(chosen)
+        // WLSM from the search's optimum: the minimum of the scan's cost in the optimum's basin.
+        // It replaces the match from the guess unless both ended in the same minimum (two WLSM
+        // runs that do agree to millimetres; the search alone only to its resolution).
+        let same = |a: &Pose2, b: &Pose2| {
+            (a.translation() - b.translation()).norm() <= RECOVERY_SAME_MINIMUM_M
+                && wrap_angle(a.phi - b.phi).abs() <= RECOVERY_SAME_MINIMUM_RAD
+        };
+        let fresh = self
+            .matcher
+            .match_to_reference_moving(scan, &found.pose, twist)
+            .ok()
+            .filter(|r| !r.degenerate);
+        match (fresh, first) {
+            (Some(r), Some(m)) if self.fits(&r) && agrees(&r) => {
+                if same(&r.displacement, &m.displacement) {
+                    Recovery::Agree(*m)
+                } else {
+                    Recovery::Agree(r)
+                }
+            }
+            (Some(r), None) if self.fits(&r) && agrees(&r) => Recovery::Agree(r),
+            // WLSM failed from the optimum: the match from the guess stands if the search
+            // confirms it.
+            (_, Some(m)) if agrees(m) => Recovery::Agree(*m),
+            _ => Recovery::Reject,
+        }
     }
 
     /// Whether match `m` is off `guess` (both in the keyframe's frame) by more than the jump gate.
