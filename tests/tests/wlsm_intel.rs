@@ -167,7 +167,8 @@ fn intel_scan_matching_beats_odometry() {
 }
 
 /// Lidar-only (no wheel odometry at all, not even as a guess): still far better than the raw
-/// odometry over all relations (measured 0.889 ± 1.308 m, 3.04 ± 4.66°), and as good locally.
+/// odometry over all relations (measured 0.650 ± 0.958 m, 1.56 ± 2.11° with the lidar-only
+/// recovery; 0.889 ± 1.308 m, 3.04 ± 4.66° without), and as good locally.
 #[test]
 fn intel_lidar_only_scan_matching_beats_odometry() {
     let Some([all, local]) = run_intel(AltOdomConfig::default(), true) else {

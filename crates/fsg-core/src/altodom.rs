@@ -76,6 +76,26 @@
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
 //! identity) with a large prior covariance ([`IncrementSource::Prior`]).
 //!
+//! # Lidar-only recovery
+//!
+//! Without wheels the guess is the last good increment repeated, and the jump gate compares
+//! the match with it: a real acceleration, a dropped scan or a fast turn puts the guess off by
+//! more than the gate (and beyond WLSM's basin), the good match is rejected, the prior's wrong
+//! guess becomes the next keyframe, and the match after it, with no fresh velocity, is accepted
+//! unchecked. With [`AltOdomConfig::lidar_only_recovery`] every match that fails, leaves the
+//! gates, or follows a fallback is arbitrated by an exact correlative search of the scan
+//! against the keyframe around the guess ([`crate::loopclose::LoopMatcher`], branch and bound
+//! over a likelihood field): WLSM is run again from the search's optimum; if it ends in the
+//! same minimum as the match from the guess, that match is kept (confirmed), if in another one
+//! that agrees with the optimum, it replaces it (rematched); a match agrees with the optimum
+//! when it is within two cells and 3° of it and consistent under both covariances. Only when
+//! no match agrees does the increment fall back to the prior. The search decides nothing when
+//! it is ambiguous (a degenerate scene, a score below [`AltOdomConfig::min_overlap`]) or when
+//! the match is degenerate (along its weak direction a match keeps its start): then the old
+//! rule applies. A recovered step off the guess by more than the jump gate may be the
+//! correction of the previous pose rather than motion, so it sets no velocity; the next step,
+//! from the corrected pose, does.
+//!
 //! # Conventions
 //!
 //! Wheel increments are `(x_{prev, this}, Σ)`: the pose of this scan's robot frame in the
@@ -261,17 +281,18 @@ pub struct AltOdomConfig {
     /// when it was). Cost: a second reference preparation per keyframe, twice the points to
     /// search.
     pub local_map: bool,
-    /// Lidar-only recovery (`docs/wlsm.md`, round 3): when a match cannot be trusted from its
-    /// guess alone (it failed, left the usability or jump gates, or follows a fallback, so that
-    /// the guess is no prediction), an exact correlative search of the scan against the
-    /// keyframe over [`AltOdomConfig::recovery_search_m`] × [`AltOdomConfig::recovery_search_rad`]
-    /// around the guess ([`crate::loopclose::LoopMatcher`]) arbitrates: the match is kept when
-    /// it agrees with the search's optimum, else WLSM is run again from that optimum, and only
-    /// when neither agrees does the increment fall back to the prior. Default true: without it
-    /// the constant-increment guess is the only start, and on the Intel log a real acceleration
-    /// (or a dropped scan) that the 5 cm jump gate rejects became a prior increment, then a
-    /// keyframe at the wrong pose, and a false match after it was accepted unchecked. With
-    /// wheel odometry it is not used (the wheels are the guess and the fallback).
+    /// Lidar-only recovery (module docs, `docs/wlsm.md` round 3): when a match cannot be
+    /// trusted from its guess alone (it failed, left the usability or jump gates, or follows a
+    /// fallback, so that the guess is no prediction), an exact correlative search of the scan
+    /// against the keyframe over [`AltOdomConfig::recovery_search_m`] ×
+    /// [`AltOdomConfig::recovery_search_rad`] around the guess
+    /// ([`crate::loopclose::LoopMatcher`]) and WLSM from its optimum arbitrate; only when no
+    /// match agrees with the optimum does the increment fall back to the prior. Default true,
+    /// by measurement: on the Intel log lidar-only the whole system went from 4.39 m to
+    /// 0.58 m (all relations; the single EKF map from 3.05 m to 1.45 m) and the alternative
+    /// odometry alone from 0.89 m to 0.65 m, at about 1 ms per recovery (5 % of the scans).
+    /// With wheel odometry it is not used (the wheels are the guess and the fallback), so
+    /// results with wheels are unchanged.
     pub lidar_only_recovery: bool,
     /// Half-width of the recovery's translation window around the guess, per axis (m).
     /// Default 0.5 m, the prior's standard deviation [`AltOdomConfig::prior_sigma_m`]: the
