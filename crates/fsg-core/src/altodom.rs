@@ -1589,6 +1589,18 @@ mod tests {
                 bridge_accel_rad_s2: f64::NAN,
                 ..Default::default()
             },
+            AltOdomConfig {
+                recovery_search_m: 0.0,
+                ..Default::default()
+            },
+            AltOdomConfig {
+                recovery_search_m: 6.0,
+                ..Default::default()
+            },
+            AltOdomConfig {
+                recovery_search_rad: f64::NAN,
+                ..Default::default()
+            },
         ] {
             assert!(c.validate().is_err());
         }
