@@ -568,6 +568,12 @@ config_class! {
         keyframe_min_overlap: f64,
         /// Match against a local map of two keyframes.
         local_map: bool,
+        /// Without wheels, recover untrusted matches with a correlative search.
+        lidar_only_recovery: bool,
+        /// Half-width of the recovery's translation window (m).
+        recovery_search_m: f64,
+        /// Half-width of the recovery's rotation window (rad).
+        recovery_search_rad: f64,
     }
 }
 
