@@ -155,8 +155,9 @@ def main():
               "* Intel: one EKF map of the whole lab is not consistent (bent walls, rotated duplicates; docs/ekf.md) and is "
               "worse than its own scan-matching odometry (docs/wlsm.md). The hierarchical system (fsg-cli's default: the "
               "paper's EKF in local maps of 2 m under a pose graph, loops found by matching the maps' clouds and confirmed "
-              "pairwise) is better than the published RBPF figure and near graph mapping's. Lidar-only, a few "
-              "scan-matching failures of the front end remain (docs/wlsm.md).", ""]
+              "pairwise) is better than the published RBPF figure and near graph mapping's. Lidar-only it is an order "
+              "of magnitude worse: the scan matcher's recoveries without a wheel guess (docs/wlsm.md, round 3) still "
+              "leave errors that some loops cannot reconcile.", ""]
     (DOCS / "results.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'results.md'}")
 
