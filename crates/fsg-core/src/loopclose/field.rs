@@ -4,7 +4,10 @@
 //!
 //! The fine grid has `n × n` cells of side `res` covering `[−extent, extent)²` around the
 //! reference origin. The pyramid grids are padded with `pad = 2^(levels−1) − 1` cells on the low
-//! side so that a block of level `k` may start up to `2^k − 1` cells before the fine grid.
+//! side so that a block of level `k` may start up to `2^k − 1` cells before the fine grid, and
+//! stored with a zero border of `border` cells on every side, so that the search reads any
+//! padded cell within `border` of the grid without a bounds test (its value there is 0, as
+//! outside the grid).
 
 use nalgebra::Vector2;
 
@@ -24,11 +27,16 @@ pub(crate) struct Field {
     pub pad: usize,
     /// Cells per side of a pyramid grid, `n + pad`.
     pub wp: usize,
+    /// Zero border of the stored pyramid grids on every side (cells).
+    pub border: usize,
+    /// Stored cells per side of a pyramid grid, `wp + 2 border`: padded cell `(x, y)` is at
+    /// `(y + border) wb + x + border`.
+    pub wb: usize,
     /// Index of the reference point nearest to each fine cell's centre, or [`NONE`] (`n × n`,
     /// row-major in y).
     pub nearest: Vec<u32>,
-    /// `levels` grids of `wp × wp` likelihoods 0..=255; level `k` holds the maximum of the fine
-    /// likelihood over the block of `2^k × 2^k` cells starting at the cell.
+    /// `levels` grids of `wb × wb` likelihoods 0..=255; level `k` holds the maximum of the fine
+    /// likelihood over the block of `2^k × 2^k` cells starting at the cell (0 in the border).
     pub pyramid: Vec<Vec<u8>>,
     /// Fine-grid bounding box of the cells written by the last rasterisation (inclusive), so
     /// that clearing and pooling touch only that part.
@@ -36,20 +44,40 @@ pub(crate) struct Field {
 }
 
 impl Field {
-    /// Allocates every grid.
-    pub fn new(res: f64, extent: f64, levels: usize) -> Field {
+    /// Allocates every grid, the pyramid's with a zero border of `border` cells.
+    pub fn new(res: f64, extent: f64, levels: usize, border: usize) -> Field {
         let n = (2.0 * extent / res).ceil() as usize;
         let pad = (1usize << (levels - 1)) - 1;
         let wp = n + pad;
+        let wb = wp + 2 * border;
         Field {
             res,
             extent,
             n,
             pad,
             wp,
+            border,
+            wb,
             nearest: vec![NONE; n * n],
-            pyramid: (0..levels).map(|_| vec![0u8; wp * wp]).collect(),
+            pyramid: (0..levels).map(|_| vec![0u8; wb * wb]).collect(),
             used: None,
+        }
+    }
+
+    /// Index in a stored pyramid grid of padded cell `(x, y)` (`x, y < wp`).
+    #[inline]
+    pub fn at(&self, x: usize, y: usize) -> usize {
+        (y + self.border) * self.wb + x + self.border
+    }
+
+    /// Likelihood of padded cell `(x, y)` of pyramid level `level`: 0 outside `[0, wp)²`.
+    #[cfg(test)]
+    pub fn level_at(&self, level: usize, x: i64, y: i64) -> u8 {
+        let wp = self.wp as i64;
+        if x >= 0 && y >= 0 && x < wp && y < wp {
+            self.pyramid[level][self.at(x as usize, y as usize)]
+        } else {
+            0
         }
     }
 
@@ -145,7 +173,8 @@ impl Field {
                 let d2 = (points[k as usize] - self.centre(i, j)).norm_squared();
                 if d2 <= cut2 {
                     let v = (255.0 * (-d2 * inv).exp()).round() as u8;
-                    self.pyramid[0][(j + self.pad) * self.wp + i + self.pad] = v;
+                    let at = self.at(i + self.pad, j + self.pad);
+                    self.pyramid[0][at] = v;
                 }
             }
         }
@@ -161,17 +190,17 @@ impl Field {
                 (lo_j + self.pad + 1).saturating_sub(d),
             );
             let (x1, y1) = (hi_i + self.pad, hi_j + self.pad);
-            let wp = self.wp;
+            let (wp, wb, b) = (self.wp, self.wb, self.border);
             for y in y0..=y1 {
                 for x in x0..=x1 {
                     let at = |xx: usize, yy: usize| {
                         if xx < wp && yy < wp {
-                            prev[yy * wp + xx]
+                            prev[(yy + b) * wb + xx + b]
                         } else {
                             0
                         }
                     };
-                    cur[y * wp + x] = at(x, y)
+                    cur[(y + b) * wb + x + b] = at(x, y)
                         .max(at(x + h, y))
                         .max(at(x, y + h))
                         .max(at(x + h, y + h));
@@ -195,9 +224,10 @@ impl Field {
             (lo_j + self.pad + 1).saturating_sub(d),
         );
         let (x1, y1) = (hi_i + self.pad, hi_j + self.pad);
+        let (wb, b) = (self.wb, self.border);
         for g in &mut self.pyramid {
             for y in y0..=y1 {
-                g[y * self.wp + x0..=y * self.wp + x1].fill(0);
+                g[(y + b) * wb + x0 + b..=(y + b) * wb + x1 + b].fill(0);
             }
         }
     }
@@ -209,7 +239,7 @@ mod tests {
 
     #[test]
     fn pyramid_is_the_block_maximum_of_level_zero() {
-        let mut f = Field::new(0.1, 2.0, 4);
+        let mut f = Field::new(0.1, 2.0, 4, 3);
         let pts = [
             Vector2::new(0.33, -0.71),
             Vector2::new(-1.2, 1.05),
@@ -217,13 +247,7 @@ mod tests {
         ];
         f.rasterise(&pts, 0.3, 0.1);
         let wp = f.wp as i64;
-        let g0 = |x: i64, y: i64| {
-            if x >= 0 && y >= 0 && x < wp && y < wp {
-                f.pyramid[0][(y * wp + x) as usize]
-            } else {
-                0
-            }
-        };
+        let g0 = |x: i64, y: i64| f.level_at(0, x, y);
         for k in 1..4 {
             let d = 1i64 << k;
             for y in 0..wp {
@@ -234,18 +258,14 @@ mod tests {
                             m = m.max(g0(x + dx, y + dy));
                         }
                     }
-                    assert_eq!(
-                        f.pyramid[k][(y * wp + x) as usize],
-                        m,
-                        "level {k} at {x},{y}"
-                    );
+                    assert_eq!(f.level_at(k, x, y), m, "level {k} at {x},{y}");
                 }
             }
         }
         // The cell holding a point has (nearly) the peak likelihood, and its nearest point is it.
         assert_eq!(f.nearest_at(&pts[0]), Some(0));
         let (i, j) = f.cell(&pts[0]);
-        assert!(f.pyramid[0][((j + f.pad as i64) * wp + i + f.pad as i64) as usize] > 150);
+        assert!(f.level_at(0, i + f.pad as i64, j + f.pad as i64) > 150);
         // Re-rasterising elsewhere leaves nothing of the first cloud.
         f.rasterise(&[Vector2::new(-1.9, -1.9)], 0.3, 0.1);
         assert_eq!(f.nearest_at(&pts[0]), None);

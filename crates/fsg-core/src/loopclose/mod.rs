@@ -389,9 +389,6 @@ fn by_score(a: &Candidate, b: &Candidate) -> std::cmp::Ordering {
         .then(a.iy.cmp(&b.iy))
 }
 
-/// Cell coordinates of a point far outside the field (no offset of the window brings it in).
-const FAR: i16 = i16::MIN;
-
 /// The loop-closure matcher (see the module docs).
 #[derive(Debug, Clone)]
 pub struct LoopMatcher {
@@ -412,22 +409,39 @@ pub struct LoopMatcher {
     bucket_start: Vec<u32>,
     bucket_items: Vec<u32>,
     nb: usize,
-    /// Padded fine cells of the query points for every rotation of the search.
-    cells: Vec<[i16; 2]>,
+    /// For every rotation of the search (`max_query_points` slots each), the distinct padded
+    /// fine cells of the query points that some translation of the window brings into the
+    /// field, as indices into the stored pyramid grids at offset (−window, −window)...
+    cell_index: Vec<u32>,
+    /// ... the number of query points in each (split at `u16::MAX`) ...
+    cell_count: Vec<u16>,
+    /// ... and the number of distinct cells of each rotation.
+    rot_len: Vec<u32>,
+    /// Per stored pyramid cell, 1 + the position of its entry in the rotation being built, or
+    /// 0 (all 0 between rotations).
+    mark: Vec<u32>,
     /// Top-level candidates of the branch and bound.
     top: Vec<Candidate>,
     has_reference: bool,
 }
 
 impl LoopMatcher {
-    /// A matcher with every buffer allocated. With the defaults about 13 MB: the nearest-point
-    /// grid (800² × 4 B), six pyramid levels (831² B each), the query cells of 281 rotations
-    /// (281 × 4000 × 4 B) and the reference models (20 000 × 65 B).
+    /// A matcher with every buffer allocated. With the defaults about 17 MB: the nearest-point
+    /// grid (800² × 4 B), six pyramid levels with their zero border (951² B each), the marks of
+    /// the query cells' deduplication (951² × 4 B), the query cells of 281 rotations
+    /// (281 × 4000 × 6 B) and the reference models (20 000 × 65 B).
     pub fn new(config: LoopMatcherConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         let levels = config.levels();
-        let field = Field::new(config.resolution_m, config.extent_m, levels);
         let window = config.window_cells();
+        // Kept cells are within the window of the grid and offsets within the window: 2 windows.
+        let field = Field::new(
+            config.resolution_m,
+            config.extent_m,
+            levels,
+            2 * window as usize,
+        );
+        let cells = field.wb * field.wb;
         let nb = (2.0 * config.extent_m / config.normal_radius_m).ceil() as usize;
         let top_axis = (2 * window as usize) / (1usize << (levels - 1)) + 1;
         let n_rot = rotation_capacity(&config);
@@ -441,7 +455,10 @@ impl LoopMatcher {
             bucket_start: vec![0; nb * nb + 1],
             bucket_items: vec![0; config.max_reference_points],
             nb,
-            cells: vec![[FAR, FAR]; n_rot * config.max_query_points],
+            cell_index: vec![0; n_rot * config.max_query_points],
+            cell_count: vec![0; n_rot * config.max_query_points],
+            rot_len: vec![0; n_rot],
+            mark: vec![0; cells],
             top: Vec::with_capacity(n_rot * top_axis * top_axis),
             has_reference: false,
             config,
@@ -616,9 +633,16 @@ impl LoopMatcher {
             0.0
         };
         let n_rot = 2 * n_half + 1;
-        let nq = query.len();
         let pad = self.field.pad as f64;
-        let lim = (self.field.wp as i64 + self.window as i64 + 1) as f64;
+        // A padded cell c scores for some offset of the window [−w, w] iff −w ≤ c < wp + w;
+        // the others add 0 to every score and are left out.
+        let (lo, hi) = (
+            -self.window as f64,
+            (self.field.wp as i64 + self.window as i64) as f64,
+        );
+        // Stored index of padded cell (x, y) at offset (−w, −w): the border is 2w.
+        let (wb, w) = (self.field.wb, self.window as usize);
+        let cap = self.config.max_query_points;
         for r in 0..n_rot {
             let phi = guess.phi + (r as f64 - n_half as f64) * step;
             let x = Pose2 {
@@ -626,17 +650,34 @@ impl LoopMatcher {
                 y: guess.y,
                 phi,
             };
-            let cells = &mut self.cells[r * nq..(r + 1) * nq];
-            for (c, p) in cells.iter_mut().zip(query) {
-                let w = x.transform_point(p);
-                let ci = ((w.x + ext) / res).floor() + pad;
-                let cj = ((w.y + ext) / res).floor() + pad;
-                *c = if ci.abs() < lim && cj.abs() < lim {
-                    [ci as i16, cj as i16]
+            let index = &mut self.cell_index[r * cap..(r + 1) * cap];
+            let count = &mut self.cell_count[r * cap..(r + 1) * cap];
+            let mut len = 0usize;
+            for p in query {
+                let t = x.transform_point(p);
+                let ci = ((t.x + ext) / res).floor() + pad;
+                let cj = ((t.y + ext) / res).floor() + pad;
+                if !(ci >= lo && ci < hi && cj >= lo && cj < hi) {
+                    continue;
+                }
+                // In [0, wb): ci + w ≥ 0 and ci + w < wp + 2w.
+                let k = (cj as i64 + w as i64) as usize * wb + (ci as i64 + w as i64) as usize;
+                // Points sharing a cell add the same likelihood to every score (integers: the
+                // sums are exact in any order): one entry with a count.
+                let m = &mut self.mark[k];
+                if *m != 0 && count[*m as usize - 1] < u16::MAX {
+                    count[*m as usize - 1] += 1;
                 } else {
-                    [FAR, FAR]
-                };
+                    index[len] = k as u32;
+                    count[len] = 1;
+                    len += 1;
+                    *m = len as u32;
+                }
             }
+            for &k in &index[..len] {
+                self.mark[k as usize] = 0;
+            }
+            self.rot_len[r] = len as u32;
         }
         let levels = self.field.pyramid.len();
         let top_level = levels - 1;
@@ -644,12 +685,11 @@ impl LoopMatcher {
         let w = self.window;
         self.top.clear();
         for r in 0..n_rot {
-            let cells = &self.cells[r * nq..(r + 1) * nq];
             let mut ix = -w;
             while ix <= w {
                 let mut iy = -w;
                 while iy <= w {
-                    let score = self.score(top_level, cells, ix, iy);
+                    let score = self.score(top_level, r, ix, iy);
                     self.top.push(Candidate {
                         score,
                         rot: r as u32,
@@ -668,7 +708,7 @@ impl LoopMatcher {
             if c.score == 0 || best.is_some_and(|b| c.score <= b.score) {
                 break;
             }
-            self.branch(top_level, c, nq, &mut best);
+            self.branch(top_level, c, &mut best);
         }
         let b = best?;
         let phi = guess.phi + (b.rot as f64 - n_half as f64) * step;
@@ -683,7 +723,7 @@ impl LoopMatcher {
     }
 
     /// Depth-first branch and bound below candidate `c` of `level`.
-    fn branch(&self, level: usize, c: Candidate, nq: usize, best: &mut Option<Candidate>) {
+    fn branch(&self, level: usize, c: Candidate, best: &mut Option<Candidate>) {
         if level == 0 {
             if best.is_none_or(|b| c.score > b.score) {
                 *best = Some(c);
@@ -691,7 +731,6 @@ impl LoopMatcher {
             return;
         }
         let h = 1i32 << (level - 1);
-        let cells = &self.cells[c.rot as usize * nq..(c.rot as usize + 1) * nq];
         let mut kids = [c; 4];
         let mut n = 0;
         for (ax, ay) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
@@ -700,7 +739,7 @@ impl LoopMatcher {
                 continue;
             }
             kids[n] = Candidate {
-                score: self.score(level - 1, cells, ix, iy),
+                score: self.score(level - 1, c.rot as usize, ix, iy),
                 rot: c.rot,
                 ix,
                 iy,
@@ -713,22 +752,25 @@ impl LoopMatcher {
             if k.score == 0 || best.is_some_and(|b| k.score <= b.score) {
                 break;
             }
-            self.branch(level - 1, *k, nq, best);
+            self.branch(level - 1, *k, best);
         }
     }
 
-    /// `Σ_i M_level(cell_i + (ix, iy))`.
+    /// `Σ_i M_level(cell_i + (ix, iy))` over the query points at rotation `rot`, for
+    /// `|ix|, |iy| ≤ window` (`M` is 0 outside the grid).
     #[inline]
-    fn score(&self, level: usize, cells: &[[i16; 2]], ix: i32, iy: i32) -> u32 {
+    fn score(&self, level: usize, rot: usize, ix: i32, iy: i32) -> u32 {
         let g = &self.field.pyramid[level];
-        let wp = self.field.wp as u32;
+        let cap = self.config.max_query_points;
+        let len = self.rot_len[rot] as usize;
+        let index = &self.cell_index[rot * cap..rot * cap + len];
+        let count = &self.cell_count[rot * cap..rot * cap + len];
+        // The entries are at offset (−w, −w): shift by (ix + w, iy + w) ≥ 0.
+        let w = self.window;
+        let off = ((iy + w) as usize * self.field.wb + (ix + w) as usize) as u32;
         let mut s = 0u32;
-        for c in cells {
-            let x = (c[0] as i32 + ix) as u32;
-            let y = (c[1] as i32 + iy) as u32;
-            if x < wp && y < wp {
-                s += g[(y * wp + x) as usize] as u32;
-            }
+        for (&k, &m) in index.iter().zip(count) {
+            s += g[(k + off) as usize] as u32 * m as u32;
         }
         s
     }
@@ -911,13 +953,36 @@ mod tests {
             // The same rotations as the search, every translation of the window.
             let d_max = q.iter().map(|p| p.norm()).fold(0.0f64, f64::max);
             let n_half = (config.search_phi_rad * d_max / config.resolution_m).ceil() as usize;
-            let w = m.window;
+            // The plain definition: every query point's padded fine cell, 0 outside the grid.
+            let w = m.window as i64;
+            let step = config.search_phi_rad / n_half as f64;
+            let (res, ext, pad) = (config.resolution_m, config.extent_m, m.field.pad as i64);
             let mut brute = 0;
             for rot in 0..2 * n_half + 1 {
-                let cells = &m.cells[rot * q.len()..(rot + 1) * q.len()];
+                let x = Pose2::new(
+                    guess.x,
+                    guess.y,
+                    guess.phi + (rot as f64 - n_half as f64) * step,
+                );
+                let cells: Vec<(i64, i64)> = q
+                    .iter()
+                    .map(|p| {
+                        let t = x.transform_point(p);
+                        (
+                            ((t.x + ext) / res).floor() as i64 + pad,
+                            ((t.y + ext) / res).floor() as i64 + pad,
+                        )
+                    })
+                    .collect();
                 for ix in -w..=w {
                     for iy in -w..=w {
-                        brute = brute.max(m.score(0, cells, ix, iy));
+                        let s: u32 = cells
+                            .iter()
+                            .map(|&(ci, cj)| m.field.level_at(0, ci + ix, cj + iy) as u32)
+                            .sum();
+                        // The deduplicated score at the same offset is the same sum.
+                        assert_eq!(m.score(0, rot, ix as i32, iy as i32), s);
+                        brute = brute.max(s);
                     }
                 }
             }
