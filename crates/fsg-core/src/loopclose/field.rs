@@ -35,6 +35,9 @@ pub(crate) struct Field {
     /// Index of the reference point nearest to each fine cell's centre, or [`NONE`] (`n × n`,
     /// row-major in y).
     pub nearest: Vec<u32>,
+    /// Squared distance (m²) from each fine cell's centre to its nearest point, valid where
+    /// `nearest` is not [`NONE`]: the value the comparisons would recompute.
+    nearest_d2: Vec<f64>,
     /// `levels` grids of `wb × wb` likelihoods 0..=255; level `k` holds the maximum of the fine
     /// likelihood over the block of `2^k × 2^k` cells starting at the cell (0 in the border).
     pub pyramid: Vec<Vec<u8>>,
@@ -59,6 +62,7 @@ impl Field {
             border,
             wb,
             nearest: vec![NONE; n * n],
+            nearest_d2: vec![0.0; n * n],
             pyramid: (0..levels).map(|_| vec![0u8; wb * wb]).collect(),
             used: None,
         }
@@ -141,16 +145,22 @@ impl Field {
             lo_j = lo_j.min(j0 as usize);
             hi_j = hi_j.max(j1 as usize);
             for j in j0 as usize..=j1 as usize {
+                // The whole row is beyond the radius (d² ≥ dy² in floating point too).
+                let dy = p.y - self.centre(0, j).y;
+                if dy * dy > r2 {
+                    continue;
+                }
                 for i in i0 as usize..=i1 as usize {
                     let c = self.centre(i, j);
                     let d2 = (p - c).norm_squared();
                     if d2 > r2 {
                         continue;
                     }
-                    let slot = &mut self.nearest[j * self.n + i];
+                    let at = j * self.n + i;
                     // Ties go to the lower index (points are visited in order): deterministic.
-                    if *slot == NONE || d2 < (points[*slot as usize] - c).norm_squared() {
-                        *slot = k as u32;
+                    if self.nearest[at] == NONE || d2 < self.nearest_d2[at] {
+                        self.nearest[at] = k as u32;
+                        self.nearest_d2[at] = d2;
                     }
                 }
             }
@@ -166,11 +176,10 @@ impl Field {
         let inv = 1.0 / (2.0 * sigma * sigma);
         for j in lo_j..=hi_j {
             for i in lo_i..=hi_i {
-                let k = self.nearest[j * self.n + i];
-                if k == NONE {
+                if self.nearest[j * self.n + i] == NONE {
                     continue;
                 }
-                let d2 = (points[k as usize] - self.centre(i, j)).norm_squared();
+                let d2 = self.nearest_d2[j * self.n + i];
                 if d2 <= cut2 {
                     let v = (255.0 * (-d2 * inv).exp()).round() as u8;
                     let at = self.at(i + self.pad, j + self.pad);

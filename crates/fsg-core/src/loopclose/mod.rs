@@ -426,8 +426,8 @@ pub struct LoopMatcher {
 }
 
 impl LoopMatcher {
-    /// A matcher with every buffer allocated. With the defaults about 17 MB: the nearest-point
-    /// grid (800² × 4 B), six pyramid levels with their zero border (951² B each), the marks of
+    /// A matcher with every buffer allocated. With the defaults about 22 MB: the nearest-point
+    /// grid with its squared distances (800² × 12 B), six pyramid levels with their zero border (951² B each), the marks of
     /// the query cells' deduplication (951² × 4 B), the query cells of 281 rotations
     /// (281 × 4000 × 6 B) and the reference models (20 000 × 65 B).
     pub fn new(config: LoopMatcherConfig) -> Result<Self, ConfigError> {
@@ -633,12 +633,12 @@ impl LoopMatcher {
             0.0
         };
         let n_rot = 2 * n_half + 1;
-        let pad = self.field.pad as f64;
+        let pad = self.field.pad as i64;
         // A padded cell c scores for some offset of the window [−w, w] iff −w ≤ c < wp + w;
         // the others add 0 to every score and are left out.
         let (lo, hi) = (
-            -self.window as f64,
-            (self.field.wp as i64 + self.window as i64) as f64,
+            -self.window as i64,
+            self.field.wp as i64 + self.window as i64,
         );
         // Stored index of padded cell (x, y) at offset (−w, −w): the border is 2w.
         let (wb, w) = (self.field.wb, self.window as usize);
@@ -655,13 +655,13 @@ impl LoopMatcher {
             let mut len = 0usize;
             for p in query {
                 let t = x.transform_point(p);
-                let ci = ((t.x + ext) / res).floor() + pad;
-                let cj = ((t.y + ext) / res).floor() + pad;
+                let ci = floor_i64((t.x + ext) / res).saturating_add(pad);
+                let cj = floor_i64((t.y + ext) / res).saturating_add(pad);
                 if !(ci >= lo && ci < hi && cj >= lo && cj < hi) {
                     continue;
                 }
                 // In [0, wb): ci + w ≥ 0 and ci + w < wp + 2w.
-                let k = (cj as i64 + w as i64) as usize * wb + (ci as i64 + w as i64) as usize;
+                let k = (cj + w as i64) as usize * wb + (ci + w as i64) as usize;
                 // Points sharing a cell add the same likelihood to every score (integers: the
                 // sums are exact in any order): one entry with a count.
                 let m = &mut self.mark[k];
@@ -888,6 +888,15 @@ impl LoopMatcher {
     }
 }
 
+/// `⌊v⌋` of a finite `v`, saturated to the `i64` range: `f64::floor` is a libm call on
+/// baseline x86-64, and this runs for every query point at every rotation of the search.
+#[inline]
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    // `t` truncates toward zero: one less for a negative non-integer.
+    t.saturating_sub(((t as f64) > v) as i64)
+}
+
 /// Floor of the residual σ (m): the LMS 200's range resolution in millimetre mode; below it the
 /// estimated residual variance says more about rounding than about the map.
 pub const SIGMA_FLOOR_M: f64 = 0.001;
@@ -993,6 +1002,38 @@ mod tests {
         let e = res.pose.between(&truth);
         assert!(e.translation().norm() < 1e-3 && e.phi.abs() < 1e-4, "{e:?}");
         assert!(res.score > 0.99 && res.degenerate == 0);
+    }
+
+    #[test]
+    fn integer_floor_is_the_floor() {
+        for v in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999,
+            -2.999,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+            4.5e15,
+            -4.5e15,
+            1e300,
+            -1e300,
+            f64::MAX,
+            f64::MIN,
+        ] {
+            let f = v.floor();
+            let want = if f >= i64::MAX as f64 {
+                i64::MAX
+            } else if f <= i64::MIN as f64 {
+                i64::MIN
+            } else {
+                f as i64
+            };
+            assert_eq!(floor_i64(v), want, "{v}");
+        }
     }
 
     #[test]
