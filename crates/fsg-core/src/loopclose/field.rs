@@ -200,19 +200,43 @@ impl Field {
             );
             let (x1, y1) = (hi_i + self.pad, hi_j + self.pad);
             let (wp, wb, b) = (self.wp, self.wb, self.border);
+            // Padded cells beyond wp read as 0: columns x with x + h < wp take the four
+            // blocks, the last ones only their own column (row by row, so that the maxima
+            // of the slices vectorise).
+            let xm = (x1 + 1).min(wp.saturating_sub(h)).max(x0);
             for y in y0..=y1 {
-                for x in x0..=x1 {
-                    let at = |xx: usize, yy: usize| {
-                        if xx < wp && yy < wp {
-                            prev[(yy + b) * wb + xx + b]
-                        } else {
-                            0
+                let row = |yy: usize| &prev[(yy + b) * wb + b..(yy + b) * wb + b + wp];
+                let out = &mut cur[(y + b) * wb + b + x0..=(y + b) * wb + b + x1];
+                let (full, tail) = out.split_at_mut(xm - x0);
+                let r0 = row(y);
+                let r1 = (y + h < wp).then(|| row(y + h));
+                // (Without a full column the shifted slices would start beyond the row.)
+                if xm > x0 {
+                    let (a, b) = (&r0[x0..xm], &r0[x0 + h..xm + h]);
+                    match r1 {
+                        Some(r1) => {
+                            let (c, d) = (&r1[x0..xm], &r1[x0 + h..xm + h]);
+                            for (o, ((a, b), (c, d))) in
+                                full.iter_mut().zip(a.iter().zip(b).zip(c.iter().zip(d)))
+                            {
+                                *o = (*a).max(*b).max(*c).max(*d);
+                            }
                         }
-                    };
-                    cur[(y + b) * wb + x + b] = at(x, y)
-                        .max(at(x + h, y))
-                        .max(at(x, y + h))
-                        .max(at(x + h, y + h));
+                        None => {
+                            for (o, (a, b)) in full.iter_mut().zip(a.iter().zip(b)) {
+                                *o = (*a).max(*b);
+                            }
+                        }
+                    }
+                }
+                match r1 {
+                    Some(r1) => {
+                        for (o, (a, c)) in tail.iter_mut().zip(r0[xm..=x1].iter().zip(&r1[xm..=x1]))
+                        {
+                            *o = (*a).max(*c);
+                        }
+                    }
+                    None => tail.copy_from_slice(&r0[xm..=x1]),
                 }
             }
         }
@@ -253,24 +277,10 @@ mod tests {
             Vector2::new(0.33, -0.71),
             Vector2::new(-1.2, 1.05),
             Vector2::new(1.9, 1.9),
+            Vector2::new(0.36, -0.69),
         ];
         f.rasterise(&pts, 0.3, 0.1);
-        let wp = f.wp as i64;
-        let g0 = |x: i64, y: i64| f.level_at(0, x, y);
-        for k in 1..4 {
-            let d = 1i64 << k;
-            for y in 0..wp {
-                for x in 0..wp {
-                    let mut m = 0u8;
-                    for dy in 0..d {
-                        for dx in 0..d {
-                            m = m.max(g0(x + dx, y + dy));
-                        }
-                    }
-                    assert_eq!(f.level_at(k, x, y), m, "level {k} at {x},{y}");
-                }
-            }
-        }
+        check(&f, &pts, 0.3);
         // The cell holding a point has (nearly) the peak likelihood, and its nearest point is it.
         assert_eq!(f.nearest_at(&pts[0]), Some(0));
         let (i, j) = f.cell(&pts[0]);
@@ -282,5 +292,43 @@ mod tests {
             .pyramid
             .iter()
             .all(|g| g.iter().filter(|&&v| v > 0).count() < 200));
+        check(&f, &[Vector2::new(-1.9, -1.9)], 0.3);
+        // A cloud in the far corner only: the pooled box starts within a block of the edge.
+        let corner = [Vector2::new(1.97, 1.96), Vector2::new(1.92, 1.99)];
+        f.rasterise(&corner, 0.3, 0.1);
+        check(&f, &corner, 0.3);
+    }
+
+    /// Every cell's nearest point by brute force, and every pyramid level the block maximum of
+    /// level 0.
+    fn check(f: &Field, pts: &[Vector2<f64>], radius: f64) {
+        for j in 0..f.n {
+            for i in 0..f.n {
+                let c = f.centre(i, j);
+                let mut want = None;
+                for (k, p) in pts.iter().enumerate() {
+                    let d2 = (p - c).norm_squared();
+                    if d2 <= radius * radius && want.is_none_or(|(_, b)| d2 < b) {
+                        want = Some((k, d2));
+                    }
+                }
+                assert_eq!(f.nearest_at(&c), want.map(|w| w.0), "cell {i},{j}");
+            }
+        }
+        let wp = f.wp as i64;
+        for k in 1..f.pyramid.len() {
+            let d = 1i64 << k;
+            for y in 0..wp {
+                for x in 0..wp {
+                    let mut m = 0u8;
+                    for dy in 0..d {
+                        for dx in 0..d {
+                            m = m.max(f.level_at(0, x + dx, y + dy));
+                        }
+                    }
+                    assert_eq!(f.level_at(k, x, y), m, "level {k} at {x},{y}");
+                }
+            }
+        }
     }
 }
