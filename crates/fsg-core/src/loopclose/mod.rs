@@ -427,9 +427,10 @@ pub struct LoopMatcher {
 
 impl LoopMatcher {
     /// A matcher with every buffer allocated. With the defaults about 22 MB: the nearest-point
-    /// grid with its squared distances (800² × 12 B), six pyramid levels with their zero border (951² B each), the marks of
-    /// the query cells' deduplication (951² × 4 B), the query cells of 281 rotations
-    /// (281 × 4000 × 6 B) and the reference models (20 000 × 65 B).
+    /// grid with its squared distances (800² × 12 B), six pyramid levels with their zero
+    /// border (951² B each), the marks of the query cells' deduplication (951² × 4 B), the
+    /// query cells of 281 rotations (281 × 4000 × 6 B) and the reference models
+    /// (20 000 × 65 B).
     pub fn new(config: LoopMatcherConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         let levels = config.levels();
