@@ -4,7 +4,10 @@
 //!
 //! The fine grid has `n × n` cells of side `res` covering `[−extent, extent)²` around the
 //! reference origin. The pyramid grids are padded with `pad = 2^(levels−1) − 1` cells on the low
-//! side so that a block of level `k` may start up to `2^k − 1` cells before the fine grid.
+//! side so that a block of level `k` may start up to `2^k − 1` cells before the fine grid, and
+//! stored with a zero border of `border` cells on every side, so that the search reads any
+//! padded cell within `border` of the grid without a bounds test (its value there is 0, as
+//! outside the grid).
 
 use nalgebra::Vector2;
 
@@ -24,11 +27,19 @@ pub(crate) struct Field {
     pub pad: usize,
     /// Cells per side of a pyramid grid, `n + pad`.
     pub wp: usize,
+    /// Zero border of the stored pyramid grids on every side (cells).
+    pub border: usize,
+    /// Stored cells per side of a pyramid grid, `wp + 2 border`: padded cell `(x, y)` is at
+    /// `(y + border) wb + x + border`.
+    pub wb: usize,
     /// Index of the reference point nearest to each fine cell's centre, or [`NONE`] (`n × n`,
     /// row-major in y).
     pub nearest: Vec<u32>,
-    /// `levels` grids of `wp × wp` likelihoods 0..=255; level `k` holds the maximum of the fine
-    /// likelihood over the block of `2^k × 2^k` cells starting at the cell.
+    /// Squared distance (m²) from each fine cell's centre to its nearest point, valid where
+    /// `nearest` is not [`NONE`]: the value the comparisons would recompute.
+    nearest_d2: Vec<f64>,
+    /// `levels` grids of `wb × wb` likelihoods 0..=255; level `k` holds the maximum of the fine
+    /// likelihood over the block of `2^k × 2^k` cells starting at the cell (0 in the border).
     pub pyramid: Vec<Vec<u8>>,
     /// Fine-grid bounding box of the cells written by the last rasterisation (inclusive), so
     /// that clearing and pooling touch only that part.
@@ -36,20 +47,41 @@ pub(crate) struct Field {
 }
 
 impl Field {
-    /// Allocates every grid.
-    pub fn new(res: f64, extent: f64, levels: usize) -> Field {
+    /// Allocates every grid, the pyramid's with a zero border of `border` cells.
+    pub fn new(res: f64, extent: f64, levels: usize, border: usize) -> Field {
         let n = (2.0 * extent / res).ceil() as usize;
         let pad = (1usize << (levels - 1)) - 1;
         let wp = n + pad;
+        let wb = wp + 2 * border;
         Field {
             res,
             extent,
             n,
             pad,
             wp,
+            border,
+            wb,
             nearest: vec![NONE; n * n],
-            pyramid: (0..levels).map(|_| vec![0u8; wp * wp]).collect(),
+            nearest_d2: vec![0.0; n * n],
+            pyramid: (0..levels).map(|_| vec![0u8; wb * wb]).collect(),
             used: None,
+        }
+    }
+
+    /// Index in a stored pyramid grid of padded cell `(x, y)` (`x, y < wp`).
+    #[inline]
+    pub fn at(&self, x: usize, y: usize) -> usize {
+        (y + self.border) * self.wb + x + self.border
+    }
+
+    /// Likelihood of padded cell `(x, y)` of pyramid level `level`: 0 outside `[0, wp)²`.
+    #[cfg(test)]
+    pub fn level_at(&self, level: usize, x: i64, y: i64) -> u8 {
+        let wp = self.wp as i64;
+        if x >= 0 && y >= 0 && x < wp && y < wp {
+            self.pyramid[level][self.at(x as usize, y as usize)]
+        } else {
+            0
         }
     }
 
@@ -113,16 +145,22 @@ impl Field {
             lo_j = lo_j.min(j0 as usize);
             hi_j = hi_j.max(j1 as usize);
             for j in j0 as usize..=j1 as usize {
+                // The whole row is beyond the radius (d² ≥ dy² in floating point too).
+                let dy = p.y - self.centre(0, j).y;
+                if dy * dy > r2 {
+                    continue;
+                }
                 for i in i0 as usize..=i1 as usize {
                     let c = self.centre(i, j);
                     let d2 = (p - c).norm_squared();
                     if d2 > r2 {
                         continue;
                     }
-                    let slot = &mut self.nearest[j * self.n + i];
+                    let at = j * self.n + i;
                     // Ties go to the lower index (points are visited in order): deterministic.
-                    if *slot == NONE || d2 < (points[*slot as usize] - c).norm_squared() {
-                        *slot = k as u32;
+                    if self.nearest[at] == NONE || d2 < self.nearest_d2[at] {
+                        self.nearest[at] = k as u32;
+                        self.nearest_d2[at] = d2;
                     }
                 }
             }
@@ -138,14 +176,14 @@ impl Field {
         let inv = 1.0 / (2.0 * sigma * sigma);
         for j in lo_j..=hi_j {
             for i in lo_i..=hi_i {
-                let k = self.nearest[j * self.n + i];
-                if k == NONE {
+                if self.nearest[j * self.n + i] == NONE {
                     continue;
                 }
-                let d2 = (points[k as usize] - self.centre(i, j)).norm_squared();
+                let d2 = self.nearest_d2[j * self.n + i];
                 if d2 <= cut2 {
                     let v = (255.0 * (-d2 * inv).exp()).round() as u8;
-                    self.pyramid[0][(j + self.pad) * self.wp + i + self.pad] = v;
+                    let at = self.at(i + self.pad, j + self.pad);
+                    self.pyramid[0][at] = v;
                 }
             }
         }
@@ -161,20 +199,44 @@ impl Field {
                 (lo_j + self.pad + 1).saturating_sub(d),
             );
             let (x1, y1) = (hi_i + self.pad, hi_j + self.pad);
-            let wp = self.wp;
+            let (wp, wb, b) = (self.wp, self.wb, self.border);
+            // Padded cells beyond wp read as 0: columns x with x + h < wp take the four
+            // blocks, the last ones only their own column (row by row, so that the maxima
+            // of the slices vectorise).
+            let xm = (x1 + 1).min(wp.saturating_sub(h)).max(x0);
             for y in y0..=y1 {
-                for x in x0..=x1 {
-                    let at = |xx: usize, yy: usize| {
-                        if xx < wp && yy < wp {
-                            prev[yy * wp + xx]
-                        } else {
-                            0
+                let row = |yy: usize| &prev[(yy + b) * wb + b..(yy + b) * wb + b + wp];
+                let out = &mut cur[(y + b) * wb + b + x0..=(y + b) * wb + b + x1];
+                let (full, tail) = out.split_at_mut(xm - x0);
+                let r0 = row(y);
+                let r1 = (y + h < wp).then(|| row(y + h));
+                // (Without a full column the shifted slices would start beyond the row.)
+                if xm > x0 {
+                    let (a, b) = (&r0[x0..xm], &r0[x0 + h..xm + h]);
+                    match r1 {
+                        Some(r1) => {
+                            let (c, d) = (&r1[x0..xm], &r1[x0 + h..xm + h]);
+                            for (o, ((a, b), (c, d))) in
+                                full.iter_mut().zip(a.iter().zip(b).zip(c.iter().zip(d)))
+                            {
+                                *o = (*a).max(*b).max(*c).max(*d);
+                            }
                         }
-                    };
-                    cur[y * wp + x] = at(x, y)
-                        .max(at(x + h, y))
-                        .max(at(x, y + h))
-                        .max(at(x + h, y + h));
+                        None => {
+                            for (o, (a, b)) in full.iter_mut().zip(a.iter().zip(b)) {
+                                *o = (*a).max(*b);
+                            }
+                        }
+                    }
+                }
+                match r1 {
+                    Some(r1) => {
+                        for (o, (a, c)) in tail.iter_mut().zip(r0[xm..=x1].iter().zip(&r1[xm..=x1]))
+                        {
+                            *o = (*a).max(*c);
+                        }
+                    }
+                    None => tail.copy_from_slice(&r0[xm..=x1]),
                 }
             }
         }
@@ -195,9 +257,10 @@ impl Field {
             (lo_j + self.pad + 1).saturating_sub(d),
         );
         let (x1, y1) = (hi_i + self.pad, hi_j + self.pad);
+        let (wb, b) = (self.wb, self.border);
         for g in &mut self.pyramid {
             for y in y0..=y1 {
-                g[y * self.wp + x0..=y * self.wp + x1].fill(0);
+                g[(y + b) * wb + x0 + b..=(y + b) * wb + x1 + b].fill(0);
             }
         }
     }
@@ -209,43 +272,19 @@ mod tests {
 
     #[test]
     fn pyramid_is_the_block_maximum_of_level_zero() {
-        let mut f = Field::new(0.1, 2.0, 4);
+        let mut f = Field::new(0.1, 2.0, 4, 3);
         let pts = [
             Vector2::new(0.33, -0.71),
             Vector2::new(-1.2, 1.05),
             Vector2::new(1.9, 1.9),
+            Vector2::new(0.36, -0.69),
         ];
         f.rasterise(&pts, 0.3, 0.1);
-        let wp = f.wp as i64;
-        let g0 = |x: i64, y: i64| {
-            if x >= 0 && y >= 0 && x < wp && y < wp {
-                f.pyramid[0][(y * wp + x) as usize]
-            } else {
-                0
-            }
-        };
-        for k in 1..4 {
-            let d = 1i64 << k;
-            for y in 0..wp {
-                for x in 0..wp {
-                    let mut m = 0u8;
-                    for dy in 0..d {
-                        for dx in 0..d {
-                            m = m.max(g0(x + dx, y + dy));
-                        }
-                    }
-                    assert_eq!(
-                        f.pyramid[k][(y * wp + x) as usize],
-                        m,
-                        "level {k} at {x},{y}"
-                    );
-                }
-            }
-        }
+        check(&f, &pts, 0.3);
         // The cell holding a point has (nearly) the peak likelihood, and its nearest point is it.
         assert_eq!(f.nearest_at(&pts[0]), Some(0));
         let (i, j) = f.cell(&pts[0]);
-        assert!(f.pyramid[0][((j + f.pad as i64) * wp + i + f.pad as i64) as usize] > 150);
+        assert!(f.level_at(0, i + f.pad as i64, j + f.pad as i64) > 150);
         // Re-rasterising elsewhere leaves nothing of the first cloud.
         f.rasterise(&[Vector2::new(-1.9, -1.9)], 0.3, 0.1);
         assert_eq!(f.nearest_at(&pts[0]), None);
@@ -253,5 +292,43 @@ mod tests {
             .pyramid
             .iter()
             .all(|g| g.iter().filter(|&&v| v > 0).count() < 200));
+        check(&f, &[Vector2::new(-1.9, -1.9)], 0.3);
+        // A cloud in the far corner only: the pooled box starts within a block of the edge.
+        let corner = [Vector2::new(1.97, 1.96), Vector2::new(1.92, 1.99)];
+        f.rasterise(&corner, 0.3, 0.1);
+        check(&f, &corner, 0.3);
+    }
+
+    /// Every cell's nearest point by brute force, and every pyramid level the block maximum of
+    /// level 0.
+    fn check(f: &Field, pts: &[Vector2<f64>], radius: f64) {
+        for j in 0..f.n {
+            for i in 0..f.n {
+                let c = f.centre(i, j);
+                let mut want = None;
+                for (k, p) in pts.iter().enumerate() {
+                    let d2 = (p - c).norm_squared();
+                    if d2 <= radius * radius && want.is_none_or(|(_, b)| d2 < b) {
+                        want = Some((k, d2));
+                    }
+                }
+                assert_eq!(f.nearest_at(&c), want.map(|w| w.0), "cell {i},{j}");
+            }
+        }
+        let wp = f.wp as i64;
+        for k in 1..f.pyramid.len() {
+            let d = 1i64 << k;
+            for y in 0..wp {
+                for x in 0..wp {
+                    let mut m = 0u8;
+                    for dy in 0..d {
+                        for dx in 0..d {
+                            m = m.max(f.level_at(0, x + dx, y + dy));
+                        }
+                    }
+                    assert_eq!(f.level_at(k, x, y), m, "level {k} at {x},{y}");
+                }
+            }
+        }
     }
 }
