@@ -289,7 +289,7 @@ pub struct AltOdomConfig {
     /// ([`crate::loopclose::LoopMatcher`]) and WLSM from its optimum arbitrate; only when no
     /// match agrees with the optimum does the increment fall back to the prior. Default true,
     /// by measurement: on the Intel log lidar-only the whole system went from 4.39 m to
-    /// 0.58 m (all relations; the single EKF map from 3.05 m to 1.45 m) and the alternative
+    /// 0.58–0.73 m (all relations; the single EKF map from 3.05 m to 1.45 m) and the alternative
     /// odometry alone from 0.89 m to 0.65 m, at about 1 ms per recovery (5 % of the scans).
     /// With wheel odometry it is not used (the wheels are the guess and the fallback), so
     /// results with wheels are unchanged.
