@@ -62,6 +62,15 @@ struct LiveRun {
 }
 
 impl LiveRun {
+    /// `fsg-cli run` on the emulator behind `link` at 500 kBd, results in `out`, with `extra`
+    /// options.
+    fn on(link: &Path, out: &Path, extra: &[&str]) -> Self {
+        let mut args = vec!["run", "--port", link.to_str().unwrap(), "--baud", "500000"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        LiveRun::start(&args)
+    }
+
     fn start(args: &[&str]) -> Self {
         let mut c = Command::new(BIN)
             .args(args)
@@ -144,27 +153,32 @@ fn stamps(p: &Path) -> Vec<f64> {
         .collect()
 }
 
+/// The tests run one at a time: each drives real processes on pseudo-terminals against the
+/// clock (pacing, silence timeouts), and four at once on a loaded 2-core machine can starve one.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: Mutex<()> = Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 #[test]
 fn run_survives_an_unplug_and_continues_on_the_replugged_scanner() {
+    let _serial = serial();
     let d = tmp("reconnect");
     let link = d.join("lms");
     let (rec, out, replayed) = (d.join("r.mcap"), d.join("live"), d.join("replay"));
     let e1 = emulator(&link);
-    let run = LiveRun::start(&[
-        "run",
-        "--port",
-        link.to_str().unwrap(),
-        "--baud",
-        "500000",
-        "--max-scans",
-        "150",
-        "--reconnect-timeout",
-        "30",
-        "--record",
-        rec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = LiveRun::on(
+        &link,
+        &out,
+        &[
+            "--max-scans",
+            "150",
+            "--reconnect-timeout",
+            "30",
+            "--record",
+            rec.to_str().unwrap(),
+        ],
+    );
     let limit = Duration::from_secs(30);
     run.wait_for("40 scans", limit, |e| scans_so_far(e) >= 40);
     unplug(e1, &link);
@@ -231,21 +245,12 @@ fn run_survives_an_unplug_and_continues_on_the_replugged_scanner() {
 
 #[test]
 fn a_scanner_lost_for_good_ends_the_run_with_its_results() {
+    let _serial = serial();
     let d = tmp("reconnect-timeout");
     let link = d.join("lms");
     let out = d.join("live");
     let e = emulator(&link);
-    let run = LiveRun::start(&[
-        "run",
-        "--port",
-        link.to_str().unwrap(),
-        "--baud",
-        "500000",
-        "--reconnect-timeout",
-        "1.5",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = LiveRun::on(&link, &out, &["--reconnect-timeout", "1.5"]);
     let limit = Duration::from_secs(30);
     run.wait_for("20 scans", limit, |e| scans_so_far(e) >= 20);
     unplug(e, &link);
@@ -269,19 +274,12 @@ fn a_scanner_lost_for_good_ends_the_run_with_its_results() {
 
 #[test]
 fn ctrl_c_while_the_scanner_is_lost_writes_the_results() {
+    let _serial = serial();
     let d = tmp("reconnect-ctrlc");
     let link = d.join("lms");
     let out = d.join("live");
     let e = emulator(&link);
-    let run = LiveRun::start(&[
-        "run",
-        "--port",
-        link.to_str().unwrap(),
-        "--baud",
-        "500000",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = LiveRun::on(&link, &out, &[]);
     let limit = Duration::from_secs(30);
     run.wait_for("20 scans", limit, |e| scans_so_far(e) >= 20);
     unplug(e, &link);
@@ -322,6 +320,7 @@ fn room(words: &mut [u16]) {
 
 #[test]
 fn run_survives_a_cable_unplug_while_the_lms_streams_on() {
+    let _serial = serial();
     use lms200::driver::PtyEmulator;
     use lms200::emulator::{EmulatorConfig, FnSource};
     let d = tmp("reconnect-cable");
@@ -336,21 +335,18 @@ fn run_survives_a_cable_unplug_while_the_lms_streams_on() {
     )
     .unwrap();
     std::os::unix::fs::symlink(emu.path(), &link).unwrap();
-    let run = LiveRun::start(&[
-        "run",
-        "--port",
-        link.to_str().unwrap(),
-        "--baud",
-        "500000",
-        "--max-scans",
-        "150",
-        "--reconnect-timeout",
-        "30",
-        "--record",
-        rec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = LiveRun::on(
+        &link,
+        &out,
+        &[
+            "--max-scans",
+            "150",
+            "--reconnect-timeout",
+            "30",
+            "--record",
+            rec.to_str().unwrap(),
+        ],
+    );
     let limit = Duration::from_secs(30);
     run.wait_for("40 scans", limit, |e| scans_so_far(e) >= 40);
     let writes = emu.stats().config_writes;
