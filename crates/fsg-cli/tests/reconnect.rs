@@ -153,6 +153,28 @@ fn stamps(p: &Path) -> Vec<f64> {
         .collect()
 }
 
+/// Replays the recording `rec` into `replayed`: its trajectory and map are the live run's in
+/// `out`, byte for byte.
+fn assert_replay_is_live(rec: &Path, out: &Path, replayed: &Path) {
+    let r = Command::new(BIN)
+        .args(["replay", rec.to_str().unwrap(), "--out"])
+        .arg(replayed)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(
+        r.status.success(),
+        "replay: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    for f in ["trajectory.tum", "map.json"] {
+        assert!(
+            std::fs::read(out.join(f)).unwrap() == std::fs::read(replayed.join(f)).unwrap(),
+            "replayed {f} differs from the live one"
+        );
+    }
+}
+
 /// The tests run one at a time: each drives real processes on pseudo-terminals against the
 /// clock (pacing, silence timeouts), and four at once on a loaded 2-core machine can starve one.
 fn serial() -> std::sync::MutexGuard<'static, ()> {
@@ -224,23 +246,7 @@ fn run_survives_an_unplug_and_continues_on_the_replugged_scanner() {
     assert_eq!(gaps, 1, "gaps in the stamps");
 
     // The recording went on across the reconnection: its replay is the live run.
-    let r = Command::new(BIN)
-        .args(["replay", rec.to_str().unwrap(), "--out"])
-        .arg(&replayed)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert!(
-        r.status.success(),
-        "replay: {}",
-        String::from_utf8_lossy(&r.stderr)
-    );
-    for f in ["trajectory.tum", "map.json"] {
-        assert!(
-            std::fs::read(out.join(f)).unwrap() == std::fs::read(replayed.join(f)).unwrap(),
-            "replayed {f} differs from the live one"
-        );
-    }
+    assert_replay_is_live(&rec, &out, &replayed);
 }
 
 #[test]
@@ -384,21 +390,5 @@ fn run_survives_a_cable_unplug_while_the_lms_streams_on() {
     let after = t.iter().filter(|&&x| x >= reopened).count();
     assert_eq!(before + after, 150);
     assert!(before >= 40 && after >= 40, "{before} + {after} scans");
-    let r = Command::new(BIN)
-        .args(["replay", rec.to_str().unwrap(), "--out"])
-        .arg(&replayed)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert!(
-        r.status.success(),
-        "replay: {}",
-        String::from_utf8_lossy(&r.stderr)
-    );
-    for f in ["trajectory.tum", "map.json"] {
-        assert!(
-            std::fs::read(out.join(f)).unwrap() == std::fs::read(replayed.join(f)).unwrap(),
-            "replayed {f} differs from the live one"
-        );
-    }
+    assert_replay_is_live(&rec, &out, &replayed);
 }
