@@ -344,39 +344,17 @@ impl Runner {
             self.result.estimates.push(ScanEstimate { stamp, ..e });
         }
         self.snapshot(true);
-        let map = self.pipeline.ekf().map();
-        let current: Vec<Segment> = (0..map.len()).map(|j| map.feature_segment(j)).collect();
-        match self.pipeline.hierarchy() {
-            // Local maps: every estimate and every map's features on their map's final base.
-            Some(h) => {
-                let loops = |active: bool| {
-                    h.graph()
-                        .edges()
-                        .iter()
-                        .filter(|e| e.kind == EdgeKind::Loop && e.active == active)
-                        .count()
-                };
-                self.result.local_maps = Some(LocalMapsSummary {
-                    maps: h.maps(),
-                    loop_edges: loops(true),
-                    loop_edges_rejected: loops(false),
-                });
-                for e in &mut self.result.estimates {
-                    e.pose = self.pipeline.smoothed_pose(e);
-                }
-                self.result.map = (0..h.maps())
-                    .flat_map(|i| {
-                        let base = h.base(i);
-                        let segs = if i == h.current() {
-                            &current[..]
-                        } else {
-                            h.map_segments(i)
-                        };
-                        segs.iter().map(move |s| s.transformed(&base))
-                    })
-                    .collect();
+        self.result.map = self.pipeline.world_map().collect();
+        // Local maps: every estimate on its map's final base.
+        if let Some(h) = self.pipeline.hierarchy() {
+            self.result.local_maps = Some(LocalMapsSummary {
+                maps: h.maps(),
+                loop_edges: h.edge_count(EdgeKind::Loop, true),
+                loop_edges_rejected: h.edge_count(EdgeKind::Loop, false),
+            });
+            for e in &mut self.result.estimates {
+                e.pose = self.pipeline.smoothed_pose(e);
             }
-            None => self.result.map = current,
         }
         self.result
     }

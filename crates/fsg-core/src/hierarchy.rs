@@ -334,6 +334,16 @@ impl Hierarchy {
         }
     }
 
+    /// Number of edges of the global level of `kind` that are in use (`active`) or switched
+    /// off (count).
+    pub fn edge_count(&self, kind: EdgeKind, active: bool) -> usize {
+        self.graph
+            .edges()
+            .iter()
+            .filter(|e| e.kind == kind && e.active == active)
+            .count()
+    }
+
     /// True when the global level has no room for another map (the current one goes on).
     pub fn is_full(&self) -> bool {
         self.full

@@ -33,6 +33,7 @@ use crate::grid::{FuzzyGrid, GridConfig, GridError};
 use crate::hierarchy::{CloseReport, Hierarchy, HierarchyConfig, HierarchyError};
 use crate::odometry::{increment_from_poses, OdometryNoise};
 use crate::scan::{Scan, ScanError};
+use crate::segment::Segment;
 use crate::sensor::{SensorConfig, SensorModel};
 use crate::wlsm::WlsmConfig;
 use crate::ConfigError;
@@ -491,6 +492,26 @@ impl Pipeline {
             Some(h) => h.to_world(e.local_map as usize, &e.local_pose),
             None => e.pose,
         }
+    }
+
+    /// The map in W with the covariances of its segments: with local maps, every map's
+    /// features on its base as the global level has it now (the current map's are the EKF's),
+    /// map after map; with one map, the EKF's. No allocation.
+    pub fn world_map(&self) -> impl Iterator<Item = Segment> + '_ {
+        let map = self.ekf.map();
+        let maps = self.hierarchy.as_ref().map_or(1, |h| h.maps());
+        (0..maps).flat_map(move |i| {
+            let (base, closed, current) = match &self.hierarchy {
+                Some(h) if i != h.current() => (Some(h.base(i)), h.map_segments(i), 0),
+                Some(h) => (Some(h.base(i)), &[][..], map.len()),
+                None => (None, &[][..], map.len()),
+            };
+            closed
+                .iter()
+                .copied()
+                .chain((0..current).map(move |j| map.feature_segment(j)))
+                .map(move |s| base.map_or(s, |b| s.transformed(&b)))
+        })
     }
 
     /// The support grid (paper mode).

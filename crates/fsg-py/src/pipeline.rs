@@ -504,23 +504,8 @@ impl PyPipeline {
     /// maps, every map's features on its base as the global level has it now (covariances
     /// relative to that base), map after map, as `fsg-cli` writes map.json.
     fn map_segments<'py>(&self, py: Python<'py>) -> SegmentArrays<'py> {
-        let map = self.inner.ekf().map();
-        let current = (0..map.len()).map(|j| map.feature_segment(j));
-        match self.inner.hierarchy() {
-            None => segment_arrays(py, current),
-            Some(h) => {
-                let mut all: Vec<Segment> = Vec::new();
-                for i in 0..h.maps() {
-                    let base = h.base(i);
-                    if i == h.current() {
-                        all.extend(current.clone().map(|s| s.transformed(&base)));
-                    } else {
-                        all.extend(h.map_segments(i).iter().map(|s| s.transformed(&base)));
-                    }
-                }
-                segment_arrays(py, all.into_iter())
-            }
-        }
+        let all: Vec<Segment> = self.inner.world_map().collect();
+        segment_arrays(py, all.into_iter())
     }
 
     /// The final pose `[x, y, phi]` of a scan estimate (m, m, rad), shape (3,): its local pose
@@ -662,13 +647,7 @@ impl PyPipeline {
         let Some(h) = self.inner.hierarchy() else {
             return Ok(None);
         };
-        let count = |kind: EdgeKind, active: bool| {
-            h.graph()
-                .edges()
-                .iter()
-                .filter(|e| e.kind == kind && e.active == active)
-                .count()
-        };
+        let count = |kind: EdgeKind, active: bool| h.edge_count(kind, active);
         let d = PyDict::new(py);
         d.set_item("maps", h.maps())?;
         d.set_item("loop_edges", count(EdgeKind::Loop, true))?;
