@@ -1,1 +1,1 @@
-//! Shared helpers of the benchmarks.
+//! Functions shared by the benchmarks.

@@ -143,21 +143,21 @@ def main():
               "with the FSG no observed (hence no map) segment comes from people or mixed pixels.",
               "* Figs. 7–8 (poor odometry): compare matching ratio, map segments and trajectory error of the two systems on "
               "`poor-odometry-loop`; `tests/tests/pipeline_paper_claims.rs` asserts them.",
-              "* Where the wheel odometry is good (`corridor-people`), both systems stay within centimetres. The paper's "
-              "system lost along the corridor in session 1: single scan-matching jumps froze into the map as duplicated "
-              "walls. The keyframe alternative odometry's jump gate (docs/wlsm.md) and the EKF's prediction-fault test "
-              "(docs/ekf.md) remove most of that.",
+              "* Where the wheel odometry is good (`corridor-people`), both systems stay within centimetres. Single "
+              "scan-matching jumps would freeze into the map as duplicated walls along the corridor; the keyframe "
+              "alternative odometry's jump gate ([wlsm.md](wlsm.md)) and the EKF's prediction-fault test "
+              "([ekf.md](ekf.md)) keep them out.",
               "* The Monte Carlo NEES of the pose over whole `poor-odometry-loop` runs is asserted by "
               "`tests/tests/pipeline_nees.rs`: inside its 95 % bounds for the paper's system, far outside for the baseline "
-              "(figures in docs/ekf.md).",
+              "(figures in [ekf.md](ekf.md)).",
               "* The baseline keeps the paper's EKF (no prediction-fault test): with the test, the baseline also re-localises "
               "on `poor-odometry-loop`, and the paper's Figs. 7–8 comparison of front ends would no longer be the paper's.",
-              "* Intel: one EKF map of the whole lab is not consistent (bent walls, rotated duplicates; docs/ekf.md) and is "
-              "worse than its own scan-matching odometry (docs/wlsm.md). The hierarchical system (fsg-cli's default: the "
+              "* Intel: one EKF map of the whole lab is not consistent (bent walls, rotated duplicates; [ekf.md](ekf.md)) and is "
+              "worse than its own scan-matching odometry ([wlsm.md](wlsm.md)). The hierarchical system (fsg-cli's default: the "
               "paper's EKF in local maps of 2 m under a pose graph, loops found by matching the maps' clouds and confirmed "
               "pairwise) is better than the published RBPF figure and near graph mapping's. Lidar-only it is an order "
-              "of magnitude worse: the scan matcher's recoveries without a wheel guess (docs/wlsm.md, round 3) still "
-              "leave errors that some loops cannot reconcile.", ""]
+              "of magnitude worse: the scan matcher's recoveries without a wheel guess ([wlsm.md](wlsm.md), "
+              "\"Lidar-only: the guess and the recovery\") still leave errors that some loops cannot reconcile.", ""]
     (DOCS / "results.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'results.md'}")
 

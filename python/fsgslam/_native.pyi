@@ -43,6 +43,9 @@ __all__ = [
     "read_scans",
     "range_mode_covering",
     "scan_rate_hz",
+    "RangeModeInference",
+    "infer_range_mode",
+    "RANGE_PROBE_SCANS",
     "relations_error",
     "write_tum",
     "read_tum",
@@ -273,7 +276,6 @@ class WlsmConfig:
 class AltOdomConfig:
     """Alternative odometry (`fsg_core::altodom::AltOdomConfig`)."""
 
-    fuse_wheel: bool
     """Fuse WLSM with wheel odometry when both exist."""
     fuse_degenerate: bool
     """Fuse a degenerate match with the wheel increment instead of replacing it."""
@@ -281,7 +283,6 @@ class AltOdomConfig:
     """Smallest ratio of pairs to valid current points of a usable match (dimensionless)."""
     max_mean_chi2: float
     """Largest mean χ² per degree of freedom of a usable match (dimensionless)."""
-    wheel_gate_probability: float
     """Probability of the WLSM–wheel consistency gate; 0 disables it (dimensionless)."""
     deskew_max_speed_m_s: float
     """Largest speed trusted for the motion correction (m/s)."""
@@ -315,7 +316,7 @@ class AltOdomConfig:
     """Half-width of the recovery's translation window (m)."""
     recovery_search_rad: float
     """Half-width of the recovery's rotation window (rad)."""
-    def __new__(cls, *, fuse_wheel: bool = ..., fuse_degenerate: bool = ..., min_overlap: float = ..., max_mean_chi2: float = ..., wheel_gate_probability: float = ..., deskew_max_speed_m_s: float = ..., deskew_max_rate_rad_s: float = ..., lidar_only_guess: str = ..., prior_sigma_m: float = ..., prior_sigma_rad: float = ..., bridge_accel_m_s2: float = ..., bridge_accel_rad_s2: float = ..., max_jump_m: float = ..., cross_check_probability: float = ..., keyframe_translation_m: float = ..., keyframe_rotation_rad: float = ..., keyframe_min_overlap: float = ..., local_map: bool = ..., lidar_only_recovery: bool = ..., recovery_search_m: float = ..., recovery_search_rad: float = ...) -> AltOdomConfig: ...
+    def __new__(cls, *, fuse_degenerate: bool = ..., min_overlap: float = ..., max_mean_chi2: float = ..., deskew_max_speed_m_s: float = ..., deskew_max_rate_rad_s: float = ..., lidar_only_guess: str = ..., prior_sigma_m: float = ..., prior_sigma_rad: float = ..., bridge_accel_m_s2: float = ..., bridge_accel_rad_s2: float = ..., max_jump_m: float = ..., cross_check_probability: float = ..., keyframe_translation_m: float = ..., keyframe_rotation_rad: float = ..., keyframe_min_overlap: float = ..., local_map: bool = ..., lidar_only_recovery: bool = ..., recovery_search_m: float = ..., recovery_search_rad: float = ...) -> AltOdomConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...
@@ -344,29 +345,17 @@ class EkfConfig:
     """New features: 'off' or ('tentative', confirm_after, max_age) (EKF steps)."""
     augment_ambiguous: bool
     """Whether an ambiguous observation (IC-compatible, left unpaired) becomes a new feature."""
-    observation_model_error_m: float
-    """Lateral model error at each endpoint of an observed segment, added to its covariance (m; 0 = the paper)."""
-    augment_min_length_m: float
-    """Shortest unmatched observation that is added to the map (m; 0 = the paper)."""
-    augment_min_points: int
-    """Fewest points of an unmatched observation that is added to the map (count)."""
     fault_sigma_m: float
     """Translation σ of the prediction-fault hypothesis (m; 0 with fault_sigma_rad = off)."""
     fault_sigma_rad: float
     """Heading σ of the prediction-fault hypothesis (rad)."""
     fault_min_gain: int
     """Extra pairings the fault hypothesis needs to be accepted (count)."""
-    fault_must_extend: bool
-    """Whether the fault hypothesis must keep every nominal pairing."""
-    extension_probability: float
-    """Probability of the χ²₁ gate of endpoint extension (dimensionless; 0 = no check, the paper)."""
-    merge_probability: float
-    """Probability of the χ²₂ gate of duplicate-feature merging (dimensionless; 0 = off)."""
     prune_missed_after: int
     """Misses in view after which a never re-observed feature is removed (EKF steps; 0 = off)."""
     visibility_range_m: float
     """Range within which a feature counts as in view for pruning (m)."""
-    def __new__(cls, *, capacity: int = ..., max_observations: int = ..., ic_probability: float = ..., jc_probability: float = ..., overlap_tolerance_m: float = ..., max_relative_angle_rad: float = ..., max_candidates: int = ..., jcbb_node_budget: int = ..., validation: str | tuple[str, int, int] = ..., augment_ambiguous: bool = ..., observation_model_error_m: float = ..., augment_min_length_m: float = ..., augment_min_points: int = ..., fault_sigma_m: float = ..., fault_sigma_rad: float = ..., fault_min_gain: int = ..., fault_must_extend: bool = ..., extension_probability: float = ..., merge_probability: float = ..., prune_missed_after: int = ..., visibility_range_m: float = ...) -> EkfConfig: ...
+    def __new__(cls, *, capacity: int = ..., max_observations: int = ..., ic_probability: float = ..., jc_probability: float = ..., overlap_tolerance_m: float = ..., max_relative_angle_rad: float = ..., max_candidates: int = ..., jcbb_node_budget: int = ..., validation: str | tuple[str, int, int] = ..., augment_ambiguous: bool = ..., fault_sigma_m: float = ..., fault_sigma_rad: float = ..., fault_min_gain: int = ..., prune_missed_after: int = ..., visibility_range_m: float = ...) -> EkfConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...
@@ -453,16 +442,22 @@ class HierarchyConfig:
     """Along a scan, a point joins the cloud only this far from the last one kept (m)."""
     loop_closure: bool
     """Loop closing between local maps on (True) or only the chain of sequential edges."""
-    cloud_uncertainty: bool
-    """Add the uncertainty of the two clouds' own scan poses to a loop match's covariance."""
-    confirm_loops: bool
-    """A loop match enters the graph only when another one between the same two neighbourhoods agrees with it through the chain."""
     confirm_window: int
     """Neighbourhood of the confirmation, in maps along the chain (count, ≥ 1)."""
     candidate_radius_m: float
     """Older maps are loop candidates when their cloud's centroid lies this close to the closed map's under the current graph (m)."""
     max_candidates: int
     """Most candidates per closed map, nearest first (count, 1..=16)."""
+    candidate_probability: float
+    """When no near candidate matches: probability of the χ²₂ gate that admits older maps by the graph's uncertainty (dimensionless, in (0, 1))."""
+    wide_candidates: int
+    """Most maps searched so per closed map (count; 0 turns that search off)."""
+    wide_checks: int
+    """Marginal covariances computed per closed map for that search (count)."""
+    wide_search_xy_m: float
+    """Largest translation half-width of that search (m, per axis)."""
+    wide_search_phi_rad: float
+    """Largest rotation half-width of that search (rad)."""
     min_separation: int
     """Maps closed just before the current one that are not candidates (count, ≥ 1)."""
     min_score: float
@@ -473,7 +468,7 @@ class HierarchyConfig:
     """The global level."""
     matcher: LoopMatcherConfig
     """The loop-closure matcher."""
-    def __new__(cls, *, enabled: bool = ..., local_map_travel_m: float = ..., local_map_features: int = ..., cloud_points: int = ..., cloud_spacing_m: float = ..., loop_closure: bool = ..., cloud_uncertainty: bool = ..., confirm_loops: bool = ..., confirm_window: int = ..., candidate_radius_m: float = ..., max_candidates: int = ..., min_separation: int = ..., min_score: float = ..., loop_gate_probability: float = ..., graph: PoseGraphConfig = ..., matcher: LoopMatcherConfig = ...) -> HierarchyConfig: ...
+    def __new__(cls, *, enabled: bool = ..., local_map_travel_m: float = ..., local_map_features: int = ..., cloud_points: int = ..., cloud_spacing_m: float = ..., loop_closure: bool = ..., confirm_window: int = ..., candidate_radius_m: float = ..., max_candidates: int = ..., candidate_probability: float = ..., wide_candidates: int = ..., wide_checks: int = ..., wide_search_xy_m: float = ..., wide_search_phi_rad: float = ..., min_separation: int = ..., min_score: float = ..., loop_gate_probability: float = ..., graph: PoseGraphConfig = ..., matcher: LoopMatcherConfig = ...) -> HierarchyConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...
@@ -670,6 +665,7 @@ class Pipeline:
         *,
         local: Literal[True],
     ) -> tuple[npt.NDArray[np.uint64], _F64, _F64, int, npt.NDArray[np.uint32], _F64]: ...
+    def occupancy_grid(self) -> tuple[npt.NDArray[np.int8], tuple[float, float], float]: ...
     def finish(self) -> Optional[Estimate]: ...
     def map_segments(self) -> tuple[_F64, _F64]: ...
     def smoothed_pose(self, estimate: Estimate) -> _F64: ...
@@ -802,6 +798,28 @@ class ScanReader:
 def read_scans(path: _Path, skip_errors: bool = True) -> ScanReader: ...
 def range_mode_covering(limit_m: float) -> str: ...
 def scan_rate_hz(stamps: npt.NDArray[np.float64]) -> float: ...
+
+RANGE_PROBE_SCANS: int
+
+@final
+class RangeModeInference:
+    """What the range-mode inference found in the first scans of a log."""
+
+    @property
+    def mode(self) -> str: ...
+    @property
+    def no_return_m(self) -> Optional[float]: ...
+    @property
+    def basis(self) -> str: ...
+    @property
+    def reason(self) -> str: ...
+    @property
+    def probe_scans(self) -> int: ...
+    def apply(
+        self, ranges: npt.NDArray[np.float32], range_mode: Optional[str] = None
+    ) -> npt.NDArray[np.float32]: ...
+
+def infer_range_mode(scans: Sequence[ScanRecord]) -> RangeModeInference: ...
 
 def relations_error(
     relations_path: _Path,

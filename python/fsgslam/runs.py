@@ -19,9 +19,10 @@ from ._native import (
     Estimate,
     InputError,
     Pipeline,
+    RANGE_PROBE_SCANS,
     PipelineConfig,
     ScanRecord,
-    range_mode_covering,
+    infer_range_mode,
     read_scans,
     scan_rate_hz,
     simulate,
@@ -176,8 +177,10 @@ def replay_log(
     closing; ``Run.poses`` is then the smoothed trajectory fsg-cli writes to trajectory.tum),
     else 'paper' (one EKF map) or 'baseline'. The grid's evidence is scaled to the log's
     scan rate (from its first 50 scans), the first scan's laser offset as the mount, and (when
-    ``range_mode`` is None) the range mode the first scan's valid-range limit says
-    (``range_mode_covering``: '8m' for a LaserScan with range_max 8.182 m, '80m' for CARMEN).
+    ``range_mode`` is None) the range mode inferred from the ranges of the first scans
+    (``infer_range_mode``: LMS error codes, a writer's no-return value such as ACES's 50 m,
+    else the scans' valid-range limit). The no-return value is never a range, whichever
+    mode is used.
 
     Scans use the odometry they carry (CARMEN), else the log's odometry records (ROS MCAP:
     nav_msgs/Odometry or /tf) interpolated at their stamps, by the same code as ``fsg-cli
@@ -191,13 +194,16 @@ def replay_log(
     head: list[ScanRecord] = []
     for s in scans:
         head.append(s)
-        if len(head) >= RATE_PROBE_SCANS:
+        if len(head) >= max(RATE_PROBE_SCANS, RANGE_PROBE_SCANS):
             break
     if not head:
         raise InputError(f"{os.fspath(path)}: no laser scan in the log")
-    config.sensor.range_mode = range_mode or range_mode_covering(head[0].range_max)
+    inference = infer_range_mode(head[:RANGE_PROBE_SCANS])
+    config.sensor.range_mode = range_mode or inference.mode
     config.schedule = ("every", feature_every)
-    config.grid = config.grid.scaled_to_rate(scan_rate_hz(np.array([s.stamp for s in head])))
+    config.grid = config.grid.scaled_to_rate(
+        scan_rate_hz(np.array([s.stamp for s in head[:RATE_PROBE_SCANS]]))
+    )
     off = head[0].laser_offset
     config.mount = (float(off[0]), float(off[1]), float(off[2]))
     c = _Collector(Pipeline(config))
@@ -208,7 +214,8 @@ def replay_log(
         n += 1
         fed = c.feed(s.stamp)
         odo = None if lidar_only else s.odometry
-        c.collect(lambda: c.pipeline.step(s.ranges, s.angle_min, s.angle_increment, fed, odo))
+        ranges = inference.apply(s.ranges, config.sensor.range_mode)
+        c.collect(lambda: c.pipeline.step(ranges, s.angle_min, s.angle_increment, fed, odo))
     return c.finish(os.fspath(path))
 
 

@@ -1,4 +1,4 @@
-"""fsg-cli against the Python ROS tooling (issue 7): real ROS 2 and ROS 1 MCAP logs written with
+"""fsg-cli against the Python ROS tooling: real ROS 2 and ROS 1 MCAP logs written with
 rosbags / mcap / mcap-ros2-support are replayed; the results MCAP is read back with rosbags and
 the TUM trajectory with evo; a corrupt and a truncated log are tried. A few seconds in all."""
 

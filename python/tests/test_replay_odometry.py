@@ -41,3 +41,44 @@ def test_replay_log_of_a_ros2_mcap_uses_its_odometry_like_fsg_cli(fsg_cli, tmp_p
 def test_scan_rate_is_the_median_of_the_stamp_steps():
     assert fsgslam.scan_rate_hz(np.array([0.0, 0.2, 0.4, 0.4, 1.4])) == 5.0
     assert np.isnan(fsgslam.scan_rate_hz(np.array([1.0])))
+
+
+def test_replay_log_infers_an_8m_carmen_log_like_fsg_cli(fsg_cli, tmp_path):
+    # A CARMEN log of an LMS 200 in its 8 m mode: no-returns are the error code 8.191 m, which
+    # a mode read off CARMEN's 81.83 m limit would take as walls.
+    sim = tmp_path / "sim.mcap"
+    subprocess.run(
+        [fsg_cli, "sim", "corridor-people", str(sim), "--scans", "600", "--seed", "4"],
+        check=True,
+        capture_output=True,
+    )
+    scans = list(fsgslam.read_scans(sim))
+    log = tmp_path / "sim.clf"
+    lines = [f"PARAM robot_frontlaser_offset {scans[0].laser_offset[0]} nohost 0"]
+    for s in scans:
+        r = np.where(np.isfinite(s.ranges), s.ranges, 8.191)
+        x, y, th = s.odometry
+        values = " ".join(f"{v:.3f}" for v in r)
+        pose = f"{x:.6f} {y:.6f} {th:.6f}"
+        lines.append(f"FLASER {len(r)} {values} {pose} {pose} {s.stamp:.6f} nohost {s.stamp:.6f}")
+    log.write_text("\n".join(lines) + "\n")
+    head = list(fsgslam.read_scans(log))[: fsgslam.RANGE_PROBE_SCANS]
+    inferred = fsgslam.infer_range_mode(head)
+    assert inferred.mode == "8m" and inferred.basis == "error_code", inferred.reason
+    assert inferred.no_return_m is not None and 8.18 <= inferred.no_return_m <= 8.191
+    # In the 8 m mode the codes are the sensor model's to reject; a mode that would take them
+    # as ranges gets them as no-returns.
+    codes = (head[0].ranges >= 8.18).sum()
+    assert codes > 0
+    assert (inferred.apply(head[0].ranges) == head[0].ranges).all()
+    assert np.isinf(inferred.apply(head[0].ranges, "80m")).sum() == codes
+    out = tmp_path / "cli"
+    subprocess.run(
+        [fsg_cli, "replay", str(log), "--out", str(out), "--quiet"],
+        check=True,
+        capture_output=True,
+    )
+    run = fsgslam.replay_log(log)
+    mine = tmp_path / "py.tum"
+    fsgslam.write_tum(mine, run.stamps, run.poses)
+    assert mine.read_text() == (out / "trajectory.tum").read_text()

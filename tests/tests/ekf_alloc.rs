@@ -15,8 +15,7 @@ static GLOBAL: fsg_tests::CountingAllocator = fsg_tests::CountingAllocator;
 fn predict_and_update_allocate_nothing_after_construction() {
     const PER_LOOP: usize = 60;
     let walls = room();
-    // The last configuration turns on every option off by default (the extension check,
-    // duplicate merging, the model error) with map hygiene.
+    // The last configuration prunes sooner than the default (map hygiene at 2 misses).
     for (validation, extras) in [
         (FeatureValidation::Off, false),
         (
@@ -34,9 +33,6 @@ fn predict_and_update_allocate_nothing_after_construction() {
             ..EkfConfig::default()
         };
         if extras {
-            config.extension_probability = 0.9;
-            config.merge_probability = 0.99;
-            config.observation_model_error_m = 0.01;
             config.prune_missed_after = 2;
         }
         let mut f = EkfSlam::new(config).unwrap();

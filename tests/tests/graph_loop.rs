@@ -192,7 +192,7 @@ fn a_wrong_loop_edge_does_not_bend_the_graph() {
                 assert!(g.edge_chi2(k) < chi2_quantile(0.999, 3), "edge {k}");
             }
         }
-        // Rejecting it (what the lead's loop check does) gives the clean solution back.
+        // Rejecting it (what the hierarchy's loop check does) gives the clean solution back.
         let mut g = g;
         g.set_edge_active(e, false);
         g.optimize().unwrap();

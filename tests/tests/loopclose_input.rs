@@ -118,8 +118,21 @@ fn bad_points_and_calls_give_typed_errors() {
         .unwrap();
     assert!(ok.pose.x.abs() < 0.02 && ok.pose.phi.abs() < 0.01, "{ok:?}");
     assert!(ok.score > 0.9 && (0.0..=1.0).contains(&ok.likelihood));
+    // The truth 2 m beyond a 0.5 m window: the best pose the window holds is on its border.
+    let mut narrow = LoopMatcher::new(LoopMatcherConfig {
+        search_xy_m: 0.5,
+        ..small()
+    })
+    .unwrap();
+    narrow.set_reference(&r).unwrap();
+    assert_eq!(
+        narrow.match_points(&q, &Pose2::new(-0.8, 0.0, 0.0)),
+        Err(LoopError::WindowEdge)
+    );
     // Every error displays.
     for e in [
+        LoopError::WindowEdge,
+        LoopError::Unstable,
         LoopError::NoReference,
         LoopError::NotFinite,
         LoopError::NoOverlap,

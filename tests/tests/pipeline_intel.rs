@@ -58,7 +58,7 @@ fn run_intel() -> Option<(RelationsReport, usize)> {
     Some((report, p.hierarchy().map_or(1, |h| h.maps())))
 }
 
-/// The first target of issue #5: better than the RBPF figure on all relations. Measured
+/// Better than the published RBPF figure (about 0.070 m) on all relations. Measured
 /// 0.037 ± 0.051 m, 0.63 ± 0.98° (one EKF map: 1.53 m; graph mapping 0.031 ± 0.026 m).
 #[test]
 fn intel_full_slam_beats_rbpf() {

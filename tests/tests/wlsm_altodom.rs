@@ -265,11 +265,10 @@ fn lidar_only_dead_reckoning_beats_biased_wheel_odometry() {
 fn corridor_falls_back_to_the_wheels_and_fusion_uses_both() {
     let world = World::corridor(80.0, 2.4);
     let steps = path(&world, Pose2::new(-10.0, 0.0, 0.0), 30, 0.4, |_| 0.0, 24);
-    // (fuse every match, fuse degenerate matches): the plain fallback, the default, full fusion.
-    for (fuse_wheel, fuse_degenerate) in [(false, false), (false, true), (true, false)] {
-        let fuse = fuse_wheel || fuse_degenerate;
+    // Fuse degenerate matches: off (the plain fallback), on (the default).
+    for fuse_degenerate in [false, true] {
+        let fuse = fuse_degenerate;
         let cfg = AltOdomConfig {
-            fuse_wheel,
             fuse_degenerate,
             ..Default::default()
         };

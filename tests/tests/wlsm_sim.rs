@@ -1,4 +1,4 @@
-//! WLSM and the alternative odometry on the simulator (fsg-sim, `notes/sim-contract.md`):
+//! WLSM and the alternative odometry on the simulator (fsg-sim):
 //! displacement errors and NEES against the ground truth, degeneracy in the featureless
 //! corridor, and lidar-only dead reckoning on `poor-odometry-loop` against the wheel odometry.
 

@@ -53,29 +53,11 @@ fn main() {
     if let Some(v) = env_f("VIS") {
         config.ekf.visibility_range_m = v;
     }
-    if let Some(v) = env_f("MERGE") {
-        config.ekf.merge_probability = v;
-    }
-    if let Some(v) = env_f("EXTP") {
-        config.ekf.extension_probability = v;
-    }
-    if let Some(v) = env_f("MODEL") {
-        config.ekf.observation_model_error_m = v;
-    }
-    if let Some(v) = env_f("MINLEN") {
-        config.ekf.augment_min_length_m = v;
-    }
-    if let Some(v) = env_f("MINPTS") {
-        config.ekf.augment_min_points = v as usize;
-    }
     if let Some(v) = env_f("FM") {
         config.ekf.fault_sigma_m = v;
     }
     if let Some(v) = env_f("FR") {
         config.ekf.fault_sigma_rad = v;
-    }
-    if let Some(v) = env_f("EXT") {
-        config.ekf.fault_must_extend = v != 0.0;
     }
     let lidar_only = env_f("LIDAR").is_some();
     let verbose = env_f("VERBOSE").is_some();
@@ -84,7 +66,7 @@ fn main() {
     let (mut nobs, mut nic, mut nmatch, mut namb, mut nsteps, mut nis, mut nisdof) =
         (0usize, 0usize, 0usize, 0usize, 0usize, 0.0, 0usize);
     let mut with_cand = 0usize;
-    let (mut nmerged, mut nadded, mut npruned) = (0usize, 0usize, 0usize);
+    let (mut nadded, mut npruned) = (0usize, 0usize);
     let mut corr: Vec<(f64, f64, f64, u64)> = Vec::new();
     let mut fed = f64::NEG_INFINITY;
     for s in &scans {
@@ -103,7 +85,6 @@ fn main() {
             nic += u.ic_candidates;
             nmatch += u.matched;
             namb += u.ambiguous;
-            nmerged += u.merged;
             npruned += u.pruned;
             nadded += u.added;
             nis += u.nis;
@@ -199,7 +180,7 @@ fn main() {
         nis / nisdof.max(1) as f64,
         p.ekf().map().len()
     );
-    println!("added {nadded} merged {nmerged} pruned {npruned}");
+    println!("added {nadded} pruned {npruned}");
     println!(
         "relations: {:.3} ± {:.3} m, {:.2} ± {:.2} deg",
         rep.translation_m.mean, rep.translation_m.std, rep.rotation_deg.mean, rep.rotation_deg.std

@@ -7,6 +7,7 @@ mod demo;
 mod emulate;
 mod live;
 mod lmsformat;
+mod occupancy_out;
 mod output;
 mod picture;
 mod replay;

@@ -81,6 +81,22 @@ pub fn trajectory(r: &RunResult) -> Vec<StampedPose> {
         .collect()
 }
 
+/// The ground-truth-free consistency score of a run (`fsg_core::map_consistency`): every
+/// scan cast from its final pose (the trajectory's), the sensor at that pose ⊕ the mount.
+pub fn consistency(r: &RunResult) -> fsg_core::map_consistency::ConsistencyScore {
+    crate::occupancy_out::hit_miss_grid(r).score()
+}
+
+/// The consistency score as summary.json gives it.
+fn consistency_json(r: &RunResult) -> Value {
+    let c = consistency(r);
+    let d = fsg_core::map_consistency::ConsistencyConfig::default();
+    json!({
+        "crisp_share": c.crisp_share, "mean_entropy_bits": c.mean_entropy_bits,
+        "keyframes": c.keyframes, "rays": c.rays, "hit_cells": c.hit_cells, "cell_m": d.cell_m,
+    })
+}
+
 /// The summary of a run (deterministic).
 pub fn summary(r: &RunResult) -> Value {
     let steps = &r.ekf_steps;
@@ -101,6 +117,7 @@ pub fn summary(r: &RunResult) -> Value {
         "wlsm_increments": steps.iter().map(|e| u64::from(e.wlsm_increments)).sum::<u64>(),
         "fallback_increments": steps.iter().map(|e| u64::from(e.fallback_increments)).sum::<u64>(),
         "final_pose": est.last().map(|p| json!([p.pose.x, p.pose.y, p.pose.phi])),
+        "consistency": consistency_json(r),
     });
     if let Some(t) = &r.truth {
         let spurious = r.map.iter().filter(|m| !on_true_wall(m, &t.walls)).count();
@@ -115,6 +132,17 @@ pub fn summary(r: &RunResult) -> Value {
     if let Some(h) = &r.local_maps {
         s["local_maps"] = json!({
             "maps": h.maps, "loop_edges": h.loop_edges, "loop_edges_rejected": h.loop_edges_rejected,
+        });
+        // Loop edges: candidate matches tried, edges that entered the graph, and of those the
+        // ones in use and the ones switched off as false closures.
+        let candidates: usize = steps
+            .iter()
+            .filter_map(|e| e.closed_map.map(|c| c.candidates))
+            .sum();
+        s["loop_edges"] = json!({
+            "candidates": candidates,
+            "proposed": h.loop_edges + h.loop_edges_rejected,
+            "accepted": h.loop_edges, "rejected": h.loop_edges_rejected,
         });
     }
     if let Some((i, why)) = r.skipped.first() {
@@ -294,6 +322,8 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String
     let pic = picture(r, title);
     std::fs::write(dir.join("map.svg"), pic.to_svg()).map_err(|e| e.to_string())?;
     pic.save_png(&dir.join("map.png"))?;
-    crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r)?;
+    let occupancy = crate::occupancy_out::occupancy(r);
+    crate::occupancy_out::write_map(dir, "map", &occupancy)?;
+    crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r, &occupancy)?;
     Ok(s)
 }

@@ -28,7 +28,8 @@ pub struct ReplayArgs {
     /// Range mode of the scanner that recorded the log: the error codes it marks as
     /// invalid. Classic CARMEN logs of an LMS in cm mode carry 81.83 m for "no return".
     /// (Raw telegram recordings carry their own.) Default: the --config file's, else inferred
-    /// from the log's valid-range limit (LaserScan range_max; CARMEN 81.83 m gives 80m).
+    /// from the log's ranges (its no-return value: LMS error codes or a writer's cap, else its
+    /// valid-range limit; `fsg_io::rangemode`). The no-return value is invalid in any mode.
     #[arg(long, value_enum)]
     pub range_mode: Option<RangeModeArg>,
     /// Extract features every N scans. Default 10, or the --config file's schedule.
@@ -44,9 +45,30 @@ pub struct ReplayArgs {
     /// Odometry topic of a ROS 2 MCAP log (default: the only nav_msgs/Odometry one, else /tf).
     #[arg(long)]
     pub odom_topic: Option<String>,
+    /// Inject wheel faults into the log's odometry (robustness checks): comma-separated
+    /// `KIND@START[+DURATION]`, seconds from the log's first stamp, 10 s windows by default;
+    /// kinds `reverse` (translation sign flipped), `stuck` (zero increments), `scaleS` (e.g.
+    /// scale1.1), `headingA` (a persisting heading step of A rad). `spread`: five faults evenly
+    /// over the log. See `fsg_io::faults`.
+    #[arg(long, value_parser = parse_faults)]
+    pub faults: Option<fsg_io::faults::FaultSpec>,
+    /// Leave out every N-th scan (N ≥ 2; stability checks).
+    #[arg(long)]
+    pub drop_every: Option<u64>,
+    /// Jitter the scan stamps the estimator sees by a seeded uniform ±J ms (stability checks);
+    /// the outputs keep the logged stamps, which the relations are matched to.
+    #[arg(long)]
+    pub stamp_jitter_ms: Option<f64>,
+    /// Seed of --stamp-jitter-ms.
+    #[arg(long, default_value_t = fsg_io::perturb::DEFAULT_JITTER_SEED)]
+    pub jitter_seed: u64,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
+}
+
+fn parse_faults(s: &str) -> Result<fsg_io::faults::FaultSpec, String> {
+    s.parse()
 }
 
 /// Runs `replay`.
@@ -56,6 +78,13 @@ pub fn replay(a: &ReplayArgs) -> Result<(), String> {
             return Err(format!(
                 "{}: a telegram recording replays with the live run's configuration \
                  (from its metadata): no --config or --mode",
+                a.log.display()
+            ));
+        }
+        if a.faults.is_some() || a.drop_every.is_some() || a.stamp_jitter_ms.is_some() {
+            return Err(format!(
+                "{}: a telegram recording replays as recorded: no --faults, --drop-every or \
+                 --stamp-jitter-ms",
                 a.log.display()
             ));
         }
@@ -126,7 +155,7 @@ fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
                 .unwrap_or_else(|| format!("{}: no telegram in the recording", a.log.display())))
         }
     };
-    finish(runner, a, t0)?;
+    finish_with(runner, a, t0, None, serde_json::Map::new())?;
     match failure {
         Some(e) => Err(format!(
             "{e} (results written for the {fed} scans read before)"
@@ -175,28 +204,57 @@ fn telegram_config(
 }
 
 fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), String> {
+    use fsg_io::{faults, perturb, rangemode};
     let log = &a.log;
     let mut options = fsg_io::OpenOptions::default();
     options.mcap.scan_topic = a.scan_topic.clone();
     options.mcap.odom_topic = a.odom_topic.clone();
+    let plan = match &a.faults {
+        Some(spec) => spec.plan_for(log, &options)?,
+        None => faults::FaultPlan::default(),
+    };
+    let jitter = a
+        .stamp_jitter_ms
+        .map(|ms| perturb::StampJitter::from_ms(ms, a.jitter_seed))
+        .transpose()?;
+    let drop_every = a.drop_every.unwrap_or(0);
+    if a.drop_every.is_some() && drop_every < 2 {
+        return Err("--drop-every: N must be at least 2".into());
+    }
+    // The time the estimator is fed for the k-th scan it gets.
+    let fed_at = |k: u64, stamp: f64| match jitter {
+        Some(j) => stamp + j.offset_s(k),
+        None => stamp,
+    };
     let mut reader = fsg_io::open_log(log, &options).map_err(|e| e.to_string())?;
     let mut config = base.clone();
-    // The first scans give the log's scan rate, to which the grid's per-update evidence is scaled.
-    // Scans with their odometry (interpolated when the log has it as separate records).
-    let mut records = fsg_io::replay::OdomSync::new(reader.by_ref());
+    // Wheel faults act on the odometry as logged; scans are then given their odometry
+    // (interpolated when the log has it as separate records) and thinned.
+    let mut injector = faults::FaultInjector::new(reader.by_ref(), plan);
+    let mut records =
+        perturb::DropEvery::new(fsg_io::replay::OdomSync::new(injector.by_ref()), drop_every);
+    // The first scans give the log's scan rate, to which the grid's per-update evidence is
+    // scaled, and its range mode and no-return value.
     let mut head = Vec::new();
     for rec in records.by_ref() {
         head.push(rec);
-        if head.len() >= RATE_PROBE_SCANS {
+        if head.len() >= RATE_PROBE_SCANS.max(rangemode::PROBE_SCANS) {
             break;
         }
     }
-    let rate = scan_rate_hz(head.iter().filter_map(|r| r.as_ref().ok()).map(|s| s.stamp));
+    let ok_head = || head.iter().filter_map(|r| r.as_ref().ok());
+    let rate = scan_rate_hz(
+        ok_head()
+            .take(RATE_PROBE_SCANS)
+            .enumerate()
+            .map(|(k, s)| fed_at(k as u64, s.stamp)),
+    );
     config.grid = config.grid.scaled_to_rate(rate);
+    let inference = rangemode::infer(ok_head().take(rangemode::PROBE_SCANS));
     // Neither --range-mode nor a configuration file: the range mode is the one the log's
-    // valid-range limit says (a LaserScan's range_max, CARMEN's 81.83 m no-return).
+    // ranges say (its no-return value, else its valid-range limit).
     let inferred_mode = a.range_mode.is_none() && a.config.is_none();
-    let first = head.iter().find_map(|r| r.as_ref().ok());
+    let first = ok_head().next();
     // A configuration file's range mode that cannot hold the log's ranges is most likely the
     // file's default, not a choice: say so (an explicit --range-mode is a choice).
     if let (true, Some(first)) = (a.range_mode.is_none() && a.config.is_some(), first) {
@@ -212,13 +270,14 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
             );
         }
     }
-    if inferred_mode {
-        if let Some(first) = first {
-            config.sensor.range_mode = fsg_core::sensor::RangeMode::covering(first.range_max);
-            // Recorded as given, so that `--config results/config.toml` repeats the run.
-            base.sensor.range_mode = config.sensor.range_mode;
-        }
+    if inferred_mode && first.is_some() {
+        config.sensor.range_mode = inference.mode;
+        // Recorded as given, so that `--config results/config.toml` repeats the run.
+        base.sensor.range_mode = config.sensor.range_mode;
     }
+    // The no-return value is never a range, whichever mode was chosen.
+    let no_return = inference.no_return;
+    let mut no_returns = 0u64;
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
     let mut fatal = None;
@@ -230,8 +289,9 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
         }),
     );
     let t0 = std::time::Instant::now();
-    for rec in head.into_iter().chain(records) {
-        let scan = match rec {
+    let mut fed_scans = 0u64;
+    for rec in head.into_iter().chain(records.by_ref()) {
+        let mut scan = match rec {
             Ok(r) => r,
             Err(e) if is_fatal(&e) => {
                 // A truncated or unreadable file: nothing follows; the results of what was
@@ -247,6 +307,9 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
                 continue;
             }
         };
+        if let Some(nr) = no_return {
+            no_returns += nr.apply(&mut scan.ranges, config.sensor.range_mode) as u64;
+        }
         let r = match runner.as_mut() {
             Some(r) => r,
             None => {
@@ -264,11 +327,15 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
             scan.angle_min,
             scan.angle_increment,
             scan.stamp,
+            fed_at(fed_scans, scan.stamp),
             odo,
         );
+        fed_scans += 1;
         progress.tick(r.result.scans.len() as u64, r.pipeline.ekf().map().len());
     }
     progress.done();
+    let dropped = records.dropped();
+    drop(records);
     let Some(runner) = runner else {
         return Err(fatal.unwrap_or_else(|| format!("{}: no laser scan in the log", log.display())));
     };
@@ -279,11 +346,45 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
     )];
     if inferred_mode {
         notes.push(format!(
-            "The range mode ({:?}) was inferred from the log's valid-range limit.",
-            config.sensor.range_mode
+            "The range mode ({}) was inferred from the log's ranges: {}.",
+            rangemode::mode_name(config.sensor.range_mode),
+            inference.reason
         ));
     }
-    finish_with(runner, a, t0, Some((base, notes)))?;
+    let mut extra = serde_json::Map::new();
+    extra.insert(
+        "range_mode".into(),
+        serde_json::json!({
+            "mode": rangemode::mode_name(config.sensor.range_mode),
+            "inferred": inferred_mode,
+            "no_return_m": no_return.map(|n| n.threshold_decimal_m()),
+            "basis": inference.basis.name(),
+            "reason": inference.reason,
+            "probe_scans": inference.probe_scans,
+            "no_returns_marked": no_returns,
+        }),
+    );
+    if !injector.plan().faults.is_empty() {
+        extra.insert(
+            "faults".into(),
+            serde_json::json!({
+                "spec": injector.plan().to_string(),
+                "odometry_poses_changed": injector.counts(),
+            }),
+        );
+    }
+    if a.drop_every.is_some() || jitter.is_some() {
+        extra.insert(
+            "perturbations".into(),
+            serde_json::json!({
+                "drop_every": a.drop_every,
+                "scans_dropped": dropped,
+                "stamp_jitter_ms": a.stamp_jitter_ms,
+                "jitter_seed": jitter.map(|j| j.seed),
+            }),
+        );
+    }
+    finish_with(runner, a, t0, Some((base, notes)), extra)?;
     match fatal {
         Some(e) => Err(format!("{e} (results written for what was read before)")),
         None => Ok(()),
@@ -303,18 +404,15 @@ fn is_fatal(e: &fsg_io::LogError) -> bool {
     }
 }
 
-/// Finishes a replay: results folder, relations, summary on stdout.
-fn finish(runner: run::Runner, a: &ReplayArgs, t0: std::time::Instant) -> Result<(), String> {
-    finish_with(runner, a, t0, None)
-}
-
-/// [`finish`], with the given configuration and its notes for `config.toml` (else the
-/// pipeline's own).
+/// Finishes a replay: results folder, relations, summary on stdout; with the given
+/// configuration and its notes for `config.toml` (else the pipeline's own) and `extra` fields
+/// of `summary.json`.
 fn finish_with(
     runner: run::Runner,
     a: &ReplayArgs,
     t0: std::time::Instant,
     given: Option<(fsg_core::PipelineConfig, Vec<String>)>,
+    extra: serde_json::Map<String, serde_json::Value>,
 ) -> Result<(), String> {
     let own = runner.pipeline.config().clone();
     let mut result = runner.finish();
@@ -328,8 +426,15 @@ fn finish_with(
     result.config_notes = notes;
     let title = format!("fsgslam: {}", a.log.display());
     let mut s = output::write_all(&a.out, &result, &title)?;
-    if let Some(path) = a.relations.clone().or_else(|| default_relations(&a.log)) {
+    let relations = a.relations.clone().or_else(|| default_relations(&a.log));
+    let rewrite = relations.is_some() || !extra.is_empty();
+    for (k, v) in extra {
+        s[k] = v;
+    }
+    if let Some(path) = relations {
         s["relations"] = evaluate_relations(&path, &result)?;
+    }
+    if rewrite {
         let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
         std::fs::write(a.out.join("summary.json"), text).map_err(|e| e.to_string())?;
     }
@@ -362,6 +467,11 @@ fn evaluate_relations(path: &Path, result: &run::RunResult) -> Result<serde_json
             "relations": r.errors.len(), "unmatched": r.unmatched.len(),
             "translation_m": {"mean": r.translation_m.mean, "std": r.translation_m.std},
             "rotation_deg": {"mean": r.rotation_deg.mean, "std": r.rotation_deg.std},
+            "within_10s": {
+                "relations": r.short_translation_m.count,
+                "translation_m": {"mean": r.short_translation_m.mean, "std": r.short_translation_m.std},
+                "rotation_deg": {"mean": r.short_rotation_deg.mean, "std": r.short_rotation_deg.std},
+            },
         })
     };
     Ok(

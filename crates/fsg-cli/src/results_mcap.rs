@@ -10,6 +10,7 @@
 //! | `/slam/path` | Path | `map` | the whole trajectory, once, at the last stamp |
 //! | `/map_segments` | MarkerArray | `map` | the final map, one LINE_LIST, at the last stamp |
 //! | `/fsg` | OccupancyGrid | `map` | the support grid S: `round(100·μ_S)`, −1 without evidence, cropped to the cells with evidence; at the first EKF step at least [`crate::run::GRID_PERIOD_S`] after the previous one, and at the end (paper mode) |
+//! | `/map` | OccupancyGrid | `map` | the global occupancy grid (`docs/occupancy.md`): 100 occupied, 0 free, −1 unknown, once at the last stamp |
 //! | `/tf` | TFMessage | | `map → odom` and `odom → base_link` per scan (without odometry: `odom = map`, the estimate as `odom → base_link`) |
 //! | `/tf_static` | TFMessage | | `base_link → laser` (the mount) |
 //!
@@ -79,7 +80,11 @@ fn write_grid(
 }
 
 /// Writes `results.mcap` into `path`.
-pub fn write_results_mcap(path: &Path, r: &RunResult) -> Result<(), String> {
+pub fn write_results_mcap(
+    path: &Path,
+    r: &RunResult,
+    map: &fsg_core::map_consistency::OccupancyGrid,
+) -> Result<(), String> {
     let e = |e: fsg_io::mcap::McapError| e.to_string();
     let mut w = McapWriter::create(path, &WriterOptions::default()).map_err(e)?;
     let estimates: BTreeMap<u64, &ScanEstimate> =
@@ -174,6 +179,18 @@ pub fn write_results_mcap(path: &Path, r: &RunResult) -> Result<(), String> {
                 color: [0.1, 0.3, 0.9, 1.0],
                 segments,
             }],
+        },
+    )
+    .map_err(e)?;
+    w.write_grid(
+        "/map",
+        &OccupancyGrid {
+            header: header(last, "map"),
+            resolution: map.resolution as f32,
+            width: map.width,
+            height: map.height,
+            origin: Pose2::new(map.origin[0], map.origin[1], 0.0),
+            data: map.data.clone(),
         },
     )
     .map_err(e)?;

@@ -39,6 +39,10 @@ pub struct ScanTrace {
     /// Feature scans: the beams of the extracted segments (the points the FSG kept and the
     /// extraction used), ascending.
     pub kept: Option<Vec<u32>>,
+    /// The beams the support grid held as static at the scan (bitset, see
+    /// `crate::occupancy_out::static_beams`), for the occupancy grid; `None` when the ranges
+    /// above are not the scan's own (feature scans, whose buffer the pipeline keeps).
+    pub static_beams: Option<Vec<u64>>,
 }
 
 /// The support grid S at one moment, as `nav_msgs/OccupancyGrid` carries it: the window
@@ -224,6 +228,11 @@ impl Runner {
             ranges,
             odometry,
             kept: None,
+            static_beams: crate::occupancy_out::static_beams(
+                &self.pipeline,
+                self.scans - 1,
+                self.result.estimates.last(),
+            ),
         });
         if let Some(step) = ekf {
             let mut kept: Vec<u32> = (0..self.pipeline.last_segments().len())
@@ -287,10 +296,11 @@ impl Runner {
         }
     }
 
-    fn feed_stamp(&mut self, stamp: f64) -> f64 {
+    /// Keeps `stamp` for the outputs; the time fed to the pipeline is `fed`, made non-decreasing.
+    fn feed_stamp(&mut self, stamp: f64, fed: f64) -> f64 {
         self.stamps.push(stamp);
-        if stamp.is_finite() {
-            self.last_fed = self.last_fed.max(stamp);
+        if fed.is_finite() {
+            self.last_fed = self.last_fed.max(fed);
         }
         self.last_fed
     }
@@ -298,7 +308,7 @@ impl Runner {
     /// One scan of LMS 200 words.
     pub fn words(&mut self, words: &[u16], stamp: f64, odometry: Option<Pose2>) -> Option<EkfStep> {
         let rel = self.note_odometry(stamp, odometry);
-        let fed = self.feed_stamp(stamp);
+        let fed = self.feed_stamp(stamp, stamp);
         let out = self.pipeline.step_words(words, fed, odometry);
         let ok = out.is_ok();
         let step = self.collect(out);
@@ -315,17 +325,20 @@ impl Runner {
         step
     }
 
-    /// One scan of ranges in metres.
+    /// One scan of ranges in metres, with the pipeline fed the time `fed` (s): the scan's own
+    /// `stamp`, which the outputs keep, or a perturbed one (a replay with jittered stamps is
+    /// scored on the logged ones).
     pub fn ranges(
         &mut self,
         ranges: &[f32],
         angle_min: f64,
         angle_increment: f64,
         stamp: f64,
+        fed: f64,
         odometry: Option<Pose2>,
     ) -> Option<EkfStep> {
         let rel = self.note_odometry(stamp, odometry);
-        let fed = self.feed_stamp(stamp);
+        let fed = self.feed_stamp(stamp, fed);
         let out = self
             .pipeline
             .step_ranges(ranges, angle_min, angle_increment, fed, odometry);

@@ -333,6 +333,17 @@ fn replay_of_a_ros2_mcap_follows_the_truth_and_survives_truncation() {
     );
     let s = summary(&out_dir);
     assert_eq!(s["scans"], 400, "{s}");
+    // Every summary has the consistency score (docs/accuracy.md) and, with local maps, the
+    // loop-edge counts.
+    let c = &s["consistency"];
+    let share = c["crisp_share"].as_f64().unwrap();
+    assert!(share > 0.3 && share <= 1.0, "{c}");
+    assert!(c["keyframes"].as_u64().unwrap() > 10, "{c}");
+    if s.get("local_maps").is_some() {
+        let l = &s["loop_edges"];
+        let n = |k: &str| l[k].as_u64().unwrap();
+        assert_eq!(n("proposed"), n("accepted") + n("rejected"), "{l}");
+    }
     assert_eq!(tum_lines(&out_dir.join("trajectory.tum")), 400);
     assert_eq!(tum_lines(&out_dir.join("odometry.tum")), 400);
     // Against the truth (both in the frame of the first pose). The wheel odometry attached to
@@ -491,4 +502,87 @@ fn replay_names_the_topics_when_the_scan_topic_is_ambiguous() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_eq!(summary(&d.join("o"))["scans"], 1);
+}
+
+/// `replay --faults --drop-every --stamp-jitter-ms` on a ROS 2 log: the scans left out, the
+/// odometry faulted (a heading step of 0.3 rad persists to the end), the outputs on the logged
+/// stamps, and what was done in summary.json.
+#[test]
+fn replay_injects_faults_and_perturbations_and_says_so() {
+    let d = tmp("faults");
+    let log = d.join("sim.mcap");
+    let truth = write_ros2_log(&log, 300);
+    let replay = |name: &str, extra: &[&str]| {
+        let out_dir = d.join(name);
+        let mut args = vec![
+            "replay",
+            log.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        let out = run_bounded(&args, Duration::from_secs(60));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out_dir
+    };
+    let clean = replay("clean", &[]);
+    let faulted = replay(
+        "faulted",
+        &[
+            "--faults",
+            "heading0.3@2",
+            "--drop-every",
+            "10",
+            "--stamp-jitter-ms",
+            "1",
+        ],
+    );
+    let s = summary(&faulted);
+    assert_eq!(s["scans"], 270, "{s}");
+    assert_eq!(s["perturbations"]["scans_dropped"], 30, "{s}");
+    assert_eq!(s["faults"]["spec"], "heading0.3@2", "{s}");
+    assert!(s["faults"]["odometry_poses_changed"][0].as_u64().unwrap() > 0);
+    assert_eq!(s["range_mode"]["mode"], "mm8", "{s}");
+    assert_eq!(s["range_mode"]["inferred"], true, "{s}");
+    // Every output stamp is a logged one (the jitter only reaches the estimator).
+    let stamps = |p: &Path| -> Vec<f64> {
+        std::fs::read_to_string(p)
+            .unwrap()
+            .lines()
+            .map(|l| l.split_whitespace().next().unwrap().parse().unwrap())
+            .collect()
+    };
+    let logged: Vec<f64> = truth.iter().map(|(t, _)| *t).collect();
+    for name in ["trajectory.tum", "odometry.tum"] {
+        for t in stamps(&faulted.join(name)) {
+            assert!(
+                logged.iter().any(|l| (l - t).abs() < 1e-9),
+                "{name}: {t} is not a logged stamp"
+            );
+        }
+    }
+    // The odometry's heading at the last scan: 0.3 rad more than the clean run's there.
+    let headings = |p: &Path| -> Vec<(f64, f64)> {
+        std::fs::read_to_string(p.join("odometry.tum"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let f: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                // TUM: t x y z qx qy qz qw, a rotation about z.
+                (f[0], 2.0 * f[6].atan2(f[7]))
+            })
+            .collect()
+    };
+    let (t, h) = *headings(&faulted).last().unwrap();
+    let (_, h0) = *headings(&clean)
+        .iter()
+        .find(|(t0, _)| *t0 == t)
+        .expect("the same scan in the clean run");
+    let step = fsg_core::geometry::wrap_angle(h - h0);
+    assert!((step - 0.3).abs() < 1e-6, "{step}");
 }

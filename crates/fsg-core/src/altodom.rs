@@ -71,8 +71,9 @@
 //! translation across the weak direction, the wheels the rest, and the fused covariance is never
 //! above the wheels' in any direction (with wheels present no increment is less certain than
 //! theirs). Lidar-only, a degenerate match
-//! is kept, since its covariance is already large along the unobservable direction. With
-//! [`AltOdomConfig::fuse_wheel`], every good match is fused with the wheel increment. Lidar-only
+//! is kept, since its covariance is already large along the unobservable direction. A good
+//! match is never fused with the wheels (fusion under the wheels' model took the Intel log
+//! from 0.040 m to 4.0 m: `docs/tuning-frontend.md`). Lidar-only
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
 //! identity) with a large prior covariance ([`IncrementSource::Prior`]).
 //!
@@ -92,7 +93,12 @@
 //! no match agrees does the increment fall back to the prior. The search decides nothing when
 //! it is ambiguous (a degenerate scene, a score below [`AltOdomConfig::min_overlap`]) or when
 //! the match is degenerate (along its weak direction a match keeps its start): then the old
-//! rule applies. A recovered step off the guess by more than the jump gate may be the
+//! rule applies. With wheel odometry, a match that leaves the gates around the wheels' guess
+//! (translation, or more than 0.1 rad of rotation) or fails is arbitrated the same way, and the
+//! recovered match replaces the wheels only when it also lies within the jump gate of the
+//! last matched increment repeated: two confirmations (the search, the scan's own motion)
+//! against the wheels' one, so that a wheel fault (sign, stuck encoders) is overridden while
+//! a corridor's repeated doors cannot pull the scan a metre off the wheels. A recovered step off the guess by more than the jump gate may be the
 //! correction of the previous pose rather than motion, so it sets no velocity; the next step,
 //! from the corrected pose, does.
 //!
@@ -134,6 +140,13 @@ const RECOVERY_AGREEMENT_RAD: f64 = 0.05;
 const RECOVERY_SAME_MINIMUM_M: f64 = 0.01;
 /// Largest rotation between two WLSM matches in the same minimum (rad), about 0.3°.
 const RECOVERY_SAME_MINIMUM_RAD: f64 = 0.005;
+
+/// Largest rotation between a match's increment since the previous scan and the guessed one
+/// for a usable match (rad), the rotation part of the jump gate ([`AltOdomConfig::max_jump_m`]):
+/// 0.1 rad (5.7°). Wheels do not err by that much in one scan period and a false rotational
+/// minimum is farther off; a match beyond it goes to the recovery search, which keeps it when
+/// the scan confirms it (a heading fault of the wheels).
+const MAX_JUMP_RAD: f64 = 0.1;
 
 /// What a pushed scan is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -182,13 +195,10 @@ pub enum IncrementSource {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct AltOdomConfig {
-    /// Fuse good matches with the wheel increment by information weighting (§8.9; not in the
-    /// paper, which uses WLSM in place of the encoders). Default false, as in the paper.
-    pub fuse_wheel: bool,
     /// Fuse a degenerate match with the wheel increment (§8.9) instead of replacing it by the
     /// wheel increment. A degenerate match (a corridor) still measures the rotation and the
     /// translation across the weak direction, far better than the wheels. Default true, by
-    /// measurement (`docs/wlsm.md`, round 2): with the fusion in gain form ([`fuse`]; the
+    /// measurement (`docs/wlsm.md`, degenerate fusion): with the fusion in gain form ([`fuse`]; the
     /// information form failed on the wheels' singular covariance and then used the
     /// degenerate match alone, which took the pipeline metres off on `featureless-corridor`)
     /// and the local map, the Intel log's all-relations error of the alternative odometry is
@@ -201,14 +211,6 @@ pub struct AltOdomConfig {
     /// Largest mean χ² per degree of freedom of a usable match (dimensionless). Default 9: the
     /// χ² gate bounds a pair at 10.8, so a mean near it means the pairs are mostly wrong.
     pub max_mean_chi2: f64,
-    /// Probability of the consistency gate between a match and the wheel increment, when both
-    /// are present: a match whose difference from the wheel increment has a Mahalanobis
-    /// distance (under the sum of both covariances) above the χ²₃ quantile is treated as failed.
-    /// 0 disables the gate. Default 0 (off): the gate is only as good as the wheel covariance,
-    /// and an uncalibrated robot's (the case WLSM is for, §9) would reject good matches; on the
-    /// Intel log with a rough wheel model it rejected 5 % of the matches and made the
-    /// trajectory's rotation worse locally. Turn it on (e.g. 0.9999) with calibrated odometry.
-    pub wheel_gate_probability: f64,
     /// Largest speed trusted for the motion correction of the scans (m/s); a faster velocity
     /// estimate (a failed match, a stamp glitch) is not used, so that one bad increment cannot
     /// distort the next scans. Default 3 m/s, above any indoor robot.
@@ -242,8 +244,8 @@ pub struct AltOdomConfig {
     /// the 7 cm slides through). Wheels do not slip 5 cm in one scan period, and a constant
     /// velocity is not off by 5 cm after one period without an acceleration above 1.25 m/s²
     /// at 5 Hz (more at faster rates). Lidar-only it applies only after a good increment (a
-    /// fresh velocity), so that a real acceleration cannot lock it out. Unlike
-    /// [`AltOdomConfig::wheel_gate_probability`] it does not trust the wheels' covariance.
+    /// fresh velocity), so that a real acceleration cannot lock it out. It does not trust the
+    /// wheels' covariance (a gate on it rejected good matches: `docs/tuning-frontend.md`).
     pub max_jump_m: f64,
     /// Probability of the cross-check at a re-keying (dimensionless, in [0, 1); 0 disables
     /// it): the scan's match with the old keyframe and its match with the new one must agree
@@ -281,7 +283,7 @@ pub struct AltOdomConfig {
     /// when it was). Cost: a second reference preparation per keyframe, twice the points to
     /// search.
     pub local_map: bool,
-    /// Lidar-only recovery (module docs, `docs/wlsm.md` round 3): when a match cannot be
+    /// Lidar-only recovery (module docs, `docs/wlsm.md`, lidar-only recovery): when a match cannot be
     /// trusted from its guess alone (it failed, left the usability or jump gates, or follows a
     /// fallback, so that the guess is no prediction), an exact correlative search of the scan
     /// against the keyframe over [`AltOdomConfig::recovery_search_m`] ×
@@ -291,8 +293,9 @@ pub struct AltOdomConfig {
     /// by measurement: on the Intel log lidar-only the whole system went from 4.39 m to
     /// 0.58–0.73 m (all relations; the single EKF map from 3.05 m to 1.45 m) and the alternative
     /// odometry alone from 0.89 m to 0.65 m, at about 1 ms per recovery (5 % of the scans).
-    /// With wheel odometry it is not used (the wheels are the guess and the fallback), so
-    /// results with wheels are unchanged.
+    /// With wheel odometry the same search arbitrates a match that leaves the gates around the
+    /// wheels' guess (the wheels may be at fault), and its match replaces the wheels only when
+    /// it also follows the lidar's own last increment (`docs/tuning-frontend.md`).
     pub lidar_only_recovery: bool,
     /// Half-width of the recovery's translation window around the guess, per axis (m).
     /// Default 0.5 m, the prior's standard deviation [`AltOdomConfig::prior_sigma_m`]: the
@@ -307,11 +310,9 @@ pub struct AltOdomConfig {
 impl Default for AltOdomConfig {
     fn default() -> Self {
         AltOdomConfig {
-            fuse_wheel: false,
             fuse_degenerate: true,
             min_overlap: 0.3,
             max_mean_chi2: 9.0,
-            wheel_gate_probability: 0.0,
             deskew_max_speed_m_s: 3.0,
             deskew_max_rate_rad_s: std::f64::consts::PI,
             lidar_only_guess: LidarOnlyGuess::ConstantIncrement,
@@ -337,12 +338,6 @@ impl AltOdomConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         if !(self.min_overlap.is_finite() && (0.0..=1.0).contains(&self.min_overlap)) {
             return Err(ConfigError::new("altodom.min_overlap", "must be in [0, 1]"));
-        }
-        if !(self.wheel_gate_probability >= 0.0 && self.wheel_gate_probability < 1.0) {
-            return Err(ConfigError::new(
-                "altodom.wheel_gate_probability",
-                "must be in [0, 1)",
-            ));
         }
         if !(self.cross_check_probability >= 0.0 && self.cross_check_probability < 1.0) {
             return Err(ConfigError::new(
@@ -582,6 +577,41 @@ impl Chain {
     }
 }
 
+/// Where the feature scan lies on the step `M_n → M'_1` across it (0 at `M_n`, 1 at `M'_1`):
+/// the stamps' share `t_before / dt` (0.5 without a positive dt), unless the wheels' share of the
+/// motion (both wheel increments there, the robot moving) differs from it by more than
+/// [`BRIDGE_STAMP_TOLERANCE`]: then the stamps are wrong and the wheels' share is used. Log
+/// stamps are bunched now and then (the Intel log has scans 1 ms apart that were taken 0.2 s
+/// apart); the odometry recorded with each scan is not: the stamp split alone put the feature
+/// scans' poses 3.6 cm off on Intel against 1.5 cm for the matched scans
+/// (docs/tuning-frontend.md). The wheels' share is a ratio, so a wheel scale or sign fault does
+/// not change it; stuck wheels leave the stamps' share.
+fn bridge_split(before: &Wheel, after: &Wheel, t_before: f64, dt: f64) -> f64 {
+    let stamps = if dt > 0.0 {
+        (t_before / dt).clamp(0.0, 1.0)
+    } else {
+        0.5
+    };
+    // Motion measure of an increment: translation plus rotation at a 1 m lever arm (m).
+    let amount = |w: &Wheel| w.pose.translation().norm() + w.pose.phi.abs();
+    if before.present && after.present {
+        let (a, b) = (amount(before), amount(after));
+        if a + b > 1e-6 {
+            let wheels = (a / (a + b)).clamp(0.0, 1.0);
+            if (wheels - stamps).abs() > BRIDGE_STAMP_TOLERANCE {
+                return wheels;
+            }
+        }
+    }
+    stamps
+}
+
+/// Largest difference between the stamps' and the wheels' split of a bridge for the stamps to be
+/// trusted (dimensionless share of the step): 0.25. The wheels' share errs by their relative
+/// error over one scan period (a few per cent; 10 % under a scale fault, which cancels in the
+/// ratio), a bunched stamp by a large part of the step.
+const BRIDGE_STAMP_TOLERANCE: f64 = 0.25;
+
 /// `exp(τ log x)`: the pose a fraction τ along the constant-velocity path to `x`.
 pub fn interpolate(x: &Pose2, tau: f64) -> Pose2 {
     se2_exp(&(se2_log(x) * tau))
@@ -679,8 +709,6 @@ pub struct AltOdometry {
     prev_scan: Scan,
     prev_twist: Vector3<f64>,
     prev_is_keyframe: bool,
-    /// χ²₃ quantile of the wheel consistency gate (∞ when disabled).
-    wheel_gate: f64,
     /// [`AltOdomConfig::local_map`]: the keyframe (a copy, with its motion-correction twist),
     /// and the one before it with its pose in the keyframe's frame, when it is in the reference.
     local_map: bool,
@@ -789,11 +817,6 @@ impl AltOdometry {
             prev_scan: Scan::with_capacity(capacity),
             prev_twist: Vector3::zeros(),
             prev_is_keyframe: true,
-            wheel_gate: if config.wheel_gate_probability > 0.0 {
-                crate::chi2::chi2_quantile(config.wheel_gate_probability, 3)
-            } else {
-                f64::INFINITY
-            },
         })
     }
 
@@ -1028,11 +1051,7 @@ impl AltOdometry {
                 if src == IncrementSource::Wheel && p.before.present && self.wheel.present {
                     compound(&self.rel, &self.rel_cov, &p.before.pose, &p.before.cov)
                 } else {
-                    let tau = if dt > 0.0 {
-                        ((p.stamp - self.prev_stamp) / dt).clamp(0.0, 1.0)
-                    } else {
-                        0.5
-                    };
+                    let tau = bridge_split(&p.before, &self.wheel, p.stamp - self.prev_stamp, dt);
                     let a = interpolate(&step, tau);
                     // a t_a t_b / 2 with t_a = τ dt, t_b = (1 − τ) dt.
                     let kk = 0.5 * tau * (1.0 - tau) * dt * dt;
@@ -1106,26 +1125,35 @@ impl AltOdometry {
                 out.degenerate = m.degenerate;
                 out.overlap = m.pairs as f64 / (m.current_points.max(1)) as f64;
                 let fits = self.fits(&m);
-                let usable = fits
-                    && (!total_wheel.present || self.agrees(&m, total_wheel))
-                    && self.plausible_jump(&m, total_wheel, step_guess);
-                let verdict = if total_wheel.present || (usable && self.predicted(total_wheel)) {
+                let usable = fits && self.plausible_jump(&m, total_wheel, step_guess);
+                let verdict = if usable && self.predicted(total_wheel) {
                     Recovery::Undecided
                 } else {
-                    // Lidar-only and the match cannot be trusted from its guess alone.
+                    // The match cannot be trusted from its guess alone: lidar-only without a
+                    // prediction, or it leaves the gates around the wheels' guess (the wheels
+                    // may be the ones at fault: the search decides).
                     self.recover(scan, &guess, twist, fits.then_some(&m))
                 };
+                let verdict = self.against_wheels(verdict, total_wheel);
+                // The wheels may have seeded the matcher into a wrong basin, or be at fault
+                // themselves: the match from the lidar's own prediction competes.
+                let verdict = match verdict {
+                    Recovery::Agree(_) => verdict,
+                    _ if usable => verdict,
+                    _ => match self.lidar_seeded(scan, total_wheel, step_guess, twist) {
+                        Some(r) if !fits || self.beats(&r, &m) => Recovery::Agree(r),
+                        _ => verdict,
+                    },
+                };
                 if let Recovery::Agree(r) = verdict {
-                    out.jumped = self.jumps(&r, &guess);
+                    out.jumped = !total_wheel.present && self.jumps(&r, &guess);
                     out.matched = Some(r);
                     out.degenerate = r.degenerate;
                     out.overlap = r.pairs as f64 / (r.current_points.max(1)) as f64;
                     (r.displacement, r.covariance, IncrementSource::Wlsm)
                 } else if matches!(verdict, Recovery::Reject) || !usable {
                     self.fallback_relative(total_wheel, dt)
-                } else if total_wheel.present
-                    && (self.config.fuse_wheel || (m.degenerate && self.config.fuse_degenerate))
-                {
+                } else if total_wheel.present && m.degenerate && self.config.fuse_degenerate {
                     // The wheel's prediction of this scan in the keyframe's frame, treated as
                     // independent of the match (it shares the previous match's error: the
                     // fusion is then slightly over-confident, unless the previous scan is the
@@ -1157,14 +1185,17 @@ impl AltOdometry {
             }
             Err(e) => {
                 out.error = Some(e);
-                let verdict = if total_wheel.present {
-                    Recovery::Undecided
-                } else {
-                    self.recover(scan, &guess, twist, None)
+                let verdict = self.recover(scan, &guess, twist, None);
+                let verdict = match self.against_wheels(verdict, total_wheel) {
+                    Recovery::Agree(r) => Recovery::Agree(r),
+                    v => match self.lidar_seeded(scan, total_wheel, step_guess, twist) {
+                        Some(r) => Recovery::Agree(r),
+                        None => v,
+                    },
                 };
                 match verdict {
                     Recovery::Agree(r) => {
-                        out.jumped = self.jumps(&r, &guess);
+                        out.jumped = !total_wheel.present && self.jumps(&r, &guess);
                         out.matched = Some(r);
                         out.error = None;
                         out.degenerate = r.degenerate;
@@ -1443,25 +1474,81 @@ impl AltOdometry {
         }
         let step = self.rel.between(&m.displacement);
         (step.translation() - step_guess.translation()).norm() <= self.config.max_jump_m
+            && (!wheel.present || wrap_angle(step.phi - step_guess.phi).abs() <= MAX_JUMP_RAD)
     }
 
-    /// The consistency gate between a match and the wheel increment.
-    fn agrees(&self, m: &Match, wheel: &Wheel) -> bool {
-        if self.wheel_gate.is_infinite() {
-            return true;
+    /// With wheel odometry, a match the recovery search accepted against the wheels' guess
+    /// replaces the wheels only when it also lies within the jump gate of the lidar's own
+    /// prediction, the last matched increment repeated (per scan period): the scan then has two
+    /// independent confirmations (the search's optimum and the continuity of its own motion)
+    /// against one (the wheels). Without that, a corridor's repeated doors give the search
+    /// optima a metre off that WLSM confirms (seen on ACES), and the wheels are kept.
+    fn against_wheels(&self, verdict: Recovery, wheel: &Wheel) -> Recovery {
+        let Recovery::Agree(r) = verdict else {
+            return verdict;
+        };
+        if !wheel.present {
+            return Recovery::Agree(r);
         }
-        let step = self.rel.between(&m.displacement);
-        let d = Vector3::new(
-            step.x - wheel.pose.x,
-            step.y - wheel.pose.y,
-            wrap_angle(step.phi - wheel.pose.phi),
-        );
-        let sigma = inverse_covariance(&self.rel, &self.rel_cov);
-        let (_, c) = compound(&self.rel.inverse(), &sigma, &m.displacement, &m.covariance);
-        match (c + wheel.cov).try_inverse() {
-            Some(inv) => (d.transpose() * inv * d)[0] <= self.wheel_gate,
-            None => true,
+        let Some(last) = self.last_step else {
+            return Recovery::Reject;
+        };
+        let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
+        let predicted = interpolate(&last, periods);
+        let step = self.rel.between(&r.displacement);
+        let near = (step.translation() - predicted.translation()).norm() <= self.config.max_jump_m
+            && wrap_angle(step.phi - predicted.phi).abs() <= MAX_JUMP_RAD;
+        if near {
+            Recovery::Agree(r)
+        } else {
+            Recovery::Reject
         }
+    }
+
+    /// With wheel odometry whose guess `step_guess` leaves the jump gates of the lidar's own
+    /// prediction (the last matched increment repeated per scan period), the match from that
+    /// prediction, when it fits, is well constrained and stays within the gates of it: a
+    /// second, wheel-free seed of the matcher. A wheel fault (a heading step, reversed or stuck
+    /// encoders) then cannot put the matcher into a wrong basin and make the wheels win.
+    fn lidar_seeded(
+        &mut self,
+        scan: &Scan,
+        wheel: &Wheel,
+        step_guess: &Pose2,
+        twist: &Vector3<f64>,
+    ) -> Option<Match> {
+        if !wheel.present || !self.velocity_fresh {
+            return None;
+        }
+        let last = self.last_step?;
+        let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
+        let predicted = interpolate(&last, periods);
+        let near = |a: &Pose2, b: &Pose2| {
+            (a.translation() - b.translation()).norm() <= self.config.max_jump_m
+                && wrap_angle(a.phi - b.phi).abs() <= MAX_JUMP_RAD
+        };
+        if near(&predicted, step_guess) {
+            // The same seed as the wheels', up to the gates.
+            return None;
+        }
+        let guess = self.rel.compose(&predicted);
+        let r = self
+            .matcher
+            .match_to_reference_moving(scan, &guess, twist)
+            .ok()?;
+        let step = self.rel.between(&r.displacement);
+        (self.fits(&r) && !r.degenerate && near(&step, &predicted)).then_some(r)
+    }
+
+    /// Whether match `r` (from the lidar's prediction) is to be preferred to `m` (from the
+    /// wheels' guess): both ended in the same minimum, or `r` pairs more of the scan's points
+    /// with a mean χ² no worse.
+    fn beats(&self, r: &Match, m: &Match) -> bool {
+        let same = (r.displacement.translation() - m.displacement.translation()).norm()
+            <= RECOVERY_SAME_MINIMUM_M
+            && wrap_angle(r.displacement.phi - m.displacement.phi).abs()
+                <= RECOVERY_SAME_MINIMUM_RAD;
+        same || (m.degenerate || (r.pairs > m.pairs && r.mean_chi2 <= m.mean_chi2))
     }
 
     /// The body velocity of increment `x` over `dt`, or zero when it is not plausible.

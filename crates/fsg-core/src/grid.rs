@@ -1,5 +1,5 @@
 //! The fuzzy support grid (FSG) of the paper, section III.A, eqs. (5) and (6)
-//! (`docs/algorithms.md` §4), after Oriolo, Ulivi and Vendittelli.
+//! after Oriolo, Ulivi and Vendittelli (IEEE Trans. SMC-B 28(3), 1998; the paper's ref. [8]).
 //!
 //! Every cell holds two independent memberships: in the set of empty cells E and in the set of
 //! occupied cells O. From them, with the **standard complement** `¬a = 1 − a` and the **min

@@ -61,20 +61,12 @@ pub struct HierarchyConfig {
     pub cloud_spacing_m: f64,
     /// Loop closing between local maps on (true) or only the chain of sequential edges.
     pub loop_closure: bool,
-    /// Add to a loop match's covariance the uncertainty of the two clouds' own scan poses
-    /// (half the robot covariance at each map's end, see `cloud_spread`). Default true: the
-    /// matcher treats each cloud as rigid, but its scans sit at EKF poses that carry their own
-    /// errors, which the match inherits.
-    pub cloud_uncertainty: bool,
     /// A loop match enters the graph only when another one between the same two
-    /// neighbourhoods (within [`Self::confirm_window`] maps) agrees with it through the chain.
-    /// Default true: one look-alike place (the rooms and doors of an office repeat) is enough
-    /// to bend the whole graph, and a single loop edge can never be caught afterwards, since
-    /// the sequential edges absorb it.
-    pub confirm_loops: bool,
-    /// Neighbourhood of the confirmation, in maps along the chain (count). Default 3: 6 m of
-    /// travel at the default map size, short enough for the chain between the two matches to
-    /// be accurate.
+    /// neighbourhoods, leaving from within this many maps along the chain (count), agrees with
+    /// it through the chain: one look-alike place (the rooms and doors of an office repeat) is
+    /// enough to bend the whole graph, and a single loop edge can never be caught afterwards,
+    /// since the sequential edges absorb it. Default 3: 6 m of travel at the default map size,
+    /// short enough for the chain between the two matches to be accurate.
     pub confirm_window: usize,
     /// Older maps are matched when their cloud's centroid lies this close to the closed map's
     /// under the current graph (m). Default 6 m: an LMS 200 map of a room or a corridor stretch
@@ -82,6 +74,27 @@ pub struct HierarchyConfig {
     pub candidate_radius_m: f64,
     /// At most this many candidates, the nearest first, per closed map. Default 3.
     pub max_candidates: usize,
+    /// When no candidate within [`Self::candidate_radius_m`] gives a match, older maps are
+    /// sought by the graph's uncertainty: a map is a candidate when the offset of its cloud's
+    /// centroid from the closed map's, less [`Self::candidate_radius_m`], is within the χ²₂ gate
+    /// of this probability under the marginal covariance of the two bases' relative pose, and
+    /// it is searched within the χ² bound of that covariance (χ²₂ in translation, χ²₁ in
+    /// rotation). Default 0.99: a true revisit is missed once in a hundred.
+    pub candidate_probability: f64,
+    /// At most this many maps are searched so per closed map, and at most
+    /// [`Self::wide_checks`] marginal covariances computed for them. Default 2: the
+    /// confirmation needs a second match, which the next closed map provides.
+    pub wide_candidates: usize,
+    /// Marginal covariances computed per closed map for the search above, the nearest maps (by
+    /// the shrunk centroid offset) first among those the chain's own compounded covariance
+    /// admits (count). Default 6: six back-substitution sextets, a fraction of one
+    /// optimisation.
+    pub wide_checks: usize,
+    /// Largest translation half-width of that search (m, per axis). Default 8 m: the drift of
+    /// the chain around a building-sized loop (ACES: σ 2.5–4.7 m per axis after the square).
+    pub wide_search_xy_m: f64,
+    /// Largest rotation half-width of that search (rad). Default 45°.
+    pub wide_search_phi_rad: f64,
     /// Maps closed just before the current one are not loop candidates: their overlap is
     /// already in the sequential edges. Default 2 (the previous map).
     pub min_separation: usize,
@@ -89,14 +102,17 @@ pub struct HierarchyConfig {
     /// points explained) of a loop candidate. Default 0.5: on the simulator, correct matches of
     /// partly overlapping maps score their overlap, 0.5–0.7, while a wrong corridor of the same
     /// office reaches 0.8 (`tests/tests/loopclose_*.rs`), so the score only screens out
-    /// matches that explain less than half the cloud; [`Self::confirm_loops`] separates right
+    /// matches that explain less than half the cloud; the confirmation ([`Self::confirm_window`]) separates right
     /// from wrong.
     pub min_score: f64,
     /// Probability of the χ²₃ gate on an optimised loop edge's residual: above it the edge is
     /// switched off as a false closure. Default 0.999 (16.3): a true closure fails it once in
     /// a thousand.
     pub loop_gate_probability: f64,
-    /// The global level.
+    /// The global level. Default: [`PoseGraphConfig`]'s, with the robust kernel on the
+    /// sequential edges too: a front-end slip the chain's covariance does not admit (a
+    /// corridor) is then outvoted by the loop edges across it, which [`Hierarchy`] allows only
+    /// to several consistent loop edges from more than one map (`docs/tuning-loops.md`).
     pub graph: PoseGraphConfig,
     /// The loop-closure matcher.
     pub matcher: LoopMatcherConfig,
@@ -112,15 +128,21 @@ impl Default for HierarchyConfig {
             cloud_points: 2048,
             cloud_spacing_m: 0.05,
             loop_closure: true,
-            cloud_uncertainty: true,
-            confirm_loops: true,
             confirm_window: 3,
             candidate_radius_m: 6.0,
             max_candidates: 3,
+            candidate_probability: 0.99,
+            wide_candidates: 2,
+            wide_checks: 6,
+            wide_search_xy_m: 8.0,
+            wide_search_phi_rad: 45f64.to_radians(),
             min_separation: 2,
             min_score: 0.5,
             loop_gate_probability: 0.999,
-            graph: PoseGraphConfig::default(),
+            graph: PoseGraphConfig {
+                robust_sequential: true,
+                ..PoseGraphConfig::default()
+            },
             matcher,
         }
     }
@@ -163,6 +185,24 @@ impl HierarchyConfig {
                 "must be in 1..=16",
             ));
         }
+        if !(self.candidate_probability > 0.0 && self.candidate_probability < 1.0) {
+            return Err(ConfigError::new(
+                "hierarchy.candidate_probability",
+                "must be in (0, 1)",
+            ));
+        }
+        if self.wide_candidates > MAX_CANDIDATES || self.wide_checks > MAX_CANDIDATES {
+            return Err(ConfigError::new(
+                "hierarchy.wide_candidates",
+                "wide_candidates and wide_checks must be at most 16",
+            ));
+        }
+        if !(positive(self.wide_search_xy_m) && positive(self.wide_search_phi_rad)) {
+            return Err(ConfigError::new(
+                "hierarchy.wide_search_xy_m",
+                "wide_search_xy_m and wide_search_phi_rad must be finite and > 0",
+            ));
+        }
         if self.confirm_window == 0 {
             return Err(ConfigError::new("hierarchy.confirm_window", "must be ≥ 1"));
         }
@@ -187,12 +227,27 @@ impl HierarchyConfig {
             ));
         }
         self.graph.validate()?;
-        self.matcher.validate()
+        self.matcher.validate()?;
+        self.wide_matcher().validate()
+    }
+
+    /// The matcher of the search by the graph's uncertainty: [`Self::matcher`] with the
+    /// largest window.
+    fn wide_matcher(&self) -> LoopMatcherConfig {
+        LoopMatcherConfig {
+            search_xy_m: self.wide_search_xy_m.max(self.matcher.search_xy_m),
+            search_phi_rad: self.wide_search_phi_rad.max(self.matcher.search_phi_rad),
+            ..self.matcher
+        }
     }
 }
 
 /// Largest `max_candidates` (the candidate list is a fixed array).
 const MAX_CANDIDATES: usize = 16;
+
+/// Loop edges that must agree before the optimum may break a sequential edge: a confirmed
+/// pair can be one look-alike place seen twice, three from two maps hardly are.
+const MIN_VOTES: usize = 3;
 
 /// Loop matches that can wait for confirmation at once (the oldest is dropped beyond).
 const PENDING: usize = 64;
@@ -231,12 +286,39 @@ pub struct CloseReport {
     pub optimization: Option<OptimizeReport>,
 }
 
+/// Counts of loop closures over the whole run, for reports ([`Hierarchy::loop_stats`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct LoopStats {
+    /// Older maps matched against a closed one (count).
+    pub matched: usize,
+    /// Matches that passed the score and became loop candidates (count).
+    pub proposed: usize,
+    /// Candidates that entered the graph as loop edges after their confirmation (count).
+    pub confirmed: usize,
+    /// Loop edges switched off by the optimised graph (count; an edge switched off twice counts
+    /// twice).
+    pub rejected: usize,
+    /// Loop edges in use in the graph now (count).
+    pub accepted: usize,
+}
+
 /// Local maps and the global level.
 #[derive(Debug, Clone)]
 pub struct Hierarchy {
     config: HierarchyConfig,
     graph: PoseGraph,
     matcher: LoopMatcher,
+    /// The matcher of the search by the graph's uncertainty (its buffers fit the largest window).
+    wide: LoopMatcher,
+    /// Covariance of each sequential edge `k → k + 1` (m², m·rad, rad²), for the chain's
+    /// compounded covariance.
+    seq_cov: Vec<Matrix3<f64>>,
+    /// Per older map, the chain's compounded covariance of its base relative to the closed one
+    /// (scratch of the search by uncertainty).
+    chain_cov: Vec<Matrix3<f64>>,
+    /// χ²₂ and χ²₁ bounds of [`HierarchyConfig::candidate_probability`].
+    cand_chi2: (f64, f64),
     /// Every map's cloud, one after the other, each in its base frame (m).
     points: Vec<Vector2<f64>>,
     /// Start of each map's cloud in `points`; the current map's runs to the end.
@@ -254,9 +336,11 @@ pub struct Hierarchy {
     full: bool,
     /// See [`Hierarchy::base_covariance`].
     base_covariance: Matrix3<f64>,
-    /// Loop matches waiting for a consistent partner ([`HierarchyConfig::confirm_loops`]).
+    /// Loop matches waiting for a consistent partner (the confirmation ([`HierarchyConfig::confirm_window`])).
     pending: Vec<Candidate>,
     gate_chi2: f64,
+    /// See [`Hierarchy::loop_stats`].
+    stats: LoopStats,
 }
 
 impl Hierarchy {
@@ -274,6 +358,13 @@ impl Hierarchy {
         segment_starts.push(0);
         Ok(Hierarchy {
             matcher: LoopMatcher::new(config.matcher)?,
+            wide: LoopMatcher::new(config.wide_matcher())?,
+            seq_cov: Vec::with_capacity(n),
+            chain_cov: vec![Matrix3::zeros(); n],
+            cand_chi2: (
+                chi2_quantile(config.candidate_probability, 2),
+                chi2_quantile(config.candidate_probability, 1),
+            ),
             points: Vec::with_capacity(n * config.cloud_points),
             starts,
             centroids: Vec::with_capacity(n),
@@ -284,6 +375,7 @@ impl Hierarchy {
             base_covariance: Matrix3::zeros(),
             pending: Vec::with_capacity(PENDING),
             gate_chi2: chi2_quantile(config.loop_gate_probability, 3),
+            stats: LoopStats::default(),
             graph,
             config,
         })
@@ -342,6 +434,15 @@ impl Hierarchy {
             .iter()
             .filter(|e| e.kind == kind && e.active == active)
             .count()
+    }
+
+    /// Loop-closure counts since the start: matched, proposed, confirmed, rejected by the
+    /// optimised graph, and in use now.
+    pub fn loop_stats(&self) -> LoopStats {
+        LoopStats {
+            accepted: self.edge_count(EdgeKind::Loop, true),
+            ..self.stats
+        }
     }
 
     /// True when the global level has no room for another map (the current one goes on).
@@ -416,6 +517,7 @@ impl Hierarchy {
         let centroid = centroid(self.cloud(closed));
         self.centroids.push(centroid);
         self.spreads.push(cloud_spread(&cov));
+        self.seq_cov.push(cov);
         self.starts.push(self.points.len());
         let room = self.segments.capacity() - self.segments.len();
         self.segments
@@ -449,10 +551,6 @@ impl Hierarchy {
     /// mutually consistent ones at neighbouring maps hardly are (pairwise consistency, Olson
     /// 2009). Otherwise `c` waits for a partner. Returns the number of loop edges added.
     fn confirm(&mut self, c: Candidate) -> Result<usize, HierarchyError> {
-        if !self.config.confirm_loops {
-            self.add_loop(&c)?;
-            return Ok(1);
-        }
         for e in 0..self.graph.edges().len() {
             let edge = self.graph.edges()[e];
             if !(edge.active && edge.kind == EdgeKind::Loop) {
@@ -520,6 +618,30 @@ impl Hierarchy {
             .is_some_and(|si| (r.transpose() * si * r)[(0, 0)] <= self.gate_chi2))
     }
 
+    /// Whether the active loop edges across sequential edge `s` (from a map at or before its
+    /// start to one at or after its end) that the optimum explains (χ² within the gate) are
+    /// enough to break the chain there: at least [`MIN_VOTES`] of them, leaving from at least
+    /// two maps (the matches of one map against its neighbours share that map's cloud).
+    fn outvoted(&self, s: usize) -> bool {
+        let (a, b) = (self.graph.edges()[s].from, self.graph.edges()[s].to);
+        let (mut edges, mut maps, mut last) = (0, 0, usize::MAX);
+        for (e, edge) in self.graph.edges().iter().enumerate() {
+            if edge.active
+                && edge.kind == EdgeKind::Loop
+                && edge.from <= a
+                && edge.to >= b
+                && self.graph.edge_chi2(e) <= self.gate_chi2
+            {
+                edges += 1;
+                if edge.to != last {
+                    maps += 1;
+                    last = edge.to;
+                }
+            }
+        }
+        edges >= MIN_VOTES && maps >= 2
+    }
+
     fn add_loop(&mut self, c: &Candidate) -> Result<(), HierarchyError> {
         self.graph
             .add_edge(c.from, c.to, c.measurement, &c.covariance, EdgeKind::Loop)
@@ -532,6 +654,7 @@ impl Hierarchy {
         if self.cloud(i).len() < 16 || i < self.config.min_separation {
             return Ok(());
         }
+        let first_new = self.graph.edges().len();
         let here = self.graph.node(i).transform_point(&self.centroids[i]);
         let r2 = self.config.candidate_radius_m * self.config.candidate_radius_m;
         // The nearest candidates, kept sorted in a fixed array (no allocation).
@@ -552,8 +675,10 @@ impl Hierarchy {
             }
             best[slot] = (d2, j);
         }
+        let mut proposed = false;
         for &(_, j) in best[..k].iter().filter(|c| c.1 != usize::MAX) {
             report.candidates += 1;
+            self.stats.matched += 1;
             let guess = self.graph.node(j).between(&self.graph.node(i));
             let (start_j, end_j) = (self.starts[j], self.starts[j + 1]);
             let (start_i, end_i) = (self.starts[i], self.starts[i + 1]);
@@ -569,10 +694,9 @@ impl Hierarchy {
                 Err(_) => continue,
             };
             report.best_score = report.best_score.max(m.score);
-            // The clouds are not rigid: their scans sit at EKF poses with their own errors.
-            if self.config.cloud_uncertainty {
-                m.covariance += self.spreads[i] + self.spreads[j];
-            }
+            // The clouds are not rigid: their scans sit at EKF poses with their own errors, which
+            // the match inherits (half the robot covariance at each map's end, `cloud_spread`).
+            m.covariance += self.spreads[i] + self.spreads[j];
             if m.score < self.config.min_score || !m.pose.is_finite() {
                 continue;
             }
@@ -582,7 +706,14 @@ impl Hierarchy {
                 measurement: m.pose,
                 covariance: m.covariance,
             };
-            report.loops_added += self.confirm(candidate)?;
+            self.stats.proposed += 1;
+            proposed = true;
+            let added = self.confirm(candidate)?;
+            self.stats.confirmed += added;
+            report.loops_added += added;
+        }
+        if !proposed && self.config.wide_candidates > 0 {
+            self.wide_loops(i, &best[..k], report)?;
         }
         // Unconfirmed candidates that fell out of the window are forgotten.
         let w = self.config.confirm_window;
@@ -590,6 +721,166 @@ impl Hierarchy {
         if report.loops_added == 0 {
             return Ok(());
         }
+        self.settle(first_new, report)
+    }
+
+    /// The search by the graph's uncertainty (Cartographer's global constraint search, Karto's
+    /// loop search), when the candidates near the closed map `i` gave nothing: older maps whose
+    /// cloud may overlap map `i`'s under the marginal covariance of their relative pose are
+    /// matched within the window that covariance asks for (capped), unless the near search
+    /// already covered it (`near`: the maps searched there). The matches go through the same
+    /// refusals and the same confirmation.
+    fn wide_loops(
+        &mut self,
+        i: usize,
+        near: &[(f64, usize)],
+        report: &mut CloseReport,
+    ) -> Result<(), HierarchyError> {
+        let last = i - self.config.min_separation;
+        // The chain's compounded covariance of x_{B_j B_i} for every j < i (differential, in
+        // B_i): x_{j,i} = e_j ⊕ x_{j+1,i}. It ignores the loops, so it bounds the marginal.
+        self.chain_cov[i] = Matrix3::zeros();
+        for j in (0..i).rev() {
+            let rest = self.graph.node(j + 1).between(&self.graph.node(i));
+            let jr = spmodel_jacobian(&rest.inverse());
+            self.chain_cov[j] = jr * self.seq_cov[j] * jr.transpose() + self.chain_cov[j + 1];
+        }
+        let (g2, g1) = self.cand_chi2;
+        // The nearest maps (shrunk centroid offset) the chain's covariance admits.
+        let checks = self.config.wide_checks.max(self.config.wide_candidates);
+        let mut order = [(f64::INFINITY, usize::MAX); MAX_CANDIDATES];
+        for j in 0..=last {
+            if self.cloud(j).len() < 16 {
+                continue;
+            }
+            let Some((shrunk, m2)) = self.overlap(j, i, &self.chain_cov[j]) else {
+                continue;
+            };
+            // The maps searched near: again only when the chain allows more than that window.
+            if near.iter().any(|c| c.1 == j) && !self.wider(&self.chain_cov[j]) {
+                continue;
+            }
+            if m2 > g2 || shrunk >= order[checks - 1].0 {
+                continue;
+            }
+            let mut slot = checks - 1;
+            while slot > 0 && order[slot - 1].0 > shrunk {
+                order[slot] = order[slot - 1];
+                slot -= 1;
+            }
+            order[slot] = (shrunk, j);
+        }
+        let (cheap_xy, cheap_phi) = (
+            self.config.matcher.search_xy_m,
+            self.config.matcher.search_phi_rad,
+        );
+        let mut searched = 0;
+        for &(_, j) in order[..checks].iter().filter(|c| c.1 != usize::MAX) {
+            if searched == self.config.wide_candidates {
+                break;
+            }
+            let cov = self
+                .graph
+                .relative_covariance(j, i)
+                .map_err(HierarchyError::Graph)?;
+            let Some((_, m2)) = self.overlap(j, i, &cov) else {
+                continue;
+            };
+            if m2 > g2 {
+                continue;
+            }
+            let sxy = cov
+                .fixed_view::<2, 2>(0, 0)
+                .symmetric_eigenvalues()
+                .max()
+                .max(0.0);
+            let win_xy = (g2 * sxy)
+                .sqrt()
+                .clamp(cheap_xy, self.config.wide_search_xy_m);
+            let win_phi = (g1 * cov[(2, 2)].max(0.0))
+                .sqrt()
+                .clamp(cheap_phi, self.config.wide_search_phi_rad);
+            let covered = win_xy <= cheap_xy && win_phi <= cheap_phi;
+            if covered && near.iter().any(|c| c.1 == j) {
+                continue;
+            }
+            searched += 1;
+            report.candidates += 1;
+            self.stats.matched += 1;
+            let guess = self.graph.node(j).between(&self.graph.node(i));
+            let (start_j, end_j) = (self.starts[j], self.starts[j + 1]);
+            let (start_i, end_i) = (self.starts[i], self.starts[i + 1]);
+            let mut m = match self
+                .wide
+                .set_reference(&self.points[start_j..end_j])
+                .and_then(|()| {
+                    self.wide.match_points_within(
+                        &self.points[start_i..end_i],
+                        &guess,
+                        win_xy,
+                        win_phi,
+                    )
+                }) {
+                Ok(m) => m,
+                Err(_) => continue,
+            };
+            report.best_score = report.best_score.max(m.score);
+            m.covariance += self.spreads[i] + self.spreads[j];
+            if m.score < self.config.min_score || !m.pose.is_finite() {
+                continue;
+            }
+            self.stats.proposed += 1;
+            let added = self.confirm(Candidate {
+                from: j,
+                to: i,
+                measurement: m.pose,
+                covariance: m.covariance,
+            })?;
+            self.stats.confirmed += added;
+            report.loops_added += added;
+        }
+        Ok(())
+    }
+
+    /// True when `cov` (of a relative pose) asks for a wider window than the near search's.
+    fn wider(&self, cov: &Matrix3<f64>) -> bool {
+        let (g2, g1) = self.cand_chi2;
+        let sxy = cov
+            .fixed_view::<2, 2>(0, 0)
+            .symmetric_eigenvalues()
+            .max()
+            .max(0.0);
+        (g2 * sxy).sqrt() > self.config.matcher.search_xy_m
+            || (g1 * cov[(2, 2)].max(0.0)).sqrt() > self.config.matcher.search_phi_rad
+    }
+
+    /// The offset of map `j`'s cloud centroid from map `i`'s under the current graph, less
+    /// [`HierarchyConfig::candidate_radius_m`] (m, zero when within it), and its squared
+    /// Mahalanobis distance under `cov`, the differential covariance of `x_{B_j B_i}` (moved to
+    /// the centroid: `∂(x ⊕ d ⊕ c)/∂d = R(φ_x) [I | (−c_y, c_x)ᵀ]`).
+    fn overlap(&self, j: usize, i: usize, cov: &Matrix3<f64>) -> Option<(f64, f64)> {
+        let x = self.graph.node(j).between(&self.graph.node(i));
+        let c = self.centroids[i];
+        let delta = x.transform_point(&c) - self.centroids[j];
+        let dist = delta.norm();
+        let radius = self.config.candidate_radius_m;
+        if dist <= radius {
+            return Some((0.0, 0.0));
+        }
+        let shrunk = delta * (1.0 - radius / dist);
+        let (s, co) = x.phi.sin_cos();
+        let rot = nalgebra::Matrix2::new(co, -s, s, co);
+        let lever = nalgebra::Matrix2x3::new(1.0, 0.0, -c.y, 0.0, 1.0, c.x);
+        let jac = rot * lever;
+        let sd = jac * cov * jac.transpose();
+        let inv = sd.try_inverse()?;
+        let m2 = (shrunk.transpose() * inv * shrunk)[(0, 0)];
+        m2.is_finite().then_some((dist - radius, m2))
+    }
+
+    /// Optimises the graph after new loop edges (those from edge index `first_new` on) and
+    /// switches off the loop edges the optimum does not support.
+    fn settle(&mut self, first_new: usize, report: &mut CloseReport) -> Result<(), HierarchyError> {
         let mut opt = self.graph.optimize().map_err(HierarchyError::Graph)?;
         // Switch off the loop edges the optimum cannot reconcile, worst first, one at a time:
         // a false closure also inflates the residuals of the true edges around it.
@@ -608,10 +899,44 @@ impl Hierarchy {
                 Some((chi2, e)) if chi2 > self.gate_chi2 => {
                     self.graph.set_edge_active(e, false);
                     report.loops_rejected += 1;
+                    self.stats.rejected += 1;
                     opt = self.graph.optimize().map_err(HierarchyError::Graph)?;
                 }
                 _ => break,
             }
+        }
+        // With the kernel on the sequential edges too, loop edges can outvote a sequential edge
+        // (a slip of the front end the chain's covariance does not admit). Only a vote of
+        // several mutually consistent loop edges across it may do so: a sequential edge the
+        // optimum breaks with fewer behind it was broken by the new loop edges, which go.
+        while self.config.graph.robust_sequential {
+            let broken = (0..self.graph.edges().len())
+                .filter(|&e| {
+                    let edge = &self.graph.edges()[e];
+                    edge.active && edge.kind == EdgeKind::Sequential
+                })
+                .map(|e| (self.graph.edge_chi2(e), e))
+                .filter(|&(chi2, e)| chi2 > self.gate_chi2 && !self.outvoted(e))
+                .fold(None, |acc: Option<(f64, usize)>, c| match acc {
+                    Some(a) if a.0 >= c.0 => Some(a),
+                    _ => Some(c),
+                });
+            let Some((_, s)) = broken else { break };
+            let (a, b) = (self.graph.edges()[s].from, self.graph.edges()[s].to);
+            let mut off = 0;
+            for e in first_new..self.graph.edges().len() {
+                let edge = self.graph.edges()[e];
+                if edge.active && edge.from <= a && edge.to >= b {
+                    self.graph.set_edge_active(e, false);
+                    off += 1;
+                }
+            }
+            if off == 0 {
+                break;
+            }
+            report.loops_rejected += off;
+            self.stats.rejected += off;
+            opt = self.graph.optimize().map_err(HierarchyError::Graph)?;
         }
         report.optimization = Some(opt);
         Ok(())
@@ -725,13 +1050,56 @@ mod tests {
         // A match far along the chain from every other one waits.
         assert_eq!(h.confirm(exact(&h, 0, 28)).unwrap(), 0);
         assert_eq!(loops(&h), 3);
+        assert_eq!(h.loop_stats().accepted, 3);
+    }
+
+    /// Loop edges `from → to` (pairs) that all see map `to` shifted by `shift` against the
+    /// exact chain, as a slip of the front end between maps 19 and 20 or a look-alike place.
+    fn shifted(h: &mut Hierarchy, pairs: &[(usize, usize)], shift: f64) -> usize {
+        let first = h.graph.edges().len();
+        let slip = Pose2::new(shift, 0.0, 0.0);
+        for &(from, to) in pairs {
+            let mut c = exact(h, from, to);
+            // The maps from 20 on sit `shift` farther along the first map's x axis.
+            let w = h.graph.node(0).compose(&slip);
+            c.measurement = h
+                .graph
+                .node(from)
+                .between(&w.compose(&h.graph.node(0).between(&h.graph.node(to))));
+            h.add_loop(&c).unwrap();
+        }
+        first
+    }
+
+    fn active_loops(h: &Hierarchy) -> usize {
+        h.edge_count(EdgeKind::Loop, true)
     }
 
     #[test]
-    fn without_confirmation_every_match_enters() {
-        let mut h = chain(10);
-        h.config.confirm_loops = false;
-        assert_eq!(h.confirm(exact(&h, 1, 8)).unwrap(), 1);
+    fn a_pair_of_loop_edges_cannot_break_the_chain() {
+        let mut h = chain(30);
+        let first = shifted(&mut h, &[(2, 20), (3, 21)], 1.0);
+        let mut report = CloseReport::default();
+        h.settle(first, &mut report).unwrap();
+        assert_eq!(active_loops(&h), 0, "{report:?}");
+        assert_eq!(report.loops_rejected, 2);
+    }
+
+    #[test]
+    fn several_consistent_loop_edges_from_two_maps_outvote_a_slip() {
+        let mut h = chain(30);
+        let first = shifted(&mut h, &[(2, 20), (3, 20), (3, 21), (4, 21)], 1.0);
+        let mut report = CloseReport::default();
+        h.settle(first, &mut report).unwrap();
+        assert_eq!(active_loops(&h), 4, "{report:?}");
+        // The chain broke between 19 and 20, where the slip is.
+        let seq = h
+            .graph
+            .edges()
+            .iter()
+            .position(|e| e.kind == EdgeKind::Sequential && e.from == 19)
+            .unwrap();
+        assert!(h.graph.edge_chi2(seq) > h.gate_chi2);
     }
 
     #[test]

@@ -21,6 +21,7 @@ pub mod hierarchy;
 pub mod iepf;
 pub mod linefit;
 pub mod loopclose;
+pub mod map_consistency;
 pub mod odometry;
 pub mod pipeline;
 pub mod scan;

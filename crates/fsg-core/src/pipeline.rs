@@ -519,6 +519,12 @@ impl Pipeline {
         &self.grid
     }
 
+    /// The robot pose the support grid was last updated with, in the grid's frame (the local
+    /// maps' sequential chain; W with one map): after a matching scan, that scan's.
+    pub fn grid_pose(&self) -> Pose2 {
+        self.last_pose
+    }
+
     /// The last converted scan.
     pub fn last_scan(&self) -> &Scan {
         &self.scan

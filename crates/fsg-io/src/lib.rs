@@ -8,7 +8,10 @@
 //! * [`mcap`]: ROS 2 / ROS 1 / Foxglove MCAP logs in, ros2-profile MCAP out;
 //! * [`convert`]: any readable log (CARMEN) to a ROS 2 MCAP log;
 //! * [`segmap`]: the segment map as a JSON file that loads back;
-//! * [`replay`]: odometry synchronised onto the scans, and the scan-rate probe of a replay.
+//! * [`replay`]: odometry synchronised onto the scans, and the scan-rate probe of a replay;
+//! * [`rangemode`]: the range mode and no-return value of a log, inferred from its ranges;
+//! * [`faults`]: wheel faults injected into the odometry of a log (robustness checks);
+//! * [`perturb`]: deterministic log perturbations (dropped scans, stamp jitter).
 //!
 //! Every reader yields the format-independent [`LogRecord`]s of [`record`] through the
 //! [`LogReader`] trait; [`open_log`] picks the reader from the file.
@@ -17,8 +20,11 @@
 
 pub mod carmen;
 pub mod convert;
+pub mod faults;
 pub mod kitti;
 pub mod mcap;
+pub mod perturb;
+pub mod rangemode;
 pub mod record;
 pub mod relations;
 pub mod replay;

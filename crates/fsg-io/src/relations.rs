@@ -149,6 +149,10 @@ pub fn read_relations(path: &Path) -> Result<Vec<Relation>, RelationsError> {
     })
 }
 
+/// Largest `|t2 − t1|` (s) of the short relations, whose errors [`RelationsReport`] gives
+/// apart: the local accuracy (drift over 10 s), which the long relations of a loop hide.
+pub const SHORT_RELATIONS_S: f64 = 10.0;
+
 /// Configuration of the evaluation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RelationsConfig {
@@ -251,6 +255,10 @@ pub struct RelationsReport {
     pub translation_sq_m2: Stats,
     /// Squared rotational error (deg²).
     pub rotation_sq_deg2: Stats,
+    /// Translational error `‖ε_t‖` of the relations with `|t2 − t1| ≤` [`SHORT_RELATIONS_S`] (m).
+    pub short_translation_m: Stats,
+    /// Rotational error `|ε_φ|` of the relations with `|t2 − t1| ≤` [`SHORT_RELATIONS_S`] (deg).
+    pub short_rotation_deg: Stats,
 }
 
 impl fmt::Display for RelationsReport {
@@ -258,7 +266,8 @@ impl fmt::Display for RelationsReport {
         write!(
             f,
             "{} relations ({} unmatched): translation {:.3} ± {:.3} m, rotation {:.2} ± {:.2} deg \
-             (squared: {:.4} ± {:.4} m², {:.2} ± {:.2} deg²)",
+             (squared: {:.4} ± {:.4} m², {:.2} ± {:.2} deg²); within {} s: {} relations, \
+             translation {:.4} ± {:.4} m, rotation {:.2} ± {:.2} deg",
             self.errors.len(),
             self.unmatched.len(),
             self.translation_m.mean,
@@ -269,6 +278,12 @@ impl fmt::Display for RelationsReport {
             self.translation_sq_m2.std,
             self.rotation_sq_deg2.mean,
             self.rotation_sq_deg2.std,
+            SHORT_RELATIONS_S,
+            self.short_translation_m.count,
+            self.short_translation_m.mean,
+            self.short_translation_m.std,
+            self.short_rotation_deg.mean,
+            self.short_rotation_deg.std,
         )
     }
 }
@@ -336,7 +351,15 @@ pub fn evaluate(
     }
     let t = errors.iter().map(|e| e.translation_m);
     let r = errors.iter().map(|e| e.rotation_deg);
+    let short = |e: &&RelationError| {
+        let rel = &relations[e.index];
+        (rel.t2 - rel.t1).abs() <= SHORT_RELATIONS_S
+    };
+    let short_t = errors.iter().filter(short).map(|e| e.translation_m);
+    let short_r = errors.iter().filter(short).map(|e| e.rotation_deg);
     Ok(RelationsReport {
+        short_translation_m: Stats::of(short_t),
+        short_rotation_deg: Stats::of(short_r),
         translation_m: Stats::of(t.clone()),
         rotation_deg: Stats::of(r.clone()),
         translation_sq_m2: Stats::of(t.map(|v| v * v)),

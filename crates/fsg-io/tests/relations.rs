@@ -5,7 +5,8 @@ mod common;
 use fsg_core::Pose2;
 use fsg_io::carmen::{CarmenConfig, CarmenReader};
 use fsg_io::relations::{
-    evaluate, parse_relations, read_relations, Relation, RelationsConfig, RelationsErrorKind, Stats,
+    evaluate, parse_relations, read_relations, Relation, RelationsConfig, RelationsErrorKind,
+    Stats, SHORT_RELATIONS_S,
 };
 use fsg_io::{LogRecord, StampedPose};
 
@@ -113,6 +114,50 @@ fn statistics_of_several_relations() {
     assert_eq!(rep.translation_m.count, 3);
     assert!((rep.translation_m.max - 0.1).abs() < 1e-12);
     assert_eq!(Stats::of([].into_iter()), Stats::default());
+}
+
+#[test]
+fn short_relations_are_those_within_ten_seconds_either_way() {
+    assert_eq!(SHORT_RELATIONS_S, 10.0);
+    let at = |t: f64, x: f64| StampedPose::new(t, Pose2::new(x, 0.0, 0.0));
+    let gt = [
+        at(0.0, 0.0),
+        at(4.0, 1.0),
+        at(9.0, 2.0),
+        at(14.0, 3.0),
+        at(25.0, 5.0),
+    ];
+    let rel_of = |i: usize, j: usize| Relation {
+        t1: gt[i].stamp,
+        t2: gt[j].stamp,
+        delta: gt[i].pose.between(&gt[j].pose),
+    };
+    // (0, 4) 4 s, (4, 9) 5 s, (9, 0) −9 s, (4, 14) exactly 10 s: short; (9, 25), (0, 25): long.
+    let rel = [
+        rel_of(0, 1),
+        rel_of(1, 2),
+        rel_of(2, 0),
+        rel_of(1, 3),
+        rel_of(2, 4),
+        rel_of(0, 4),
+    ];
+    let mut est = gt.to_vec();
+    est[2].pose.y += 0.1; // 0.1 m on (4, 9) and (9, 0)
+    est[3].pose.phi += 0.01; // 0.01 rad on (4, 14), no translation
+    est[4].pose.x += 0.5; // only the long relations
+    let rep = evaluate(&rel, &est, &RelationsConfig::default()).unwrap();
+    let want_t = Stats::of([0.0, 0.1, 0.1, 0.0].into_iter());
+    let want_r = Stats::of([0.0, 0.0, 0.0, 0.01f64.to_degrees()].into_iter());
+    assert_eq!(rep.short_translation_m.count, 4);
+    assert!((rep.short_translation_m.mean - 0.05).abs() < 1e-12);
+    assert!((rep.short_translation_m.std - want_t.std).abs() < 1e-12);
+    assert!((rep.short_rotation_deg.mean - want_r.mean).abs() < 1e-9);
+    assert!((rep.short_rotation_deg.std - want_r.std).abs() < 1e-9);
+    // All relations: the long ones add ‖(0.5, −0.1)‖ ((9, 25)) and 0.5 m ((0, 25)).
+    let long = 0.26f64.sqrt();
+    assert_eq!(rep.translation_m.count, 6);
+    assert!((rep.translation_m.mean - (0.7 + long) / 6.0).abs() < 1e-12);
+    assert!((rep.translation_m.max - long).abs() < 1e-12);
 }
 
 #[test]

@@ -532,16 +532,12 @@ config_class! {
     /// Alternative odometry (`fsg_core::altodom::AltOdomConfig`).
     PyAltOdomConfig = "AltOdomConfig" mirrors AltOdomConfig, validate |v| v.validate();
     {
-        /// Fuse WLSM with wheel odometry when both exist.
-        fuse_wheel: bool,
         /// Fuse a degenerate match with the wheel increment instead of replacing it.
         fuse_degenerate: bool,
         /// Smallest ratio of pairs to valid current points of a usable match (dimensionless).
         min_overlap: f64,
         /// Largest mean χ² per degree of freedom of a usable match (dimensionless).
         max_mean_chi2: f64,
-        /// Probability of the WLSM–wheel consistency gate; 0 disables it (dimensionless).
-        wheel_gate_probability: f64,
         /// Largest speed trusted for the motion correction (m/s).
         deskew_max_speed_m_s: f64,
         /// Largest turn rate trusted for the motion correction (rad/s).
@@ -601,26 +597,12 @@ config_class! {
         validation: FeatureValidation,
         /// Whether an ambiguous observation (IC-compatible, left unpaired) becomes a new feature.
         augment_ambiguous: bool,
-        /// Lateral model error at each endpoint of an observed segment, added to its
-        /// covariance (m; 0 = the paper).
-        observation_model_error_m: f64,
-        /// Shortest unmatched observation that is added to the map (m; 0 = the paper).
-        augment_min_length_m: f64,
-        /// Fewest points of an unmatched observation that is added to the map (count).
-        augment_min_points: usize,
         /// Translation σ of the prediction-fault hypothesis (m; 0 with fault_sigma_rad = off).
         fault_sigma_m: f64,
         /// Heading σ of the prediction-fault hypothesis (rad).
         fault_sigma_rad: f64,
         /// Extra pairings the fault hypothesis needs to be accepted (count).
         fault_min_gain: usize,
-        /// Whether the fault hypothesis must keep every nominal pairing.
-        fault_must_extend: bool,
-        /// Probability of the χ²₁ gate of endpoint extension (dimensionless; 0 = no check,
-        /// the paper).
-        extension_probability: f64,
-        /// Probability of the χ²₂ gate of duplicate-feature merging (dimensionless; 0 = off).
-        merge_probability: f64,
         /// Misses in view after which a never re-observed feature is removed (EKF steps;
         /// 0 = off).
         prune_missed_after: u32,
@@ -718,11 +700,6 @@ config_class! {
         cloud_spacing_m: f64,
         /// Loop closing between local maps on (True) or only the chain of sequential edges.
         loop_closure: bool,
-        /// Add the uncertainty of the two clouds' own scan poses to a loop match's covariance.
-        cloud_uncertainty: bool,
-        /// A loop match enters the graph only when another one between the same two
-        /// neighbourhoods agrees with it through the chain.
-        confirm_loops: bool,
         /// Neighbourhood of the confirmation, in maps along the chain (count, ≥ 1).
         confirm_window: usize,
         /// Older maps are loop candidates when their cloud's centroid lies this close to the
@@ -730,6 +707,17 @@ config_class! {
         candidate_radius_m: f64,
         /// Most candidates per closed map, nearest first (count, 1..=16).
         max_candidates: usize,
+        /// When no near candidate matches: probability of the χ²₂ gate that admits older maps
+        /// by the graph's uncertainty (dimensionless, in (0, 1)).
+        candidate_probability: f64,
+        /// Most maps searched so per closed map (count; 0 turns that search off).
+        wide_candidates: usize,
+        /// Marginal covariances computed per closed map for that search (count).
+        wide_checks: usize,
+        /// Largest translation half-width of that search (m, per axis).
+        wide_search_xy_m: f64,
+        /// Largest rotation half-width of that search (rad).
+        wide_search_phi_rad: f64,
         /// Maps closed just before the current one that are not candidates (count, ≥ 1).
         min_separation: usize,
         /// Smallest match score (fraction of query points explained) of a loop candidate

@@ -389,3 +389,76 @@ pub(crate) fn write_mcap_scans(
 pub fn scan_rate_hz(stamps: PyReadonlyArray1<'_, f64>) -> f64 {
     fsg_io::replay::scan_rate_hz(stamps.as_array().iter().copied())
 }
+
+/// What the range-mode inference found in the first scans of a log (`fsg_io::rangemode`, as
+/// `fsg-cli replay` infers it).
+#[pyclass(name = "RangeModeInference", module = "fsgslam._native", frozen)]
+pub struct PyRangeModeInference {
+    inner: fsg_io::rangemode::RangeModeInference,
+}
+
+#[pymethods]
+impl PyRangeModeInference {
+    /// The range mode the log was most likely recorded in ('8m', '16m', '32m', '80m').
+    #[getter]
+    fn mode(&self) -> &'static str {
+        crate::sensor::range_mode_name(self.inner.mode)
+    }
+    /// The smallest no-return reading (m), or None when no value was singled out.
+    #[getter]
+    fn no_return_m(&self) -> Option<f64> {
+        self.inner.no_return.map(|n| n.threshold_decimal_m())
+    }
+    /// How the mode was found: 'error_code', 'writer_cap' or 'range_limit'.
+    #[getter]
+    fn basis(&self) -> &'static str {
+        self.inner.basis.name()
+    }
+    /// The reasoning in one sentence.
+    #[getter]
+    fn reason(&self) -> &str {
+        &self.inner.reason
+    }
+    /// Scans the inference looked at.
+    #[getter]
+    fn probe_scans(&self) -> usize {
+        self.inner.probe_scans
+    }
+    /// A copy of `ranges` (m, float32) with the no-return readings that `range_mode` would
+    /// take as ranges replaced by +inf; `range_mode` defaults to the inferred mode.
+    #[pyo3(signature = (ranges, range_mode = None))]
+    fn apply<'py>(
+        &self,
+        py: Python<'py>,
+        ranges: PyReadonlyArray1<'_, f32>,
+        range_mode: Option<&str>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let mode = match range_mode {
+            Some(m) => crate::sensor::parse_range_mode(m)?,
+            None => self.inner.mode,
+        };
+        let mut r = ranges.as_array().to_vec();
+        if let Some(nr) = self.inner.no_return {
+            nr.apply(&mut r, mode);
+        }
+        Ok(PyArray1::from_vec(py, r))
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "RangeModeInference(mode={:?}, no_return_m={}, basis={:?})",
+            self.mode(),
+            self.no_return_m()
+                .map_or_else(|| "None".to_string(), |v| v.to_string()),
+            self.basis()
+        )
+    }
+}
+
+/// Infers the range mode and the no-return value of a log from its first scans (pass the first
+/// `RANGE_PROBE_SCANS`): the rule of `fsg-cli replay` (`fsg_io::rangemode::infer`).
+#[pyfunction]
+pub(crate) fn infer_range_mode(scans: Vec<PyRef<'_, PyScanRecord>>) -> PyRangeModeInference {
+    PyRangeModeInference {
+        inner: fsg_io::rangemode::infer(scans.iter().map(|s| &s.inner)),
+    }
+}

@@ -8,6 +8,7 @@ use pyo3::types::{PyDict, PyTuple};
 use fsg_core::altodom::IncrementSource;
 use fsg_core::graph::EdgeKind;
 use fsg_core::hierarchy::CloseReport;
+use fsg_core::map_consistency::{ConsistencyConfig, MapRecorder, OccupancyConfig};
 use fsg_core::pipeline::{EkfStep, Pipeline, ScanEstimate, StepOutput};
 use fsg_core::{Pose2, Segment};
 
@@ -125,7 +126,7 @@ impl PyEkfStep {
         Ok(d)
     }
     /// Data association and update: observations, matched, matching_ratio, ic_candidates,
-    /// ambiguous, added, rejected_capacity, pruned, merged, map_size (counts), nis (dimensionless),
+    /// ambiguous, added, rejected_capacity, pruned, map_size (counts), nis (dimensionless),
     /// nis_dof, jcbb_nodes (counts), jcbb_budget_exhausted.
     #[getter]
     fn update<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
@@ -139,7 +140,6 @@ impl PyEkfStep {
         d.set_item("added", u.added)?;
         d.set_item("rejected_capacity", u.rejected_capacity)?;
         d.set_item("pruned", u.pruned)?;
-        d.set_item("merged", u.merged)?;
         d.set_item("map_size", u.map_size)?;
         d.set_item("nis", u.nis)?;
         d.set_item("nis_dof", u.nis_dof)?;
@@ -283,6 +283,8 @@ fn poses_arg(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Pose2>> {
 #[pyclass(name = "Pipeline", module = "fsgslam._native")]
 pub struct PyPipeline {
     inner: Pipeline,
+    /// What `occupancy_grid` needs of every scan.
+    recorder: MapRecorder,
 }
 
 #[pymethods]
@@ -319,7 +321,10 @@ impl PyPipeline {
         let inner = py
             .allow_threads(|| Pipeline::new(config))
             .map_err(config_err)?;
-        Ok(PyPipeline { inner })
+        Ok(PyPipeline {
+            inner,
+            recorder: MapRecorder::new(),
+        })
     }
 
     /// One scan of ranges (m; 1-D float64 or float32; NaN, inf and the range mode's error
@@ -339,17 +344,26 @@ impl PyPipeline {
     ) -> PyResult<PyStepResult> {
         let odometry = pose_arg(odometry, "odometry")?;
         let inner = &mut self.inner;
+        let recorder = &mut self.recorder;
         let out = match Ranges::extract(ranges, "ranges")? {
             Ranges::F64(a) => {
                 let r = slice_or_copy(&a);
                 py.allow_threads(|| {
-                    inner.step_ranges(&r, angle_min, angle_increment, stamp, odometry)
+                    let out = inner.step_ranges(&r, angle_min, angle_increment, stamp, odometry);
+                    if let Ok(o) = &out {
+                        recorder.record(inner, o);
+                    }
+                    out
                 })
             }
             Ranges::F32(a) => {
                 let r = slice_or_copy(&a);
                 py.allow_threads(|| {
-                    inner.step_ranges(&r, angle_min, angle_increment, stamp, odometry)
+                    let out = inner.step_ranges(&r, angle_min, angle_increment, stamp, odometry);
+                    if let Ok(o) = &out {
+                        recorder.record(inner, o);
+                    }
+                    out
                 })
             }
         }
@@ -376,8 +390,15 @@ impl PyPipeline {
         })?;
         let w = slice_or_copy(&w);
         let inner = &mut self.inner;
+        let recorder = &mut self.recorder;
         let out = py
-            .allow_threads(|| inner.step_words(&w, stamp, odometry))
+            .allow_threads(|| {
+                let out = inner.step_words(&w, stamp, odometry);
+                if let Ok(o) = &out {
+                    recorder.record(inner, o);
+                }
+                out
+            })
             .map_err(input_err)?;
         step_result(py, out)
     }
@@ -422,10 +443,14 @@ impl PyPipeline {
             ))
         };
         let inner = &mut self.inner;
+        let recorder = &mut self.recorder;
         let mut done: Vec<ScanEstimate> = Vec::with_capacity(m);
         let mut skipped = 0usize;
-        let mut take = |r: Result<StepOutput, _>| match r {
-            Ok(out) => done.extend(out.finished().copied()),
+        let mut take = |p: &Pipeline, r: Result<StepOutput, _>| match r {
+            Ok(out) => {
+                recorder.record(p, &out);
+                done.extend(out.finished().copied())
+            }
             Err(_) => skipped += 1,
         };
         macro_rules! run {
@@ -449,7 +474,8 @@ impl PyPipeline {
                             }
                         };
                         #[allow(clippy::redundant_closure_call)]
-                        take(($step)(&mut *inner, r, stamps[i], pose_at(i)));
+                        let out = ($step)(&mut *inner, r, stamps[i], pose_at(i));
+                        take(&*inner, out);
                     }
                 })
             }};
@@ -491,6 +517,33 @@ impl PyPipeline {
             items.push(PyArray1::from_vec(py, maps).into_any());
             items.push(poses_array(py, &locals).into_any());
         }
+        PyTuple::new(py, items)
+    }
+
+    /// The global occupancy grid of the scans so far (`docs/occupancy.md`), every scan (but the
+    /// feature scans) cast from its final pose (`smoothed_pose`), only the beams the support
+    /// grid held as static adding hits: `(data, origin, resolution)` with `data` (H, W) int8 in
+    /// the `nav_msgs/OccupancyGrid` convention (100 occupied, 0 free, −1 unknown; row 0 at the
+    /// lowest y, column 0 at the lowest x), `origin` `(x, y)` (m) the outer corner of cell
+    /// (0, 0), `resolution` the cell size (m). Without any scan, `data` is (0, 0).
+    fn occupancy_grid<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let g = py
+            .allow_threads(|| {
+                self.recorder.occupancy(
+                    &self.inner,
+                    &ConsistencyConfig::default(),
+                    &OccupancyConfig::default(),
+                )
+            })
+            .map_err(config_err)?;
+        let data =
+            numpy::ndarray::Array2::from_shape_vec((g.height as usize, g.width as usize), g.data)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let items: Vec<Bound<'py, PyAny>> = vec![
+            numpy::PyArray2::from_owned_array(py, data).into_any(),
+            PyTuple::new(py, [g.origin[0], g.origin[1]])?.into_any(),
+            g.resolution.into_pyobject(py)?.into_any(),
+        ];
         PyTuple::new(py, items)
     }
 

@@ -11,7 +11,7 @@ use fsg_core::{Pose2, Scan, SensorConfig, SensorModel};
 use crate::config::PySensorConfig;
 use crate::errors::config_err;
 
-fn parse_range_mode(s: &str) -> PyResult<RangeMode> {
+pub(crate) fn parse_range_mode(s: &str) -> PyResult<RangeMode> {
     Ok(match s {
         "8m" => RangeMode::Mm8,
         "16m" => RangeMode::Mm16,
@@ -30,7 +30,12 @@ fn parse_range_mode(s: &str) -> PyResult<RangeMode> {
 /// '80m' for any larger or non-finite limit. `fsg-cli replay` uses it when no mode is given.
 #[pyfunction]
 pub fn range_mode_covering(limit_m: f64) -> &'static str {
-    match RangeMode::covering(limit_m) {
+    range_mode_name(RangeMode::covering(limit_m))
+}
+
+/// The Python name of a range mode ('8m', '16m', '32m', '80m').
+pub(crate) fn range_mode_name(mode: RangeMode) -> &'static str {
+    match mode {
         RangeMode::Mm8 => "8m",
         RangeMode::Mm16 => "16m",
         RangeMode::Mm32 => "32m",

@@ -1,4 +1,5 @@
-//! SICK's CRC-16 of the LMS 2xx telegrams (`lms200-protocol.md` §3).
+//! SICK's CRC-16 of the LMS 2xx telegrams ("CRC16_GEN_POL 8005h": SICK, *Telegram Listing LMS2xx*,
+//! 8007954, §9, function `CreateCRC`).
 //!
 //! The recurrence, with all arithmetic on 16 bits and `b_0 = 0`:
 //!

@@ -1,4 +1,4 @@
-//! Shared helpers of the front-end integration tests: simulated runs turned into corrected scans,
+//! Functions shared by the front-end integration tests: simulated runs turned into corrected scans,
 //! and the ground truth of the extracted segments.
 
 #![allow(dead_code)]

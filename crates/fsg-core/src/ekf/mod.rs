@@ -6,7 +6,7 @@
 //! * [`EkfSlam::update`]: pairing (§10.4), individual compatibility with the overlap test and
 //!   JCBB (§11), the joint Joseph-form update with exact centering (§10.5, §10.6), endpoint
 //!   extension (§10.8) and augmentation with the unmatched segments (§10.7).
-//! * [`consistency`]: SPmodel NEES and NIS helpers (§12).
+//! * [`consistency`]: SPmodel NEES and NIS (§12).
 //!
 //! Nothing is allocated after construction: `P`, the gains, the IC table and the JCBB stacks are
 //! sized by [`EkfConfig::capacity`] and [`EkfConfig::max_observations`].
@@ -84,33 +84,6 @@ pub struct EkfConfig {
     /// paper adds every unmatched observation, so `true` by default; `false` avoids the
     /// duplicate of a known wall that such an observation creates.
     pub augment_ambiguous: bool,
-    /// Standard deviation σ_m (m) of a lateral error at each endpoint of an observed segment
-    /// that does not average out over its points: wall roughness and non-planarity, the
-    /// scanner's systematic range error, motion during the sweep. **Not in the paper.** The
-    /// line fit (§7.3) treats the points as independent, so its covariance shrinks as 1/n and is
-    /// sub-millimetre for a 3 m wall; on the Intel log re-observations of one wall differ by
-    /// centimetres and tenths of a degree, D² of tens to hundreds. With independent errors
-    /// `e₁, e₂ ~ N(0, σ_m²)` at the abscissae `s_min`, `s_max` of E (ℓ = s_max − s_min),
-    /// `d_φ = (e₂ − e₁)/ℓ` and `d_y = (s_max e₁ − s_min e₂)/ℓ`, so `M diag(σ_m², σ_m²) Mᵀ`,
-    /// `M = [[s_max, −s_min], [−1, 1]]/ℓ`, is added to `C_E`: short segments get a large angular
-    /// uncertainty, long ones keep theirs small. Default 0, the paper's behaviour: on the
-    /// simulator (exact walls, the sensor model's noise) the update NIS per degree of freedom
-    /// is already 0.95 and 0.01 m makes it 0.14; on the Intel log 0.02 m brings the NIS of the
-    /// pairings to 0.96 per dof and the matching ratio from 0.12 to 0.69, but not the
-    /// trajectory (docs/ekf.md).
-    pub observation_model_error_m: f64,
-    /// Unmatched observations shorter than this (m) are not added to the map (they still update
-    /// it when paired with a feature). **Not in the paper**, whose maps come from a tidy office.
-    /// A short segment is mostly clutter (chair and table legs, boxes, people's legs the grid
-    /// has not rejected yet) whose direction is poorly defined, and every one added stays in
-    /// the state for good, costs O(n²) per update and is a wrong pairing waiting to happen.
-    /// Default 0, the paper's behaviour (on Intel the gate alone did not improve the
-    /// trajectory, docs/ekf.md).
-    pub augment_min_length_m: f64,
-    /// Unmatched observations with fewer points than this are not added to the map (as
-    /// [`Self::augment_min_length_m`], for sparse segments far from the sensor). Default 0, the
-    /// paper's behaviour.
-    pub augment_min_points: usize,
     /// Prediction-fault test (**not in the paper**): standard deviation σ_m (m) of the
     /// translation of a fault of the predicted displacement (a scan-matching increment
     /// converged to a wrong minimum, a wheel slip); with [`Self::fault_sigma_rad`] σ_rad. Both
@@ -137,39 +110,6 @@ pub struct EkfConfig {
     /// jointly compatible under the widened prior, which is the real test. Default 1: with 2 the
     /// test missed the faults seen by only three or four segments (seeds 1–6 above: NEES 18).
     pub fault_min_gain: usize,
-    /// Whether the fault hypothesis must keep every pairing of the nominal association (and
-    /// add to them). A widened gate that moves an observation to another feature is the
-    /// aliasing of repeated structures (door jambs along a corridor), not a recovered
-    /// prediction. Default `false`: measured with it on, poor-odometry-loop NEES 3.56 → 4.54,
-    /// corridor-people RMS 0.010 → 0.008 m, Intel 0.83 → 1.27 m (docs/ekf.md).
-    pub fault_must_extend: bool,
-    /// Probability of the χ²₁ gate of endpoint extension (§10.8; **not in the paper**, which
-    /// extends a feature by every paired observation's extent); 0 turns the check off. An
-    /// observed endpoint beyond F's extent extends F only as far as the observed line stays
-    /// laterally compatible with F's (updated) line: the lateral offset `y` of the observed
-    /// point at E's abscissa `s_E`, seen in F's frame, against the variance
-    /// `[1, x] P_FF [1, x]ᵀ + [1, s_E] C_E [1, s_E]ᵀ` (F's lateral uncertainty at the point's
-    /// abscissa `x` on F, plus the observation's own at its point). The part beyond the
-    /// largest compatible abscissa is refused. The robot's uncertainty is left out, since after
-    /// the update it is tied to F by this very pairing. Without the check a heading drift is
-    /// absorbed by features whose extents keep growing along the drifted direction (the bent
-    /// walls of the Intel map, docs/ekf.md). Default 0 (the paper): the test is nearly implied
-    /// by the pairing's own χ²₂ gate (Cauchy–Schwarz on `v h`), so at 0.99 it never bites, and
-    /// at 0.9 or 0.5 the Intel relations moved both ways (docs/ekf.md).
-    pub extension_probability: f64,
-    /// Probability of the χ²₂ gate of duplicate merging (**not in the paper**); 0 turns merging
-    /// off. After each update every feature paired or added in it is tested against every
-    /// other feature as the same wall: the pairing equation of §10.4 between the two map
-    /// segments (`B x_ij = 0`, j's origin on i's line, same direction) with the full joint
-    /// covariance `S = H P Hᵀ`, the relative-angle gate and the extent overlap test of
-    /// association. The most compatible duplicate is fused with a perfect-measurement update
-    /// (consistent: `P` keeps the correlations) and marginalised, the older feature keeping the
-    /// union of the extents. A duplicate appears when a re-observation fails its gate (a
-    /// prediction fault, an over-confident feature) and is added; later evidence can bring the
-    /// two into agreement, and merging them restores one feature per wall. Default 0 (off):
-    /// at 0.99 every Intel run measured got worse (e.g. 0.80 → 1.52 m with a 2 cm model
-    /// error; docs/ekf.md).
-    pub merge_probability: f64,
     /// Map hygiene (**not in the paper**): a feature never re-observed (no pairing since its
     /// creation) that was in view at this many EKF updates is removed from the state
     /// (marginalised, exact for a Gaussian); 0 turns it off. In view: its midpoint closer than
@@ -177,10 +117,10 @@ pub struct EkfConfig {
     /// robot on its free side. Occlusion is not modelled, which is why the count must be
     /// several updates and only never-confirmed features qualify. Such features are the
     /// clutter and the spurious or duplicated segments that every update pays O(n²) for and
-    /// that wait to be paired wrongly. Default 3: on the Intel log better relations in every
-    /// paired run with the other defaults (1.84 → 1.25 m; with a 2 cm model error
-    /// 0.80 → 0.64 m and the map 753 → 498 segments), while the simulator's claims and pose
-    /// NEES are unchanged; 10 misses helped less (1.01 m), and occlusion makes 1 or 2 risky.
+    /// that wait to be paired wrongly. Default 3: on the Intel log (one map) better relations
+    /// in every paired run (1.84 → 1.25 m with the other defaults), while the simulator's
+    /// claims and pose NEES are unchanged; 10 misses helped less (1.01 m), and occlusion makes
+    /// 1 or 2 risky (docs/ekf.md).
     pub prune_missed_after: u32,
     /// Range (m) within which a feature counts as in view for [`Self::prune_missed_after`].
     /// 4 m: indoors most walls seen by the line extractor are closer, and the extraction of
@@ -201,15 +141,9 @@ impl Default for EkfConfig {
             jcbb_node_budget: 20_000,
             validation: FeatureValidation::Off,
             augment_ambiguous: true,
-            observation_model_error_m: 0.0,
-            augment_min_length_m: 0.0,
-            augment_min_points: 0,
             fault_sigma_m: 0.05,
             fault_sigma_rad: 0.02,
             fault_min_gain: 1,
-            fault_must_extend: false,
-            extension_probability: 0.0,
-            merge_probability: 0.0,
             prune_missed_after: 3,
             visibility_range_m: 4.0,
         }
@@ -255,18 +189,6 @@ impl EkfConfig {
         if self.jcbb_node_budget == 0 {
             return Err(ConfigError::new("ekf.jcbb_node_budget", "must be ≥ 1"));
         }
-        if !(self.observation_model_error_m >= 0.0 && self.observation_model_error_m < 1.0) {
-            return Err(ConfigError::new(
-                "ekf.observation_model_error_m",
-                "must be in [0, 1) m",
-            ));
-        }
-        if !(self.augment_min_length_m >= 0.0 && self.augment_min_length_m.is_finite()) {
-            return Err(ConfigError::new(
-                "ekf.augment_min_length_m",
-                "must be finite and ≥ 0",
-            ));
-        }
         for (v, name) in [
             (self.fault_sigma_m, "ekf.fault_sigma_m"),
             (self.fault_sigma_rad, "ekf.fault_sigma_rad"),
@@ -274,18 +196,6 @@ impl EkfConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::new(name, "must be finite and ≥ 0"));
             }
-        }
-        if !(self.extension_probability >= 0.0 && self.extension_probability < 1.0) {
-            return Err(ConfigError::new(
-                "ekf.extension_probability",
-                "must be in [0, 1) (0 = no check)",
-            ));
-        }
-        if !(self.merge_probability >= 0.0 && self.merge_probability < 1.0) {
-            return Err(ConfigError::new(
-                "ekf.merge_probability",
-                "must be in [0, 1) (0 = no merging)",
-            ));
         }
         if !(self.visibility_range_m > 0.0 && self.visibility_range_m.is_finite()) {
             return Err(ConfigError::new(
@@ -366,16 +276,11 @@ pub struct UpdateReport {
     pub added: usize,
     /// Unmatched observations not added because the map is full (capacity overflow).
     pub rejected_capacity: usize,
-    /// Unmatched observations not added because they are too short or have too few points
-    /// ([`EkfConfig::augment_min_length_m`], [`EkfConfig::augment_min_points`]).
-    pub too_weak: usize,
     /// True when the prediction-fault hypothesis was accepted ([`EkfConfig::fault_sigma_m`]).
     pub prediction_fault: bool,
     /// Features removed by the validation policy or by map hygiene
     /// ([`EkfConfig::prune_missed_after`]).
     pub pruned: usize,
-    /// Duplicate features fused into another ([`EkfConfig::merge_probability`]).
-    pub merged: usize,
     /// Map size after the update.
     pub map_size: usize,
     /// Normalised innovation squared of the joint pairing (dimensionless).
@@ -404,20 +309,7 @@ pub struct EkfSlam {
     buffers: update::UpdateBuffers,
     pairs: Vec<Candidate>,
     pair_obs: Vec<usize>,
-    /// The observations of the current update with the model error added to `C_E`.
-    obs: Vec<Segment>,
-    /// The nominal association's feature per observation (`usize::MAX`: unpaired), kept while
-    /// the fault hypothesis is tested.
-    nominal: Vec<usize>,
     ic_chi2: f64,
-    /// χ²₁ threshold of the extension check (∞: off).
-    ext_chi2: f64,
-    /// Per pairing, the compatible extent of the observation on its own x-axis (m).
-    ext_range: Vec<(f64, f64)>,
-    /// χ²₂ threshold of duplicate merging (−∞: off).
-    merge_chi2: f64,
-    /// Ids of the features paired or added by the current update (merge candidates).
-    touched: Vec<u64>,
     jc_chi2: Chi2Table,
     steps: u64,
 }
@@ -452,21 +344,7 @@ impl EkfSlam {
             buffers: update::UpdateBuffers::new(n, config.max_observations),
             pairs: Vec::with_capacity(config.max_observations),
             pair_obs: Vec::with_capacity(config.max_observations),
-            ext_range: Vec::with_capacity(config.max_observations),
-            merge_chi2: if config.merge_probability > 0.0 {
-                crate::chi2::chi2_quantile(config.merge_probability, 2)
-            } else {
-                f64::NEG_INFINITY
-            },
-            touched: Vec::with_capacity(2 * config.max_observations),
-            obs: Vec::with_capacity(config.max_observations),
-            nominal: vec![usize::MAX; config.max_observations],
             ic_chi2,
-            ext_chi2: if config.extension_probability > 0.0 {
-                crate::chi2::chi2_quantile(config.extension_probability, 1)
-            } else {
-                f64::INFINITY
-            },
             jc_chi2,
             steps: 0,
             config,
@@ -546,35 +424,8 @@ impl EkfSlam {
     /// without changing the state; read the result with [`Self::association`].
     pub fn associate(&mut self, obs: &[Segment]) -> Result<&Association, EkfError> {
         self.check_observations(obs)?;
-        let buf = self.take_observations(obs);
-        self.associate_unchecked(&buf);
-        self.obs = buf;
+        self.associate_unchecked(obs);
         Ok(&self.assoc)
-    }
-
-    /// The model-error covariance of [`EkfConfig::observation_model_error_m`] for a segment with
-    /// the extent `[s_min, s_max]` on its x-axis (m², m·rad, rad²).
-    pub fn model_error_covariance(sigma_m: f64, s_min: f64, s_max: f64) -> nalgebra::Matrix2<f64> {
-        // A segment shorter than 1 mm has no direction to speak of: its angle stays free.
-        let l = (s_max - s_min).max(1e-3);
-        let m = nalgebra::Matrix2::new(s_max / l, -s_min / l, -1.0 / l, 1.0 / l);
-        m * m.transpose() * (sigma_m * sigma_m)
-    }
-
-    /// Copies `obs` into the observation buffer with the model error added (no allocation:
-    /// the buffer's capacity is `max_observations`, checked before).
-    fn take_observations(&mut self, obs: &[Segment]) -> Vec<Segment> {
-        let mut buf = std::mem::take(&mut self.obs);
-        buf.clear();
-        let sigma = self.config.observation_model_error_m;
-        buf.extend(obs.iter().map(|o| {
-            let mut o = *o;
-            if sigma > 0.0 {
-                o.covariance += Self::model_error_covariance(sigma, o.s_min, o.s_max);
-            }
-            o
-        }));
-        buf
     }
 
     fn associate_unchecked(&mut self, obs: &[Segment]) {
@@ -631,10 +482,7 @@ impl EkfSlam {
     /// optional validation policy. O(n² m). On `Err` the state is unchanged.
     pub fn update(&mut self, obs: &[Segment]) -> Result<UpdateReport, EkfError> {
         self.check_observations(obs)?;
-        let buf = self.take_observations(obs);
-        let r = self.update_checked(&buf);
-        self.obs = buf;
-        r
+        self.update_checked(obs)
     }
 
     /// Association with the prediction-fault test of [`EkfConfig::fault_sigma_m`]. Returns
@@ -650,102 +498,15 @@ impl EkfSlam {
         if nominal + self.config.fault_min_gain > obs.len() {
             return (saved, false);
         }
-        for i in 0..obs.len() {
-            self.nominal[i] = self.assoc.paired_feature(i).unwrap_or(usize::MAX);
-        }
         let q = Matrix3::from_diagonal(&nalgebra::Vector3::new(sm * sm, sm * sm, sr * sr));
         self.map.set_robot_covariance(&(saved + q));
         self.associate_unchecked(obs);
-        // The fault hypothesis must extend the nominal one: a widened gate that re-pairs an
-        // observation to another feature is aliasing (door jambs along a corridor), not a
-        // recovered prediction.
-        let extends = (0..obs.len()).all(|i| {
-            self.nominal[i] == usize::MAX || self.assoc.paired_feature(i) == Some(self.nominal[i])
-        });
-        if (!self.config.fault_must_extend || extends)
-            && self.assoc.pairings() >= nominal + self.config.fault_min_gain
-        {
+        if self.assoc.pairings() >= nominal + self.config.fault_min_gain {
             return (saved, true);
         }
         self.map.set_robot_covariance(&saved);
         self.associate_unchecked(obs);
         (saved, false)
-    }
-
-    /// The most compatible duplicate of feature `t` (see [`EkfConfig::merge_probability`]):
-    /// `(kept, removed, pairing of removed seen from kept, D²)`, the older feature kept.
-    pub fn duplicate_of(&self, t: usize) -> Option<(usize, usize, Pairing, f64)> {
-        let map = &self.map;
-        let mut best: Option<(usize, usize, Pairing, f64)> = None;
-        for k in 0..map.len() {
-            if k == t {
-                continue;
-            }
-            let (i, j) = if map.feature(k).id < map.feature(t).id {
-                (k, t)
-            } else {
-                (t, k)
-            };
-            let (fi, fj) = (map.feature(i), map.feature(j));
-            let pr = pairing(&fj.location, &fi.location, &Pose2::IDENTITY);
-            if pr.h[1].abs() > self.config.max_relative_angle_rad {
-                continue;
-            }
-            let (a, b) = pairing::endpoints_in_feature(&pr.x_fe, fj.s_min, fj.s_max);
-            if !pairing::extents_overlap(a, b, fi.s_min, fi.s_max, self.config.overlap_tolerance_m)
-            {
-                continue;
-            }
-            let (ki, kj) = (map::feature_index(i), map::feature_index(j));
-            let pii: nalgebra::Matrix2<f64> = map.block(ki, ki);
-            let pij: nalgebra::Matrix2<f64> = map.block(ki, kj);
-            let pjj: nalgebra::Matrix2<f64> = map.block(kj, kj);
-            let s = pr.h_f * pii * pr.h_f.transpose()
-                + pr.h_f * pij * pr.g.transpose()
-                + pr.g * pij.transpose() * pr.h_f.transpose()
-                + pr.g * pjj * pr.g.transpose();
-            let Some(inv) = s.try_inverse() else { continue };
-            let d2 = (pr.h.transpose() * inv * pr.h)[0];
-            if d2 < self.merge_chi2 && best.is_none_or(|b| d2 < b.3) {
-                best = Some((i, j, pr, d2));
-            }
-        }
-        best
-    }
-
-    /// Fuses the duplicates of the features touched by this update; returns how many were
-    /// removed. O(t n) tests and O(n²) per fusion.
-    fn merge_duplicates(&mut self) -> usize {
-        if !self.merge_chi2.is_finite() {
-            return 0;
-        }
-        let mut merged = 0;
-        for q in 0..self.touched.len() {
-            let id = self.touched[q];
-            // A touched feature may absorb several duplicates; each fusion removes one feature.
-            while let Some(t) = self.map.features().iter().position(|f| f.id == id) {
-                let Some((i, j, pr, _)) = self.duplicate_of(t) else {
-                    break;
-                };
-                if update::merge_update(&mut self.map, &mut self.buffers, i, j, &pr).is_err() {
-                    break;
-                }
-                let (fi, fj) = (*self.map.feature(i), *self.map.feature(j));
-                let x_ij = fi.location.inverse().compose(&fj.location);
-                let (a, b) = pairing::endpoints_in_feature(&x_ij, fj.s_min, fj.s_max);
-                let f = &mut self.map.features_mut()[i];
-                f.s_min = f.s_min.min(a);
-                f.s_max = f.s_max.max(b);
-                f.matches += fj.matches + 1;
-                f.last_matched_step = f.last_matched_step.max(fj.last_matched_step);
-                if fj.status == FeatureStatus::Confirmed {
-                    f.status = FeatureStatus::Confirmed;
-                }
-                self.map.remove_feature(j);
-                merged += 1;
-            }
-        }
-        merged
     }
 
     /// Whether feature `f` is in view of the robot at `robot` (see
@@ -798,17 +559,6 @@ impl EkfSlam {
                 self.pair_obs.push(i);
             }
         }
-        // The extension check (§10.8) on the prior pairing, before the update absorbs it.
-        self.ext_range.clear();
-        for (c, &i) in self.pairs.iter().zip(&self.pair_obs) {
-            let o = &obs[i];
-            let f = &self.map.features()[c.feature];
-            self.ext_range.push(if self.ext_chi2.is_finite() {
-                compatible_range(c, o.s_min, o.s_max, f.s_min, f.s_max, self.ext_chi2)
-            } else {
-                (o.s_min, o.s_max)
-            });
-        }
         let ju = match update::joint_update(&mut self.map, &mut self.buffers, &self.pairs) {
             Ok(ju) => ju,
             Err(_) => {
@@ -820,25 +570,19 @@ impl EkfSlam {
         let step = self.steps;
         // Endpoint extension (§10.8), with the updated and centred estimates.
         let robot = self.map.robot();
-        self.touched.clear();
-        for (k, (c, &i)) in self.pairs.iter().zip(&self.pair_obs).enumerate() {
+        for (c, &i) in self.pairs.iter().zip(&self.pair_obs) {
             let o = &obs[i];
             let x_fe = self.map.features()[c.feature]
                 .location
                 .inverse()
                 .compose(&robot)
                 .compose(&o.location);
-            // The compatible part of E (its whole extent without the check).
-            let (e_lo, e_hi) = self.ext_range[k];
-            let (a, b) = pairing::endpoints_in_feature(&x_fe, e_lo, e_hi);
+            let (a, b) = pairing::endpoints_in_feature(&x_fe, o.s_min, o.s_max);
             let f = &self.map.features()[c.feature];
             let (lo, hi) = (f.s_min.min(a), f.s_max.max(b));
             let f = &mut self.map.features_mut()[c.feature];
             f.s_min = lo;
             f.s_max = hi;
-            if !self.touched.contains(&f.id) {
-                self.touched.push(f.id);
-            }
             if f.last_matched_step != step {
                 f.matches += 1;
                 f.last_matched_step = step;
@@ -854,7 +598,7 @@ impl EkfSlam {
             FeatureValidation::Off => FeatureStatus::Confirmed,
             FeatureValidation::Tentative { .. } => FeatureStatus::Tentative,
         };
-        let (mut added, mut rejected, mut ambiguous, mut not_added) = (0, 0, 0, 0);
+        let (mut added, mut rejected, mut ambiguous) = (0, 0, 0);
         for (i, o) in obs.iter().enumerate() {
             if self.assoc.paired_feature(i).is_some() {
                 continue;
@@ -865,21 +609,11 @@ impl EkfSlam {
                     continue;
                 }
             }
-            if o.s_max - o.s_min < self.config.augment_min_length_m
-                || (o.points as usize) < self.config.augment_min_points
-            {
-                not_added += 1;
-                continue;
-            }
             match self.map.augment(o, step, status) {
-                Some(j) => {
-                    added += 1;
-                    self.touched.push(self.map.feature(j).id);
-                }
+                Some(_) => added += 1,
                 None => rejected += 1,
             }
         }
-        let merged = self.merge_duplicates();
         // Map hygiene: count the misses of never re-observed features in view, drop them.
         let mut pruned = self.prune_missed(step);
         // Validation policy: marginalise tentative features that were not confirmed in time.
@@ -907,10 +641,8 @@ impl EkfSlam {
             ambiguous,
             added,
             rejected_capacity: rejected,
-            too_weak: not_added,
             prediction_fault: fault,
             pruned,
-            merged,
             map_size: self.map.len(),
             nis: ju.nis,
             nis_dof: ju.dof,
@@ -922,78 +654,6 @@ impl EkfSlam {
             jcbb_nodes: self.assoc.nodes(),
             jcbb_budget_exhausted: self.assoc.budget_exhausted(),
         })
-    }
-}
-
-/// The squared Mahalanobis distance of the lateral offset from F's line of the observed point
-/// at E's abscissa `s_e` (m), with the pairing's prior linearisation (§10.4): the point is
-/// `x_FE ⊕ (s_e, 0, 0)`, its offset `y(s) = h_y + s sin h_φ`, whose Jacobian is `v H` with
-/// `v = [1, s cos h_φ]` (the x component does not enter), so its variance is `v S vᵀ`
-/// (robot, feature, their correlation and the observation, as in the IC test). Also returns the
-/// point's abscissa on F (m).
-pub fn extension_d2(c: &Candidate, s_e: f64) -> (f64, f64) {
-    let x_fe = &c.pairing.x_fe;
-    let (sn, cs) = x_fe.phi.sin_cos();
-    let y = x_fe.y + s_e * sn;
-    let v = nalgebra::Vector2::new(1.0, s_e * cs);
-    let var = (v.transpose() * c.s * v)[0];
-    (y * y / var.max(f64::MIN_POSITIVE), x_fe.x + s_e * cs)
-}
-
-/// The part `[lo, hi]` of E's extent `[e_min, e_max]` (E's abscissae, m) that may extend F's
-/// extent `[f_min, f_max]` (F's abscissae) under the χ²₁ threshold `chi2`
-/// ([`EkfConfig::extension_probability`]): on each side where E reaches beyond F, the
-/// observed points beyond F's endpoint are kept up to the farthest one whose lateral offset is
-/// compatible (bisection from F's endpoint, 40 halvings; nothing beyond F when the point at F's
-/// endpoint is itself not compatible). The part overlapping F is kept whole.
-pub fn compatible_range(
-    c: &Candidate,
-    e_min: f64,
-    e_max: f64,
-    f_min: f64,
-    f_max: f64,
-    chi2: f64,
-) -> (f64, f64) {
-    let x_fe = &c.pairing.x_fe;
-    let cs = x_fe.phi.cos(); // > 0: |φ_FE| < π/2 by the pairing gate
-                             // E's abscissae at F's endpoints.
-    let (in_lo, in_hi) = ((f_min - x_fe.x) / cs, (f_max - x_fe.x) / cs);
-    let side = |end: f64, inner: f64| -> f64 {
-        if extension_d2(c, end).0 <= chi2 {
-            return end;
-        }
-        if extension_d2(c, inner).0 > chi2 {
-            return inner;
-        }
-        let (mut good, mut bad) = (inner, end);
-        for _ in 0..40 {
-            let mid = 0.5 * (good + bad);
-            if extension_d2(c, mid).0 <= chi2 {
-                good = mid;
-            } else {
-                bad = mid;
-            }
-        }
-        good
-    };
-    let lo = if e_min < in_lo {
-        side(e_min, in_lo)
-    } else {
-        e_min
-    };
-    let hi = if e_max > in_hi {
-        side(e_max, in_hi)
-    } else {
-        e_max
-    };
-    // E may lie wholly beyond F (within the overlap tolerance): a refused side then collapses
-    // onto F's endpoint, which extends nothing.
-    if lo <= hi {
-        (lo, hi)
-    } else if e_max > in_hi {
-        (hi, hi)
-    } else {
-        (lo, lo)
     }
 }
 

@@ -72,9 +72,9 @@ pub struct LoopMatcherConfig {
     /// point) still lands on the peak, and a few times the σ_r ≈ 1–2 cm of the LMS 200 points.
     pub sigma_m: f64,
     /// Half-width of the translation window around the guess, per axis (m). Default 1.5 m: the
-    /// drift of the global level after a long loop (the task's bound).
+    /// drift of the global level after a long loop in an office building.
     pub search_xy_m: f64,
-    /// Half-width of the rotation window around the guess (rad). Default 20° (the task's bound).
+    /// Half-width of the rotation window around the guess (rad). Default 20°: the heading drift after such a loop.
     pub search_phi_rad: f64,
     /// Capacity of the reference cloud (points). Default 20 000: a local map of a few metres of
     /// travel holds a few thousand points; this leaves room for dense ones.
@@ -353,6 +353,14 @@ pub enum LoopError {
     NoReference,
     /// No query point lands near the reference anywhere in the window.
     NoOverlap,
+    /// The search's best pose lies on the border of the window (translation or rotation): the
+    /// score still rises outward, so the window holds no peak, only the slope of one outside
+    /// it or of a look-alike place (a corridor's next door).
+    WindowEdge,
+    /// The refinement left the search's optimum by more than `correspondence_m` at the query
+    /// points (translation plus rotation at their RMS range): it slid into another minimum,
+    /// as along a corridor, and the search's evidence no longer backs the pose.
+    Unstable,
 }
 
 impl std::fmt::Display for LoopError {
@@ -364,6 +372,13 @@ impl std::fmt::Display for LoopError {
             LoopError::NoReference => write!(f, "no reference cloud set"),
             LoopError::NoOverlap => {
                 write!(f, "the query does not overlap the reference in the window")
+            }
+            LoopError::WindowEdge => write!(f, "the best match lies on the search window's border"),
+            LoopError::Unstable => {
+                write!(
+                    f,
+                    "the refinement left the search's optimum (another minimum)"
+                )
             }
         }
     }
@@ -395,6 +410,11 @@ pub struct LoopMatcher {
     config: LoopMatcherConfig,
     field: Field,
     window: i32,
+    /// The window of the current match (≤ the configured one): half-widths in fine cells, in
+    /// metres and in radians.
+    run_cells: i32,
+    run_xy_m: f64,
+    run_phi_rad: f64,
     /// Reference points inside the field (m).
     ref_points: Vec<Vector2<f64>>,
     /// Anchor of each reference point's model: the neighbourhood centroid of a line, the point
@@ -449,6 +469,9 @@ impl LoopMatcher {
         Ok(LoopMatcher {
             field,
             window,
+            run_cells: window,
+            run_xy_m: config.search_xy_m,
+            run_phi_rad: config.search_phi_rad,
             ref_points: Vec::with_capacity(config.max_reference_points),
             ref_anchor: Vec::with_capacity(config.max_reference_points),
             ref_w: Vec::with_capacity(config.max_reference_points),
@@ -586,6 +609,31 @@ impl LoopMatcher {
         query: &[Vector2<f64>],
         guess: &Pose2,
     ) -> Result<LoopMatch, LoopError> {
+        let (xy, phi) = (self.config.search_xy_m, self.config.search_phi_rad);
+        self.match_points_within(query, guess, xy, phi)
+    }
+
+    /// [`Self::match_points`] within a window of half-widths `search_xy_m` (m, per axis) and
+    /// `search_phi_rad` (rad) around the guess, each clamped to the configured one (the buffers'
+    /// capacity) and to at least one cell / zero. The search stays exact; the window term of the
+    /// covariance is this window's.
+    pub fn match_points_within(
+        &mut self,
+        query: &[Vector2<f64>],
+        guess: &Pose2,
+        search_xy_m: f64,
+        search_phi_rad: f64,
+    ) -> Result<LoopMatch, LoopError> {
+        if !(search_xy_m.is_finite() && search_phi_rad.is_finite()) {
+            return Err(LoopError::NotFinite);
+        }
+        let res = self.config.resolution_m;
+        self.run_cells = ((search_xy_m / res).round() as i32).clamp(1, self.window.max(1));
+        self.run_xy_m = (self.run_cells as f64 * res).min(self.config.search_xy_m);
+        if self.run_cells == self.window {
+            self.run_xy_m = self.config.search_xy_m;
+        }
+        self.run_phi_rad = search_phi_rad.clamp(0.0, self.config.search_phi_rad);
         if !self.has_reference {
             return Err(LoopError::NoReference);
         }
@@ -599,9 +647,16 @@ impl LoopMatcher {
             return Err(LoopError::TooFewPoints);
         }
         let guess = Pose2::new(guess.x, guess.y, guess.phi);
-        let (discrete, best) = self.search(query, &guess).ok_or(LoopError::NoOverlap)?;
-        let (pose, covariance, sigma, iterations, degenerate) =
+        let (discrete, best, edge) = self.search(query, &guess).ok_or(LoopError::NoOverlap)?;
+        if edge {
+            return Err(LoopError::WindowEdge);
+        }
+        let (pose, covariance, sigma, iterations, degenerate, rho) =
             self.refine(query, &discrete).ok_or(LoopError::NoOverlap)?;
+        let moved = discrete.between(&pose);
+        if moved.x.hypot(moved.y) + moved.phi.abs() * rho > self.config.correspondence_m {
+            return Err(LoopError::Unstable);
+        }
         let inliers = self.inliers(query, &pose);
         Ok(LoopMatch {
             pose,
@@ -615,9 +670,10 @@ impl LoopMatcher {
         })
     }
 
-    /// The branch-and-bound correlative search: the best discrete pose and its score (sum of
-    /// 0..=255 likelihoods), or `None` when nothing scores.
-    fn search(&mut self, query: &[Vector2<f64>], guess: &Pose2) -> Option<(Pose2, u32)> {
+    /// The branch-and-bound correlative search: the best discrete pose, its score (sum of
+    /// 0..=255 likelihoods) and whether it lies on the window's border, or `None` when nothing
+    /// scores.
+    fn search(&mut self, query: &[Vector2<f64>], guess: &Pose2) -> Option<(Pose2, u32, bool)> {
         let res = self.config.resolution_m;
         let ext = self.config.extent_m;
         let d_max = query
@@ -625,7 +681,7 @@ impl LoopMatcher {
             .map(|p| p.norm())
             .fold(0.0f64, f64::max)
             .clamp(res, ext);
-        let phi_w = self.config.search_phi_rad;
+        let phi_w = self.run_phi_rad;
         let n_half =
             ((phi_w * d_max / res).ceil() as usize).min(rotation_half_capacity(&self.config));
         let step = if n_half > 0 {
@@ -683,7 +739,7 @@ impl LoopMatcher {
         let levels = self.field.pyramid.len();
         let top_level = levels - 1;
         let d = 1i32 << top_level;
-        let w = self.window;
+        let w = self.run_cells;
         self.top.clear();
         for r in 0..n_rot {
             let mut ix = -w;
@@ -713,6 +769,9 @@ impl LoopMatcher {
         }
         let b = best?;
         let phi = guess.phi + (b.rot as f64 - n_half as f64) * step;
+        let edge = b.ix.abs() == w
+            || b.iy.abs() == w
+            || (n_half > 0 && (b.rot == 0 || b.rot as usize == n_rot - 1));
         Some((
             Pose2::new(
                 guess.x + b.ix as f64 * res,
@@ -720,6 +779,7 @@ impl LoopMatcher {
                 phi,
             ),
             b.score,
+            edge,
         ))
     }
 
@@ -736,7 +796,7 @@ impl LoopMatcher {
         let mut n = 0;
         for (ax, ay) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
             let (ix, iy) = (c.ix + ax * h, c.iy + ay * h);
-            if ix > self.window || iy > self.window {
+            if ix > self.run_cells || iy > self.run_cells {
                 continue;
             }
             kids[n] = Candidate {
@@ -810,8 +870,8 @@ impl LoopMatcher {
     fn prior(&self, x0: &Pose2, x: &Pose2) -> (Matrix3<f64>, Vector3<f64>) {
         let v = x0.between(x);
         let j = j2_compose(&v, &Pose2::IDENTITY);
-        let a2 = (self.config.search_xy_m.max(self.config.resolution_m)).powi(2) / 3.0;
-        let b2 = (self.config.search_phi_rad.max(1e-3)).powi(2) / 3.0;
+        let a2 = (self.run_xy_m.max(self.config.resolution_m)).powi(2) / 3.0;
+        let b2 = (self.run_phi_rad.max(1e-3)).powi(2) / 3.0;
         let lambda = Matrix3::from_diagonal(&Vector3::new(1.0 / a2, 1.0 / a2, 1.0 / b2));
         (
             j.transpose() * lambda * j,
@@ -819,13 +879,15 @@ impl LoopMatcher {
         )
     }
 
-    /// Gauss–Newton from `start`: the pose, its differential covariance, the residual σ and
-    /// the iterations, or `None` without enough pairs.
+    /// Gauss–Newton from `start`: the pose, its differential covariance, the residual σ, the
+    /// iterations, the unobservable directions and the pairs' RMS range (m), or `None` without
+    /// enough pairs.
+    #[allow(clippy::type_complexity)]
     fn refine(
         &self,
         query: &[Vector2<f64>],
         start: &Pose2,
-    ) -> Option<(Pose2, Matrix3<f64>, f64, usize, usize)> {
+    ) -> Option<(Pose2, Matrix3<f64>, f64, usize, usize, f64)> {
         let mut x = *start;
         let mut iterations = 0;
         // The first pass admits every pair within the association gate.
@@ -871,7 +933,7 @@ impl LoopMatcher {
         let rho2 = (acc.r2 / acc.pairs.max(1) as f64).max(1e-6);
         cov += Matrix3::from_diagonal(&Vector3::new(excess, excess, excess / rho2));
         symmetrize3(&mut cov);
-        Some((x, cov, s2.sqrt(), iterations, degenerate))
+        Some((x, cov, s2.sqrt(), iterations, degenerate, rho2.sqrt()))
     }
 
     /// Query points within `inlier_distance_m` of their cell's nearest reference point at `x`.
@@ -935,6 +997,52 @@ mod tests {
     }
 
     #[test]
+    fn a_narrower_window_at_run_time_matches_a_matcher_built_with_it() {
+        let narrow = LoopMatcherConfig {
+            extent_m: 8.0,
+            search_xy_m: 0.5,
+            search_phi_rad: 0.2,
+            max_reference_points: 2000,
+            max_query_points: 2000,
+            ..LoopMatcherConfig::default()
+        };
+        let wide = LoopMatcherConfig {
+            search_xy_m: 3.0,
+            search_phi_rad: 0.6,
+            ..narrow
+        };
+        let r = room();
+        let truth = Pose2::new(0.3, -0.2, 0.1);
+        let q: Vec<_> = r
+            .iter()
+            .step_by(3)
+            .map(|p| truth.inverse_transform_point(p))
+            .collect();
+        let (mut a, mut b) = (
+            LoopMatcher::new(narrow).unwrap(),
+            LoopMatcher::new(wide).unwrap(),
+        );
+        a.set_reference(&r).unwrap();
+        b.set_reference(&r).unwrap();
+        for guess in [Pose2::new(0.5, -0.1, 0.0), Pose2::new(0.1, 0.1, 0.2)] {
+            let x = a.match_points(&q, &guess).unwrap();
+            let y = b.match_points_within(&q, &guess, 0.5, 0.2).unwrap();
+            assert!(
+                x.pose.between(&y.pose).to_vector().norm() < 1e-9,
+                "{x:?} {y:?}"
+            );
+            assert!((x.covariance - y.covariance).norm() < 1e-12);
+            // The full window of the wide matcher finds the same place.
+            let z = b.match_points(&q, &guess).unwrap();
+            assert!(truth.between(&z.pose).to_vector().norm() < 0.02, "{z:?}");
+        }
+        assert_eq!(
+            b.match_points_within(&q, &Pose2::IDENTITY, f64::NAN, 0.1),
+            Err(LoopError::NotFinite)
+        );
+    }
+
+    #[test]
     fn branch_and_bound_finds_the_exhaustive_optimum() {
         let config = LoopMatcherConfig {
             extent_m: 5.0,
@@ -959,7 +1067,7 @@ mod tests {
             Pose2::new(0.1, 0.1, 0.2),
             Pose2::new(-1.0, 1.0, 1.0),
         ] {
-            let (_, best) = m.search(&q, &guess).unwrap();
+            let (_, best, _) = m.search(&q, &guess).unwrap();
             // The same rotations as the search, every translation of the window.
             let d_max = q.iter().map(|p| p.norm()).fold(0.0f64, f64::max);
             let n_half = (config.search_phi_rad * d_max / config.resolution_m).ceil() as usize;

@@ -1,4 +1,4 @@
-//! Helpers shared by the integration tests of fsg-io.
+//! Functions shared by the integration tests of fsg-io.
 #![allow(dead_code)]
 
 use std::path::PathBuf;

@@ -1,0 +1,102 @@
+//! Stability of the default system on the real logs: the error over all relations changes by
+//! at most 20 % under each perturbation of the log or the schedule: every 100th scan dropped,
+//! ±1 ms seeded stamp jitter (the estimator sees jittered stamps, the trajectory keeps the
+//! logged ones, `fsg_io::perturb`), the log converted to ROS 2 MCAP and replayed from it, and
+//! features every 9 or 11 scans instead of 10. The replay is `fsg-cli replay`'s
+//! (`fsg_tests::replay`). Skips cleanly without `../shared/data`.
+
+use fsg_io::perturb::{StampJitter, DEFAULT_JITTER_SEED};
+use fsg_tests::replay::{run, shared_log, Options};
+
+/// Largest relative change of the all-relations error.
+const BOUND: f64 = 0.20;
+
+fn check(name: &str) {
+    let Some((log, rel)) = shared_log(name) else {
+        return;
+    };
+    let clean = run(&log, &rel, &Options::default());
+    let c = clean.relations.translation_m.mean;
+    eprintln!("{name}: clean {c:.4} m over {} scans", clean.scans);
+    // The log as ROS 2 MCAP (`fsg-cli convert`).
+    let mcap =
+        std::env::temp_dir().join(format!("fsg-stability-{name}-{}.mcap", std::process::id()));
+    {
+        let mut reader = fsg_io::open_log(&log, &fsg_io::OpenOptions::default()).unwrap();
+        let s = fsg_io::convert::convert_to_mcap(
+            reader.as_mut(),
+            &mcap,
+            &fsg_io::convert::ConvertOptions::default(),
+        )
+        .unwrap();
+        assert!(s.fatal.is_none() && s.bad_records == 0);
+    }
+    let cases: Vec<(&str, std::path::PathBuf, Options)> = vec![
+        (
+            "every 100th scan dropped",
+            log.clone(),
+            Options {
+                drop_every: 100,
+                ..Options::default()
+            },
+        ),
+        (
+            "±1 ms stamp jitter",
+            log.clone(),
+            Options {
+                jitter: Some(StampJitter::from_ms(1.0, DEFAULT_JITTER_SEED).unwrap()),
+                ..Options::default()
+            },
+        ),
+        ("MCAP conversion", mcap.clone(), Options::default()),
+        (
+            "features every 9 scans",
+            log.clone(),
+            Options {
+                every_scans: Some(9),
+                ..Options::default()
+            },
+        ),
+        (
+            "features every 11 scans",
+            log.clone(),
+            Options {
+                every_scans: Some(11),
+                ..Options::default()
+            },
+        ),
+    ];
+    let mut failed = Vec::new();
+    for (what, path, opts) in &cases {
+        let o = run(path, &rel, opts);
+        let e = o.relations.translation_m.mean;
+        let change = e / c - 1.0;
+        eprintln!(
+            "{name}: {what}: {e:.4} m {:.3}° ({:+.1} %), {} unmatched",
+            o.relations.rotation_deg.mean,
+            100.0 * change,
+            o.relations.unmatched.len()
+        );
+        assert_eq!(o.range.mode, clean.range.mode, "{what}");
+        if change.abs() > BOUND || (!o.relations.unmatched.is_empty() && opts.drop_every == 0) {
+            failed.push(format!(
+                "{what}: {e:.4} m vs {c:.4} m ({:+.1} %)",
+                100.0 * change
+            ));
+        }
+    }
+    let _ = std::fs::remove_file(&mcap);
+    assert!(failed.is_empty(), "{name}: {failed:?}");
+}
+
+#[test]
+#[ignore = "not met: the all-relations figure moves by more than 20 % (docs/robustness.md)"]
+fn intel_is_stable_under_perturbations() {
+    check("intel");
+}
+
+#[test]
+#[ignore = "not met: ACES's unclosed loop makes the figure swing (docs/robustness.md)"]
+fn aces_is_stable_under_perturbations() {
+    check("aces");
+}
