@@ -22,18 +22,7 @@ fn rays_of(p: &Pipeline, angle_min: f64, angle_increment: f64) -> ScanRays {
     ScanRays {
         angle_min,
         angle_increment,
-        ranges: p
-            .last_scan()
-            .beams()
-            .iter()
-            .map(|b| {
-                if b.is_valid() {
-                    b.range as f32
-                } else {
-                    f32::NAN
-                }
-            })
-            .collect(),
+        ranges: p.last_scan().ranges_f32().collect(),
     }
 }
 

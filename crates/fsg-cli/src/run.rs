@@ -207,19 +207,7 @@ impl Runner {
         odometry: Option<Pose2>,
         ekf: Option<&EkfStep>,
     ) {
-        let ranges = self
-            .pipeline
-            .last_scan()
-            .beams()
-            .iter()
-            .map(|b| {
-                if b.is_valid() {
-                    b.range as f32
-                } else {
-                    f32::NAN
-                }
-            })
-            .collect();
+        let ranges = self.pipeline.last_scan().ranges_f32().collect();
         self.result.scans.push(ScanTrace {
             index: self.scans - 1,
             stamp,

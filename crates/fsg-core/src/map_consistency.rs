@@ -543,17 +543,7 @@ impl MapRecorder {
         let scan = pipeline.last_scan();
         let mut bits = Vec::new();
         static_beams(pipeline, &mut bits);
-        let ranges = scan
-            .beams()
-            .iter()
-            .map(|b| {
-                if b.is_valid() {
-                    b.range as f32
-                } else {
-                    f32::NAN
-                }
-            })
-            .collect();
+        let ranges = scan.ranges_f32().collect();
         let first = scan.beams().first().map_or(0.0, |b| b.bearing);
         self.scans.push(RecordedScan {
             estimate: *e,

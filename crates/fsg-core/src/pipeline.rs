@@ -525,9 +525,14 @@ impl Pipeline {
         self.last_pose
     }
 
-    /// The last converted scan.
+    /// The scan of the last step, converted (a feature scan too, which waits for its bridge).
     pub fn last_scan(&self) -> &Scan {
-        &self.scan
+        match &self.pending {
+            // A feature scan is swapped aside at once; the step's own buffer then holds an
+            // older one.
+            Some(p) if p.index + 1 == self.index => &self.feature_scan,
+            _ => &self.scan,
+        }
     }
 
     /// The segments of the last feature scan, in its robot frame.

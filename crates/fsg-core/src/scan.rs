@@ -110,6 +110,18 @@ impl Scan {
         self.beams.is_empty()
     }
 
+    /// The corrected range of every beam as `f32` (m), NaN for an invalid one: the form of a
+    /// `LaserScan` message and of the outputs.
+    pub fn ranges_f32(&self) -> impl Iterator<Item = f32> + '_ {
+        self.beams.iter().map(|b| {
+            if b.is_valid() {
+                b.range as f32
+            } else {
+                f32::NAN
+            }
+        })
+    }
+
     /// Number of beams with a range.
     #[inline]
     pub fn valid_count(&self) -> usize {
