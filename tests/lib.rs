@@ -138,6 +138,14 @@ pub mod replay {
         let range = rangemode::infer(scans.iter().take(rangemode::PROBE_SCANS));
         config.sensor.range_mode = range.mode;
         config.mount = scans[0].laser_offset;
+        config.sensor.sigma_r_scale = fsg_io::noise::infer(
+            scans.iter(),
+            &config.sensor,
+            &config.wlsm,
+            range.no_return,
+            true,
+        )
+        .scale;
         let mut p = Pipeline::new(config).expect("valid configuration");
         let mut estimates = Vec::with_capacity(scans.len());
         let mut fed = f64::NEG_INFINITY;

@@ -46,6 +46,8 @@ __all__ = [
     "RangeModeInference",
     "infer_range_mode",
     "RANGE_PROBE_SCANS",
+    "measure_range_noise",
+    "NOISE_PROBE_SCANS",
     "relations_error",
     "write_tum",
     "read_tum",
@@ -820,6 +822,14 @@ class RangeModeInference:
     ) -> npt.NDArray[np.float32]: ...
 
 def infer_range_mode(scans: Sequence[ScanRecord]) -> RangeModeInference: ...
+def measure_range_noise(
+    scans: Sequence[ScanRecord],
+    config: PipelineConfig,
+    range_mode: Optional[RangeModeInference] = None,
+    lidar_only: bool = False,
+) -> float: ...
+
+NOISE_PROBE_SCANS: int
 
 def relations_error(
     relations_path: _Path,

@@ -20,9 +20,11 @@ from ._native import (
     InputError,
     Pipeline,
     RANGE_PROBE_SCANS,
+    NOISE_PROBE_SCANS,
     PipelineConfig,
     ScanRecord,
     infer_range_mode,
+    measure_range_noise,
     read_scans,
     scan_rate_hz,
     simulate,
@@ -180,7 +182,8 @@ def replay_log(
     ``range_mode`` is None) the range mode inferred from the ranges of the first scans
     (``infer_range_mode``: LMS error codes, a writer's no-return value such as ACES's 50 m,
     else the scans' valid-range limit). The no-return value is never a range, whichever
-    mode is used.
+    mode is used. σ_r is scaled to the range noise measured on the first scans' matches
+    (``measure_range_noise``).
 
     Scans use the odometry they carry (CARMEN), else the log's odometry records (ROS MCAP:
     nav_msgs/Odometry or /tf) interpolated at their stamps, by the same code as ``fsg-cli
@@ -206,6 +209,9 @@ def replay_log(
     )
     off = head[0].laser_offset
     config.mount = (float(off[0]), float(off[1]), float(off[2]))
+    config.sensor.sigma_r_scale = measure_range_noise(
+        head[:NOISE_PROBE_SCANS], config, inference, lidar_only
+    )
     c = _Collector(Pipeline(config))
     n = 0
     for s in _chain(head, scans):

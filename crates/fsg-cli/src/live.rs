@@ -133,11 +133,18 @@ struct Tap {
     fed: u64,
     not_scans: u64,
     error: Option<String>,
+    /// Receive time given to the last telegram (ns).
+    last_ns: u64,
 }
 
 impl Tap {
-    fn feed(&mut self, now: Duration, bytes: &[u8]) {
-        let ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
+    /// Takes `bytes`, read at `now` from a line at `baud_bps`. A read that completes several
+    /// telegrams (the adapter or a busy host delivered them in one burst) would give them one
+    /// receive time; a telegram cannot complete sooner after the one before than its own bytes
+    /// take on the wire (10 bits a byte), so each gets at least that much after the previous
+    /// one: stamps keep increasing, and the recording holds the times the pipeline used.
+    fn feed(&mut self, now: Duration, bytes: &[u8], baud_bps: u32) {
+        let read_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
         let Tap {
             decoder,
             rec,
@@ -149,9 +156,13 @@ impl Tap {
             fed,
             not_scans,
             error,
+            last_ns,
         } = self;
         decoder.feed(bytes, |ev| {
             let Event::Telegram(t) = ev else { return };
+            let wire_ns = t.as_bytes().len() as u64 * 10_000_000_000 / u64::from(baud_bps.max(1));
+            let ns = read_ns.max(last_ns.saturating_add(wire_ns));
+            *last_ns = ns;
             if let Some(w) = rec.as_mut() {
                 let r = if runner.is_some() {
                     w.write(ns, t.as_bytes())
@@ -356,6 +367,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         fed: 0,
         not_scans: 0,
         error: None,
+        last_ns: 0,
     };
     let mut link = Link {
         outages: Vec::new(),
@@ -486,7 +498,7 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
                         failure = Some(e);
                         break;
                     }
-                    tap.feed(now, &buf[..n]);
+                    tap.feed(now, &buf[..n], session.baud().bits_per_second());
                 }
                 Err(e)
                     if matches!(

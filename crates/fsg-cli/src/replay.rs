@@ -204,7 +204,7 @@ fn telegram_config(
 }
 
 fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), String> {
-    use fsg_io::{faults, perturb, rangemode};
+    use fsg_io::{faults, noise, perturb, rangemode};
     let log = &a.log;
     let mut options = fsg_io::OpenOptions::default();
     options.mcap.scan_topic = a.scan_topic.clone();
@@ -277,6 +277,20 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
     }
     // The no-return value is never a range, whichever mode was chosen.
     let no_return = inference.no_return;
+    // Without a configuration file, σ_r is scaled to the noise the log's own matches show.
+    let range_noise = a.config.is_none().then(|| {
+        noise::infer(
+            ok_head(),
+            &config.sensor,
+            &config.wlsm,
+            no_return,
+            !a.lidar_only,
+        )
+    });
+    if let Some(n) = &range_noise {
+        config.sensor.sigma_r_scale = n.scale;
+        base.sensor.sigma_r_scale = n.scale;
+    }
     let mut no_returns = 0u64;
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
@@ -351,7 +365,28 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
             inference.reason
         ));
     }
+    if let Some(n) = &range_noise {
+        notes.push(format!(
+            "σ_r was scaled by {:.3} to the range noise measured on the log's scans \
+             (fsg_io::noise): {}.",
+            n.scale, n.reason
+        ));
+    }
     let mut extra = serde_json::Map::new();
+    if let Some(n) = &range_noise {
+        extra.insert(
+            "range_noise".into(),
+            serde_json::json!({
+                "sigma_r_scale": n.scale,
+                "first_median_chi2": finite(n.first_median_chi2),
+                "last_median_chi2": finite(n.last_median_chi2),
+                "matches": n.matches,
+                "passes": n.passes,
+                "probe_scans": n.probe_scans,
+                "reason": n.reason,
+            }),
+        );
+    }
     extra.insert(
         "range_mode".into(),
         serde_json::json!({
@@ -388,6 +423,15 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
     match fatal {
         Some(e) => Err(format!("{e} (results written for what was read before)")),
         None => Ok(()),
+    }
+}
+
+/// A JSON number, or null when not finite (JSON has no NaN).
+fn finite(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        serde_json::json!(v)
+    } else {
+        serde_json::Value::Null
     }
 }
 

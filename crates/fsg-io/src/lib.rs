@@ -10,6 +10,7 @@
 //! * [`segmap`]: the segment map as a JSON file that loads back;
 //! * [`replay`]: odometry synchronised onto the scans, and the scan-rate probe of a replay;
 //! * [`rangemode`]: the range mode and no-return value of a log, inferred from its ranges;
+//! * [`noise`]: the range noise of a log, measured on its own scan matches;
 //! * [`faults`]: wheel faults injected into the odometry of a log (robustness checks);
 //! * [`perturb`]: deterministic log perturbations (dropped scans, stamp jitter).
 //!
@@ -23,6 +24,7 @@ pub mod convert;
 pub mod faults;
 pub mod kitti;
 pub mod mcap;
+pub mod noise;
 pub mod perturb;
 pub mod rangemode;
 pub mod record;

@@ -462,3 +462,28 @@ pub(crate) fn infer_range_mode(scans: Vec<PyRef<'_, PyScanRecord>>) -> PyRangeMo
         inner: fsg_io::rangemode::infer(scans.iter().map(|s| &s.inner)),
     }
 }
+
+/// The range-noise scale of a log measured on its first scans (pass the first
+/// `NOISE_PROBE_SCANS`), for `config.sensor.sigma_r_scale`: the rule of `fsg-cli replay`
+/// (`fsg_io::noise::infer`). `config` is the run's configuration (its sensor with the range
+/// mode the run uses, and its matcher), `range_mode` the log's inference (its no-return value
+/// is never a range), `lidar_only` true to leave the scans' odometry out of the guesses.
+#[pyfunction]
+#[pyo3(signature = (scans, config, range_mode = None, lidar_only = false))]
+pub(crate) fn measure_range_noise(
+    py: Python<'_>,
+    scans: Vec<PyRef<'_, PyScanRecord>>,
+    config: &crate::config::PyPipelineConfig,
+    range_mode: Option<PyRef<'_, PyRangeModeInference>>,
+    lidar_only: bool,
+) -> PyResult<f64> {
+    let c = config.to_rust(py)?;
+    Ok(fsg_io::noise::infer(
+        scans.iter().map(|s| &s.inner),
+        &c.sensor,
+        &c.wlsm,
+        range_mode.and_then(|r| r.inner.no_return),
+        !lidar_only,
+    )
+    .scale)
+}

@@ -37,6 +37,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<io::PyRangeModeInference>()?;
     m.add_function(wrap_pyfunction!(io::infer_range_mode, m)?)?;
     m.add("RANGE_PROBE_SCANS", fsg_io::rangemode::PROBE_SCANS)?;
+    m.add_function(wrap_pyfunction!(io::measure_range_noise, m)?)?;
+    m.add("NOISE_PROBE_SCANS", fsg_io::noise::PROBE_SCANS)?;
     m.add_function(wrap_pyfunction!(io::relations_error, m)?)?;
     m.add_function(wrap_pyfunction!(io::write_tum, m)?)?;
     m.add_function(wrap_pyfunction!(io::read_tum, m)?)?;
