@@ -1,7 +1,8 @@
 //! The range mode and no-return value of a log inferred from its ranges
 //! (`fsg_io::rangemode`), on CARMEN logs written from the simulator (LMS 200 in the 8 m mode,
 //! with its error codes as a CARMEN writer passes them on, or replaced by a writer's cap) and on
-//! the real logs of `../shared/data` (skipped without them).
+//! the real logs of `../shared/data` (skipped without them); and the range noise of those logs
+//! measured on their own scan matches (`fsg_io::noise`).
 
 use fsg_core::sensor::RangeMode;
 use fsg_io::carmen::{CarmenConfig, CarmenReader};
@@ -128,5 +129,35 @@ fn real_logs_have_the_modes_and_no_returns_their_values_say() {
             "{name}"
         );
         assert!(i.valid_max_m.unwrap() < no_return - 1.0, "{name}");
+    }
+}
+
+#[test]
+fn real_logs_have_the_range_noise_their_matches_show() {
+    // Intel's ranges are as noisy as the model says; ACES's sit on a 5 cm grid (σ ≈ 14 mm of
+    // rounding alone, against the model's 5 mm); MIT CSAIL lies between. With and without the
+    // wheels as the guess of the matches, the same factor.
+    for (name, lo, hi) in [
+        ("intel", 1.0, 1.2),
+        ("mit-csail", 1.4, 2.2),
+        ("aces", 2.4, 3.6),
+    ] {
+        let Some(scans) = shared(name) else { continue };
+        let range = infer(&scans);
+        let sensor = fsg_core::SensorConfig {
+            range_mode: range.mode,
+            ..fsg_core::PipelineConfig::hierarchical().sensor
+        };
+        let wlsm = fsg_core::PipelineConfig::hierarchical().wlsm;
+        for use_odometry in [true, false] {
+            let n = fsg_io::noise::infer(&scans, &sensor, &wlsm, range.no_return, use_odometry);
+            eprintln!("{name} (odometry {use_odometry}): {}", n.reason);
+            assert!(
+                (lo..=hi).contains(&n.scale),
+                "{name} (odometry {use_odometry}): scale {:.3} outside [{lo}, {hi}]: {}",
+                n.scale,
+                n.reason
+            );
+        }
     }
 }

@@ -181,10 +181,11 @@ pub fn infer<'a>(
                 reason: format!(
                     "consecutive matches of the first {} scans: median mean χ²/dof {first:.2} \
                      at σ_r × {:.2}, {median:.2} at σ_r × {scale:.2} ({} matches, {pass} \
-                     passes)",
+                     pass{})",
                     records.len(),
                     sensor.sigma_r_scale,
-                    chi2.len()
+                    chi2.len(),
+                    if pass == 1 { "" } else { "es" }
                 ),
             };
         }
