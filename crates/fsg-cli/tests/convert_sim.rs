@@ -287,7 +287,18 @@ fn configuration_round_trips_through_the_results_folder() {
         read(&first.join("trajectory.tum")),
         read(&second.join("trajectory.tum"))
     );
-    assert_eq!(text, read(&second.join("config.toml")));
+    // The settings are the same; the header's notes say what the first run measured (the
+    // range noise), which a run from a file takes as given.
+    let settings = |t: &str| -> Vec<String> {
+        t.lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(str::to_owned)
+            .collect()
+    };
+    assert_eq!(
+        settings(&text),
+        settings(&read(&second.join("config.toml")))
+    );
     // `fsg-cli config` prints loadable defaults.
     let defaults = d.join("defaults.toml");
     std::fs::write(&defaults, ok(&["config"]).stdout).unwrap();
