@@ -4,9 +4,6 @@
 
 mod wlsm_common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use fsg_core::altodom::{AltOdomConfig, AltOdometry, ScanRole};
 use fsg_core::wlsm::{Matcher, WlsmConfig};
 use fsg_core::{Pose2, Scan, SensorModel};
@@ -15,40 +12,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use wlsm_common::*;
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Only the test's own thread is counted: the test harness allocates in its threads.
-    static COUNTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count() {
-    if COUNTING.with(|c| c.get()) {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+/// Counts per thread: the two tests run in parallel, and each must see only its own
+/// allocations.
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: fsg_tests::CountingAllocator = fsg_tests::CountingAllocator;
 
 #[test]
 fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
@@ -99,8 +66,7 @@ fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
         .push(&scans[0], ScanRole::Matching, Some(wheel))
         .unwrap();
 
-    ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.with(|c| c.set(true));
+    let before = fsg_tests::allocations();
     let mut ok = 0;
     for i in 1..scans.len() {
         if matcher.match_scans(&scans[i - 1], &scans[i], &step).is_ok() {
@@ -114,7 +80,7 @@ fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
         let _ = alt.push(&scans[i], role, Some(wheel)).unwrap();
         let _ = alt_lm.push(&scans[i], role, Some(wheel)).unwrap();
     }
-    let n = ALLOCS.load(Ordering::SeqCst);
+    let n = fsg_tests::allocations() - before;
     assert_eq!(ok, scans.len() - 1);
     assert_eq!(n, 0, "{n} allocations while matching");
     assert!(alt_lm.keyframes() >= 3, "{} keyframes", alt_lm.keyframes());
@@ -122,7 +88,7 @@ fn matching_and_alternative_odometry_allocate_nothing_per_scan() {
     assert!(alt_lm.matcher().reference_points().len() > BEAMS);
     // The counter does count.
     let v: Vec<u64> = std::hint::black_box(vec![1, 2, 3]);
-    assert!(ALLOCS.load(Ordering::SeqCst) > 0 && v.len() == 3);
+    assert!(fsg_tests::allocations() > before + n && v.len() == 3);
 }
 
 /// The lidar-only recovery (a correlative search against the keyframe) allocates nothing
@@ -154,8 +120,7 @@ fn lidar_only_recovery_allocates_nothing() {
     alt.push(&scans[0], ScanRole::Matching, None).unwrap();
     alt.push(&scans[1], ScanRole::Matching, None).unwrap();
 
-    ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.with(|c| c.set(true));
+    let before = fsg_tests::allocations();
     for (i, s) in scans.iter().enumerate().skip(2) {
         let role = if i == 7 {
             ScanRole::Feature
@@ -164,8 +129,7 @@ fn lidar_only_recovery_allocates_nothing() {
         };
         let _ = alt.push(s, role, None).unwrap();
     }
-    let n = ALLOCS.load(Ordering::SeqCst);
-    COUNTING.with(|c| c.set(false));
+    let n = fsg_tests::allocations() - before;
     let r = alt.recoveries();
     assert!(r.confirmed + r.rematched >= 1, "{r:?}");
     assert_eq!(n, 0, "{n} allocations with the recovery");
