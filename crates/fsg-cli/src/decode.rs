@@ -1,8 +1,9 @@
 //! `fsg-cli decode CAPTURE`: decode a raw LMS 200 byte capture (bytes as received from the serial
 //! line) into one JSON line per telegram, ACK/NAK byte, CRC failure or skipped run, then a summary
-//! line. The tool to reach for when the hardware misbehaves.
+//! line. The tool to reach for when the hardware misbehaves. The capture is streamed (a file,
+//! a pipe, a FIFO or a serial device), never held whole.
 
-use lms200::capture::{decode_capture, CaptureItem, CaptureOptions, CaptureSummary};
+use lms200::capture::{decode_capture_reader, CaptureItem, CaptureOptions, CaptureSummary};
 use lms200::reply::{ErrorCode, Reply, Severity};
 use lms200::{MeasuringMode, Units};
 use serde_json::{json, Map, Value};
@@ -13,10 +14,12 @@ use std::path::PathBuf;
 /// Arguments of `fsg-cli decode`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct DecodeArgs {
-    /// Raw byte capture (a file of bytes as received from the serial line).
+    /// Raw byte capture (a file of bytes as received from the serial line, or a pipe).
     pub capture: PathBuf,
-    /// Measuring mode (77h block D, e.g. 0 or 4) used to split B0h words into distance and
-    /// flags. Default: from the capture's F4h/F7h configuration, else 0 (factory default).
+    /// Measuring mode (77h block D, e.g. 0 or 4) assumed for the B0h telegrams that come
+    /// before the capture's first F4h/F7h configuration, which sets it from then on.
+    /// Default 0 (the factory default: 13 distance bits, 8191 mm at most in mm units), with a
+    /// warning on stderr when telegrams were decoded with it.
     #[arg(long)]
     pub measuring_mode: Option<u8>,
     /// Print every B0h value (raw word and range in metres) instead of a per-scan summary.
@@ -26,41 +29,64 @@ pub struct DecodeArgs {
 
 /// Runs `decode`: prints JSON lines on standard output.
 pub fn run(args: &DecodeArgs) -> Result<(), Box<dyn Error>> {
-    let bytes = std::fs::read(&args.capture)
+    let file = std::fs::File::open(&args.capture)
         .map_err(|e| format!("cannot read {}: {e}", args.capture.display()))?;
-    let mode = match args.measuring_mode {
-        Some(m) => Some(
-            MeasuringMode::from_code(m)
-                .ok_or_else(|| format!("unknown measuring mode {m:#04x}"))?,
-        ),
-        None => None,
+    let assumed = match args.measuring_mode {
+        Some(m) => {
+            MeasuringMode::from_code(m).ok_or_else(|| format!("unknown measuring mode {m:#04x}"))?
+        }
+        None => MeasuringMode::default(),
     };
     let stdout = io::stdout();
     let mut out = BufWriter::new(stdout.lock());
-    decode_to_writer(&bytes, mode, args.values, &mut out)?;
+    let summary = decode_to_writer(file, assumed, args.values, &mut out)
+        .map_err(|e| format!("{}: {e}", args.capture.display()))?;
     out.flush()?;
+    if let Some(w) = assumed_mode_warning(&summary, assumed, args.measuring_mode.is_some()) {
+        eprintln!("warning: {}: {w}", args.capture.display());
+    }
     Ok(())
 }
 
-/// Decodes `bytes` and writes the JSON lines to `w`; returns the summary.
-pub fn decode_to_writer<W: Write>(
-    bytes: &[u8],
-    measuring_mode: Option<MeasuringMode>,
+/// The warning when B0h telegrams were decoded before any F4h/F7h configuration told the
+/// measuring mode and none was given: their distances may be cut to the wrong bit count.
+pub fn assumed_mode_warning(
+    s: &CaptureSummary,
+    assumed: MeasuringMode,
+    given: bool,
+) -> Option<String> {
+    (s.values_mode_assumed > 0 && !given).then(|| {
+        format!(
+            "{} B0h telegrams came before the capture's first F4h/F7h configuration, so their \
+             measuring mode is unknown: they were decoded with mode {:02x}h (the factory \
+             default; 13 distance bits, values above 8191 cut). --measuring-mode sets the mode \
+             to assume.",
+            s.values_mode_assumed,
+            assumed.code()
+        )
+    })
+}
+
+/// Decodes the capture read from `input` and writes the JSON lines to `w`; returns the
+/// summary. `assumed` is the measuring mode until the capture configures one.
+pub fn decode_to_writer<R: io::Read, W: Write>(
+    input: R,
+    assumed: MeasuringMode,
     values: bool,
     w: &mut W,
 ) -> io::Result<CaptureSummary> {
     let opts = CaptureOptions {
-        measuring_mode,
+        assumed_mode: assumed,
         ..CaptureOptions::default()
     };
     let mut err = None;
-    let summary = decode_capture(bytes, &opts, |item| {
+    let summary = decode_capture_reader(input, &opts, |item| {
         if err.is_none() {
             if let Err(e) = writeln!(w, "{}", item_json(&item, values)) {
                 err = Some(e);
             }
         }
-    });
+    })?;
     if let Some(e) = err {
         return Err(e);
     }
@@ -119,6 +145,7 @@ pub fn item_json(item: &CaptureItem<'_>, values: bool) -> Value {
             telegram,
             reply,
             mode,
+            mode_known,
         } => {
             let mut o = Map::new();
             o.insert("offset".into(), json!(offset));
@@ -150,7 +177,10 @@ pub fn item_json(item: &CaptureItem<'_>, values: bool) -> Value {
                             "implausible": s.implausible(),
                         }),
                     );
-                    let (name, fields) = reply_fields(&r.reply, *mode, values);
+                    let (name, mut fields) = reply_fields(&r.reply, *mode, values);
+                    if matches!(r.reply, Reply::Values(_)) {
+                        fields["measuring_mode_assumed"] = json!(!mode_known);
+                    }
                     o.insert("name".into(), json!(name));
                     o.insert("fields".into(), fields);
                 }
@@ -298,6 +328,7 @@ pub fn summary_json(s: &CaptureSummary) -> Value {
         "naks": s.stats.naks,
         "rejected_headers": s.stats.rejected_headers,
         "malformed": s.malformed,
+        "values_mode_assumed": s.values_mode_assumed,
     })
 }
 
@@ -311,7 +342,7 @@ mod tests {
         bytes.extend_from_slice(&[0x02, 0x80, 0x03, 0x00, 0xA0, 0x00, 0x10, 0x16, 0x0A]);
         bytes.extend_from_slice(&[0xFF, 0x15]);
         let mut out = Vec::new();
-        let s = decode_to_writer(&bytes, None, false, &mut out).unwrap();
+        let s = decode_to_writer(&bytes[..], MeasuringMode::default(), false, &mut out).unwrap();
         assert_eq!((s.stats.telegrams, s.stats.skipped_bytes), (1, 1));
         let lines: Vec<Value> = String::from_utf8(out)
             .unwrap()

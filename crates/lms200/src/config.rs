@@ -42,10 +42,12 @@ impl Units {
     }
 }
 
-/// Meaning of the bits of a value word (77h block D, §7.3 table).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// Meaning of the bits of a value word (77h block D, §7.3 table). The default is 00h, the
+/// LMS factory default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum MeasuringMode {
     /// 00h: 13 distance bits; bit 13 field A, 14 field B, 15 dazzle (8 m / 80 m). Default.
+    #[default]
     Bits13FieldsAbDazzle,
     /// 01h: 13 distance bits; bits 13-15 reflector level (8 levels).
     Bits13Reflector8,
