@@ -327,6 +327,12 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         }
         t => t.map(Duration::from_secs_f64),
     };
+    // Where the results and the recording go is checked before the sensor is touched: a live
+    // session cannot be repeated.
+    crate::output::prepare_dir(&a.out, "results folder --out")?;
+    if let Some(p) = &a.record {
+        crate::output::prepare_file(p, "recording --record")?;
+    }
     let port_name = a
         .port
         .to_str()

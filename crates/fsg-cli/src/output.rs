@@ -261,6 +261,39 @@ fn write_kitti(dir: &Path, poses: &[StampedPose]) -> Result<(), String> {
     Ok(())
 }
 
+/// Makes the folder `dir` (with its parents) and checks that files can be written in it, by
+/// creating and removing a probe file, so that a folder that cannot hold the results fails
+/// before any work rather than after it. `what` names the folder in the error.
+pub fn prepare_dir(dir: &Path, what: &str) -> Result<(), String> {
+    let fail = |e: std::io::Error| {
+        format!(
+            "{what} {}: cannot be written: {e} (checked before starting)",
+            dir.display()
+        )
+    };
+    std::fs::create_dir_all(dir).map_err(fail)?;
+    let probe = dir.join(format!(".fsg-cli-write-probe-{}", std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+        .map_err(fail)?;
+    std::fs::remove_file(&probe).map_err(fail)
+}
+
+/// Checks that the file `path` can be written: its folder is made and probed
+/// ([`prepare_dir`]); the file itself is not touched.
+pub fn prepare_file(path: &Path, what: &str) -> Result<(), String> {
+    if path.is_dir() {
+        return Err(format!("{what} {}: is a directory", path.display()));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    prepare_dir(dir, &format!("the folder of {what}"))
+}
+
 /// Writes the results folder.
 pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;

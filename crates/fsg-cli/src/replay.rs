@@ -11,6 +11,8 @@ use fsg_core::Pose2;
 pub struct ReplayArgs {
     /// The log: CARMEN (.clf, .clf.bz2, .clf.gz) or MCAP (.mcap: a `fsg-cli run --record`
     /// recording of raw LMS 200 telegrams, or a ROS 2 log with LaserScan and Odometry/TF).
+    /// The format is told from the content. Read once, so a CARMEN log may come from a pipe
+    /// (`/dev/stdin`, `<(…)`) or a FIFO; MCAP needs a regular file.
     pub log: PathBuf,
     /// Results folder.
     #[arg(long, default_value = "out/replay")]
@@ -65,6 +67,11 @@ pub struct ReplayArgs {
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
+    /// Fail (non-zero exit, after writing the results) when anything in the input was
+    /// dropped or repaired: bad lines or values, stamps that go back or repeat, lost
+    /// telegrams, read errors (summary.json's `input_report`).
+    #[arg(long)]
+    pub strict: bool,
 }
 
 fn parse_faults(s: &str) -> Result<fsg_io::faults::FaultSpec, String> {
@@ -73,7 +80,15 @@ fn parse_faults(s: &str) -> Result<fsg_io::faults::FaultSpec, String> {
 
 /// Runs `replay`.
 pub fn replay(a: &ReplayArgs) -> Result<(), String> {
-    if telegrams::has_telegram_channel(&a.log) {
+    // The results folder is checked before the log is read: a replay can take minutes.
+    output::prepare_dir(&a.out, "results folder --out")?;
+    // The log is opened once; its topics (MCAP) come from the one open file.
+    let mut input = fsg_io::input::LogInput::open(&a.log).map_err(|e| e.to_string())?;
+    let topics = input.mcap_topics().transpose().map_err(|e| e.to_string())?;
+    if topics
+        .as_deref()
+        .is_some_and(telegrams::has_telegram_channel)
+    {
         if a.config.is_some() || a.mode.is_some() {
             return Err(format!(
                 "{}: a telegram recording replays with the live run's configuration \
@@ -88,7 +103,17 @@ pub fn replay(a: &ReplayArgs) -> Result<(), String> {
                 a.log.display()
             ));
         }
-        return replay_telegrams(a);
+        let total = topics
+            .as_deref()
+            .and_then(|t| mcap_total(t, |t| t.schema == telegrams::SCHEMA_NAME));
+        let reader = match input.into_mcap_file() {
+            Some(f) => telegrams::TelegramReader::from_file(&a.log, f)?,
+            // A rosbag2 directory: its one .mcap file.
+            None => telegrams::TelegramReader::open(
+                &fsg_io::mcap::resolve_mcap_path(&a.log).map_err(|e| e.to_string())?,
+            )?,
+        };
+        return replay_telegrams(a, reader, total);
     }
     let mut base = base_from(a.config.as_deref(), a.mode)?;
     check_lidar_only(base.mode, a.lidar_only)?;
@@ -99,21 +124,28 @@ pub fn replay(a: &ReplayArgs) -> Result<(), String> {
         base.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(n);
     }
     base.validate().map_err(|e| e.to_string())?;
-    replay_log(a, base)
+    let total = topics.as_deref().and_then(|t| {
+        mcap_total(t, |t| match &a.scan_topic {
+            Some(name) => &t.topic == name,
+            None => t.schema.ends_with("LaserScan"),
+        })
+    });
+    replay_log(a, base, input, total)
 }
 
 /// Replays a `fsg-cli run --record` recording: the same telegrams, through the same rule, with
 /// the same stamps and configuration as the live run (taken from the channel's metadata), so
 /// the trajectory is the live run's bit for bit. A read error (truncated file) ends the replay
 /// after writing the results of what was read, and is returned.
-fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
+fn replay_telegrams(
+    a: &ReplayArgs,
+    mut reader: telegrams::TelegramReader,
+    total: Option<u64>,
+) -> Result<(), String> {
     let t0 = std::time::Instant::now();
-    let mut reader = telegrams::TelegramReader::open(&a.log)?;
     // Every telegram counts towards the total (most are scans once streaming).
-    let mut progress = Progress::new(
-        a.quiet,
-        mcap_total(&a.log, |t| t.schema == telegrams::SCHEMA_NAME),
-    );
+    let mut progress = Progress::new(a.quiet, total);
+    let mut report = InputReport::default();
     let mut runner: Option<run::Runner> = None;
     let mut words = [0u16; lms200::session::MAX_VALUES];
     let mut beams = 0usize;
@@ -124,10 +156,12 @@ fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
         let rec = match rec {
             Ok(r) => r,
             Err(e) => {
+                report.read_errors += 1;
                 failure = Some(e);
                 break;
             }
         };
+        report.telegram_sequence(rec.sequence);
         if runner.is_none() {
             let (config, from) = telegram_config(&reader.metadata, a)?;
             beams = config.sensor.variant.beam_count();
@@ -139,10 +173,14 @@ fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
             continue;
         }
         let Some(t) = telegrams::parse_reply(&rec.bytes) else {
+            // The recorder keeps CRC-valid telegrams only: these bytes were damaged since.
+            report.bad_lines += 1;
             continue;
         };
         if let Some(w) = telegrams::scan_words(&t, beams, &mut words) {
-            r.words(w, telegrams::stamp_of(rec.receive_time_ns), None);
+            let stamp = telegrams::stamp_of(rec.receive_time_ns);
+            report.scan_stamp(stamp);
+            r.words(w, stamp, None);
             fed += 1;
             progress.tick(fed, r.pipeline.ekf().map().len());
         }
@@ -155,12 +193,12 @@ fn replay_telegrams(a: &ReplayArgs) -> Result<(), String> {
                 .unwrap_or_else(|| format!("{}: no telegram in the recording", a.log.display())))
         }
     };
-    finish_with(runner, a, t0, None, serde_json::Map::new())?;
+    finish_with(runner, a, t0, None, serde_json::Map::new(), &report)?;
     match failure {
         Some(e) => Err(format!(
             "{e} (results written for the {fed} scans read before)"
         )),
-        None => Ok(()),
+        None => strict_check(a, &report),
     }
 }
 
@@ -203,13 +241,30 @@ fn telegram_config(
     Ok((crate::live::live_config(base, variant, range, baud), from))
 }
 
-fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), String> {
+fn replay_log(
+    a: &ReplayArgs,
+    mut base: fsg_core::PipelineConfig,
+    input: fsg_io::input::LogInput,
+    total: Option<u64>,
+) -> Result<(), String> {
     use fsg_io::{faults, noise, perturb, rangemode};
     let log = &a.log;
     let mut options = fsg_io::OpenOptions::default();
     options.mcap.scan_topic = a.scan_topic.clone();
     options.mcap.odom_topic = a.odom_topic.clone();
     let plan = match &a.faults {
+        // `spread` needs the log's span before its first scan: a second read, which only a
+        // file allows.
+        Some(faults::FaultSpec::Spread)
+            if input.len().is_none()
+                && input.format() != fsg_io::input::LogFormat::RosbagDirectory =>
+        {
+            return Err(format!(
+                "{}: --faults spread reads the log twice (for its span): give a file, not a \
+                 pipe",
+                log.display()
+            ));
+        }
         Some(spec) => spec.plan_for(log, &options)?,
         None => faults::FaultPlan::default(),
     };
@@ -226,7 +281,7 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
         Some(j) => stamp + j.offset_s(k),
         None => stamp,
     };
-    let mut reader = fsg_io::open_log(log, &options).map_err(|e| e.to_string())?;
+    let mut reader = input.into_reader(&options).map_err(|e| e.to_string())?;
     let mut config = base.clone();
     // Wheel faults act on the odometry as logged; scans are then given their odometry
     // (interpolated when the log has it as separate records) and thinned.
@@ -295,25 +350,23 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
     let mut fatal = None;
-    let mut progress = Progress::new(
-        a.quiet,
-        mcap_total(log, |t| match &a.scan_topic {
-            Some(name) => &t.topic == name,
-            None => t.schema.ends_with("LaserScan"),
-        }),
-    );
+    let mut report = InputReport::default();
+    // A stream's length is unknown: the progress line then has no total.
+    let mut progress = Progress::new(a.quiet, total);
     let t0 = std::time::Instant::now();
     let mut fed_scans = 0u64;
     for rec in head.into_iter().chain(records.by_ref()) {
         let mut scan = match rec {
             Ok(r) => r,
-            Err(e) if is_fatal(&e) => {
+            Err(e) if e.ends_input() => {
+                report.error(&e);
                 // A truncated or unreadable file: nothing follows; the results of what was
                 // read are still written, then the error is reported.
                 fatal = Some(e.to_string());
                 continue;
             }
             Err(e) => {
+                report.error(&e);
                 bad_records += 1;
                 if bad_records <= 5 {
                     eprintln!("warning: {e}");
@@ -321,6 +374,7 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
                 continue;
             }
         };
+        report.scan_stamp(scan.stamp);
         if let Some(nr) = no_return {
             no_returns += nr.apply(&mut scan.ranges, config.sensor.range_mode) as u64;
         }
@@ -419,11 +473,35 @@ fn replay_log(a: &ReplayArgs, mut base: fsg_core::PipelineConfig) -> Result<(), 
             }),
         );
     }
-    finish_with(runner, a, t0, Some((base, notes)), extra)?;
+    finish_with(runner, a, t0, Some((base, notes)), extra, &report)?;
     match fatal {
         Some(e) => Err(format!("{e} (results written for what was read before)")),
-        None => Ok(()),
+        None => strict_check(a, &report),
     }
+}
+
+/// With `--strict`, anything dropped or repaired in the input fails the replay (the results
+/// are written by then).
+fn strict_check(a: &ReplayArgs, report: &InputReport) -> Result<(), String> {
+    if a.strict && report.total() > 0 {
+        return Err(format!(
+            "{}: --strict: the input had {} records dropped or repaired ({report})",
+            a.log.display(),
+            report.total()
+        ));
+    }
+    Ok(())
+}
+
+/// The `input_report` object of summary.json.
+fn report_json(report: &InputReport, strict: bool) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for (k, n) in report.counts() {
+        m.insert(k.into(), serde_json::json!(n));
+    }
+    m.insert("total".into(), serde_json::json!(report.total()));
+    m.insert("strict".into(), serde_json::json!(strict));
+    serde_json::Value::Object(m)
 }
 
 /// A JSON number, or null when not finite (JSON has no NaN).
@@ -435,19 +513,6 @@ fn finite(v: f64) -> serde_json::Value {
     }
 }
 
-/// Whether a reader error ends the log (the file is truncated, corrupt or unreadable) rather
-/// than spoiling one record.
-fn is_fatal(e: &fsg_io::LogError) -> bool {
-    use fsg_io::carmen::CarmenErrorKind;
-    use fsg_io::mcap::McapErrorKind;
-    match e {
-        fsg_io::LogError::Mcap(m) => {
-            matches!(m.kind, McapErrorKind::Format { .. } | McapErrorKind::Io(..))
-        }
-        fsg_io::LogError::Carmen(c) => matches!(c.kind, CarmenErrorKind::Io(..)),
-    }
-}
-
 /// Finishes a replay: results folder, relations, summary on stdout; with the given
 /// configuration and its notes for `config.toml` (else the pipeline's own) and `extra` fields
 /// of `summary.json`.
@@ -456,8 +521,10 @@ fn finish_with(
     a: &ReplayArgs,
     t0: std::time::Instant,
     given: Option<(fsg_core::PipelineConfig, Vec<String>)>,
-    extra: serde_json::Map<String, serde_json::Value>,
+    mut extra: serde_json::Map<String, serde_json::Value>,
+    report: &InputReport,
 ) -> Result<(), String> {
+    extra.insert("input_report".into(), report_json(report, a.strict));
     let own = runner.pipeline.config().clone();
     let mut result = runner.finish();
     let (config, notes) = given.unwrap_or_else(|| {
@@ -492,9 +559,12 @@ fn finish_with(
         t0.elapsed().as_secs_f64(),
         a.out.display()
     );
+    // One closing line of what the input lost or had repaired, zeros included.
+    eprintln!("input: {report}");
     Ok(())
 }
 
+use fsg_io::input::InputReport;
 use fsg_io::replay::{scan_rate_hz, RATE_PROBE_SCANS};
 
 /// The relations metric of the estimate and of the odometry.
@@ -531,19 +601,12 @@ fn default_relations(log: &Path) -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
-/// Messages of the topics `pick` selects in an MCAP file, when its statistics say (the total
-/// of the progress line); `None` for other files.
-fn mcap_total(path: &Path, pick: impl Fn(&fsg_io::mcap::TopicInfo) -> bool) -> Option<u64> {
-    let is_mcap = std::fs::File::open(path)
-        .and_then(|mut f| {
-            let mut magic = [0u8; 8];
-            std::io::Read::read_exact(&mut f, &mut magic).map(|()| magic)
-        })
-        .is_ok_and(|m| m == *b"\x89MCAP0\r\n");
-    if !is_mcap {
-        return None;
-    }
-    let topics = fsg_io::mcap::list_topics(path).ok()?;
+/// Messages of the topics `pick` selects among an MCAP file's topics, when its statistics say
+/// (the total of the progress line).
+fn mcap_total(
+    topics: &[fsg_io::mcap::TopicInfo],
+    pick: impl Fn(&fsg_io::mcap::TopicInfo) -> bool,
+) -> Option<u64> {
     let picked: Vec<_> = topics.iter().filter(|t| pick(t)).collect();
     if picked.len() != 1 {
         return None;

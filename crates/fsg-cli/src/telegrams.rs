@@ -155,11 +155,9 @@ pub struct Recorded {
     pub bytes: Vec<u8>,
 }
 
-/// Whether the file has the raw telegram channel.
-pub fn has_telegram_channel(path: &Path) -> bool {
-    fsg_io::mcap::list_topics(path)
-        .map(|t| t.iter().any(|t| t.schema == SCHEMA_NAME))
-        .unwrap_or(false)
+/// Whether topics (of [`fsg_io::mcap::list_topics`]) hold the raw telegram channel.
+pub fn has_telegram_channel(topics: &[fsg_io::mcap::TopicInfo]) -> bool {
+    topics.iter().any(|t| t.schema == SCHEMA_NAME)
 }
 
 /// Reads the telegram channel: its metadata (from the first message) and the messages, in file
@@ -177,6 +175,11 @@ impl TelegramReader {
     /// Opens the file.
     pub fn open(path: &Path) -> Result<Self, String> {
         let file = File::open(path).map_err(|e| err(path, e))?;
+        TelegramReader::from_file(path, file)
+    }
+
+    /// Reads a file already open, from its start (`path` names it in errors).
+    pub fn from_file(path: &Path, file: File) -> Result<Self, String> {
         let len = file.metadata().map_err(|e| err(path, e))?.len();
         let stream = mcap::io::MessageReader::new_with_options(
             BufReader::with_capacity(1 << 16, file),

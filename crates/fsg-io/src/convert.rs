@@ -29,7 +29,7 @@ use nalgebra::Matrix3;
 use crate::mcap::msgs::{Header, LaserScan, Odometry, Time, Transform};
 use crate::mcap::{McapError, McapWriter, WriterOptions};
 use crate::record::{LogRecord, OdomRecord};
-use crate::{LogError, LogReader};
+use crate::LogReader;
 
 /// Names used in the converted file.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -82,16 +82,6 @@ fn header(stamp: f64, frame: &str) -> Header {
     Header {
         stamp: Time::from_secs(stamp),
         frame_id: frame.to_owned(),
-    }
-}
-
-/// Whether an error ends the input (rather than spoiling one record).
-fn is_fatal(e: &LogError) -> bool {
-    use crate::carmen::CarmenErrorKind;
-    use crate::mcap::McapErrorKind;
-    match e {
-        LogError::Mcap(m) => matches!(m.kind, McapErrorKind::Format { .. } | McapErrorKind::Io(..)),
-        LogError::Carmen(c) => matches!(c.kind, CarmenErrorKind::Io(..)),
     }
 }
 
@@ -161,7 +151,7 @@ pub fn convert_to_mcap(
     while let Some(rec) = reader.next_record() {
         match rec {
             Err(e) => {
-                if is_fatal(&e) {
+                if e.ends_input() {
                     out.summary.fatal = Some(e.to_string());
                     break;
                 }

@@ -2,6 +2,8 @@
 //!
 //! Log formats of fsgslam (`formats.md` of the shared reference material):
 //!
+//! * [`input`]: a log input opened and read once (files, pipes, FIFOs), its format told from
+//!   its content, and the report of what a run dropped or repaired on the way in;
 //! * [`carmen`]: streaming reader of CARMEN logs (`.clf`, `.clf.bz2`, `.clf.gz`);
 //! * [`relations`]: the relations metric of Kümmerle et al. (2009) against a `.relations` file;
 //! * [`tum`] and [`kitti`]: trajectory files that evo reads;
@@ -15,13 +17,14 @@
 //! * [`perturb`]: deterministic log perturbations (dropped scans, stamp jitter).
 //!
 //! Every reader yields the format-independent [`LogRecord`]s of [`record`] through the
-//! [`LogReader`] trait; [`open_log`] picks the reader from the file.
+//! [`LogReader`] trait; [`open_log`] picks the reader from the content.
 
 #![deny(missing_docs)]
 
 pub mod carmen;
 pub mod convert;
 pub mod faults;
+pub mod input;
 pub mod kitti;
 pub mod mcap;
 pub mod noise;
@@ -47,6 +50,8 @@ pub enum LogError {
     Carmen(carmen::CarmenError),
     /// From the MCAP reader.
     Mcap(crate::mcap::McapError),
+    /// Opening the input: unreadable, or a format that cannot be read from it.
+    Input(input::InputError),
 }
 
 impl fmt::Display for LogError {
@@ -54,6 +59,22 @@ impl fmt::Display for LogError {
         match self {
             LogError::Carmen(e) => write!(f, "{e}"),
             LogError::Mcap(e) => write!(f, "{e}"),
+            LogError::Input(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl LogError {
+    /// Whether the error ends the input (a truncated, corrupt or unreadable file) rather than
+    /// spoiling one record.
+    pub fn ends_input(&self) -> bool {
+        use crate::mcap::McapErrorKind;
+        match self {
+            LogError::Mcap(m) => {
+                matches!(m.kind, McapErrorKind::Format { .. } | McapErrorKind::Io(..))
+            }
+            LogError::Carmen(c) => matches!(c.kind, carmen::CarmenErrorKind::Io(..)),
+            LogError::Input(_) => true,
         }
     }
 }
@@ -63,6 +84,7 @@ impl std::error::Error for LogError {
         match self {
             LogError::Carmen(e) => Some(e),
             LogError::Mcap(e) => Some(e),
+            LogError::Input(e) => Some(e),
         }
     }
 }
@@ -70,6 +92,12 @@ impl std::error::Error for LogError {
 impl From<crate::mcap::McapError> for LogError {
     fn from(e: crate::mcap::McapError) -> Self {
         LogError::Mcap(e)
+    }
+}
+
+impl From<input::InputError> for LogError {
+    fn from(e: input::InputError) -> Self {
+        LogError::Input(e)
     }
 }
 
@@ -88,28 +116,10 @@ pub struct OpenOptions {
     pub mcap: crate::mcap::McapOptions,
 }
 
-/// Opens a log with the reader it needs: MCAP for a directory (rosbag2) or a file that starts
-/// with the MCAP magic bytes, CARMEN (plain, bzip2 or gzip) otherwise.
+/// Opens a log with the reader its content needs ([`input::LogInput`]): MCAP for a rosbag2
+/// directory or content that starts with the MCAP magic bytes, CARMEN for text (plain, bzip2
+/// or gzip); an error for a file named `.mcap` without the magic, for unknown content, and
+/// for MCAP on a pipe. The input is opened once and read once, so pipes and FIFOs work.
 pub fn open_log(path: &Path, options: &OpenOptions) -> Result<Box<dyn LogReader + Send>, LogError> {
-    if is_mcap(path) {
-        Ok(Box::new(crate::mcap::McapReader::open(
-            path,
-            options.mcap.clone(),
-        )?))
-    } else {
-        Ok(Box::new(carmen::CarmenReader::open(path, options.carmen)?))
-    }
-}
-
-/// True for a directory or a file whose first bytes are the MCAP magic `\x89MCAP0\r\n`.
-fn is_mcap(path: &Path) -> bool {
-    use std::io::Read;
-    if path.is_dir() {
-        return true;
-    }
-    let mut magic = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut magic))
-        .map(|_| &magic == b"\x89MCAP0\r\n")
-        .unwrap_or(false)
+    input::LogInput::open(path)?.into_reader(options)
 }

@@ -362,3 +362,44 @@ fn intel_log() {
         }
     }
 }
+
+/// The format is told from the content, with the name as a hint: no CARMEN line errors for
+/// a file that is no CARMEN log.
+#[test]
+fn unknown_content_is_refused_at_open() {
+    use fsg_io::input::InputErrorKind;
+    use fsg_io::LogError;
+    let dir = common::temp_dir("carmen-format");
+    let garbage: Vec<u8> = (0..2000u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 11) as u8)
+        .collect();
+    let kind = |name: &str, bytes: &[u8]| {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        match open_log(&p, &OpenOptions::default()) {
+            Err(LogError::Input(e)) => e.kind,
+            Err(e) => panic!("{name}: {e}"),
+            Ok(_) => panic!("{name}: opened"),
+        }
+    };
+    assert!(matches!(
+        kind("x.mcap", &garbage),
+        InputErrorKind::NotMcap { .. }
+    ));
+    assert!(matches!(
+        kind("x.clf", &garbage),
+        InputErrorKind::UnknownFormat { .. }
+    ));
+    let mut enc = bzip2::write::BzEncoder::new(Vec::new(), bzip2::Compression::best());
+    enc.write_all(&garbage).unwrap();
+    let e = kind("x.clf.bz2", &enc.finish().unwrap());
+    assert!(matches!(e, InputErrorKind::UnknownFormat { .. }), "{e:?}");
+    // CARMEN text under any other name reads.
+    let p = dir.join("small.log");
+    std::fs::write(&p, SMALL).unwrap();
+    let n = open_log(&p, &OpenOptions::default())
+        .unwrap()
+        .filter(|r| matches!(r, Ok(LogRecord::Scan(_))))
+        .count();
+    assert!(n > 0);
+}

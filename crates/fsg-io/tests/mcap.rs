@@ -309,6 +309,14 @@ fn written_files_read_back() {
         .count();
     assert_eq!(n_odom, 50);
     assert_eq!(log.summary().scans, 50);
+    // The content decides, not the name: an MCAP file named like a CARMEN log reads as MCAP.
+    let renamed = dir.join("out.clf");
+    std::fs::copy(&path, &renamed).unwrap();
+    let n_scans = open_log(&renamed, &opts)
+        .unwrap()
+        .filter(|r| matches!(r, Ok(LogRecord::Scan(_))))
+        .count();
+    assert_eq!(n_scans, 50);
 
     // A rosbag2 directory with the file inside reads the same.
     let bag = dir.join("bag");

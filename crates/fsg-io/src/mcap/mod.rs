@@ -298,15 +298,25 @@ pub fn resolve_mcap_path(path: &Path) -> Result<PathBuf, McapError> {
 /// reading it through (unindexed or truncated files).
 pub fn list_topics(path: &Path) -> Result<Vec<TopicInfo>, McapError> {
     let path = resolve_mcap_path(path)?;
-    let ioerr = |e: io::Error| McapError {
+    let mut file = File::open(&path).map_err(|e| McapError {
         path: path.clone(),
         kind: McapErrorKind::Io(e.kind(), e.to_string()),
+    })?;
+    list_topics_in(&mut file, &path)
+}
+
+/// The topics of an open file (`path` names it in errors), as [`list_topics`]; the file is
+/// left at its start, so one open file serves both the topics and the messages.
+pub fn list_topics_in(file: &mut File, path: &Path) -> Result<Vec<TopicInfo>, McapError> {
+    use std::io::{Seek, SeekFrom};
+    let ioerr = |e: io::Error| McapError {
+        path: path.to_path_buf(),
+        kind: McapErrorKind::Io(e.kind(), e.to_string()),
     };
-    let mut file = File::open(&path).map_err(ioerr)?;
     let mut channels: BTreeMap<u16, Arc<::mcap::Channel<'static>>> = BTreeMap::new();
     let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
     let mut have_stats = false;
-    if let Ok(Some(summary)) = read_summary(&mut file) {
+    if let Ok(Some(summary)) = read_summary(file) {
         channels.extend(summary.channels);
         if let Some(stats) = summary.stats {
             have_stats = true;
@@ -316,10 +326,10 @@ pub fn list_topics(path: &Path) -> Result<Vec<TopicInfo>, McapError> {
     if channels.is_empty() {
         // No summary: read the file through, counting messages.
         have_stats = true;
-        let file = File::open(&path).map_err(ioerr)?;
+        file.seek(SeekFrom::Start(0)).map_err(ioerr)?;
         let len = file.metadata().map_err(ioerr)?.len();
         for m in ::mcap::io::MessageReader::new_with_options(
-            BufReader::with_capacity(1 << 16, file),
+            BufReader::with_capacity(1 << 16, &mut *file),
             linear_reader_options(len),
         ) {
             let Ok(m) = m else { break };
@@ -327,6 +337,7 @@ pub fn list_topics(path: &Path) -> Result<Vec<TopicInfo>, McapError> {
             channels.entry(m.channel.id).or_insert(m.channel);
         }
     }
+    file.seek(SeekFrom::Start(0)).map_err(ioerr)?;
     let mut out: Vec<TopicInfo> = channels
         .values()
         .map(|c| TopicInfo {
@@ -512,6 +523,17 @@ impl McapReader {
     /// Opens a file (or rosbag2 directory) and selects its topics.
     pub fn open(path: &Path, options: McapOptions) -> Result<Self, McapError> {
         let file_path = resolve_mcap_path(path)?;
+        let file = File::open(&file_path).map_err(|e| McapError {
+            path: file_path.clone(),
+            kind: McapErrorKind::Io(e.kind(), e.to_string()),
+        })?;
+        McapReader::from_file(&file_path, file, options)
+    }
+
+    /// Reads an open MCAP file (`path` names it in errors): its topics from its summary, then
+    /// its messages from the start, in the one open file.
+    pub fn from_file(path: &Path, mut file: File, options: McapOptions) -> Result<Self, McapError> {
+        let file_path = path.to_path_buf();
         let err = |kind| McapError {
             path: file_path.clone(),
             kind,
@@ -519,10 +541,8 @@ impl McapReader {
         options
             .validate()
             .map_err(|e| err(McapErrorKind::Config(e)))?;
-        let topics = list_topics(&file_path)?;
+        let topics = list_topics_in(&mut file, &file_path)?;
         let selection = select_topics(&topics, &options).map_err(err)?;
-        let file =
-            File::open(&file_path).map_err(|e| err(McapErrorKind::Io(e.kind(), e.to_string())))?;
         // Chunk and data-section CRCs are checked, so corrupt bytes are reported, not read.
         let len = file
             .metadata()

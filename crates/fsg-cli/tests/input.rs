@@ -1,0 +1,420 @@
+//! End-to-end tests of how `fsg-cli` takes its input and checks its outputs: logs from pipes
+//! and FIFOs read whole, what was dropped or repaired reported (and `--strict`), output
+//! folders checked before any work, the format told from the content, and `decode` on a
+//! capture whose measuring mode it cannot know.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_fsg-cli");
+
+fn tmp(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fsg-cli-in-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Waits for `child` within `limit` (a hanging read fails the test instead of blocking it).
+fn wait_bounded(mut child: std::process::Child, limit: Duration) -> Output {
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "fsg-cli did not finish within {limit:?}; stderr:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn run(args: &[&str]) -> Output {
+    let child = Command::new(BIN)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_bounded(child, Duration::from_secs(120))
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// The lines of a CARMEN log of a simulator run, one old-style FLASER line (ranges in m,
+/// error codes as the cm-mode 81.83 m, odometry in m and rad) per scan, stamps 1000 s + the
+/// simulator's (s).
+fn sim_carmen_lines(frames: usize) -> Vec<String> {
+    let sc = fsg_sim::Scenario::preset("corridor-people").unwrap();
+    let mut sim = fsg_sim::Simulator::try_new(sc, 5).unwrap();
+    let mut frame = fsg_sim::Frame::with_capacity(361);
+    let mut lines = vec!["# simulated CARMEN log".to_owned()];
+    while lines.len() <= frames && sim.next_frame(&mut frame) {
+        let t = 1000.0 + frame.stamp;
+        let o = frame.odometry;
+        let mut line = format!("FLASER {}", frame.words.len());
+        for &w in &frame.words {
+            let v = w & 0x1FFF;
+            if v >= 0x1FF7 {
+                line.push_str(" 81.83");
+            } else {
+                let _ = write!(line, " {:.3}", f64::from(v) * 1e-3);
+            }
+        }
+        let _ = write!(
+            line,
+            " {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {t:.6} nohost {:.6}",
+            o.x,
+            o.y,
+            o.phi,
+            o.x,
+            o.y,
+            o.phi,
+            t - 1000.0
+        );
+        lines.push(line);
+    }
+    lines
+}
+
+fn write_lines(path: &Path, lines: &[String]) {
+    std::fs::write(path, lines.join("\n") + "\n").unwrap();
+}
+
+/// A replay of a log from a real pipe (`/dev/stdin`) and from a FIFO: every scan arrives and
+/// the trajectory is the file replay's bit for bit.
+#[cfg(unix)]
+#[test]
+fn replay_from_a_pipe_and_a_fifo_reads_every_scan() {
+    let d = tmp("pipe");
+    let log = d.join("sim.clf");
+    let frames = 300;
+    write_lines(&log, &sim_carmen_lines(frames));
+    let bytes = std::fs::read(&log).unwrap();
+    // Larger than any read buffer, so that bytes read by a second open would be missed.
+    assert!(bytes.len() > 1 << 18, "{}", bytes.len());
+    let from_file = d.join("file");
+    ok(&run(&[
+        "replay",
+        s(&log),
+        "--out",
+        s(&from_file),
+        "--quiet",
+    ]));
+    assert_eq!(summary(&from_file)["scans"], frames as u64);
+
+    let from_pipe = d.join("pipe");
+    let mut child = Command::new(BIN)
+        .args(["replay", "/dev/stdin", "--out", s(&from_pipe), "--quiet"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let feed = bytes.clone();
+    let writer = std::thread::spawn(move || {
+        // A reader that stops early closes the pipe: the count below tells.
+        let _ = stdin.write_all(&feed);
+    });
+    let out = wait_bounded(child, Duration::from_secs(120));
+    writer.join().unwrap();
+    ok(&out);
+    assert_eq!(summary(&from_pipe)["scans"], frames as u64);
+    assert_eq!(
+        read(&from_pipe.join("trajectory.tum")),
+        read(&from_file.join("trajectory.tum"))
+    );
+
+    let fifo = d.join("sim.fifo");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let from_fifo = d.join("fifo");
+    let child = Command::new(BIN)
+        .args(["replay", s(&fifo), "--out", s(&from_fifo), "--quiet"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let fifo_path = fifo.clone();
+    let writer = std::thread::spawn(move || {
+        if let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&fifo_path) {
+            let _ = f.write_all(&bytes);
+        }
+    });
+    let out = wait_bounded(child, Duration::from_secs(120));
+    ok(&out);
+    writer.join().unwrap();
+    assert_eq!(summary(&from_fifo)["scans"], frames as u64);
+    assert_eq!(
+        read(&from_fifo.join("trajectory.tum")),
+        read(&from_file.join("trajectory.tum"))
+    );
+}
+
+/// Corrupt lines, a non-finite pose, stamps that go back and repeat: each counted by kind in
+/// summary.json and on stderr; `--strict` fails after writing the results.
+#[test]
+fn replay_reports_what_it_dropped_and_repaired() {
+    let d = tmp("report");
+    let mut lines = sim_carmen_lines(300);
+    // 50 corrupt FLASER lines: a range that is not a number, or fields missing.
+    for k in 0..50 {
+        let i = 20 + 5 * k;
+        lines[i] = if k % 2 == 0 {
+            let mut f: Vec<&str> = lines[i].split(' ').collect();
+            f[2] = "8x.83";
+            f.join(" ")
+        } else {
+            lines[i].split(' ').take(100).collect::<Vec<_>>().join(" ")
+        };
+    }
+    // Two scans whose pose is not finite.
+    for i in [281, 283] {
+        let mut f: Vec<String> = lines[i].split(' ').map(str::to_owned).collect();
+        let n = f.len();
+        f[n - 9] = "nan".into();
+        lines[i] = f.join(" ");
+    }
+    // A stamp that goes back (scan 290 before 289) and one repeated (292 as 291).
+    let stamp_of = |l: &str| l.split(' ').rev().nth(2).unwrap().to_owned();
+    let restamp = |l: &str, t: &str| {
+        let mut f: Vec<&str> = l.split(' ').collect();
+        let n = f.len();
+        f[n - 3] = t;
+        f.join(" ")
+    };
+    let t288 = stamp_of(&lines[288]);
+    lines[290] = restamp(&lines[290], &t288);
+    let t291 = stamp_of(&lines[291]);
+    lines[292] = restamp(&lines[292], &t291);
+    let log = d.join("bad.clf");
+    write_lines(&log, &lines);
+
+    let out_dir = d.join("out");
+    let out = run(&["replay", s(&log), "--out", s(&out_dir), "--quiet"]);
+    ok(&out);
+    let sm = summary(&out_dir);
+    let r = &sm["input_report"];
+    assert_eq!(r["bad_lines"], 50, "{sm}");
+    assert_eq!(r["bad_values"], 2, "{sm}");
+    assert_eq!(r["stamps_back"], 1, "{sm}");
+    assert_eq!(r["stamps_repeated"], 1, "{sm}");
+    assert_eq!(r["read_errors"], 0, "{sm}");
+    assert_eq!(sm["scans"], 300 - 52, "{sm}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    let closing = err.lines().last().unwrap_or("");
+    assert!(
+        closing.starts_with("input: 50 bad lines, 2 bad values, 1 stamps back, 1 stamps repeated"),
+        "{err}"
+    );
+
+    let strict_dir = d.join("strict");
+    let out = run(&[
+        "replay",
+        s(&log),
+        "--out",
+        s(&strict_dir),
+        "--quiet",
+        "--strict",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--strict"), "{err}");
+    // The results are written all the same.
+    assert_eq!(summary(&strict_dir)["input_report"]["strict"], true);
+    assert_eq!(
+        read(&strict_dir.join("trajectory.tum")),
+        read(&out_dir.join("trajectory.tum"))
+    );
+
+    // A clean log passes --strict.
+    let clean = d.join("clean.clf");
+    write_lines(&clean, &sim_carmen_lines(60));
+    let out = run(&[
+        "replay",
+        s(&clean),
+        "--out",
+        s(&d.join("clean")),
+        "--quiet",
+        "--strict",
+    ]);
+    ok(&out);
+    assert_eq!(summary(&d.join("clean"))["input_report"]["total"], 0);
+}
+
+/// An output folder that cannot be written fails at once, before the log is read or the
+/// sensor is touched.
+#[test]
+fn unwritable_outputs_fail_before_any_work() {
+    let d = tmp("out");
+    let log = d.join("sim.clf");
+    write_lines(&log, &sim_carmen_lines(300));
+    // A folder under a regular file can never be made, whoever runs the test.
+    let blocker = d.join("file");
+    std::fs::write(&blocker, "not a folder").unwrap();
+    let bad_out = blocker.join("results");
+    let t0 = Instant::now();
+    let out = run(&["replay", s(&log), "--out", s(&bad_out), "--quiet"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("results folder --out"), "{err}");
+    assert!(err.contains("checked before starting"), "{err}");
+    // No SLAM was run: no progress, no scans line.
+    assert!(!err.contains("scans in"), "{err}");
+    assert!(t0.elapsed() < Duration::from_secs(20));
+
+    // `run`: the results folder and the recording are checked before the port is opened.
+    let out = run(&[
+        "run",
+        "--port",
+        s(&d.join("no-such-port")),
+        "--out",
+        s(&bad_out),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("results folder --out"), "{err}");
+    let out = run(&[
+        "run",
+        "--port",
+        s(&d.join("no-such-port")),
+        "--out",
+        s(&d.join("live")),
+        "--record",
+        s(&bad_out.join("rec.mcap")),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("recording --record"), "{err}");
+}
+
+/// The format comes from the content: garbage named `.mcap` is "not an MCAP file", unknown
+/// content is said to be unknown, a CARMEN log under any name replays.
+#[test]
+fn the_format_is_told_from_the_content() {
+    let d = tmp("format");
+    let garbage: Vec<u8> = (0..4000u32)
+        .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+        .collect();
+    let fake = d.join("fake.mcap");
+    std::fs::write(&fake, &garbage).unwrap();
+    let out = run(&["replay", s(&fake), "--out", s(&d.join("a")), "--quiet"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("not an MCAP file"), "{err}");
+    assert!(!err.contains("UTF-8"), "{err}");
+
+    let unknown = d.join("fake.clf");
+    std::fs::write(&unknown, &garbage).unwrap();
+    let out = run(&["replay", s(&unknown), "--out", s(&d.join("b")), "--quiet"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown log format"), "{err}");
+
+    let renamed = d.join("carmen.dat");
+    write_lines(&renamed, &sim_carmen_lines(40));
+    let out = run(&["replay", s(&renamed), "--out", s(&d.join("c")), "--quiet"]);
+    ok(&out);
+    assert_eq!(summary(&d.join("c"))["scans"], 40);
+}
+
+/// A B0h telegram of `values` (mm units, no partial scan).
+fn b0h(values: &[u16]) -> Vec<u8> {
+    let mut data = Vec::new();
+    let info = values.len() as u16 | (1 << 14);
+    data.extend_from_slice(&info.to_le_bytes());
+    for v in values {
+        data.extend_from_slice(&v.to_le_bytes());
+    }
+    lms200::Encoded::new(0x80, 0xB0, &data, Some(0x10))
+        .unwrap()
+        .as_bytes()
+        .to_vec()
+}
+
+/// `decode` of B0h telegrams before any F4h/F7h: a warning with the count when the mode was
+/// not given; `--measuring-mode 4` decodes 14 distance bits. The capture streams from a pipe.
+#[cfg(unix)]
+#[test]
+fn decode_says_when_the_measuring_mode_is_unknown() {
+    let values: Vec<u16> = (0..181).map(|i| 9000 + 10 * i as u16).collect();
+    let mut cap = Vec::new();
+    for _ in 0..3 {
+        cap.extend(b0h(&values));
+    }
+    let decode = |extra: &[&str]| {
+        let mut child = Command::new(BIN)
+            .arg("decode")
+            .arg("/dev/stdin")
+            .args(extra)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stdin = child.stdin.take().unwrap();
+        let feed = cap.clone();
+        let w = std::thread::spawn(move || {
+            let _ = stdin.write_all(&feed);
+        });
+        let out = wait_bounded(child, Duration::from_secs(30));
+        w.join().unwrap();
+        ok(&out);
+        let lines: Vec<Value> = String::from_utf8(out.stdout.clone())
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        (lines, String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (lines, err) = decode(&[]);
+    let warnings: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+    assert_eq!(warnings.len(), 1, "{err}");
+    assert!(warnings[0].contains("3 B0h telegrams"), "{err}");
+    assert!(warnings[0].contains("--measuring-mode"), "{err}");
+    let s = lines.last().unwrap();
+    assert_eq!(s["values_mode_assumed"], 3);
+    assert_eq!(s["bytes"], cap.len());
+    let tel = &lines[0]["fields"];
+    assert_eq!(tel["measuring_mode_assumed"], true);
+    // 13 bits: 9000 mm is cut to 9000 − 8192 = 808 mm.
+    assert_eq!(tel["min_m"], 0.808);
+
+    let (lines, err) = decode(&["--measuring-mode", "4"]);
+    assert!(!err.contains("warning"), "{err}");
+    let tel = &lines[0]["fields"];
+    assert_eq!(tel["measuring_mode"], 4);
+    assert_eq!(tel["min_m"], 9.0);
+    assert_eq!(tel["max_m"], 10.8);
+}
