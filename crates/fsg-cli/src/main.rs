@@ -1,6 +1,7 @@
 //! `fsg-cli`: the command-line front of fsgslam. This file only parses and dispatches.
 
 mod args;
+mod bitmap_font;
 mod config;
 mod decode;
 mod demo;

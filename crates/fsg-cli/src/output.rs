@@ -10,7 +10,9 @@ use fsg_core::Segment;
 use fsg_io::record::StampedPose;
 use serde_json::{json, Value};
 
-use crate::picture::{colour, Picture, Shape};
+use fsg_core::map_consistency::{OccupancyGrid, OCCUPIED};
+
+use crate::picture::{colour, stroke, CellRun, LegendEntry, Mark, Picture, Role, Shape, View};
 use crate::run::RunResult;
 
 /// Distance (m) and angle (rad) within which a map segment lies on a true wall.
@@ -151,75 +153,223 @@ pub fn summary(r: &RunResult) -> Value {
     s
 }
 
-/// The map picture: true walls (simulator), map segments with their 3σ ellipses at the centre,
-/// the estimated path and the odometry.
-pub fn picture(r: &RunResult, title: &str) -> Picture {
+/// Pose covariance ellipses drawn: about this many along the path.
+const PICTURE_ELLIPSES: usize = 25;
+/// Scale of the covariance ellipses (standard deviations).
+const ELLIPSE_SIGMAS: f64 = 3.0;
+
+/// The occupied cells of a grid as runs along its rows.
+fn occupied_runs(g: &OccupancyGrid) -> Vec<CellRun> {
+    let mut runs = Vec::new();
+    for row in 0..g.height {
+        let mut col = 0;
+        while col < g.width {
+            let start = col;
+            while g.get(col, row) == Some(OCCUPIED) {
+                col += 1;
+            }
+            if col > start {
+                runs.push(CellRun {
+                    row,
+                    col: start,
+                    len: col - start,
+                });
+            }
+            col += 1;
+        }
+    }
+    runs
+}
+
+/// The estimates in scan order (a feature scan's estimate is final after the scans that follow
+/// it, so the run lists them out of order).
+fn estimates_in_scan_order(r: &RunResult) -> Vec<&fsg_core::ScanEstimate> {
+    let mut e: Vec<_> = r.estimates.iter().collect();
+    e.sort_by_key(|e| e.index);
+    e
+}
+
+/// The true walls and path of a simulated world.
+fn push_truth(p: &mut Picture, t: &crate::run::Truth) {
+    for w in &t.walls {
+        p.push(
+            Shape::Line {
+                a: w[0],
+                b: w[1],
+                colour: colour::TRUTH,
+                width: stroke::TRUTH,
+            },
+            Role::Framed,
+        );
+    }
+    p.push(
+        Shape::Polyline {
+            points: t.poses.iter().map(|s| [s.pose.x, s.pose.y]).collect(),
+            colour: colour::TRUE_PATH,
+            width: stroke::PATH,
+        },
+        Role::Framed,
+    );
+}
+
+/// The 3σ position ellipse of about [`PICTURE_ELLIPSES`] feature scans along the path, drawn
+/// where they fall in the frame (a large one would otherwise shrink the map); returns the
+/// number of EKF steps from one to the next, `None` when none is drawn.
+fn push_ellipses(p: &mut Picture, estimates: &[&fsg_core::ScanEstimate]) -> Option<usize> {
+    let feature: Vec<_> = estimates.iter().filter(|e| e.feature).collect();
+    let every = (feature.len() / PICTURE_ELLIPSES).max(1);
+    for e in feature.iter().step_by(every) {
+        let c = e.covariance;
+        p.push(
+            Shape::Ellipse {
+                centre: [e.pose.x, e.pose.y],
+                covariance: [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
+                sigmas: ELLIPSE_SIGMAS,
+                colour: colour::ELLIPSE,
+            },
+            Role::Context,
+        );
+    }
+    (!feature.is_empty()).then_some(every)
+}
+
+/// The legend label of the wheel odometry, saying how far it leaves the frame (m) if it does.
+fn odometry_label(view: &View, odometry: &[StampedPose]) -> String {
+    let farthest = odometry
+        .iter()
+        .map(|s| view.distance([s.pose.x, s.pose.y]))
+        .fold(0.0, f64::max);
+    if farthest > 0.0 {
+        format!("wheel odometry (clipped: up to {farthest:.0} m outside)")
+    } else {
+        "wheel odometry".to_owned()
+    }
+}
+
+/// The map picture, framed on the map and the estimated path: the occupied cells of the global
+/// occupancy grid as a light background, true walls and path (simulator), wheel odometry
+/// (clipped to the frame), 3σ position ellipses, the estimated path and the map segments.
+pub fn picture(r: &RunResult, title: &str, grid: Option<&OccupancyGrid>) -> Picture {
     let mut p = Picture {
         title: title.to_string(),
         ..Picture::default()
     };
+    let grid = grid.filter(|g| !g.data.is_empty());
+    if let Some(g) = grid {
+        p.push(
+            Shape::Cells {
+                origin: g.origin,
+                resolution: g.resolution,
+                runs: occupied_runs(g),
+                colour: colour::GRID,
+            },
+            Role::Framed,
+        );
+    }
     if let Some(t) = &r.truth {
-        for w in &t.walls {
-            p.shapes.push(Shape::Line {
-                a: w[0],
-                b: w[1],
-                colour: colour::TRUTH,
-                width: 4.0,
-            });
-        }
-        p.shapes.push(Shape::Polyline {
-            points: t.poses.iter().map(|s| [s.pose.x, s.pose.y]).collect(),
-            colour: colour::TRUE_PATH,
-            width: 1.0,
-        });
-        p.legend.push(("true walls".into(), colour::TRUTH));
+        push_truth(&mut p, t);
     }
     if !r.odometry.is_empty() {
-        p.shapes.push(Shape::Polyline {
-            points: r.odometry.iter().map(|s| [s.pose.x, s.pose.y]).collect(),
-            colour: colour::ODOMETRY,
-            width: 1.0,
-        });
-        p.legend.push(("odometry".into(), colour::ODOMETRY));
+        p.push(
+            Shape::Polyline {
+                points: r.odometry.iter().map(|s| [s.pose.x, s.pose.y]).collect(),
+                colour: colour::ODOMETRY,
+                width: stroke::PATH,
+            },
+            Role::Context,
+        );
     }
-    p.shapes.push(Shape::Polyline {
-        points: r.estimates.iter().map(|e| [e.pose.x, e.pose.y]).collect(),
-        colour: colour::ESTIMATE,
-        width: 1.5,
-    });
-    p.legend.push(("estimated path".into(), colour::ESTIMATE));
+    let estimates = estimates_in_scan_order(r);
+    let ellipses_every = push_ellipses(&mut p, &estimates);
+    p.push(
+        Shape::Polyline {
+            points: estimates.iter().map(|e| [e.pose.x, e.pose.y]).collect(),
+            colour: colour::ESTIMATE,
+            width: stroke::ESTIMATE,
+        },
+        Role::Framed,
+    );
     for s in &r.map {
         let (a, b) = s.endpoints();
         let spurious = r.truth.as_ref().is_some_and(|t| !on_true_wall(s, &t.walls));
-        p.shapes.push(Shape::Line {
-            a: [a.x, a.y],
-            b: [b.x, b.y],
-            colour: if spurious {
-                colour::SPURIOUS
-            } else {
-                colour::MAP
+        p.push(
+            Shape::Line {
+                a: [a.x, a.y],
+                b: [b.x, b.y],
+                colour: if spurious {
+                    colour::SPURIOUS
+                } else {
+                    colour::MAP
+                },
+                width: stroke::MAP,
             },
-            width: 2.0,
-        });
+            Role::Framed,
+        );
     }
-    p.legend.push(("map segments".into(), colour::MAP));
-    if r.truth.is_some() {
-        p.legend
-            .push(("segments off the walls".into(), colour::SPURIOUS));
-    }
-    // Pose covariance every few EKF steps.
-    let feature: Vec<_> = r.estimates.iter().filter(|e| e.feature).collect();
-    let every = (feature.len() / 25).max(1);
-    for e in feature.iter().step_by(every) {
-        let c = e.covariance;
-        p.shapes.push(Shape::Ellipse {
-            centre: [e.pose.x, e.pose.y],
-            covariance: [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]],
-            sigmas: 3.0,
-            colour: colour::ELLIPSE,
-        });
-    }
+    p.legend = legend(&p.view(), r, grid, ellipses_every);
     p
+}
+
+/// The legend, the map and the estimate first; the odometry's entry says how far it leaves
+/// `view`.
+fn legend(
+    view: &View,
+    r: &RunResult,
+    grid: Option<&OccupancyGrid>,
+    ellipses_every: Option<usize>,
+) -> Vec<LegendEntry> {
+    let mut l = vec![LegendEntry::new(
+        "map segments",
+        colour::MAP,
+        Mark::Line(stroke::MAP),
+    )];
+    if r.truth.is_some() {
+        l.push(LegendEntry::new(
+            "segments off the walls",
+            colour::SPURIOUS,
+            Mark::Line(stroke::MAP),
+        ));
+    }
+    l.push(LegendEntry::new(
+        "estimated path",
+        colour::ESTIMATE,
+        Mark::Line(stroke::ESTIMATE),
+    ));
+    if !r.odometry.is_empty() {
+        let label = odometry_label(view, &r.odometry);
+        l.push(LegendEntry::new(
+            label,
+            colour::ODOMETRY,
+            Mark::Line(stroke::PATH),
+        ));
+    }
+    if r.truth.is_some() {
+        l.push(LegendEntry::new(
+            "true walls",
+            colour::TRUTH,
+            Mark::Line(stroke::TRUTH),
+        ));
+        l.push(LegendEntry::new(
+            "true path",
+            colour::TRUE_PATH,
+            Mark::Line(stroke::PATH),
+        ));
+    }
+    if let Some(every) = ellipses_every {
+        l.push(LegendEntry::new(
+            format!("position 3-sigma, every {every} EKF steps"),
+            colour::ELLIPSE,
+            Mark::Ring,
+        ));
+    }
+    if let Some(g) = grid {
+        l.push(LegendEntry::new(
+            format!("occupied cells ({:.0} cm grid)", g.resolution * 100.0),
+            colour::GRID,
+            Mark::Swatch,
+        ));
+    }
+    l
 }
 
 /// The map as JSON (`fsg_io::segmap`, loads back with `load_segment_map`): every segment
@@ -319,10 +469,10 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String
         &dir.join("timing.json"),
         &json!({ "estimation_time_s": times }),
     )?;
-    let pic = picture(r, title);
+    let occupancy = crate::occupancy_out::occupancy(r);
+    let pic = picture(r, title, Some(&occupancy));
     std::fs::write(dir.join("map.svg"), pic.to_svg()).map_err(|e| e.to_string())?;
     pic.save_png(&dir.join("map.png"))?;
-    let occupancy = crate::occupancy_out::occupancy(r);
     crate::occupancy_out::write_map(dir, "map", &occupancy)?;
     crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r, &occupancy)?;
     Ok(s)
