@@ -1,5 +1,5 @@
 //! End-to-end tests of the `fsg-cli` binary: live run on an emulated LMS 200 with faults,
-//! record and replay, decode, ROS 2 MCAP replay, truncated input.
+//! record and replay, decode, ROS 2 MCAP replay, truncated input, the map picture.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -585,4 +585,54 @@ fn replay_injects_faults_and_perturbations_and_says_so() {
         .expect("the same scan in the clean run");
     let step = fsg_core::geometry::wrap_angle(h - h0);
     assert!((step - 0.3).abs() < 1e-6, "{step}");
+}
+
+/// The text elements of an SVG document (one per line, as the picture writes them).
+fn svg_texts(svg: &str) -> Vec<String> {
+    svg.lines()
+        .filter(|l| l.starts_with("<text"))
+        .filter_map(|l| l.split('>').nth(1))
+        .filter_map(|t| t.strip_suffix("</text"))
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn demo_picture_has_legend_and_scale_and_is_the_same_twice() {
+    let d = tmp("picture");
+    let run = |name: &str| {
+        let out_dir = d.join(name);
+        let out = run_bounded(
+            &["demo", "--out", out_dir.to_str().unwrap()],
+            Duration::from_secs(120),
+        );
+        assert!(
+            out.status.success(),
+            "demo failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out_dir
+    };
+    let (a, b) = (run("a"), run("b"));
+    for f in ["map.png", "map.svg"] {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{f} differs between two runs"
+        );
+    }
+    let texts = svg_texts(&std::fs::read_to_string(a.join("map.svg")).unwrap());
+    for label in [
+        "map segments",
+        "estimated path",
+        "true walls",
+        "occupied cells (5 cm grid)",
+    ] {
+        assert!(texts.iter().any(|t| t == label), "{label}: {texts:?}");
+    }
+    assert!(texts.iter().any(|t| t.starts_with("wheel odometry")));
+    assert!(texts.iter().any(|t| t.starts_with("position 3-sigma")));
+    // The corridor is 26 m long: a 5 m scale bar.
+    assert!(texts.iter().any(|t| t == "5 m"), "{texts:?}");
+    let png = tiny_skia::Pixmap::decode_png(&std::fs::read(a.join("map.png")).unwrap()).unwrap();
+    assert_eq!(png.width(), 1200);
 }
