@@ -40,13 +40,13 @@ fn check(name: &str) {
 }
 
 #[test]
-#[ignore = "not met: Intel 0.0247 m clean, 0.0439 m with the five faults (1.78x; docs/accuracy.md)"]
+#[ignore = "not met: Intel 0.0243 m clean, 0.0350 m with the five faults (1.44x; docs/accuracy.md)"]
 fn intel_with_wheel_faults_stays_within_125_percent_of_clean() {
     check("intel");
 }
 
 #[test]
-#[ignore = "not met: ACES 0.2958 m clean, 0.5559 m with the five faults (1.88x; docs/accuracy.md)"]
+#[ignore = "not met: ACES 0.0890 m clean, 0.6983 m with the five faults (7.85x; docs/accuracy.md)"]
 fn aces_with_wheel_faults_stays_within_125_percent_of_clean() {
     check("aces");
 }

@@ -82,8 +82,9 @@ pub struct HierarchyConfig {
     /// rotation). Default 0.99: a true revisit is missed once in a hundred.
     pub candidate_probability: f64,
     /// At most this many maps are searched so per closed map, and at most
-    /// [`Self::wide_checks`] marginal covariances computed for them. Default 2: the
-    /// confirmation needs a second match, which the next closed map provides.
+    /// [`Self::wide_checks`] marginal covariances computed for them. Default 3, by the
+    /// criterion of `docs/tuning-sweeps.md`: the third reaches ACES's two long revisits (all
+    /// relations 0.296 → 0.089 m); the confirmation needs a second match from the next map.
     pub wide_candidates: usize,
     /// Marginal covariances computed per closed map for the search above, the nearest maps (by
     /// the shrunk centroid offset) first among those the chain's own compounded covariance
@@ -132,7 +133,7 @@ impl Default for HierarchyConfig {
             candidate_radius_m: 6.0,
             max_candidates: 3,
             candidate_probability: 0.99,
-            wide_candidates: 2,
+            wide_candidates: 3,
             wide_checks: 6,
             wide_search_xy_m: 8.0,
             wide_search_phi_rad: 45f64.to_radians(),
