@@ -390,6 +390,11 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let mut end_reason = "ctrl-c";
     let mut failure: Option<String> = None;
     loop {
+        if let Some(w) = tap.rec.as_mut() {
+            if let Err(e) = w.tick(epoch.elapsed()) {
+                tap.error.get_or_insert(e);
+            }
+        }
         if stop.load(Ordering::Relaxed) {
             break;
         }

@@ -95,6 +95,15 @@ enum Command {
         #[arg(long)]
         scans: Option<u64>,
     },
+    /// Rewrites the readable part of an MCAP file cut short (a recording whose process was
+    /// killed) as a finished MCAP file with a summary; says what it kept and dropped.
+    Recover {
+        /// The MCAP file to read.
+        input: PathBuf,
+        /// The MCAP file to write (default: the input's name with `.recovered.mcap`).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
     /// Decodes a raw LMS 200 byte capture into JSON lines.
     Decode(decode::DecodeArgs),
     /// An emulated LMS 200 on a pseudo-terminal, scanning a simulator scenario.
@@ -108,6 +117,29 @@ enum Command {
         #[command(flatten)]
         args: emulate::EmulateArgs,
     },
+}
+
+/// `fsg-cli recover`: the counts go to stderr; what was dropped is reported, not an error.
+fn recover(input: &std::path::Path, output: Option<&std::path::Path>) -> Result<(), String> {
+    let output = match output {
+        Some(o) => o.to_path_buf(),
+        None => input.with_extension("recovered.mcap"),
+    };
+    output::prepare_file(&output, "output")?;
+    let r = fsg_io::mcap::recover(input, &output).map_err(|e| e.to_string())?;
+    eprintln!(
+        "{}: kept {} messages from {} complete chunks ({} bytes of {}); dropped {} bytes at the tail",
+        output.display(),
+        r.messages,
+        r.chunks,
+        r.kept_bytes,
+        input.display(),
+        r.dropped_bytes
+    );
+    if let Some(why) = &r.stopped_by {
+        eprintln!("reading stopped: {why}");
+    }
+    Ok(())
 }
 
 /// `fsg-cli convert`: the MCAP is complete and readable even when the input ends early; that
@@ -182,6 +214,7 @@ fn main() -> ExitCode {
                 s.scans
             )
         }),
+        Command::Recover { input, output } => recover(&input, output.as_deref()),
         Command::Decode(a) => decode::run(&a).map_err(|e| e.to_string()),
         Command::Emulate {
             world,

@@ -16,12 +16,16 @@
 //!   number of the first telegram the live run fed to the pipeline (the set-up telegrams before
 //!   the session was ready come first and are not fed).
 //!
-//! Chunks are closed (and the file flushed) about every second of receive time, so a crash
-//! loses at most about a second of telegrams; the summary section is written at the end.
+//! The file is crash-safe ([`fsg_io::mcap::CrashSafeFile`]): chunks are built in memory and
+//! written whole once their oldest telegram is [`FLUSH_EVERY_NS`] old (checked at every
+//! telegram and at every turn of the run loop, at most 20 ms apart), each time followed by a
+//! provisional end, so that a process killed at any moment leaves a valid MCAP file that
+//! holds every telegram received more than a second before. The summary section is written
+//! at the end of a run.
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufReader, BufWriter};
+use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -37,8 +41,9 @@ pub const SCHEMA_NAME: &str = "fsgslam/Lms200Telegram";
 /// The schema's data: the binary layout.
 pub const SCHEMA_TEXT: &str = "u64 receive_time_ns (little-endian, host monotonic clock since \
 the run started); then the LMS 200 telegram bytes from STX (02h) to the CRC inclusive, as received";
-/// Receive time between two chunk flushes (ns).
-const FLUSH_EVERY_NS: u64 = 1_000_000_000;
+/// Age of the oldest telegram of a chunk at which the chunk is written (ns): with the run
+/// loop's turns at most 20 ms apart, what a kill loses stays under 1 s.
+pub const FLUSH_EVERY_NS: u64 = 900_000_000;
 
 /// The stamp (s) of a receive time (ns): the one conversion used live and in replay.
 pub fn stamp_of(receive_time_ns: u64) -> f64 {
@@ -61,10 +66,11 @@ pub fn scan_words<'a>(t: &Telegram<'_>, beams: usize, out: &'a mut [u16]) -> Opt
 /// Writes the telegram channel.
 pub struct TelegramWriter {
     path: PathBuf,
-    inner: mcap::Writer<BufWriter<File>>,
+    inner: mcap::Writer<fsg_io::mcap::CrashSafeFile>,
     channel: Option<u16>,
     sequence: u32,
-    last_flush_ns: u64,
+    /// Receive time of the oldest telegram not yet in the file (ns).
+    pending_since: Option<u64>,
     buf: Vec<u8>,
 }
 
@@ -76,17 +82,20 @@ impl TelegramWriter {
     /// Creates (truncates) the file; the channel is made by [`TelegramWriter::open_channel`].
     pub fn create(path: &Path) -> Result<Self, String> {
         let file = File::create(path).map_err(|e| err(path, e))?;
-        let inner = mcap::WriteOptions::new()
+        let options = mcap::WriteOptions::new()
             .library(format!("fsgslam {}", env!("CARGO_PKG_VERSION")))
-            .compression(Some(mcap::Compression::Zstd))
-            .create(BufWriter::new(file))
+            .compression(Some(mcap::Compression::Zstd));
+        let mut inner = fsg_io::mcap::crash_safe_options(options)
+            .create(fsg_io::mcap::CrashSafeFile::new(file))
             .map_err(|e| err(path, e))?;
+        // A valid (empty) MCAP file from the start: a kill during the set-up leaves one.
+        inner.flush().map_err(|e| err(path, e))?;
         Ok(TelegramWriter {
             path: path.to_path_buf(),
             inner,
             channel: None,
             sequence: 0,
-            last_flush_ns: 0,
+            pending_since: None,
             buf: Vec::with_capacity(8 + lms200::MAX_TELEGRAM),
         })
     }
@@ -131,16 +140,36 @@ impl TelegramWriter {
         self.inner
             .write_to_known_channel(&header, &self.buf)
             .map_err(|e| err(&self.path, e))?;
-        if receive_time_ns >= self.last_flush_ns + FLUSH_EVERY_NS {
-            self.last_flush_ns = receive_time_ns;
-            self.inner.flush().map_err(|e| err(&self.path, e))?;
+        let since = *self.pending_since.get_or_insert(receive_time_ns);
+        if receive_time_ns >= since.saturating_add(FLUSH_EVERY_NS) {
+            self.flush()?;
         }
         Ok(())
+    }
+
+    /// Writes the chunk in progress when its oldest telegram is [`FLUSH_EVERY_NS`] old at
+    /// `now` (time since the run started, the clock of the receive times), so that telegrams
+    /// reach the file while the line is quiet too.
+    pub fn tick(&mut self, now: Duration) -> Result<(), String> {
+        let now_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
+        match self.pending_since {
+            Some(since) if now_ns >= since.saturating_add(FLUSH_EVERY_NS) => self.flush(),
+            _ => Ok(()),
+        }
+    }
+
+    fn flush(&mut self) -> Result<(), String> {
+        self.pending_since = None;
+        self.inner.flush().map_err(|e| err(&self.path, e))
     }
 
     /// Writes the summary and closes the file.
     pub fn finish(mut self) -> Result<(), String> {
         self.inner.finish().map_err(|e| err(&self.path, e))?;
+        self.inner
+            .into_inner()
+            .finish()
+            .map_err(|e| err(&self.path, e))?;
         Ok(())
     }
 }

@@ -23,10 +23,14 @@
 //! numbers and `offered_qos_profiles` metadata (transient-local for `/tf_static`).
 
 pub mod cdr;
+pub mod crash_safe;
 pub mod msgs;
+pub mod recover;
 pub mod schemas;
 mod writer;
 
+pub use crash_safe::{crash_safe_options, CrashSafeFile};
+pub use recover::{recover, RecoverError, Recovered};
 pub use writer::{McapWriter, WriterOptions};
 
 use std::cmp::Reverse;
