@@ -2,9 +2,9 @@
 //! record and replay, decode, ROS 2 MCAP replay, truncated input, the map picture.
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use fsg_core::Pose2;
 use fsg_io::mcap::msgs::{Header, LaserScan, Odometry, Time, Transform};
@@ -13,53 +13,8 @@ use fsg_io::record::{ScanRecord, ScanSource};
 use nalgebra::Matrix3;
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_fsg-cli");
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fsg-cli-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Runs the binary to completion within `limit`, killing it past that.
-fn run_bounded(args: &[&str], limit: Duration) -> Output {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let out = child.wait_with_output().unwrap();
-            panic!(
-                "fsg-cli {args:?} did not finish within {limit:?}; stderr:\n{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
-
-/// Kills the emulator child even when an assertion fails.
-struct Emulator(Child);
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+mod common;
+use common::{run_bounded, summary, tmp, Guard, BIN};
 
 fn tum_lines(p: &Path) -> usize {
     std::fs::read_to_string(p).unwrap().lines().count()
@@ -88,7 +43,7 @@ fn live_run_on_faulty_emulator_then_replay_is_bit_identical() {
     BufReader::new(emu.stdout.take().unwrap())
         .read_line(&mut line)
         .unwrap();
-    let _emu = Emulator(emu);
+    let _emu = Guard(emu);
     let port = line.trim().to_owned();
     assert!(port.starts_with("/dev/"), "emulator printed {port:?}");
     let (rec, d1, d2) = (d.join("r.mcap"), d.join("d1"), d.join("d2"));

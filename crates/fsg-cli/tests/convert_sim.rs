@@ -7,16 +7,9 @@ use std::process::{Command, Output};
 
 use fsg_io::mcap::{list_topics, McapOptions, McapReader};
 use fsg_io::record::LogRecord;
-use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_fsg-cli");
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fsg-cli-cs-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{flaser_line, read, s, summary, tmp, BIN};
 
 fn run(args: &[&str]) -> Output {
     Command::new(BIN).args(args).output().unwrap()
@@ -30,18 +23,6 @@ fn ok(args: &[&str]) -> Output {
         String::from_utf8_lossy(&out.stderr)
     );
     out
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn read(p: &Path) -> String {
-    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&read(&dir.join("summary.json"))).unwrap()
 }
 
 /// A CARMEN log (old-style FLASER lines with odometry, plus ODOM lines between them) of a
@@ -69,26 +50,7 @@ fn write_sim_carmen(path: &Path, frames: usize) {
                 0.5 * (tl + t) - 1000.0
             );
         }
-        let mut line = format!("FLASER {}", frame.words.len());
-        for &w in &frame.words {
-            let v = w & 0x1FFF;
-            if v >= 0x1FF7 {
-                line.push_str(" 81.83");
-            } else {
-                let _ = write!(line, " {:.3}", f64::from(v) * 1e-3);
-            }
-        }
-        let _ = writeln!(
-            text,
-            "{line} {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {t:.6} nohost {:.6}",
-            o.x,
-            o.y,
-            o.phi,
-            o.x,
-            o.y,
-            o.phi,
-            t - 1000.0
-        );
+        let _ = writeln!(text, "{}", flaser_line(&frame.words, &o, t));
         last = Some((t, o));
         n += 1;
     }
@@ -104,7 +66,7 @@ fn replay(log: &Path, out: &Path, extra: &[&str]) -> Output {
 
 #[test]
 fn converted_carmen_log_replays_to_the_same_trajectory_bit_for_bit() {
-    let d = tmp("convert");
+    let d = tmp("cs-convert");
     let clf = d.join("sim.clf");
     write_sim_carmen(&clf, 300);
     let mcap = d.join("sim.mcap");
@@ -163,7 +125,7 @@ fn converted_intel_log_replays_to_the_carmen_trajectory() {
         );
         return;
     }
-    let d = tmp("intel");
+    let d = tmp("cs-intel");
     let mcap = d.join("intel.mcap");
     ok(&["convert", s(&clf), s(&mcap)]);
     let (a, b) = (d.join("clf"), d.join("mcap"));
@@ -185,7 +147,7 @@ fn converted_intel_log_replays_to_the_carmen_trajectory() {
 
 #[test]
 fn sim_log_replays_and_carries_ground_truth() {
-    let d = tmp("sim");
+    let d = tmp("cs-sim");
     let log = d.join("run.mcap");
     ok(&[
         "sim",
@@ -265,7 +227,7 @@ fn sim_log_replays_and_carries_ground_truth() {
 
 #[test]
 fn configuration_round_trips_through_the_results_folder() {
-    let d = tmp("config");
+    let d = tmp("cs-config");
     let log = d.join("run.mcap");
     ok(&["sim", "corridor-people", s(&log), "--scans", "200"]);
     let first = d.join("first");
@@ -335,7 +297,7 @@ fn configuration_round_trips_through_the_results_folder() {
 
 #[test]
 fn results_hold_the_support_grid_and_a_loadable_segment_map() {
-    let d = tmp("grid");
+    let d = tmp("cs-grid");
     let log = d.join("run.mcap");
     ok(&["sim", "corridor-people", s(&log), "--scans", "300"]);
     let out = d.join("out");

@@ -4,50 +4,18 @@
 #![cfg(unix)]
 
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const BIN: &str = env!("CARGO_BIN_EXE_fsg-cli");
+mod common;
+use common::{emulator, tmp, Guard, BIN};
+
 /// What a kill may lose (s): the recording's promise.
 const MAX_LOSS_S: f64 = 1.0;
 /// Allowance for the time from spawning the run to its clock's start (s): the bound below
 /// counts it as lost, so it can only overstate the loss.
 const START_MARGIN_S: f64 = 0.25;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fsg-cli-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Kills the child even when an assertion fails.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// An emulated LMS (clean line, quick power-on) reachable at `link`; returns once it is up.
-fn emulator(link: &Path) -> Guard {
-    let mut c = Command::new(BIN)
-        .args(["emulate", "--power-on-delay-ms", "100", "--link"])
-        .arg(link)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(c.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert!(line.starts_with("/dev/"), "emulator printed {line:?}");
-    Guard(c)
-}
 
 /// A small deterministic generator (SplitMix64) for the kill moments.
 fn splitmix(state: &mut u64) -> u64 {

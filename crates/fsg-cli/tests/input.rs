@@ -3,45 +3,15 @@
 //! folders checked before any work, the format told from the content, and `decode` on a
 //! capture whose measuring mode it cannot know.
 
-use std::fmt::Write as _;
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_fsg-cli");
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fsg-cli-in-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Waits for `child` within `limit` (a hanging read fails the test instead of blocking it).
-fn wait_bounded(mut child: std::process::Child, limit: Duration) -> Output {
-    let start = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let out = child.wait_with_output().unwrap();
-            panic!(
-                "fsg-cli did not finish within {limit:?}; stderr:\n{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
+mod common;
+use common::{flaser_line, read, s, summary, tmp, wait_bounded, BIN};
 
 fn run(args: &[&str]) -> Output {
     let child = Command::new(BIN)
@@ -62,14 +32,6 @@ fn ok(out: &Output) {
     );
 }
 
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
-
-fn read(p: &Path) -> String {
-    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
 /// The lines of a CARMEN log of a simulator run, one old-style FLASER line (ranges in m,
 /// error codes as the cm-mode 81.83 m, odometry in m and rad) per scan, stamps 1000 s + the
 /// simulator's (s).
@@ -80,28 +42,7 @@ fn sim_carmen_lines(frames: usize) -> Vec<String> {
     let mut lines = vec!["# simulated CARMEN log".to_owned()];
     while lines.len() <= frames && sim.next_frame(&mut frame) {
         let t = 1000.0 + frame.stamp;
-        let o = frame.odometry;
-        let mut line = format!("FLASER {}", frame.words.len());
-        for &w in &frame.words {
-            let v = w & 0x1FFF;
-            if v >= 0x1FF7 {
-                line.push_str(" 81.83");
-            } else {
-                let _ = write!(line, " {:.3}", f64::from(v) * 1e-3);
-            }
-        }
-        let _ = write!(
-            line,
-            " {:.6} {:.6} {:.6} {:.6} {:.6} {:.6} {t:.6} nohost {:.6}",
-            o.x,
-            o.y,
-            o.phi,
-            o.x,
-            o.y,
-            o.phi,
-            t - 1000.0
-        );
-        lines.push(line);
+        lines.push(flaser_line(&frame.words, &frame.odometry, t));
     }
     lines
 }
@@ -115,7 +56,7 @@ fn write_lines(path: &Path, lines: &[String]) {
 #[cfg(unix)]
 #[test]
 fn replay_from_a_pipe_and_a_fifo_reads_every_scan() {
-    let d = tmp("pipe");
+    let d = tmp("in-pipe");
     let log = d.join("sim.clf");
     let frames = 300;
     write_lines(&log, &sim_carmen_lines(frames));
@@ -186,7 +127,7 @@ fn replay_from_a_pipe_and_a_fifo_reads_every_scan() {
 /// summary.json and on stderr; `--strict` fails after writing the results.
 #[test]
 fn replay_reports_what_it_dropped_and_repaired() {
-    let d = tmp("report");
+    let d = tmp("in-report");
     let mut lines = sim_carmen_lines(300);
     // 50 corrupt FLASER lines: a range that is not a number, or fields missing.
     for k in 0..50 {
@@ -277,7 +218,7 @@ fn replay_reports_what_it_dropped_and_repaired() {
 /// sensor is touched.
 #[test]
 fn unwritable_outputs_fail_before_any_work() {
-    let d = tmp("out");
+    let d = tmp("in-out");
     let log = d.join("sim.clf");
     write_lines(&log, &sim_carmen_lines(300));
     // A folder under a regular file can never be made, whoever runs the test.
@@ -323,7 +264,7 @@ fn unwritable_outputs_fail_before_any_work() {
 /// content is said to be unknown, a CARMEN log under any name replays.
 #[test]
 fn the_format_is_told_from_the_content() {
-    let d = tmp("format");
+    let d = tmp("in-format");
     let garbage: Vec<u8> = (0..4000u32)
         .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
         .collect();

@@ -3,50 +3,16 @@
 //! the same path. The run must report the loss, reopen the port, set the LMS up again and go on
 //! with the same pipeline, results folder and recording.
 
-use std::io::{BufRead, BufReader, Read};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::io::Read;
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_fsg-cli");
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fsg-cli-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Kills the child even when an assertion fails.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// An emulated LMS (clean line, quick power-on) reachable at `link`; returns once it is up.
-fn emulator(link: &Path) -> Guard {
-    let mut c = Command::new(BIN)
-        .args(["emulate", "--power-on-delay-ms", "100", "--link"])
-        .arg(link)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(c.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert!(line.starts_with("/dev/"), "emulator printed {line:?}");
-    assert!(link.exists());
-    Guard(c)
-}
+mod common;
+use common::{emulator, tmp, Guard, BIN};
 
 /// "Unplugs" the emulator: its process (and pty) ends at once and the path vanishes.
 fn unplug(mut e: Guard, link: &Path) {
