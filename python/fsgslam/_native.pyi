@@ -280,7 +280,7 @@ class AltOdomConfig:
 
     """Fuse WLSM with wheel odometry when both exist."""
     fuse_degenerate: bool
-    """Fuse a degenerate match with the wheel increment instead of replacing it."""
+    """Fuse a degenerate match with the wheel increment instead of replacing it (lidar-only: with the constant-increment guess after a good match)."""
     min_overlap: float
     """Smallest ratio of pairs to valid current points of a usable match (dimensionless)."""
     max_mean_chi2: float

@@ -70,8 +70,11 @@
 //! wheel increment instead (§8.9, [`fuse`]): the match still measures the rotation and the
 //! translation across the weak direction, the wheels the rest, and the fused covariance is never
 //! above the wheels' in any direction (with wheels present no increment is less certain than
-//! theirs). Lidar-only, a degenerate match
-//! is kept, since its covariance is already large along the unobservable direction. A good
+//! theirs). Lidar-only, after a good increment, a degenerate match is fused the same way with
+//! the constant-increment guess, whose standard deviations are the jump gates (along the weak
+//! direction the match kept its start, the guess, and its 1 m covariance floor there would let
+//! the EKF's next pairing move the robot metres along a corridor); without a fresh increment it
+//! is kept, its covariance large along the unobservable direction. A good
 //! match is never fused with the wheels (fusion under the wheels' model took the Intel log
 //! from 0.040 m to 4.0 m: `docs/tuning-frontend.md`). Lidar-only
 //! (no wheel increment at all), a failed match falls back to the guess (constant velocity or
@@ -204,6 +207,9 @@ pub struct AltOdomConfig {
     /// and the local map, the Intel log's all-relations error of the alternative odometry is
     /// 0.215 m, 1.09° (keyframe only, not fused: 0.345 m, 1.20°), and on `featureless-corridor`
     /// the heading RMS fell from 0.19° to 0.01° (translation RMS 3–10 mm → 5–16 mm).
+    /// Lidar-only it fuses a degenerate match with the constant-increment guess after a good
+    /// increment (module docs): Intel `--lidar-only` all relations 7.21 m → 0.121 m, ACES
+    /// 2.93 m → 2.74 m, MIT CSAIL's consistency score 0.278 → 0.338 (`docs/tuning-frontend.md`).
     pub fuse_degenerate: bool,
     /// Smallest ratio of pairs to valid current points for a usable match (dimensionless).
     /// Default 0.3: below it most of the scan saw something the reference did not.
@@ -1179,6 +1185,17 @@ impl AltOdometry {
                         &total_wheel.cov,
                     );
                     (p, c, IncrementSource::Wheel)
+                } else if m.degenerate && self.config.fuse_degenerate && self.predicted(total_wheel)
+                {
+                    // Lidar-only, the constant-increment guess stands in for the wheels: along
+                    // the weak direction the match kept its start anyway, and the guess is good
+                    // to the jump gate, not to the match's 1 m floor.
+                    let (gp, gc) =
+                        compound(&self.rel, &self.rel_cov, step_guess, &self.motion_prior());
+                    match fuse(&gp, &gc, &m.displacement, &m.covariance) {
+                        Some((x, c)) => (x, c, IncrementSource::Fused),
+                        None => (m.displacement, m.covariance, IncrementSource::Wlsm),
+                    }
                 } else {
                     (m.displacement, m.covariance, IncrementSource::Wlsm)
                 }
@@ -1576,6 +1593,15 @@ impl AltOdometry {
             (LidarOnlyGuess::ConstantVelocity, Some(v), _) if dt > 0.0 => se2_exp(&(v * dt)),
             _ => Pose2::IDENTITY,
         }
+    }
+
+    /// Covariance of the lidar-only guess after a good increment (m², rad²): the jump gates
+    /// ([`AltOdomConfig::max_jump_m`], `MAX_JUMP_RAD`) as one standard deviation, since a
+    /// constant increment is not off by more in one scan period without an acceleration the
+    /// gates already reject.
+    fn motion_prior(&self) -> Matrix3<f64> {
+        let t = self.config.max_jump_m;
+        Matrix3::from_diagonal(&Vector3::new(t * t, t * t, MAX_JUMP_RAD * MAX_JUMP_RAD))
     }
 
     fn prior(&self) -> Matrix3<f64> {

@@ -532,7 +532,8 @@ config_class! {
     /// Alternative odometry (`fsg_core::altodom::AltOdomConfig`).
     PyAltOdomConfig = "AltOdomConfig" mirrors AltOdomConfig, validate |v| v.validate();
     {
-        /// Fuse a degenerate match with the wheel increment instead of replacing it.
+        /// Fuse a degenerate match with the wheel increment instead of replacing it (lidar-only:
+        /// with the constant-increment guess after a good match).
         fuse_degenerate: bool,
         /// Smallest ratio of pairs to valid current points of a usable match (dimensionless).
         min_overlap: f64,
