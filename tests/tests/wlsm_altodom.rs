@@ -1,6 +1,7 @@
 //! The alternative odometry on synthetic paths: intervals between feature scans against the
 //! ground truth, the independence of the feature scans, the wheel fallback in a corridor,
-//! fusion, and lidar-only dead reckoning against biased wheel odometry.
+//! fusion, lidar-only dead reckoning against biased wheel odometry, and the lidar-only guess after
+//! a sudden change of motion.
 
 mod wlsm_common;
 
@@ -537,4 +538,49 @@ fn lidar_only_recovery_follows_a_sudden_start() {
     // The test can fail: without the recovery the start is a prior increment.
     assert!(src_off[IncrementSource::Prior as usize] >= 1, "{src_off:?}");
     assert!(e_off > 2.0 * e_on, "{e_off} vs {e_on}");
+}
+
+/// Lidar-only, the robot turns in place ever faster (up to 0.45 rad per scan), then stops
+/// turning at once and drives straight: the constant-increment guess is 26° off, beyond the
+/// recovery's 20° window, so that scan falls back to the prior. Its guess, the last good
+/// increment, is stale from then on: the next scans are matched from no motion, so no more than
+/// a couple of increments fall back and the stale turn is not applied to the straight run.
+#[test]
+fn lidar_only_does_not_repeat_a_stale_turn() {
+    let turn = |t: f64| {
+        if t < 0.2 {
+            0.0
+        } else if t < 3.0 {
+            (2.25 * t / 1.2).min(2.25)
+        } else {
+            0.0
+        }
+    };
+    let speed = |t: f64| if t < 3.0 { 0.0 } else { 0.3 };
+    let steps = path_with_speed(
+        &World::office(),
+        Pose2::new(2.0, 4.0, 0.0),
+        36,
+        speed,
+        turn,
+        11,
+    );
+    let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
+    let mut sources = [0usize; 4];
+    for s in &steps {
+        let r = alt.push(&s.scan, ScanRole::Matching, None).unwrap();
+        if let Some(src) = r.source {
+            sources[src as usize] += 1;
+        }
+    }
+    let truth = steps[0].truth.between(&steps.last().unwrap().truth);
+    let e = alt.pose().between(&truth);
+    println!(
+        "end error {:.4} m {:.2} deg; sources {sources:?}; {:?}",
+        e.translation().norm(),
+        e.phi.to_degrees(),
+        alt.recoveries()
+    );
+    assert!(sources[IncrementSource::Prior as usize] <= 2, "{sources:?}");
+    assert!(wrap_angle(e.phi).abs() < 0.5, "{}", e.phi);
 }

@@ -105,6 +105,11 @@
 //! correction of the previous pose rather than motion, so it sets no velocity; the next step,
 //! from the corrected pose, does.
 //!
+//! Lidar-only after a fallback the guess is the last good increment, which no match has
+//! confirmed since; when the scan's match from it falls back again, the scan is matched once
+//! more from no motion (the start of plain scan-to-scan matching), so that a stale turn is not
+//! repeated scan after scan while the robot drives on.
+//!
 //! # Conventions
 //!
 //! Wheel increments are `(x_{prev, this}, Σ)`: the pose of this scan's robot frame in the
@@ -991,8 +996,25 @@ impl AltOdometry {
         } else {
             self.lidar_guess(dt)
         };
-        let twist = self.twist(&step_guess, dt);
+        let mut step_guess = step_guess;
+        let mut twist = self.twist(&step_guess, dt);
         let mut attempt = self.attempt(scan, &total_wheel, &step_guess, &twist, dt);
+        if attempt.source == IncrementSource::Prior
+            && !self.velocity_fresh
+            && step_guess != Pose2::IDENTITY
+        {
+            // Lidar-only after a fallback the guess is a stale increment that no match has
+            // confirmed since; repeated over failed scans it spins the robot (ACES: 12 scans
+            // of 24° each while the robot drove straight). The scan is matched from no motion
+            // before it falls back again (module docs).
+            let identity = Pose2::IDENTITY;
+            let second = self.attempt(scan, &total_wheel, &identity, &Vector3::zeros(), dt);
+            if second.source != IncrementSource::Prior {
+                attempt = second;
+                step_guess = Pose2::IDENTITY;
+                twist = Vector3::zeros();
+            }
+        }
         if self.needs_keyframe(&attempt) && !self.prev_is_keyframe {
             // The match to the keyframe is out of its criteria: the previous scan, which was
             // still within them, becomes the keyframe (its pose relative to the old one is
