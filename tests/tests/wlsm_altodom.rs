@@ -492,6 +492,31 @@ fn degenerate_fusion_with_a_singular_wheel_covariance_never_exceeds_the_wheels()
     );
 }
 
+/// Runs `steps` lidar-only (every scan a matching scan): the end pose's error against the truth,
+/// the increments by source, the recovery counts.
+fn lidar_only_end_error(
+    steps: &[Step],
+    config: AltOdomConfig,
+) -> (Pose2, [usize; 4], fsg_core::altodom::RecoveryCounts) {
+    let mut alt = AltOdometry::new(config, WlsmConfig::default(), BEAMS).unwrap();
+    let mut sources = [0usize; 4];
+    for s in steps {
+        let r = alt.push(&s.scan, ScanRole::Matching, None).unwrap();
+        if let Some(src) = r.source {
+            sources[src as usize] += 1;
+        }
+    }
+    let truth = steps[0].truth.between(&steps.last().unwrap().truth);
+    let e = alt.pose().between(&truth);
+    println!(
+        "lidar-only: end error {:.4} m {:.3} deg; sources {sources:?}; {:?}",
+        e.translation().norm(),
+        e.phi.to_degrees(),
+        alt.recoveries()
+    );
+    (e, sources, alt.recoveries())
+}
+
 /// Lidar-only, the robot starts off abruptly (standing, then 0.4 m/s on a 0.8 m circle: the
 /// constant-increment guess is 8 cm and 5.7° off, beyond the 5 cm jump gate). The recovery's
 /// correlative search confirms the match, so no increment falls back to the prior; without it
@@ -512,23 +537,8 @@ fn lidar_only_recovery_follows_a_sudden_start() {
             lidar_only_recovery: recovery,
             ..AltOdomConfig::default()
         };
-        let mut alt = AltOdometry::new(config, WlsmConfig::default(), BEAMS).unwrap();
-        let mut sources = [0usize; 4];
-        for s in &steps {
-            let r = alt.push(&s.scan, ScanRole::Matching, None).unwrap();
-            if let Some(src) = r.source {
-                sources[src as usize] += 1;
-            }
-        }
-        let truth = steps[0].truth.between(&steps.last().unwrap().truth);
-        let e = alt.pose().between(&truth);
-        println!(
-            "recovery {recovery}: end error {:.4} m {:.3} deg; sources {sources:?}; {:?}",
-            e.translation().norm(),
-            e.phi.to_degrees(),
-            alt.recoveries()
-        );
-        (e.translation().norm(), sources, alt.recoveries())
+        let (e, sources, rec) = lidar_only_end_error(&steps, config);
+        (e.translation().norm(), sources, rec)
     };
     let (e_on, src_on, rec_on) = run(true);
     let (e_off, src_off, _) = run(false);
@@ -565,22 +575,7 @@ fn lidar_only_does_not_repeat_a_stale_turn() {
         turn,
         11,
     );
-    let mut alt = AltOdometry::new(AltOdomConfig::default(), WlsmConfig::default(), BEAMS).unwrap();
-    let mut sources = [0usize; 4];
-    for s in &steps {
-        let r = alt.push(&s.scan, ScanRole::Matching, None).unwrap();
-        if let Some(src) = r.source {
-            sources[src as usize] += 1;
-        }
-    }
-    let truth = steps[0].truth.between(&steps.last().unwrap().truth);
-    let e = alt.pose().between(&truth);
-    println!(
-        "end error {:.4} m {:.2} deg; sources {sources:?}; {:?}",
-        e.translation().norm(),
-        e.phi.to_degrees(),
-        alt.recoveries()
-    );
+    let (e, sources, _) = lidar_only_end_error(&steps, AltOdomConfig::default());
     assert!(sources[IncrementSource::Prior as usize] <= 2, "{sources:?}");
     assert!(wrap_angle(e.phi).abs() < 0.5, "{}", e.phi);
 }
