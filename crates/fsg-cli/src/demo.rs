@@ -28,6 +28,7 @@ pub fn demo(
 ) -> Result<(), String> {
     let sc = preset(scenario)?;
     check_lidar_only(base.mode, lidar_only)?;
+    output::prepare_dir(out, "results folder --out")?;
     let sim = Simulator::try_new(sc, seed).map_err(|e| e.to_string())?;
     let mut result = run::run_simulation(sim, base.clone(), !lidar_only)?;
     result.config = Some(base);

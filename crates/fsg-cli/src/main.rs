@@ -146,6 +146,7 @@ fn recover(input: &std::path::Path, output: Option<&std::path::Path>) -> Result<
 /// `fsg-cli convert`: the MCAP is complete and readable even when the input ends early; that
 /// error is reported after it is written.
 fn convert(input: &std::path::Path, output: &std::path::Path) -> Result<(), String> {
+    output::prepare_file(output, "output")?;
     let mut reader =
         fsg_io::open_log(input, &fsg_io::OpenOptions::default()).map_err(|e| e.to_string())?;
     let s = fsg_io::convert::convert_to_mcap(
@@ -208,13 +209,15 @@ fn main() -> ExitCode {
             output,
             seed,
             scans,
-        } => simlog::write_sim_log(&scenario, seed, scans, &output).map(|s| {
-            eprintln!(
-                "{}: {} scans of {scenario} (seed {seed})",
-                output.display(),
-                s.scans
-            )
-        }),
+        } => output::prepare_file(&output, "output")
+            .and_then(|()| simlog::write_sim_log(&scenario, seed, scans, &output))
+            .map(|s| {
+                eprintln!(
+                    "{}: {} scans of {scenario} (seed {seed})",
+                    output.display(),
+                    s.scans
+                )
+            }),
         Command::Recover { input, output } => recover(&input, output.as_deref()),
         Command::Decode(a) => decode::run(&a).map_err(|e| e.to_string()),
         Command::Emulate {

@@ -214,8 +214,8 @@ fn replay_reports_what_it_dropped_and_repaired() {
     assert_eq!(summary(&d.join("clean"))["input_report"]["total"], 0);
 }
 
-/// An output folder that cannot be written fails at once, before the log is read or the
-/// sensor is touched.
+/// An output folder that cannot be written fails at once, before the log is read, the sensor
+/// is touched or the simulator runs.
 #[test]
 fn unwritable_outputs_fail_before_any_work() {
     let d = tmp("in-out");
@@ -258,6 +258,25 @@ fn unwritable_outputs_fail_before_any_work() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("recording --record"), "{err}");
+
+    // `demo`: checked before the simulation runs; `sim` and `convert` before they read.
+    let t0 = Instant::now();
+    let out = run(&["demo", "--scenario", "office-loops", "--out", s(&bad_out)]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("results folder --out"), "{err}");
+    assert!(err.contains("checked before starting"), "{err}");
+    assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
+    for args in [
+        vec!["sim", "office-loops", s(&bad_out.join("sim.mcap"))],
+        vec!["convert", s(&log), s(&bad_out.join("log.mcap"))],
+    ] {
+        let out = run(&args);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("the folder of output"), "{err}");
+        assert!(err.contains("checked before starting"), "{err}");
+    }
 }
 
 /// The format comes from the content: garbage named `.mcap` is "not an MCAP file", unknown
