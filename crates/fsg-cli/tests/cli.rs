@@ -14,7 +14,7 @@ use nalgebra::Matrix3;
 use serde_json::Value;
 
 mod common;
-use common::{run_bounded, summary, tmp, Guard, BIN};
+use common::{b0h, run_bounded, summary, tmp, Guard, BIN};
 
 fn tum_lines(p: &Path) -> usize {
     std::fs::read_to_string(p).unwrap().lines().count()
@@ -131,20 +131,6 @@ fn live_run_on_faulty_emulator_then_replay_is_bit_identical() {
         assert_eq!(x, y);
     }
     assert!(summary(&d3)["scans"].as_u64().unwrap() as usize == n);
-}
-
-/// A B0h telegram of `n` values in mm.
-fn b0h(values: &[u16]) -> Vec<u8> {
-    let mut data = Vec::new();
-    let info = values.len() as u16 | (1 << 14);
-    data.extend_from_slice(&info.to_le_bytes());
-    for v in values {
-        data.extend_from_slice(&v.to_le_bytes());
-    }
-    lms200::Encoded::new(0x80, 0xB0, &data, Some(0x10))
-        .unwrap()
-        .as_bytes()
-        .to_vec()
 }
 
 #[test]

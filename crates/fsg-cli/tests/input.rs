@@ -11,17 +11,10 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 mod common;
-use common::{flaser_line, read, s, summary, tmp, wait_bounded, BIN};
+use common::{b0h, flaser_line, read, run_bounded, s, summary, tmp, wait_bounded, BIN};
 
 fn run(args: &[&str]) -> Output {
-    let child = Command::new(BIN)
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_bounded(child, Duration::from_secs(120))
+    run_bounded(args, Duration::from_secs(120))
 }
 
 fn ok(out: &Output) {
@@ -307,20 +300,6 @@ fn the_format_is_told_from_the_content() {
     let out = run(&["replay", s(&renamed), "--out", s(&d.join("c")), "--quiet"]);
     ok(&out);
     assert_eq!(summary(&d.join("c"))["scans"], 40);
-}
-
-/// A B0h telegram of `values` (mm units, no partial scan).
-fn b0h(values: &[u16]) -> Vec<u8> {
-    let mut data = Vec::new();
-    let info = values.len() as u16 | (1 << 14);
-    data.extend_from_slice(&info.to_le_bytes());
-    for v in values {
-        data.extend_from_slice(&v.to_le_bytes());
-    }
-    lms200::Encoded::new(0x80, 0xB0, &data, Some(0x10))
-        .unwrap()
-        .as_bytes()
-        .to_vec()
 }
 
 /// `decode` of B0h telegrams before any F4h/F7h: a warning with the count when the mode was

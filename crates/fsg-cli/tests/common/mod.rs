@@ -1,5 +1,5 @@
 //! Helpers shared by the end-to-end tests of the `fsg-cli` binary: scratch folders, bounded
-//! runs, an emulated LMS 200, and simulator logs in CARMEN form.
+//! runs, an emulated LMS 200, simulator logs in CARMEN form and B0h telegrams.
 
 // Each test binary uses a part of these.
 #![allow(dead_code)]
@@ -124,4 +124,18 @@ pub fn flaser_line(words: &[u16], o: &Pose2, t: f64) -> String {
         t - 1000.0
     );
     line
+}
+
+/// A B0h telegram of `values` (mm units, no partial scan).
+pub fn b0h(values: &[u16]) -> Vec<u8> {
+    let mut data = Vec::new();
+    let info = values.len() as u16 | (1 << 14);
+    data.extend_from_slice(&info.to_le_bytes());
+    for v in values {
+        data.extend_from_slice(&v.to_le_bytes());
+    }
+    lms200::Encoded::new(0x80, 0xB0, &data, Some(0x10))
+        .unwrap()
+        .as_bytes()
+        .to_vec()
 }
