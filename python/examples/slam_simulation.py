@@ -1,14 +1,14 @@
 """SLAM on a simulator scenario and a plot of the map.
 
     python3 python/examples/slam_simulation.py [--scenario corridor-people] [--seed 1]
-        [--mode paper|hierarchical|baseline] [--lidar-only] [--out map.png]
+        [--mode hierarchical|paper|baseline] [--lidar-only] [--out map.png]
 
 Prints the trajectory error against the simulator's ground truth; with matplotlib installed,
 draws the map segments, the true walls, the estimated and true trajectories and the fuzzy
-support grid around the last pose. With ``--mode hierarchical`` (local maps under a pose graph
-with loop closing) the trajectory is the smoothed one, and the plot shows the local maps' bases
-and the loop edges instead of the grid (whose frame is the chain of local maps, before the loop
-corrections).
+support grid around the last pose. With ``--mode hierarchical`` (the default: local maps under
+a pose graph with loop closing) the trajectory is the smoothed one, and the plot shows the local
+maps' bases and the loop edges instead of the grid (whose frame is the chain of local maps,
+before the loop corrections).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="corridor-people", choices=fsgslam.scenarios())
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--mode", default="paper", choices=["paper", "hierarchical", "baseline"])
+    ap.add_argument("--mode", default="hierarchical", choices=["hierarchical", "paper", "baseline"])
     ap.add_argument("--lidar-only", action="store_true")
     ap.add_argument("--out", default="map.png")
     args = ap.parse_args()

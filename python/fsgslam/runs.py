@@ -142,12 +142,14 @@ def _relative(poses: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     return np.stack([c * dx + s * dy, -s * dx + c * dy, poses[:, 2] - p0], axis=1)
 
 
-def run_scenario(scenario: str, seed: int = 1, mode: str = "paper", lidar_only: bool = False) -> Run:
+def run_scenario(
+    scenario: str, seed: int = 1, mode: str = "hierarchical", lidar_only: bool = False
+) -> Run:
     """Full SLAM on a simulator scenario, as ``fsg-cli demo --scenario S --seed N --mode M``.
 
-    ``mode``: 'paper' (the default here: the paper's single EKF map, the system of its
-    experiments; ``fsg-cli demo``'s default is 'hierarchical'), 'hierarchical' (local maps under
-    a pose graph with loop closing) or 'baseline'."""
+    ``mode``: 'hierarchical' (the default, as in ``fsg-cli``: local maps under a pose graph with
+    loop closing), 'paper' (the paper's single EKF map, the system of its experiments) or
+    'baseline'."""
     if lidar_only and mode == "baseline":
         raise ValueError(
             "the baseline needs wheel odometry: lidar_only goes with mode='paper' or 'hierarchical'"

@@ -94,7 +94,8 @@ def test_hierarchy_configs_refuse_bad_values():
 
 def test_modes_name_the_systems():
     assert fsgslam.Pipeline(mode="hierarchical").config == fsgslam.PipelineConfig.hierarchical()
-    assert fsgslam.Pipeline().config == fsgslam.PipelineConfig.paper()
+    assert fsgslam.Pipeline().config == fsgslam.PipelineConfig.hierarchical()
+    assert fsgslam.Pipeline(mode="paper").config == fsgslam.PipelineConfig.paper()
     fsgslam.Pipeline(fsgslam.PipelineConfig.hierarchical(), mode="hierarchical")
     with pytest.raises(ValueError, match="disagrees"):
         fsgslam.Pipeline(fsgslam.PipelineConfig.hierarchical(), mode="paper")
@@ -103,9 +104,9 @@ def test_modes_name_the_systems():
     with pytest.raises(ValueError, match="hierarchical"):
         fsgslam.Pipeline(mode="hierarchic")
     sim = fsgslam.simulate("office-loops", 1)
-    c = sim.pipeline_config("hierarchical")
-    assert c.system == "hierarchical" and c.sensor == sim.pipeline_config().sensor
-    assert sim.pipeline_config().system == "paper"
+    c = sim.pipeline_config("paper")
+    assert c.system == "paper" and c.sensor == sim.pipeline_config().sensor
+    assert sim.pipeline_config().system == "hierarchical"
     with pytest.raises(ValueError):
         sim.pipeline_config("graph")
     with pytest.raises(ValueError):

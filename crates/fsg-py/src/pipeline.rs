@@ -289,9 +289,9 @@ pub struct PyPipeline {
 
 #[pymethods]
 impl PyPipeline {
-    /// A pipeline for `config`, else for the system `mode` names: 'paper' (the default, the
-    /// paper's single EKF map), 'hierarchical' (local maps under a pose graph with loop
-    /// closing) or 'baseline'. A `mode` that disagrees with the system of `config`
+    /// A pipeline for `config`, else for the system `mode` names: 'hierarchical' (the default,
+    /// as in `fsg-cli`: local maps under a pose graph with loop closing), 'paper' (the paper's
+    /// single EKF map) or 'baseline'. A `mode` that disagrees with the system of `config`
     /// (`PipelineConfig.system`) is a ValueError.
     #[new]
     #[pyo3(signature = (config = None, mode = None))]
@@ -315,7 +315,7 @@ impl PyPipeline {
                 }
                 c
             }
-            (None, m) => system_config(m.unwrap_or("paper"))?,
+            (None, m) => system_config(m.unwrap_or("hierarchical"))?,
         };
         // Building allocates the whole EKF covariance: no GIL needed.
         let inner = py
