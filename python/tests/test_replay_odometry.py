@@ -1,9 +1,11 @@
 """Python's replay_log feeds ROS MCAP logs with their wheel odometry, by the same code as
 ``fsg-cli replay`` (fsg_io::replay::OdomSync): the trajectories agree byte for byte."""
 
+import json
 import subprocess
 
 import numpy as np
+import pytest
 
 import fsgslam
 
@@ -82,3 +84,44 @@ def test_replay_log_infers_an_8m_carmen_log_like_fsg_cli(fsg_cli, tmp_path):
     mine = tmp_path / "py.tum"
     fsgslam.write_tum(mine, run.stamps, run.poses)
     assert mine.read_text() == (out / "trajectory.tum").read_text()
+
+
+def test_read_scans_gives_the_time_to_feed_when_stamps_go_back(fsg_cli, tmp_path):
+    # A CARMEN log whose stamps step back now and then, as Intel's ipc times do.
+    sim = tmp_path / "sim.mcap"
+    subprocess.run(
+        [fsg_cli, "sim", "corridor-people", str(sim), "--scans", "200", "--seed", "2"],
+        check=True,
+        capture_output=True,
+    )
+    scans = list(fsgslam.read_scans(sim))
+    log = tmp_path / "back.clf"
+    lines = []
+    for k, s in enumerate(scans):
+        r = np.where(np.isfinite(s.ranges), s.ranges, 8.191)
+        x, y, th = s.odometry
+        t = s.stamp - (0.3 if k % 25 == 24 else 0.0)
+        values = " ".join(f"{v:.3f}" for v in r)
+        pose = f"{x:.6f} {y:.6f} {th:.6f}"
+        lines.append(f"FLASER {len(r)} {values} {pose} {pose} {t:.6f} nohost {t:.6f}")
+    log.write_text("\n".join(lines) + "\n")
+    back = list(fsgslam.read_scans(log))
+    fed = np.array([s.fed_stamp for s in back])
+    logged = np.array([s.stamp for s in back])
+    assert (np.diff(fed) >= 0).all() and (np.diff(logged) < 0).sum() == 8
+    assert (fed == np.maximum.accumulate(logged)).all()
+    # The logged stamps are refused where they go back; the fed ones run the whole log.
+    with pytest.raises(fsgslam.InputError, match="goes back"):
+        pl = fsgslam.Pipeline(mode="paper")
+        for s in back:
+            pl.step(s.ranges, s.angle_min, s.angle_increment, s.stamp, s.odometry)
+    pl = fsgslam.Pipeline(mode="paper")
+    steps = sum(1 for s in back for _ in [pl.step(s.ranges, s.angle_min, s.angle_increment, s.fed_stamp, s.odometry)])
+    assert steps == len(back) == 200
+    # fsg-cli replay reports the same stamps as repaired.
+    out = tmp_path / "cli"
+    subprocess.run(
+        [fsg_cli, "replay", str(log), "--out", str(out), "--quiet"], check=True, capture_output=True
+    )
+    report = json.loads((out / "summary.json").read_text())["input_report"]
+    assert report["stamps_back"] == int((fed != logged).sum())

@@ -5,6 +5,7 @@ use fsg_core::graph::EdgeKind;
 use fsg_core::pipeline::EkfStep;
 use fsg_core::{Pipeline, PipelineConfig, Pose2, ScanEstimate, Segment};
 use fsg_io::record::StampedPose;
+use fsg_io::replay::FedStamps;
 use fsg_sim::{BeamLabel, Frame, Simulator};
 
 /// Ground truth of a simulated run, in W (the frame of the initial true pose).
@@ -170,7 +171,7 @@ pub struct Runner {
     /// The stamp of every scan as given: the pipeline is fed a non-decreasing time (some logs,
     /// the Intel one among them, have stamps that go back), the outputs carry the scan's own.
     stamps: Vec<f64>,
-    last_fed: f64,
+    fed: FedStamps,
 }
 
 impl Runner {
@@ -186,7 +187,7 @@ impl Runner {
             odometry_origin: None,
             scans: 0,
             stamps: Vec::new(),
-            last_fed: f64::NEG_INFINITY,
+            fed: FedStamps::new(),
         })
     }
 
@@ -287,10 +288,7 @@ impl Runner {
     /// Keeps `stamp` for the outputs; the time fed to the pipeline is `fed`, made non-decreasing.
     fn feed_stamp(&mut self, stamp: f64, fed: f64) -> f64 {
         self.stamps.push(stamp);
-        if fed.is_finite() {
-            self.last_fed = self.last_fed.max(fed);
-        }
-        self.last_fed
+        self.fed.feed(fed)
     }
 
     /// One scan of LMS 200 words.

@@ -68,6 +68,39 @@ pub fn scan_rate_hz(stamps: impl Iterator<Item = f64>) -> f64 {
     1.0 / dt[dt.len() / 2]
 }
 
+/// The time each scan is fed to the estimator at: its logged stamp, held at the latest stamp
+/// so far when it goes back. Real logs have such stamps (the Intel log's ipc times step back
+/// 1,612 times); the estimator needs time that never decreases, and the outputs keep the
+/// logged stamp. `fsg-cli replay` and Python's `read_scans` both feed through it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FedStamps {
+    latest: f64,
+}
+
+impl Default for FedStamps {
+    fn default() -> Self {
+        FedStamps {
+            latest: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl FedStamps {
+    /// No stamp seen yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The time (s) to feed the scan logged at `stamp` (s): the latest finite stamp so far,
+    /// this one included (minus infinity before the first, which the estimator refuses).
+    pub fn feed(&mut self, stamp: f64) -> f64 {
+        if stamp.is_finite() {
+            self.latest = self.latest.max(stamp);
+        }
+        self.latest
+    }
+}
+
 /// Scans with odometry, from the records of a log reader.
 pub struct OdomSync<I> {
     records: I,
@@ -152,6 +185,17 @@ impl<I: Iterator<Item = Result<LogRecord, LogError>>> Iterator for OdomSync<I> {
 mod tests {
     use super::*;
     use crate::record::{OdomRecord, ScanSource};
+
+    #[test]
+    fn fed_stamps_hold_a_stamp_that_goes_back_and_skip_non_finite_ones() {
+        let mut f = FedStamps::new();
+        assert_eq!(f.feed(f64::NAN), f64::NEG_INFINITY);
+        let fed: Vec<f64> = [1.0, 2.0, 1.5, 2.0, f64::NAN, 3.0, f64::INFINITY, 2.5]
+            .iter()
+            .map(|&t| f.feed(t))
+            .collect();
+        assert_eq!(fed, [1.0, 2.0, 2.0, 2.0, 2.0, 3.0, 3.0, 3.0]);
+    }
 
     fn scan(t: f64) -> LogRecord {
         LogRecord::Scan(ScanRecord {

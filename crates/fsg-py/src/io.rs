@@ -12,6 +12,7 @@ use pyo3::types::PyDict;
 use fsg_core::Pose2;
 use fsg_io::record::{LogReader, LogRecord, OdomRecord, ScanRecord, StampedPose};
 use fsg_io::relations::{evaluate, read_relations, RelationsConfig, Stats};
+use fsg_io::replay::FedStamps;
 
 use crate::convert::pose_array;
 use crate::errors::{config_err, input_err};
@@ -20,14 +21,22 @@ use crate::errors::{config_err, input_err};
 #[pyclass(name = "ScanRecord", module = "fsgslam._native", frozen)]
 pub struct PyScanRecord {
     inner: ScanRecord,
+    fed_stamp: f64,
 }
 
 #[pymethods]
 impl PyScanRecord {
-    /// Time stamp (s).
+    /// Time stamp (s), as logged.
     #[getter]
     fn stamp(&self) -> f64 {
         self.inner.stamp
+    }
+    /// The time to give `Pipeline.step` (s): `stamp`, held at the latest stamp of the log so
+    /// far when it goes back (some logs, Intel's among them, have such stamps; the pipeline
+    /// refuses time that decreases), as `fsg-cli replay` feeds it (`fsg_io::replay::FedStamps`).
+    #[getter]
+    fn fed_stamp(&self) -> f64 {
+        self.fed_stamp
     }
     /// Ranges (m), float32, shape (N,).
     #[getter]
@@ -120,6 +129,7 @@ impl PyOdomRecord {
 #[pyclass(name = "LogReader", module = "fsgslam._native")]
 pub struct PyLogReader {
     reader: Mutex<Box<dyn LogReader + Send>>,
+    fed: FedStamps,
     skip_errors: bool,
     skipped: u64,
 }
@@ -140,7 +150,12 @@ impl PyLogReader {
             match rec {
                 None => return Ok(None),
                 Some(Ok(LogRecord::Scan(s))) => {
-                    return Ok(Some(Py::new(py, PyScanRecord { inner: s })?.into_any()))
+                    let fed_stamp = self.fed.feed(s.stamp);
+                    let record = PyScanRecord {
+                        inner: s,
+                        fed_stamp,
+                    };
+                    return Ok(Some(Py::new(py, record)?.into_any()));
                 }
                 Some(Ok(LogRecord::Odometry(o))) => {
                     return Ok(Some(Py::new(py, PyOdomRecord { inner: o })?.into_any()))
@@ -192,6 +207,7 @@ pub(crate) fn read_log(path: PathBuf, skip_errors: bool) -> PyResult<PyLogReader
     let reader = fsg_io::open_log(&path, &fsg_io::OpenOptions::default()).map_err(input_err)?;
     Ok(PyLogReader {
         reader: Mutex::new(reader),
+        fed: FedStamps::new(),
         skip_errors,
         skipped: 0,
     })
@@ -205,6 +221,7 @@ type Synced = fsg_io::replay::OdomSync<Box<dyn LogReader + Send>>;
 #[pyclass(name = "ScanReader", module = "fsgslam._native")]
 pub struct PyScanReader {
     reader: Mutex<Synced>,
+    fed: FedStamps,
     skip_errors: bool,
     skipped: u64,
 }
@@ -224,7 +241,13 @@ impl PyScanReader {
             let rec = py.allow_threads(|| reader.next());
             match rec {
                 None => return Ok(None),
-                Some(Ok(s)) => return Ok(Some(PyScanRecord { inner: s })),
+                Some(Ok(s)) => {
+                    let fed_stamp = self.fed.feed(s.stamp);
+                    return Ok(Some(PyScanRecord {
+                        inner: s,
+                        fed_stamp,
+                    }));
+                }
                 Some(Err(_)) if self.skip_errors => self.skipped += 1,
                 Some(Err(e)) => return Err(input_err(e)),
             }
@@ -251,6 +274,7 @@ pub(crate) fn read_scans(path: PathBuf, skip_errors: bool) -> PyResult<PyScanRea
         .map_err(|_| input_err("reader poisoned"))?;
     Ok(PyScanReader {
         reader: Mutex::new(fsg_io::replay::OdomSync::new(reader)),
+        fed: FedStamps::new(),
         skip_errors,
         skipped: 0,
     })
