@@ -11,8 +11,9 @@ use fsg_core::Pose2;
 pub struct ReplayArgs {
     /// The log: CARMEN (.clf, .clf.bz2, .clf.gz) or MCAP (.mcap: a `fsg-cli run --record`
     /// recording of raw LMS 200 telegrams, or a ROS 2 log with LaserScan and Odometry/TF).
-    /// The format is told from the content. Read once, so a CARMEN log may come from a pipe
-    /// (`/dev/stdin`, `<(…)`) or a FIFO; MCAP needs a regular file.
+    /// The format is told from the content. Read once, so a log may come from a pipe
+    /// (`/dev/stdin`, `<(…)`) or a FIFO (an MCAP stream is copied into a temporary file first:
+    /// its summary is at the end).
     pub log: PathBuf,
     /// Results folder.
     #[arg(long, default_value = "out/replay")]
@@ -255,10 +256,7 @@ fn replay_log(
     let plan = match &a.faults {
         // `spread` needs the log's span before its first scan: a second read, which only a
         // file allows.
-        Some(faults::FaultSpec::Spread)
-            if input.len().is_none()
-                && input.format() != fsg_io::input::LogFormat::RosbagDirectory =>
-        {
+        Some(faults::FaultSpec::Spread) if input.is_stream() => {
             return Err(format!(
                 "{}: --faults spread reads the log twice (for its span): give a file, not a \
                  pipe",

@@ -116,6 +116,94 @@ fn replay_from_a_pipe_and_a_fifo_reads_every_scan() {
     );
 }
 
+/// An MCAP log from a pipe and from a FIFO (copied into a temporary file, its summary being at
+/// the end): the trajectory is the file replay's bit for bit; `--faults spread`, which reads
+/// the log a second time, is refused from a pipe with its reason.
+#[cfg(unix)]
+#[test]
+fn mcap_replays_from_a_pipe_and_a_fifo_as_from_its_file() {
+    let d = tmp("in-mcap-pipe");
+    let log = d.join("sim.mcap");
+    ok(&run(&[
+        "sim",
+        "corridor-people",
+        s(&log),
+        "--scans",
+        "300",
+        "--seed",
+        "3",
+    ]));
+    let bytes = std::fs::read(&log).unwrap();
+    assert!(bytes.len() > 1 << 18, "{}", bytes.len());
+    let from_file = d.join("file");
+    ok(&run(&[
+        "replay",
+        s(&log),
+        "--out",
+        s(&from_file),
+        "--quiet",
+    ]));
+    assert_eq!(summary(&from_file)["scans"], 300);
+
+    let piped = |extra: &[&str], out: &Path| {
+        let mut child = Command::new(BIN)
+            .args(["replay", "/dev/stdin", "--out", s(out), "--quiet"])
+            .args(extra)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stdin = child.stdin.take().unwrap();
+        let feed = bytes.clone();
+        let writer = std::thread::spawn(move || {
+            let _ = stdin.write_all(&feed);
+        });
+        let out = wait_bounded(child, Duration::from_secs(120));
+        writer.join().unwrap();
+        out
+    };
+    let from_pipe = d.join("pipe");
+    ok(&piped(&[], &from_pipe));
+    assert_eq!(summary(&from_pipe)["scans"], 300);
+    assert_eq!(
+        read(&from_pipe.join("trajectory.tum")),
+        read(&from_file.join("trajectory.tum"))
+    );
+    let refused = piped(&["--faults", "spread"], &d.join("spread"));
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("reads the log twice"), "{err}");
+
+    let fifo = d.join("sim.fifo");
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    let from_fifo = d.join("fifo");
+    let child = Command::new(BIN)
+        .args(["replay", s(&fifo), "--out", s(&from_fifo), "--quiet"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let fifo_path = fifo.clone();
+    let writer = std::thread::spawn(move || {
+        if let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&fifo_path) {
+            let _ = f.write_all(&bytes);
+        }
+    });
+    let out = wait_bounded(child, Duration::from_secs(120));
+    writer.join().unwrap();
+    ok(&out);
+    assert_eq!(
+        read(&from_fifo.join("trajectory.tum")),
+        read(&from_file.join("trajectory.tum"))
+    );
+}
+
 /// Corrupt lines, a non-finite pose, stamps that go back and repeat: each counted by kind in
 /// summary.json and on stderr; `--strict` fails after writing the results.
 #[test]

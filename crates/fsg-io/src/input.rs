@@ -12,8 +12,9 @@
 //!
 //! **Streams.** A CARMEN log streams from any input. An MCAP log needs its summary section
 //! (topics, message counts) before its first message, which sits at the end of the file: it
-//! is read from a regular file (seeking within the one open file), and refused, with the
-//! reason, from a pipe or FIFO.
+//! is read from a regular file (seeking within the one open file); from a pipe or FIFO it is
+//! first copied, once, into an anonymous temporary file (removed when it is closed, so it
+//! takes disk, not memory, for the length of the run), which is then read as a file.
 
 use std::fmt;
 use std::fs::File;
@@ -82,8 +83,9 @@ pub enum InputErrorKind {
         /// The first bytes, in hex (at most 8).
         first_bytes: String,
     },
-    /// An MCAP log on a pipe or FIFO: its summary is at the end and cannot be sought.
-    McapNotSeekable,
+    /// An MCAP log on a pipe or FIFO could not be copied into a temporary file (the file
+    /// system of the temporary directory is full or not writable).
+    McapSpool(io::ErrorKind, String),
 }
 
 /// An error opening an input, naming it.
@@ -110,10 +112,10 @@ impl fmt::Display for InputError {
                 "unknown log format: neither MCAP nor CARMEN text (plain, bzip2 or gzip) \
                  (first bytes: {first_bytes})"
             ),
-            InputErrorKind::McapNotSeekable => write!(
+            InputErrorKind::McapSpool(_, m) => write!(
                 f,
-                "an MCAP log cannot be read from a pipe or FIFO (its summary is at the end of \
-                 the file): write it to a file first"
+                "an MCAP log from a pipe is copied into a temporary file first (its summary is \
+                 at the end), and that failed: {m} (TMPDIR sets the directory)"
             ),
         }
     }
@@ -122,7 +124,8 @@ impl fmt::Display for InputError {
 impl std::error::Error for InputError {}
 
 enum Source {
-    /// A regular file at offset 0: seekable, so an MCAP summary can be read within it.
+    /// A regular file at offset 0 (or an MCAP stream's temporary copy): seekable, so an MCAP
+    /// summary can be read within it.
     File(File),
     /// Anything else: the probed bytes, then the rest of the stream.
     Stream(io::Chain<Cursor<Vec<u8>>, File>),
@@ -136,6 +139,7 @@ pub struct LogInput {
     format: LogFormat,
     source: Source,
     len: Option<u64>,
+    stream: bool,
 }
 
 impl fmt::Debug for LogInput {
@@ -178,6 +182,15 @@ fn read_head(r: &mut impl Read, n: usize) -> io::Result<Vec<u8>> {
     Ok(head)
 }
 
+/// Copies a stream into an anonymous temporary file, left at its start: the file and its
+/// length (bytes).
+fn spool(mut stream: impl Read) -> io::Result<(File, u64)> {
+    let mut file = tempfile::tempfile()?;
+    let len = io::copy(&mut stream, &mut file)?;
+    file.seek(SeekFrom::Start(0))?;
+    Ok((file, len))
+}
+
 impl LogInput {
     /// Opens `path` once and tells its format from its first bytes (module docs).
     pub fn open(path: &Path) -> Result<Self, InputError> {
@@ -191,6 +204,7 @@ impl LogInput {
                 format: LogFormat::RosbagDirectory,
                 source: Source::Directory,
                 len: None,
+                stream: false,
             });
         }
         let mut file = File::open(path).map_err(err)?;
@@ -222,22 +236,24 @@ impl LogInput {
                 },
             });
         };
-        let source = if meta.is_file() {
+        let (source, len) = if meta.is_file() {
             file.seek(SeekFrom::Start(0)).map_err(err)?;
-            Source::File(file)
+            (Source::File(file), Some(meta.len()))
         } else if format == LogFormat::Mcap {
-            return Err(InputError {
+            let spool = spool(Cursor::new(head).chain(file)).map_err(|e| InputError {
                 path: path.to_path_buf(),
-                kind: InputErrorKind::McapNotSeekable,
-            });
+                kind: InputErrorKind::McapSpool(e.kind(), e.to_string()),
+            })?;
+            (Source::File(spool.0), Some(spool.1))
         } else {
-            Source::Stream(Cursor::new(head).chain(file))
+            (Source::Stream(Cursor::new(head).chain(file)), None)
         };
         Ok(LogInput {
             path: path.to_path_buf(),
             format,
-            len: meta.is_file().then_some(meta.len()),
+            len,
             source,
+            stream: !meta.is_file(),
         })
     }
 
@@ -251,9 +267,16 @@ impl LogInput {
         self.format
     }
 
-    /// The size (bytes) of a regular file; `None` for a stream or a directory.
+    /// The size (bytes) of a regular file or of an MCAP stream once copied; `None` for a
+    /// CARMEN stream or a directory.
     pub fn len(&self) -> Option<u64> {
         self.len
+    }
+
+    /// Whether the input is a pipe or FIFO (read once; opening its path again gives other
+    /// bytes, or none).
+    pub fn is_stream(&self) -> bool {
+        self.stream
     }
 
     /// Whether the input is known to be empty (a regular file of 0 bytes).
