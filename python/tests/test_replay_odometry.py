@@ -12,11 +12,7 @@ import fsgslam
 
 def test_replay_log_of_a_ros2_mcap_uses_its_odometry_like_fsg_cli(fsg_cli, tmp_path):
     log = tmp_path / "sim.mcap"
-    subprocess.run(
-        [fsg_cli, "sim", "corridor-people", str(log), "--scans", "300", "--seed", "4"],
-        check=True,
-        capture_output=True,
-    )
+    _sim_mcap(fsg_cli, log, scans=300, seed=4)
     out = tmp_path / "cli"
     subprocess.run(
         [fsg_cli, "replay", str(log), "--out", str(out), "--range-mode", "8m", "--quiet"],
@@ -49,21 +45,10 @@ def test_replay_log_infers_an_8m_carmen_log_like_fsg_cli(fsg_cli, tmp_path):
     # A CARMEN log of an LMS 200 in its 8 m mode: no-returns are the error code 8.191 m, which
     # a mode read off CARMEN's 81.83 m limit would take as walls.
     sim = tmp_path / "sim.mcap"
-    subprocess.run(
-        [fsg_cli, "sim", "corridor-people", str(sim), "--scans", "600", "--seed", "4"],
-        check=True,
-        capture_output=True,
-    )
+    _sim_mcap(fsg_cli, sim, scans=600, seed=4)
     scans = list(fsgslam.read_scans(sim))
     log = tmp_path / "sim.clf"
-    lines = [f"PARAM robot_frontlaser_offset {scans[0].laser_offset[0]} nohost 0"]
-    for s in scans:
-        r = np.where(np.isfinite(s.ranges), s.ranges, 8.191)
-        x, y, th = s.odometry
-        values = " ".join(f"{v:.3f}" for v in r)
-        pose = f"{x:.6f} {y:.6f} {th:.6f}"
-        lines.append(f"FLASER {len(r)} {values} {pose} {pose} {s.stamp:.6f} nohost {s.stamp:.6f}")
-    log.write_text("\n".join(lines) + "\n")
+    _write_carmen(log, scans, [s.stamp for s in scans], laser_offset=True)
     head = list(fsgslam.read_scans(log))[: fsgslam.RANGE_PROBE_SCANS]
     inferred = fsgslam.infer_range_mode(head)
     assert inferred.mode == "8m" and inferred.basis == "error_code", inferred.reason
@@ -89,22 +74,10 @@ def test_replay_log_infers_an_8m_carmen_log_like_fsg_cli(fsg_cli, tmp_path):
 def test_read_scans_gives_the_time_to_feed_when_stamps_go_back(fsg_cli, tmp_path):
     # A CARMEN log whose stamps step back now and then, as Intel's ipc times do.
     sim = tmp_path / "sim.mcap"
-    subprocess.run(
-        [fsg_cli, "sim", "corridor-people", str(sim), "--scans", "200", "--seed", "2"],
-        check=True,
-        capture_output=True,
-    )
+    _sim_mcap(fsg_cli, sim, scans=200, seed=2)
     scans = list(fsgslam.read_scans(sim))
     log = tmp_path / "back.clf"
-    lines = []
-    for k, s in enumerate(scans):
-        r = np.where(np.isfinite(s.ranges), s.ranges, 8.191)
-        x, y, th = s.odometry
-        t = s.stamp - (0.3 if k % 25 == 24 else 0.0)
-        values = " ".join(f"{v:.3f}" for v in r)
-        pose = f"{x:.6f} {y:.6f} {th:.6f}"
-        lines.append(f"FLASER {len(r)} {values} {pose} {pose} {t:.6f} nohost {t:.6f}")
-    log.write_text("\n".join(lines) + "\n")
+    _write_carmen(log, scans, [s.stamp - (0.3 if k % 25 == 24 else 0.0) for k, s in enumerate(scans)])
     back = list(fsgslam.read_scans(log))
     fed = np.array([s.fed_stamp for s in back])
     logged = np.array([s.stamp for s in back])
@@ -125,3 +98,27 @@ def test_read_scans_gives_the_time_to_feed_when_stamps_go_back(fsg_cli, tmp_path
     )
     report = json.loads((out / "summary.json").read_text())["input_report"]
     assert report["stamps_back"] == int((fed != logged).sum())
+
+
+def _sim_mcap(fsg_cli, path, scans, seed):  # type: ignore[no-untyped-def]
+    """`fsg-cli sim corridor-people PATH`: a ROS 2 MCAP log of `scans` scans."""
+    subprocess.run(
+        [fsg_cli, "sim", "corridor-people", str(path), "--scans", str(scans), "--seed", str(seed)],
+        check=True,
+        capture_output=True,
+    )
+
+
+def _write_carmen(path, scans, stamps, laser_offset=False):  # type: ignore[no-untyped-def]
+    """The scans as a CARMEN log of FLASER lines at `stamps` (s), no-returns as the 8 m mode's
+    error code 8.191 m; with `laser_offset`, the PARAM line of the first scan's mount."""
+    lines = []
+    if laser_offset:
+        lines.append(f"PARAM robot_frontlaser_offset {scans[0].laser_offset[0]} nohost 0")
+    for s, t in zip(scans, stamps):
+        r = np.where(np.isfinite(s.ranges), s.ranges, 8.191)
+        x, y, th = s.odometry
+        values = " ".join(f"{v:.3f}" for v in r)
+        pose = f"{x:.6f} {y:.6f} {th:.6f}"
+        lines.append(f"FLASER {len(r)} {values} {pose} {pose} {t:.6f} nohost {t:.6f}")
+    path.write_text("\n".join(lines) + "\n")

@@ -44,81 +44,91 @@ fn write_lines(path: &Path, lines: &[String]) {
     std::fs::write(path, lines.join("\n") + "\n").unwrap();
 }
 
-/// A replay of a log from a real pipe (`/dev/stdin`) and from a FIFO: every scan arrives and
-/// the trajectory is the file replay's bit for bit.
+/// `fsg-cli replay /dev/stdin --out OUT EXTRA…` with `bytes` written into its stdin.
 #[cfg(unix)]
-#[test]
-fn replay_from_a_pipe_and_a_fifo_reads_every_scan() {
-    let d = tmp("in-pipe");
-    let log = d.join("sim.clf");
-    let frames = 300;
-    write_lines(&log, &sim_carmen_lines(frames));
-    let bytes = std::fs::read(&log).unwrap();
-    // Larger than any read buffer, so that bytes read by a second open would be missed.
-    assert!(bytes.len() > 1 << 18, "{}", bytes.len());
-    let from_file = d.join("file");
-    ok(&run(&[
-        "replay",
-        s(&log),
-        "--out",
-        s(&from_file),
-        "--quiet",
-    ]));
-    assert_eq!(summary(&from_file)["scans"], frames as u64);
-
-    let from_pipe = d.join("pipe");
+fn replay_piped(bytes: &[u8], out: &Path, extra: &[&str]) -> Output {
     let mut child = Command::new(BIN)
-        .args(["replay", "/dev/stdin", "--out", s(&from_pipe), "--quiet"])
+        .args(["replay", "/dev/stdin", "--out", s(out), "--quiet"])
+        .args(extra)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let mut stdin = child.stdin.take().unwrap();
-    let feed = bytes.clone();
+    let feed = bytes.to_vec();
     let writer = std::thread::spawn(move || {
-        // A reader that stops early closes the pipe: the count below tells.
+        // A reader that stops early closes the pipe: the caller's checks tell.
         let _ = stdin.write_all(&feed);
     });
     let out = wait_bounded(child, Duration::from_secs(120));
     writer.join().unwrap();
-    ok(&out);
-    assert_eq!(summary(&from_pipe)["scans"], frames as u64);
-    assert_eq!(
-        read(&from_pipe.join("trajectory.tum")),
-        read(&from_file.join("trajectory.tum"))
-    );
+    out
+}
 
-    let fifo = d.join("sim.fifo");
+/// `fsg-cli replay FIFO --out OUT` with `bytes` written into a named FIFO in `dir`.
+#[cfg(unix)]
+fn replay_through_fifo(dir: &Path, bytes: &[u8], out: &Path) -> Output {
+    let fifo = dir.join("log.fifo");
     let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
     assert!(made.success());
-    let from_fifo = d.join("fifo");
     let child = Command::new(BIN)
-        .args(["replay", s(&fifo), "--out", s(&from_fifo), "--quiet"])
+        .args(["replay", s(&fifo), "--out", s(out), "--quiet"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let fifo_path = fifo.clone();
+    let feed = bytes.to_vec();
     let writer = std::thread::spawn(move || {
-        if let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&fifo_path) {
-            let _ = f.write_all(&bytes);
+        if let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&fifo) {
+            let _ = f.write_all(&feed);
         }
     });
     let out = wait_bounded(child, Duration::from_secs(120));
-    ok(&out);
     writer.join().unwrap();
-    assert_eq!(summary(&from_fifo)["scans"], frames as u64);
-    assert_eq!(
-        read(&from_fifo.join("trajectory.tum")),
-        read(&from_file.join("trajectory.tum"))
-    );
+    out
+}
+
+/// Replays `log` (of `scans` scans) from its file, from a pipe and from a FIFO: every scan
+/// arrives and the three trajectories are equal bit for bit. Returns the log's bytes.
+#[cfg(unix)]
+fn replays_alike_from_file_pipe_and_fifo(dir: &Path, log: &Path, scans: u64) -> Vec<u8> {
+    let bytes = std::fs::read(log).unwrap();
+    // Larger than any read buffer, so that bytes read by a second open would be missed.
+    assert!(bytes.len() > 1 << 18, "{}", bytes.len());
+    let from_file = dir.join("file");
+    ok(&run(&["replay", s(log), "--out", s(&from_file), "--quiet"]));
+    let from_pipe = dir.join("pipe");
+    ok(&replay_piped(&bytes, &from_pipe, &[]));
+    let from_fifo = dir.join("fifo");
+    ok(&replay_through_fifo(dir, &bytes, &from_fifo));
+    let trajectory = read(&from_file.join("trajectory.tum"));
+    for out in [&from_file, &from_pipe, &from_fifo] {
+        assert_eq!(summary(out)["scans"], scans, "{}", out.display());
+        assert_eq!(
+            read(&out.join("trajectory.tum")),
+            trajectory,
+            "{}",
+            out.display()
+        );
+    }
+    bytes
+}
+
+/// A CARMEN log from a real pipe (`/dev/stdin`) and from a FIFO replays as from its file.
+#[cfg(unix)]
+#[test]
+fn replay_from_a_pipe_and_a_fifo_reads_every_scan() {
+    let d = tmp("in-pipe");
+    let log = d.join("sim.clf");
+    write_lines(&log, &sim_carmen_lines(300));
+    replays_alike_from_file_pipe_and_fifo(&d, &log, 300);
 }
 
 /// An MCAP log from a pipe and from a FIFO (copied into a temporary file, its summary being at
-/// the end): the trajectory is the file replay's bit for bit; `--faults spread`, which reads
-/// the log a second time, is refused from a pipe with its reason.
+/// the end) replays as from its file; `--faults spread`, which reads the log a second time, is
+/// refused from a pipe with its reason.
 #[cfg(unix)]
 #[test]
 fn mcap_replays_from_a_pipe_and_a_fifo_as_from_its_file() {
@@ -133,75 +143,11 @@ fn mcap_replays_from_a_pipe_and_a_fifo_as_from_its_file() {
         "--seed",
         "3",
     ]));
-    let bytes = std::fs::read(&log).unwrap();
-    assert!(bytes.len() > 1 << 18, "{}", bytes.len());
-    let from_file = d.join("file");
-    ok(&run(&[
-        "replay",
-        s(&log),
-        "--out",
-        s(&from_file),
-        "--quiet",
-    ]));
-    assert_eq!(summary(&from_file)["scans"], 300);
-
-    let piped = |extra: &[&str], out: &Path| {
-        let mut child = Command::new(BIN)
-            .args(["replay", "/dev/stdin", "--out", s(out), "--quiet"])
-            .args(extra)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut stdin = child.stdin.take().unwrap();
-        let feed = bytes.clone();
-        let writer = std::thread::spawn(move || {
-            let _ = stdin.write_all(&feed);
-        });
-        let out = wait_bounded(child, Duration::from_secs(120));
-        writer.join().unwrap();
-        out
-    };
-    let from_pipe = d.join("pipe");
-    ok(&piped(&[], &from_pipe));
-    assert_eq!(summary(&from_pipe)["scans"], 300);
-    assert_eq!(
-        read(&from_pipe.join("trajectory.tum")),
-        read(&from_file.join("trajectory.tum"))
-    );
-    let refused = piped(&["--faults", "spread"], &d.join("spread"));
+    let bytes = replays_alike_from_file_pipe_and_fifo(&d, &log, 300);
+    let refused = replay_piped(&bytes, &d.join("spread"), &["--faults", "spread"]);
     assert!(!refused.status.success());
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(err.contains("reads the log twice"), "{err}");
-
-    let fifo = d.join("sim.fifo");
-    assert!(Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .unwrap()
-        .success());
-    let from_fifo = d.join("fifo");
-    let child = Command::new(BIN)
-        .args(["replay", s(&fifo), "--out", s(&from_fifo), "--quiet"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let fifo_path = fifo.clone();
-    let writer = std::thread::spawn(move || {
-        if let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&fifo_path) {
-            let _ = f.write_all(&bytes);
-        }
-    });
-    let out = wait_bounded(child, Duration::from_secs(120));
-    writer.join().unwrap();
-    ok(&out);
-    assert_eq!(
-        read(&from_fifo.join("trajectory.tum")),
-        read(&from_file.join("trajectory.tum"))
-    );
 }
 
 /// Corrupt lines, a non-finite pose, stamps that go back and repeat: each counted by kind in
