@@ -14,6 +14,7 @@ mod picture;
 mod replay;
 mod results_mcap;
 mod run;
+mod scan_log;
 mod sim_source;
 mod simlog;
 mod telegrams;

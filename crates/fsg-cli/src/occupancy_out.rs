@@ -43,13 +43,22 @@ pub fn static_beams(
 }
 
 /// The hit/miss grid of a run: every scan with an estimate cast from its final pose (the
-/// trajectory's) ⊕ the mount, offered for the map when its static beams are known.
+/// trajectory's) ⊕ the mount, offered for the map when its static beams are known. Should the
+/// run's scans fail to read back from their temporary file, the grid holds those before the
+/// failure, and stderr says so.
 pub fn hit_miss_grid(r: &RunResult) -> ConsistencyGrid {
     let mut grid = ConsistencyGrid::new(ConsistencyConfig::default()).expect("valid defaults");
     let mut poses: Vec<(u64, fsg_core::Pose2)> =
         r.estimates.iter().map(|e| (e.index, e.pose)).collect();
     poses.sort_by_key(|p| p.0);
-    for s in &r.scans {
+    for s in r.scans.iter() {
+        let s = match s {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("warning: the map and the consistency score stop at a scan that could not be read back: {e}");
+                break;
+            }
+        };
         if let Ok(k) = poses.binary_search_by_key(&s.index, |p| p.0) {
             let sensor = poses[k].1.compose(&r.mount);
             grid.add_scan_for_map(

@@ -397,7 +397,7 @@ fn replay_log(
             odo,
         );
         fed_scans += 1;
-        progress.tick(r.result.scans.len() as u64, r.pipeline.ekf().map().len());
+        progress.tick(r.result.scans.len(), r.pipeline.ekf().map().len());
     }
     progress.done();
     let dropped = records.dropped();

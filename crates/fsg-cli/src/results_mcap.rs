@@ -89,11 +89,12 @@ pub fn write_results_mcap(
     let mut w = McapWriter::create(path, &WriterOptions::default()).map_err(e)?;
     let estimates: BTreeMap<u64, &ScanEstimate> =
         r.estimates.iter().map(|x| (x.index, x)).collect();
-    let first = r.scans.first().map_or(0.0, |t| t.stamp);
+    let first = r.scans.first_stamp().unwrap_or(0.0);
     w.write_tf(&[tf(first, "base_link", "laser", r.mount)], true)
         .map_err(e)?;
     let mut grids = r.grids.iter().peekable();
-    for t in &r.scans {
+    for t in r.scans.iter() {
+        let t = &t.map_err(|e| format!("the run's scans could not be read back: {e}"))?;
         while let Some(g) = grids.next_if(|g| g.scan <= t.index) {
             write_grid(&mut w, g).map_err(e)?;
         }
@@ -153,7 +154,7 @@ pub fn write_results_mcap(
     for g in grids {
         write_grid(&mut w, g).map_err(e)?;
     }
-    let last = r.scans.last().map_or(0.0, |t| t.stamp);
+    let last = r.scans.last_stamp().unwrap_or(0.0);
     w.write_path(
         "/slam/path",
         &PathMsg {

@@ -8,6 +8,8 @@ use fsg_io::record::StampedPose;
 use fsg_io::replay::FedStamps;
 use fsg_sim::{BeamLabel, Frame, Simulator};
 
+use crate::scan_log::ScanLog;
+
 /// Ground truth of a simulated run, in W (the frame of the initial true pose).
 #[derive(Debug, Clone, Default)]
 pub struct Truth {
@@ -134,8 +136,8 @@ pub struct RunResult {
     pub map: Vec<Segment>,
     /// Ground truth (simulator only).
     pub truth: Option<Truth>,
-    /// Every processed scan, for the results MCAP.
-    pub scans: Vec<ScanTrace>,
+    /// Every processed scan, for the results MCAP and the occupancy grid (on disk).
+    pub scans: ScanLog,
     /// Sensor mount x_RS (m, m, rad).
     pub mount: Pose2,
     /// The support grid now and then ([`GRID_PERIOD_S`]), for `/fsg` of the results MCAP.
@@ -229,13 +231,7 @@ impl Runner {
                 .collect();
             kept.sort_unstable();
             kept.dedup();
-            if let Some(t) = self
-                .result
-                .scans
-                .iter_mut()
-                .rev()
-                .find(|t| t.index == step.index)
-            {
+            if let Some(t) = self.result.scans.recent_mut(step.index) {
                 t.kept = Some(kept);
             }
         }

@@ -1,0 +1,366 @@
+//! The scans of a run, kept for the results written at its end (`/scan` and `/scan_filtered`
+//! of results.mcap, the occupancy grid): on disk, in an anonymous temporary file, so that a
+//! run's memory does not grow with its length (an LMS 200 at 75 Hz gives 270 000 scans an
+//! hour, about 1 KB each). The newest few stay in memory, since a feature scan's kept beams are
+//! known only when the next scan has been processed.
+//!
+//! Records are written in scan order, little-endian, floats as their bits (the results are
+//! bit-identical to keeping them in memory). If the temporary file cannot be created or
+//! written (no space), the scans stay in memory and the run says so once on stderr: nothing is
+//! lost.
+
+use std::collections::VecDeque;
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::sync::Arc;
+
+use fsg_core::Pose2;
+
+use crate::run::ScanTrace;
+
+/// Scans that stay in memory: the newest ones, whose kept beams may still be set (a feature
+/// scan's are known when the scan after it has been processed).
+const KEEP: usize = 3;
+
+/// Scans held in memory before the older ones go to the file (written in batches).
+const RECENT: usize = 8;
+
+/// The scans of a run in scan order (module docs).
+#[derive(Debug, Default, Clone)]
+pub struct ScanLog {
+    /// The newest scans (at most [`RECENT`] while the file works, all of them after it failed).
+    recent: VecDeque<ScanTrace>,
+    /// The temporary file and the number of records in it; `None` before the first write.
+    file: Option<Arc<Spool>>,
+    /// Whether writing failed (the scans then stay in memory).
+    failed: bool,
+    len: u64,
+    first_stamp: Option<f64>,
+    last_stamp: Option<f64>,
+}
+
+#[derive(Debug)]
+struct Spool {
+    writer: std::sync::Mutex<BufWriter<File>>,
+    records: std::sync::atomic::AtomicU64,
+}
+
+impl ScanLog {
+    /// Appends the scan just processed.
+    pub fn push(&mut self, t: ScanTrace) {
+        self.len += 1;
+        self.first_stamp.get_or_insert(t.stamp);
+        self.last_stamp = Some(t.stamp);
+        self.recent.push_back(t);
+        if !self.failed && self.recent.len() > RECENT {
+            if let Err(e) = self.spill() {
+                eprintln!(
+                    "warning: the scans of the run are kept in memory: their temporary file \
+                     failed ({e})"
+                );
+                self.failed = true;
+            }
+        }
+    }
+
+    /// Writes all but the newest [`KEEP`] scans to the file.
+    fn spill(&mut self) -> io::Result<()> {
+        if self.file.is_none() {
+            self.file = Some(Arc::new(Spool {
+                writer: std::sync::Mutex::new(BufWriter::with_capacity(
+                    1 << 16,
+                    tempfile::tempfile()?,
+                )),
+                records: 0.into(),
+            }));
+        }
+        let spool = self.file.as_ref().expect("created above");
+        let mut w = spool
+            .writer
+            .lock()
+            .map_err(|_| io::Error::other("poisoned"))?;
+        // Reading shares the file's offset: append at the end whatever was read.
+        w.seek(SeekFrom::End(0))?;
+        while self.recent.len() > KEEP {
+            let t = self.recent.front().expect("len > KEEP");
+            encode(&mut *w, t)?;
+            self.recent.pop_front();
+            spool
+                .records
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        Ok(())
+    }
+
+    /// The scan of pipeline index `index`, among the newest ones still in memory (at least the
+    /// last [`KEEP`]).
+    pub fn recent_mut(&mut self, index: u64) -> Option<&mut ScanTrace> {
+        self.recent.iter_mut().rev().find(|t| t.index == index)
+    }
+
+    /// Number of scans (count).
+    pub fn len(&self) -> u64 {
+        self.len
+    }
+
+    /// Stamp of the first scan (s).
+    pub fn first_stamp(&self) -> Option<f64> {
+        self.first_stamp
+    }
+
+    /// Stamp of the last scan (s).
+    pub fn last_stamp(&self) -> Option<f64> {
+        self.last_stamp
+    }
+
+    /// Every scan in order: those in the file (read back through a second handle), then those
+    /// in memory. A read error (the file damaged under the run) ends the iteration with it.
+    pub fn iter(&self) -> impl Iterator<Item = io::Result<ScanTrace>> + '_ {
+        let spooled = self.file.as_ref().map(|spool| {
+            let records = spool.records.load(std::sync::atomic::Ordering::Relaxed);
+            let reader = spool
+                .writer
+                .lock()
+                .map_err(|_| io::Error::other("poisoned"))
+                .and_then(|mut w| {
+                    w.flush()?;
+                    let mut f = w.get_ref().try_clone()?;
+                    f.seek(SeekFrom::Start(0))?;
+                    Ok(BufReader::with_capacity(1 << 16, f))
+                });
+            (records, reader)
+        });
+        let mut from_file: Box<dyn Iterator<Item = io::Result<ScanTrace>>> = match spooled {
+            None => Box::new(std::iter::empty()),
+            Some((_, Err(e))) => Box::new(std::iter::once(Err(e))),
+            Some((records, Ok(mut r))) => {
+                let mut failed = false;
+                Box::new((0..records).map_while(move |_| {
+                    if failed {
+                        return None;
+                    }
+                    let t = decode(&mut r);
+                    failed = t.is_err();
+                    Some(t)
+                }))
+            }
+        };
+        std::iter::from_fn(move || from_file.next()).chain(self.recent.iter().cloned().map(Ok))
+    }
+}
+
+fn put_f64(w: &mut impl Write, v: f64) -> io::Result<()> {
+    w.write_all(&v.to_bits().to_le_bytes())
+}
+
+fn put_u64(w: &mut impl Write, v: u64) -> io::Result<()> {
+    w.write_all(&v.to_le_bytes())
+}
+
+fn put_len(w: &mut impl Write, n: usize) -> io::Result<()> {
+    put_u64(w, n as u64)
+}
+
+fn encode(w: &mut impl Write, t: &ScanTrace) -> io::Result<()> {
+    put_u64(w, t.index)?;
+    put_f64(w, t.stamp)?;
+    put_f64(w, t.angle_min)?;
+    put_f64(w, t.angle_increment)?;
+    put_len(w, t.ranges.len())?;
+    for r in &t.ranges {
+        w.write_all(&r.to_bits().to_le_bytes())?;
+    }
+    match t.odometry {
+        Some(o) => {
+            w.write_all(&[1])?;
+            put_f64(w, o.x)?;
+            put_f64(w, o.y)?;
+            put_f64(w, o.phi)?;
+        }
+        None => w.write_all(&[0])?,
+    }
+    match &t.kept {
+        Some(k) => {
+            w.write_all(&[1])?;
+            put_len(w, k.len())?;
+            for b in k {
+                w.write_all(&b.to_le_bytes())?;
+            }
+        }
+        None => w.write_all(&[0])?,
+    }
+    match &t.static_beams {
+        Some(s) => {
+            w.write_all(&[1])?;
+            put_len(w, s.len())?;
+            for b in s {
+                put_u64(w, *b)?;
+            }
+        }
+        None => w.write_all(&[0])?,
+    }
+    Ok(())
+}
+
+fn get<const N: usize>(r: &mut impl Read) -> io::Result<[u8; N]> {
+    let mut b = [0u8; N];
+    r.read_exact(&mut b)?;
+    Ok(b)
+}
+
+fn get_u64(r: &mut impl Read) -> io::Result<u64> {
+    Ok(u64::from_le_bytes(get(r)?))
+}
+
+fn get_f64(r: &mut impl Read) -> io::Result<f64> {
+    Ok(f64::from_bits(get_u64(r)?))
+}
+
+fn get_len(r: &mut impl Read) -> io::Result<usize> {
+    // The file is this run's own; a length beyond memory means it was damaged.
+    usize::try_from(get_u64(r)?)
+        .ok()
+        .filter(|&n| n <= 1 << 24)
+        .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidData, "damaged scan record"))
+}
+
+fn get_flag(r: &mut impl Read) -> io::Result<bool> {
+    match get::<1>(r)?[0] {
+        0 => Ok(false),
+        1 => Ok(true),
+        _ => Err(io::Error::new(
+            io::ErrorKind::InvalidData,
+            "damaged scan record",
+        )),
+    }
+}
+
+fn decode(r: &mut impl Read) -> io::Result<ScanTrace> {
+    let index = get_u64(r)?;
+    let stamp = get_f64(r)?;
+    let angle_min = get_f64(r)?;
+    let angle_increment = get_f64(r)?;
+    let n = get_len(r)?;
+    let mut ranges = Vec::with_capacity(n);
+    for _ in 0..n {
+        ranges.push(f32::from_bits(u32::from_le_bytes(get(r)?)));
+    }
+    let odometry = if get_flag(r)? {
+        Some(Pose2::new(get_f64(r)?, get_f64(r)?, get_f64(r)?))
+    } else {
+        None
+    };
+    let kept = if get_flag(r)? {
+        let n = get_len(r)?;
+        let mut k = Vec::with_capacity(n);
+        for _ in 0..n {
+            k.push(u32::from_le_bytes(get(r)?));
+        }
+        Some(k)
+    } else {
+        None
+    };
+    let static_beams = if get_flag(r)? {
+        let n = get_len(r)?;
+        let mut s = Vec::with_capacity(n);
+        for _ in 0..n {
+            s.push(get_u64(r)?);
+        }
+        Some(s)
+    } else {
+        None
+    };
+    Ok(ScanTrace {
+        index,
+        stamp,
+        angle_min,
+        angle_increment,
+        ranges,
+        odometry,
+        kept,
+        static_beams,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace(k: u64) -> ScanTrace {
+        ScanTrace {
+            index: k,
+            stamp: 0.1 * k as f64,
+            angle_min: -1.5,
+            angle_increment: 0.01,
+            ranges: (0..181)
+                .map(|b| {
+                    if b % 7 == 0 {
+                        f32::NAN
+                    } else {
+                        b as f32 * 0.1 + k as f32
+                    }
+                })
+                .collect(),
+            odometry: (k % 3 != 0).then(|| Pose2::new(k as f64, -0.5, 0.25)),
+            kept: (k % 10 == 9).then(|| vec![1, 5, 9]),
+            static_beams: (k % 2 == 0).then(|| vec![u64::MAX, k]),
+        }
+    }
+
+    fn same(a: &ScanTrace, b: &ScanTrace) -> bool {
+        let bits = |t: &ScanTrace| t.ranges.iter().map(|r| r.to_bits()).collect::<Vec<_>>();
+        (a.index, a.stamp.to_bits(), a.angle_min, a.angle_increment)
+            == (b.index, b.stamp.to_bits(), b.angle_min, b.angle_increment)
+            && bits(a) == bits(b)
+            && a.odometry == b.odometry
+            && a.kept == b.kept
+            && a.static_beams == b.static_beams
+    }
+
+    #[test]
+    fn scans_come_back_in_order_and_to_the_bit_with_late_kept_beams() {
+        let mut log = ScanLog::default();
+        for k in 0..1000 {
+            let mut t = trace(k);
+            let kept = t.kept.take();
+            log.push(t);
+            // The kept beams of a feature scan arrive one scan later.
+            if k > 0 {
+                if let Some(prev) = log.recent_mut(k - 1) {
+                    if prev.index % 10 == 9 {
+                        prev.kept = trace(k - 1).kept;
+                    }
+                }
+            }
+            if k % 10 == 9 {
+                assert!(kept.is_some());
+            }
+        }
+        assert_eq!(log.len(), 1000);
+        assert_eq!(log.first_stamp(), Some(0.0));
+        assert!(log.file.is_some() && log.recent.len() <= RECENT);
+        let back: Vec<ScanTrace> = log.iter().collect::<io::Result<_>>().unwrap();
+        assert_eq!(back.len(), 1000);
+        for (k, t) in back.iter().enumerate() {
+            let mut want = trace(k as u64);
+            if k == 999 {
+                // The last feature scan's beams were never set.
+                want.kept = None;
+            }
+            assert!(same(t, &want), "scan {k}");
+        }
+        // Read twice, the same; a clone reads the same file.
+        assert_eq!(log.iter().count(), 1000);
+        assert_eq!(log.clone().iter().count(), 1000);
+    }
+
+    #[test]
+    fn a_damaged_record_ends_the_reading_with_an_error() {
+        let mut buf = Vec::new();
+        encode(&mut buf, &trace(3)).unwrap();
+        buf[32] = 0xff; // the ranges' length
+        buf[39] = 0xff;
+        assert!(decode(&mut buf.as_slice()).is_err());
+        assert!(decode(&mut &buf[..10]).is_err());
+    }
+}
