@@ -11,7 +11,7 @@
 
 use std::collections::VecDeque;
 use std::fs::File;
-use std::io::{self, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::io::{self, BufReader, Read, Seek, SeekFrom, Write};
 use std::sync::Arc;
 
 use fsg_core::Pose2;
@@ -30,25 +30,21 @@ const RECENT: usize = 8;
 pub struct ScanLog {
     /// The newest scans (at most [`RECENT`] while the file works, all of them after it failed).
     recent: VecDeque<ScanTrace>,
-    /// The temporary file and the number of records in it; `None` before the first write.
-    file: Option<Arc<Spool>>,
+    /// The temporary file, `None` before the first write; shared by clones, which only read.
+    file: Option<Arc<File>>,
+    /// Scans in the file (count).
+    spooled: u64,
+    /// A batch of records being encoded (reused).
+    batch: Vec<u8>,
     /// Whether writing failed (the scans then stay in memory).
     failed: bool,
-    len: u64,
     first_stamp: Option<f64>,
     last_stamp: Option<f64>,
-}
-
-#[derive(Debug)]
-struct Spool {
-    writer: std::sync::Mutex<BufWriter<File>>,
-    records: std::sync::atomic::AtomicU64,
 }
 
 impl ScanLog {
     /// Appends the scan just processed.
     pub fn push(&mut self, t: ScanTrace) {
-        self.len += 1;
         self.first_stamp.get_or_insert(t.stamp);
         self.last_stamp = Some(t.stamp);
         self.recent.push_back(t);
@@ -63,32 +59,22 @@ impl ScanLog {
         }
     }
 
-    /// Writes all but the newest [`KEEP`] scans to the file.
+    /// Writes all but the newest [`KEEP`] scans to the file, in one write.
     fn spill(&mut self) -> io::Result<()> {
         if self.file.is_none() {
-            self.file = Some(Arc::new(Spool {
-                writer: std::sync::Mutex::new(BufWriter::with_capacity(
-                    1 << 16,
-                    tempfile::tempfile()?,
-                )),
-                records: 0.into(),
-            }));
+            self.file = Some(Arc::new(tempfile::tempfile()?));
         }
-        let spool = self.file.as_ref().expect("created above");
-        let mut w = spool
-            .writer
-            .lock()
-            .map_err(|_| io::Error::other("poisoned"))?;
+        let mut file: &File = self.file.as_deref().expect("created above");
+        let n = self.recent.len() - KEEP;
+        self.batch.clear();
+        for t in self.recent.range(..n) {
+            encode(&mut self.batch, t)?;
+        }
         // Reading shares the file's offset: append at the end whatever was read.
-        w.seek(SeekFrom::End(0))?;
-        while self.recent.len() > KEEP {
-            let t = self.recent.front().expect("len > KEEP");
-            encode(&mut *w, t)?;
-            self.recent.pop_front();
-            spool
-                .records
-                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        }
+        file.seek(SeekFrom::End(0))?;
+        file.write_all(&self.batch)?;
+        self.recent.drain(..n);
+        self.spooled += n as u64;
         Ok(())
     }
 
@@ -100,7 +86,7 @@ impl ScanLog {
 
     /// Number of scans (count).
     pub fn len(&self) -> u64 {
-        self.len
+        self.spooled + self.recent.len() as u64
     }
 
     /// Stamp of the first scan (s).
@@ -113,39 +99,29 @@ impl ScanLog {
         self.last_stamp
     }
 
-    /// Every scan in order: those in the file (read back through a second handle), then those
-    /// in memory. A read error (the file damaged under the run) ends the iteration with it.
+    /// Every scan in order: those in the file, then those in memory. A read error (the file
+    /// damaged under the run) ends the iteration with it.
     pub fn iter(&self) -> impl Iterator<Item = io::Result<ScanTrace>> + '_ {
-        let spooled = self.file.as_ref().map(|spool| {
-            let records = spool.records.load(std::sync::atomic::Ordering::Relaxed);
-            let reader = spool
-                .writer
-                .lock()
-                .map_err(|_| io::Error::other("poisoned"))
-                .and_then(|mut w| {
-                    w.flush()?;
-                    let mut f = w.get_ref().try_clone()?;
-                    f.seek(SeekFrom::Start(0))?;
-                    Ok(BufReader::with_capacity(1 << 16, f))
-                });
-            (records, reader)
+        let reader = self.file.as_deref().map(|f| {
+            let mut f = f.try_clone()?;
+            f.seek(SeekFrom::Start(0))?;
+            Ok::<_, io::Error>(BufReader::with_capacity(1 << 16, f))
         });
-        let mut from_file: Box<dyn Iterator<Item = io::Result<ScanTrace>>> = match spooled {
+        let from_file: Box<dyn Iterator<Item = io::Result<ScanTrace>>> = match reader {
             None => Box::new(std::iter::empty()),
-            Some((_, Err(e))) => Box::new(std::iter::once(Err(e))),
-            Some((records, Ok(mut r))) => {
+            Some(Err(e)) => Box::new(std::iter::once(Err(e))),
+            Some(Ok(mut r)) => {
                 let mut failed = false;
-                Box::new((0..records).map_while(move |_| {
-                    if failed {
-                        return None;
-                    }
-                    let t = decode(&mut r);
-                    failed = t.is_err();
-                    Some(t)
+                Box::new((0..self.spooled).map_while(move |_| {
+                    (!failed).then(|| {
+                        let t = decode(&mut r);
+                        failed = t.is_err();
+                        t
+                    })
                 }))
             }
         };
-        std::iter::from_fn(move || from_file.next()).chain(self.recent.iter().cloned().map(Ok))
+        from_file.chain(self.recent.iter().cloned().map(Ok))
     }
 }
 
@@ -157,8 +133,18 @@ fn put_u64(w: &mut impl Write, v: u64) -> io::Result<()> {
     w.write_all(&v.to_le_bytes())
 }
 
-fn put_len(w: &mut impl Write, n: usize) -> io::Result<()> {
-    put_u64(w, n as u64)
+/// An optional list: a flag byte, then its length and items.
+fn put_list<W: Write, T>(
+    w: &mut W,
+    list: Option<&[T]>,
+    put: impl Fn(&mut W, &T) -> io::Result<()>,
+) -> io::Result<()> {
+    let Some(list) = list else {
+        return w.write_all(&[0]);
+    };
+    w.write_all(&[1])?;
+    put_u64(w, list.len() as u64)?;
+    list.iter().try_for_each(|x| put(w, x))
 }
 
 fn encode(w: &mut impl Write, t: &ScanTrace) -> io::Result<()> {
@@ -166,40 +152,13 @@ fn encode(w: &mut impl Write, t: &ScanTrace) -> io::Result<()> {
     put_f64(w, t.stamp)?;
     put_f64(w, t.angle_min)?;
     put_f64(w, t.angle_increment)?;
-    put_len(w, t.ranges.len())?;
-    for r in &t.ranges {
-        w.write_all(&r.to_bits().to_le_bytes())?;
-    }
-    match t.odometry {
-        Some(o) => {
-            w.write_all(&[1])?;
-            put_f64(w, o.x)?;
-            put_f64(w, o.y)?;
-            put_f64(w, o.phi)?;
-        }
-        None => w.write_all(&[0])?,
-    }
-    match &t.kept {
-        Some(k) => {
-            w.write_all(&[1])?;
-            put_len(w, k.len())?;
-            for b in k {
-                w.write_all(&b.to_le_bytes())?;
-            }
-        }
-        None => w.write_all(&[0])?,
-    }
-    match &t.static_beams {
-        Some(s) => {
-            w.write_all(&[1])?;
-            put_len(w, s.len())?;
-            for b in s {
-                put_u64(w, *b)?;
-            }
-        }
-        None => w.write_all(&[0])?,
-    }
-    Ok(())
+    put_list(w, Some(&t.ranges), |w, r| {
+        w.write_all(&r.to_bits().to_le_bytes())
+    })?;
+    let odometry = t.odometry.map(|o| [o.x, o.y, o.phi]);
+    put_list(w, odometry.as_ref().map(|o| &o[..]), |w, v| put_f64(w, *v))?;
+    put_list(w, t.kept.as_deref(), |w, b| w.write_all(&b.to_le_bytes()))?;
+    put_list(w, t.static_beams.as_deref(), |w, b| put_u64(w, *b))
 }
 
 fn get<const N: usize>(r: &mut impl Read) -> io::Result<[u8; N]> {
@@ -216,23 +175,29 @@ fn get_f64(r: &mut impl Read) -> io::Result<f64> {
     Ok(f64::from_bits(get_u64(r)?))
 }
 
-fn get_len(r: &mut impl Read) -> io::Result<usize> {
-    // The file is this run's own; a length beyond memory means it was damaged.
-    usize::try_from(get_u64(r)?)
-        .ok()
-        .filter(|&n| n <= 1 << 24)
-        .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidData, "damaged scan record"))
+fn damaged() -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidData, "damaged scan record")
 }
 
-fn get_flag(r: &mut impl Read) -> io::Result<bool> {
+/// An optional list written by [`put_list`].
+fn get_list<R: Read, T>(
+    r: &mut R,
+    get_item: impl Fn(&mut R) -> io::Result<T>,
+) -> io::Result<Option<Vec<T>>> {
     match get::<1>(r)?[0] {
-        0 => Ok(false),
-        1 => Ok(true),
-        _ => Err(io::Error::new(
-            io::ErrorKind::InvalidData,
-            "damaged scan record",
-        )),
+        0 => return Ok(None),
+        1 => {}
+        _ => return Err(damaged()),
     }
+    // The file is this run's own; a length beyond memory means it was damaged.
+    let n = usize::try_from(get_u64(r)?)
+        .ok()
+        .filter(|&n| n <= 1 << 24)
+        .ok_or_else(damaged)?;
+    (0..n)
+        .map(|_| get_item(r))
+        .collect::<io::Result<Vec<T>>>()
+        .map(Some)
 }
 
 fn decode(r: &mut impl Read) -> io::Result<ScanTrace> {
@@ -240,36 +205,15 @@ fn decode(r: &mut impl Read) -> io::Result<ScanTrace> {
     let stamp = get_f64(r)?;
     let angle_min = get_f64(r)?;
     let angle_increment = get_f64(r)?;
-    let n = get_len(r)?;
-    let mut ranges = Vec::with_capacity(n);
-    for _ in 0..n {
-        ranges.push(f32::from_bits(u32::from_le_bytes(get(r)?)));
-    }
-    let odometry = if get_flag(r)? {
-        Some(Pose2::new(get_f64(r)?, get_f64(r)?, get_f64(r)?))
-    } else {
-        None
+    let ranges =
+        get_list(r, |r| Ok(f32::from_bits(u32::from_le_bytes(get(r)?))))?.ok_or_else(damaged)?;
+    let odometry = match get_list(r, get_f64)?.as_deref() {
+        None => None,
+        Some(&[x, y, phi]) => Some(Pose2::new(x, y, phi)),
+        Some(_) => return Err(damaged()),
     };
-    let kept = if get_flag(r)? {
-        let n = get_len(r)?;
-        let mut k = Vec::with_capacity(n);
-        for _ in 0..n {
-            k.push(u32::from_le_bytes(get(r)?));
-        }
-        Some(k)
-    } else {
-        None
-    };
-    let static_beams = if get_flag(r)? {
-        let n = get_len(r)?;
-        let mut s = Vec::with_capacity(n);
-        for _ in 0..n {
-            s.push(get_u64(r)?);
-        }
-        Some(s)
-    } else {
-        None
-    };
+    let kept = get_list(r, |r| Ok(u32::from_le_bytes(get(r)?)))?;
+    let static_beams = get_list(r, get_u64)?;
     Ok(ScanTrace {
         index,
         stamp,
@@ -338,7 +282,7 @@ mod tests {
         }
         assert_eq!(log.len(), 1000);
         assert_eq!(log.first_stamp(), Some(0.0));
-        assert!(log.file.is_some() && log.recent.len() <= RECENT);
+        assert!(log.file.is_some() && log.recent.len() <= RECENT && log.spooled > 0);
         let back: Vec<ScanTrace> = log.iter().collect::<io::Result<_>>().unwrap();
         assert_eq!(back.len(), 1000);
         for (k, t) in back.iter().enumerate() {
@@ -358,8 +302,8 @@ mod tests {
     fn a_damaged_record_ends_the_reading_with_an_error() {
         let mut buf = Vec::new();
         encode(&mut buf, &trace(3)).unwrap();
-        buf[32] = 0xff; // the ranges' length
-        buf[39] = 0xff;
+        buf[33] = 0xff; // the ranges' length, after their flag byte
+        buf[40] = 0xff;
         assert!(decode(&mut buf.as_slice()).is_err());
         assert!(decode(&mut &buf[..10]).is_err());
     }

@@ -240,11 +240,11 @@ impl LogInput {
             file.seek(SeekFrom::Start(0)).map_err(err)?;
             (Source::File(file), Some(meta.len()))
         } else if format == LogFormat::Mcap {
-            let spool = spool(Cursor::new(head).chain(file)).map_err(|e| InputError {
+            let (copy, copied) = spool(Cursor::new(head).chain(file)).map_err(|e| InputError {
                 path: path.to_path_buf(),
                 kind: InputErrorKind::McapSpool(e.kind(), e.to_string()),
             })?;
-            (Source::File(spool.0), Some(spool.1))
+            (Source::File(copy), Some(copied))
         } else {
             (Source::Stream(Cursor::new(head).chain(file)), None)
         };

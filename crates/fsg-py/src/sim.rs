@@ -129,8 +129,8 @@ impl PySimulation {
 
     /// The pipeline configuration for this scenario, as `fsg-cli demo --mode M` builds it: the
     /// system `mode` names ('hierarchical', the default, as in `fsg-cli demo`; 'paper', the
-    /// paper's single EKF map, or 'baseline') with the scenario's sensor, mount and nominal odometry noise, and the
-    /// grid's per-update evidence scaled to the scenario's scan rate.
+    /// paper's single EKF map, or 'baseline') with the scenario's sensor, mount and nominal
+    /// odometry noise, and the grid's per-update evidence scaled to the scenario's scan rate.
     #[pyo3(signature = (mode = "hierarchical"))]
     fn pipeline_config(&self, py: Python<'_>, mode: &str) -> PyResult<PyPipelineConfig> {
         let c = self.sim.scenario().configure(system_config(mode)?);
