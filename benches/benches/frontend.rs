@@ -3,8 +3,8 @@
 //! Targets on the 2-core machine: FSG update ≤ 100 µs, clustering + IEPF + fit ≤ 30 µs per scan.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use fsg_core::cluster::{ClusterConfig, RangeClustering, RangePoint};
-use fsg_core::grid::{FuzzyGrid, GridConfig};
+use fsg_core::frontend::cluster::{ClusterConfig, RangeClustering, RangePoint};
+use fsg_core::frontend::grid::{FuzzyGrid, GridConfig};
 use fsg_core::{Extractor, ExtractorConfig, Pose2, Scan, SegmentBuffer, SensorModel};
 use fsg_sim::{Frame, Scenario, Simulator};
 

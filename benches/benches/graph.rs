@@ -2,7 +2,7 @@
 //! 10 % loop edges, and `PoseGraph::relative_covariance` after it.
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
-use fsg_core::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
+use fsg_core::global::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
 use fsg_core::Pose2;
 use nalgebra::Matrix3;
 

@@ -3,7 +3,7 @@
 //! (0.9 m, −0.7 m, 14°), the default ±1.5 m, ±20° window. Also `set_reference` alone.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use fsg_core::loopclose::{LoopMatcher, LoopMatcherConfig};
+use fsg_core::matching::correlative::{LoopMatcher, LoopMatcherConfig};
 use fsg_core::Pose2;
 use fsg_sim::{Scenario, World};
 use nalgebra::Vector2;

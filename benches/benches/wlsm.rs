@@ -3,8 +3,8 @@
 //! reference preparation alone and one alternative-odometry step.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use fsg_core::altodom::{AltOdomConfig, AltOdometry, ScanRole};
-use fsg_core::wlsm::{Matcher, WlsmConfig};
+use fsg_core::matching::wlsm::{Matcher, WlsmConfig};
+use fsg_core::odometry::altodom::{AltOdomConfig, AltOdometry, ScanRole};
 use fsg_core::{Pose2, Scan, SensorModel};
 use nalgebra::Vector2;
 

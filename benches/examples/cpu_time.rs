@@ -8,7 +8,7 @@
 //! The pipeline run also prints a hash of every scan's estimate and EKF step report (not the
 //! timings), to check that a speed change left the results bit-identical.
 
-use fsg_core::grid::{FuzzyGrid, GridConfig};
+use fsg_core::frontend::grid::{FuzzyGrid, GridConfig};
 use fsg_core::{Pipeline, PipelineConfig, Pose2, Scan, SensorModel};
 use fsg_sim::{Frame, Scenario, Simulator};
 use std::hint::black_box;

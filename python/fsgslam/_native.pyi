@@ -112,7 +112,7 @@ class SensorConfig:
 
 @final
 class OdometryNoise:
-    """Wheel-odometry noise (`fsg_core::odometry::OdometryNoise`)."""
+    """Wheel-odometry noise (`fsg_core::odometry::wheel::OdometryNoise`)."""
 
     k_r: float
     """Right-wheel travel variance per metre travelled (m²/m)."""
@@ -127,7 +127,7 @@ class OdometryNoise:
 
 @final
 class GridConfig:
-    """Fuzzy support grid (`fsg_core::grid::GridConfig`, paper §III)."""
+    """Fuzzy support grid (`fsg_core::frontend::grid::GridConfig`, paper §III)."""
 
     cell_size_m: float
     """Cell size (m)."""
@@ -157,7 +157,7 @@ class GridConfig:
 
 @final
 class ClusterConfig:
-    """Clustering of the supported points (`fsg_core::cluster::ClusterConfig`)."""
+    """Clustering of the supported points (`fsg_core::frontend::cluster::ClusterConfig`)."""
 
     phi_i_max_deg: float
     """Largest incidence angle of a valid reading φ_i,max (deg)."""
@@ -174,7 +174,7 @@ class ClusterConfig:
 
 @final
 class SplitConfig:
-    """Splitting of clusters into lines (`fsg_core::iepf::SplitConfig`)."""
+    """Splitting of clusters into lines (`fsg_core::frontend::iepf::SplitConfig`)."""
 
     method: str
     """'iepf' (the paper's) or 'split-and-merge' (the baseline's)."""
@@ -195,7 +195,7 @@ class SplitConfig:
 
 @final
 class FitConfig:
-    """Weighted line fit (`fsg_core::linefit::FitConfig`)."""
+    """Weighted line fit (`fsg_core::frontend::linefit::FitConfig`)."""
 
     max_iterations: int
     """Most reweighting iterations (count)."""
@@ -229,7 +229,7 @@ class ExtractorConfig:
 
 @final
 class WlsmConfig:
-    """WLSM scan matching (`fsg_core::wlsm::WlsmConfig`, paper §IV)."""
+    """WLSM scan matching (`fsg_core::matching::wlsm::WlsmConfig`, paper §IV)."""
 
     model: str
     """Correspondence weights: 'point-to-line' or 'uniform'."""
@@ -276,7 +276,7 @@ class WlsmConfig:
 
 @final
 class AltOdomConfig:
-    """Alternative odometry (`fsg_core::altodom::AltOdomConfig`)."""
+    """Alternative odometry (`fsg_core::odometry::altodom::AltOdomConfig`)."""
 
     """Fuse WLSM with wheel odometry when both exist."""
     fuse_degenerate: bool
@@ -364,7 +364,7 @@ class EkfConfig:
 
 @final
 class PoseGraphConfig:
-    """The global level's pose graph (`fsg_core::graph::PoseGraphConfig`): SE(2) nodes at the local-map bases, Gauss–Newton/Levenberg–Marquardt with a Cauchy kernel on loop edges."""
+    """The global level's pose graph (`fsg_core::global::graph::PoseGraphConfig`): SE(2) nodes at the local-map bases, Gauss–Newton/Levenberg–Marquardt with a Cauchy kernel on loop edges."""
 
     max_nodes: int
     """Capacity in nodes, node 0 the gauge (count, 1..=2048); the dense normal matrix takes 9.4 MB at 512 nodes."""
@@ -385,7 +385,7 @@ class PoseGraphConfig:
 
 @final
 class LoopMatcherConfig:
-    """Loop-closure matching between local maps (`fsg_core::loopclose::LoopMatcherConfig`): correlative branch-and-bound search over a likelihood field, point-to-line refinement."""
+    """Loop-closure matching between local maps (`fsg_core::matching::correlative::LoopMatcherConfig`): correlative branch-and-bound search over a likelihood field, point-to-line refinement."""
 
     resolution_m: float
     """Fine cell size of the likelihood field and of the translation search (m)."""
@@ -430,7 +430,7 @@ class LoopMatcherConfig:
 
 @final
 class HierarchyConfig:
-    """Hierarchical SLAM (`fsg_core::hierarchy::HierarchyConfig`; Estrada, Neira and Tardós 2005): bounded local EKF maps under a global pose graph with loop closing."""
+    """Hierarchical SLAM (`fsg_core::global::hierarchy::HierarchyConfig`; Estrada, Neira and Tardós 2005): bounded local EKF maps under a global pose graph with loop closing."""
 
     enabled: bool
     """Local maps and the global level on (True) or the paper's single EKF map (False)."""

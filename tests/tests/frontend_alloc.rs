@@ -5,7 +5,7 @@
 mod frontend_common;
 
 use frontend_common::SimScans;
-use fsg_core::grid::{FuzzyGrid, GridConfig};
+use fsg_core::frontend::grid::{FuzzyGrid, GridConfig};
 use fsg_core::{Extractor, ExtractorConfig, Pose2, Scan, SegmentBuffer};
 use fsg_sim::Scenario;
 

@@ -4,7 +4,7 @@
 mod frontend_common;
 
 use frontend_common::SimScans;
-use fsg_core::cluster::{range_factors, ClusterConfig, RangeClustering, RangePoint};
+use fsg_core::frontend::cluster::{range_factors, ClusterConfig, RangeClustering, RangePoint};
 use fsg_sim::people::ray_circle;
 use fsg_sim::{BeamLabel, Scenario, Target};
 use nalgebra::Vector2;

@@ -7,7 +7,7 @@
 mod frontend_common;
 
 use frontend_common::{extract, wall_error, Composition, SimScans};
-use fsg_core::grid::{FuzzyGrid, GridConfig};
+use fsg_core::frontend::grid::{FuzzyGrid, GridConfig};
 use fsg_core::{Extractor, ExtractorConfig, SegmentBuffer};
 use fsg_sim::Scenario;
 

@@ -5,7 +5,7 @@
 mod frontend_common;
 
 use frontend_common::SimScans;
-use fsg_core::grid::{FuzzyGrid, GridConfig};
+use fsg_core::frontend::grid::{FuzzyGrid, GridConfig};
 use fsg_core::{ExtractorConfig, Pose2};
 use fsg_sim::{BeamLabel, Path, Person, Scenario, World};
 use nalgebra::Vector2;

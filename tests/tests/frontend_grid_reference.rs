@@ -1,12 +1,12 @@
 //! The fast fuzzy support grid against a straightforward reference implementation of the same
-//! model (`fsg_core::grid` module docs; eqs. (5), (6)) on random scans: f64 memberships on a
+//! model (`fsg_core::frontend::grid` module docs; eqs. (5), (6)) on random scans: f64 memberships on a
 //! dense world grid, the Dombi union by its formula, the decay applied to every cell at every
 //! update, sines and cosines per beam and footprint direction, a plain Amanatides–Woo walk in
 //! metres. The fast path differs by the quantisation of the per-pose memberships to 1/255
 //! (one byte per cell), the f32 storage of the Dombi generators and the lazy decay; the bound
 //! below is what that quantisation allows, and every cell of the window is compared.
 
-use fsg_core::grid::{dombi_union, FuzzyGrid, GridConfig};
+use fsg_core::frontend::grid::{dombi_union, FuzzyGrid, GridConfig};
 use fsg_core::{Pose2, Scan, SensorModel};
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
@@ -267,7 +267,7 @@ fn compare(
             let p = view.cell_center(col, row).unwrap();
             let got = view.sets(col, row).unwrap();
             let [e, o] = reference.membership(&p);
-            let want = fsg_core::grid::CellSets::from_memberships(e, o);
+            let want = fsg_core::frontend::grid::CellSets::from_memberships(e, o);
             worst[0] = worst[0].max((got.empty - want.empty).abs());
             worst[1] = worst[1].max((got.occupied - want.occupied).abs());
             worst[2] = worst[2].max((got.support - want.support).abs());

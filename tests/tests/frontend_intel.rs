@@ -2,7 +2,7 @@
 //! every scan goes through the FSG update and the extraction, with and without the grid,
 //! without error, and the segments are plausible. Skipped when the shared data is absent.
 
-use fsg_core::grid::{FuzzyGrid, GridConfig};
+use fsg_core::frontend::grid::{FuzzyGrid, GridConfig};
 use fsg_core::sensor::{RangeMode, SensorConfig};
 use fsg_core::{Extractor, ExtractorConfig, Scan, SegmentBuffer, SensorModel};
 use fsg_io::carmen::{CarmenConfig, CarmenReader};

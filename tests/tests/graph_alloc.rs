@@ -1,7 +1,7 @@
 //! Zero allocation in add_node / add_edge / optimize / relative_covariance / innovation_chi2 /
 //! clear after construction (counting allocator).
 
-use fsg_core::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
+use fsg_core::global::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
 use fsg_core::Pose2;
 use nalgebra::{Matrix3, Vector3};
 

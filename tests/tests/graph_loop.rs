@@ -2,7 +2,7 @@
 //! with noise drawn from their covariance, loop edges between the two laps.
 
 use fsg_core::chi2::chi2_quantile;
-use fsg_core::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
+use fsg_core::global::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
 use fsg_core::Pose2;
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;

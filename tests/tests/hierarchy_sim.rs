@@ -3,7 +3,7 @@
 //! trajectory stays at the single map's accuracy on the office with revisits, and in the
 //! corridor with people.
 
-use fsg_core::graph::EdgeKind;
+use fsg_core::global::graph::EdgeKind;
 use fsg_core::{Pipeline, PipelineConfig, Pose2, ScanEstimate};
 use fsg_sim::{Frame, Scenario, Simulator};
 

@@ -6,7 +6,7 @@
 
 mod loopclose_common;
 
-use fsg_core::loopclose::{LoopMatcher, LoopMatcherConfig};
+use fsg_core::matching::correlative::{LoopMatcher, LoopMatcherConfig};
 use fsg_sim::Scenario;
 use loopclose_common::*;
 use rand::SeedableRng;

@@ -1,7 +1,7 @@
 //! Bad input to the loop matcher gives typed errors, never a panic; bad configurations are
 //! refused by `validate`.
 
-use fsg_core::loopclose::{LoopError, LoopMatcher, LoopMatcherConfig};
+use fsg_core::matching::correlative::{LoopError, LoopMatcher, LoopMatcherConfig};
 use fsg_core::Pose2;
 use nalgebra::Vector2;
 

@@ -7,7 +7,7 @@
 //! matches is printed, not asserted: the odometry-built local maps are distorted and the
 //! relations' angles are themselves uncertain by about a degree.
 
-use fsg_core::loopclose::{LoopMatcher, LoopMatcherConfig};
+use fsg_core::matching::correlative::{LoopMatcher, LoopMatcherConfig};
 use fsg_core::{geometry::wrap_angle, Pose2};
 use fsg_io::carmen::{CarmenConfig, CarmenReader};
 use fsg_io::record::LogRecord;

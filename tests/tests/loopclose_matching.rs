@@ -5,7 +5,7 @@
 
 mod loopclose_common;
 
-use fsg_core::loopclose::{LoopMatch, LoopMatcher, LoopMatcherConfig};
+use fsg_core::matching::correlative::{LoopMatch, LoopMatcher, LoopMatcherConfig};
 use fsg_core::Pose2;
 use fsg_sim::{Scenario, World};
 use loopclose_common::*;

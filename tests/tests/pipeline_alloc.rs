@@ -62,7 +62,7 @@ fn the_hierarchical_pipeline_allocates_nothing_per_scan() {
         .graph()
         .edges()
         .iter()
-        .filter(|e| e.kind == fsg_core::graph::EdgeKind::Loop)
+        .filter(|e| e.kind == fsg_core::global::graph::EdgeKind::Loop)
         .count();
     assert!(h.maps() > 20, "local maps were closed ({})", h.maps());
     assert!(loops > 0, "and loops matched");

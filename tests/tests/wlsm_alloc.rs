@@ -4,8 +4,8 @@
 
 mod wlsm_common;
 
-use fsg_core::altodom::{AltOdomConfig, AltOdometry, ScanRole};
-use fsg_core::wlsm::{Matcher, WlsmConfig};
+use fsg_core::matching::wlsm::{Matcher, WlsmConfig};
+use fsg_core::odometry::altodom::{AltOdomConfig, AltOdometry, ScanRole};
 use fsg_core::{Pose2, Scan, SensorModel};
 use nalgebra::Matrix3;
 use rand::SeedableRng;

@@ -5,9 +5,9 @@
 
 mod wlsm_common;
 
-use fsg_core::altodom::{AltOdomConfig, AltOdometry, IncrementSource, ScanRole};
 use fsg_core::geometry::{compound, wrap_angle};
-use fsg_core::wlsm::WlsmConfig;
+use fsg_core::matching::wlsm::WlsmConfig;
+use fsg_core::odometry::altodom::{AltOdomConfig, AltOdometry, IncrementSource, ScanRole};
 use fsg_core::{Pose2, Scan, SensorModel};
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -431,7 +431,7 @@ fn standing_still_does_not_random_walk_with_a_keyframe() {
 /// had σ_x = 3.2 m) nor be less certain than the wheels along any direction.
 #[test]
 fn degenerate_fusion_with_a_singular_wheel_covariance_never_exceeds_the_wheels() {
-    use fsg_core::odometry::{increment_from_poses, OdometryNoise};
+    use fsg_core::odometry::wheel::{increment_from_poses, OdometryNoise};
     let world = World::corridor(80.0, 2.4);
     // Standing still for 12 scans, then driving along the corridor.
     let mut steps = path(&world, Pose2::new(-10.0, 0.0, 0.0), 12, 0.0, |_| 0.0, 5);
@@ -497,7 +497,11 @@ fn degenerate_fusion_with_a_singular_wheel_covariance_never_exceeds_the_wheels()
 fn lidar_only_end_error(
     steps: &[Step],
     config: AltOdomConfig,
-) -> (Pose2, [usize; 4], fsg_core::altodom::RecoveryCounts) {
+) -> (
+    Pose2,
+    [usize; 4],
+    fsg_core::odometry::altodom::RecoveryCounts,
+) {
     let mut alt = AltOdometry::new(config, WlsmConfig::default(), BEAMS).unwrap();
     let mut sources = [0usize; 4];
     for s in steps {

@@ -9,9 +9,9 @@
 //! both scans of a pair cancels in the match anyway (§8.7). Beams at 1° from −90° (the
 //! reader's default for the log's 180 beams).
 
-use fsg_core::altodom::{AltOdomConfig, AltOdometry, ScanRole};
+use fsg_core::matching::wlsm::WlsmConfig;
+use fsg_core::odometry::altodom::{AltOdomConfig, AltOdometry, ScanRole};
 use fsg_core::sensor::{BiasCorrection, RangeMode};
-use fsg_core::wlsm::WlsmConfig;
 use fsg_core::{Pose2, Scan, SensorConfig, SensorModel};
 use fsg_io::carmen::{CarmenConfig, CarmenReader};
 use fsg_io::record::{LogRecord, StampedPose};
@@ -90,7 +90,7 @@ fn run_intel(config: AltOdomConfig, lidar_only: bool) -> Option<Figures> {
         if let Some(m) = r.matched {
             chi2.push(m.mean_chi2);
             iters += u64::from(m.iterations);
-            if r.source == Some(fsg_core::altodom::IncrementSource::Wheel) {
+            if r.source == Some(fsg_core::odometry::altodom::IncrementSource::Wheel) {
                 let why = if !m.converged {
                     0
                 } else if m.degenerate {

@@ -3,9 +3,9 @@
 //! The log's wheel odometry is used only to judge each increment (locally it is good to a few
 //! centimetres and degrees per scan), never as an input.
 
-use fsg_core::altodom::{AltOdomConfig, AltOdometry, ScanRole};
+use fsg_core::matching::wlsm::WlsmConfig;
+use fsg_core::odometry::altodom::{AltOdomConfig, AltOdometry, ScanRole};
 use fsg_core::sensor::{BiasCorrection, RangeMode};
-use fsg_core::wlsm::WlsmConfig;
 use fsg_core::{Pose2, Scan, SensorConfig, SensorModel};
 use fsg_io::carmen::{CarmenConfig, CarmenReader};
 use fsg_io::record::{LogRecord, StampedPose};

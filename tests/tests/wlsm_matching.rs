@@ -4,7 +4,7 @@
 
 mod wlsm_common;
 
-use fsg_core::wlsm::{Match, MatchError, Matcher, WlsmConfig};
+use fsg_core::matching::wlsm::{Match, MatchError, Matcher, WlsmConfig};
 use fsg_core::{Pose2, Scan, SensorModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

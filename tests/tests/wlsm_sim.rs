@@ -2,9 +2,9 @@
 //! displacement errors and NEES against the ground truth, degeneracy in the featureless
 //! corridor, and lidar-only dead reckoning on `poor-odometry-loop` against the wheel odometry.
 
-use fsg_core::altodom::{AltOdomConfig, AltOdometry, IncrementSource, ScanRole};
 use fsg_core::geometry::wrap_angle;
-use fsg_core::wlsm::{Matcher, WlsmConfig};
+use fsg_core::matching::wlsm::{Matcher, WlsmConfig};
+use fsg_core::odometry::altodom::{AltOdomConfig, AltOdometry, IncrementSource, ScanRole};
 use fsg_core::{Pose2, Scan};
 use fsg_sim::{beam_time_offset, Frame, Scenario, Simulator};
 use nalgebra::Vector3;
@@ -179,7 +179,7 @@ fn lms200_beam_times_agree_with_the_simulator_timing() {
     let s = Scenario::preset("poor-odometry-loop").unwrap();
     let variant = s.sensor.variant;
     let mut ours = Vec::new();
-    fsg_core::wlsm::lms200_beam_times(variant, &mut ours);
+    fsg_core::matching::wlsm::lms200_beam_times(variant, &mut ours);
     let mut checked = false;
     run(s, 4, |_, _, times| {
         if !checked {

@@ -19,20 +19,20 @@ use fsg_core::PipelineConfig;
 /// The fsg-core sources that define the configuration structs and enums.
 const SOURCES: [&str; 15] = [
     include_str!("../../fsg-core/src/pipeline.rs"),
-    include_str!("../../fsg-core/src/sensor.rs"),
+    include_str!("../../fsg-core/src/sensor/mod.rs"),
     include_str!("../../fsg-core/src/geometry.rs"),
-    include_str!("../../fsg-core/src/odometry.rs"),
-    include_str!("../../fsg-core/src/grid.rs"),
-    include_str!("../../fsg-core/src/frontend.rs"),
-    include_str!("../../fsg-core/src/cluster.rs"),
-    include_str!("../../fsg-core/src/iepf.rs"),
-    include_str!("../../fsg-core/src/linefit.rs"),
-    include_str!("../../fsg-core/src/wlsm.rs"),
-    include_str!("../../fsg-core/src/altodom.rs"),
+    include_str!("../../fsg-core/src/odometry/wheel.rs"),
+    include_str!("../../fsg-core/src/frontend/grid.rs"),
+    include_str!("../../fsg-core/src/frontend/extract.rs"),
+    include_str!("../../fsg-core/src/frontend/cluster.rs"),
+    include_str!("../../fsg-core/src/frontend/iepf.rs"),
+    include_str!("../../fsg-core/src/frontend/linefit.rs"),
+    include_str!("../../fsg-core/src/matching/wlsm.rs"),
+    include_str!("../../fsg-core/src/odometry/altodom.rs"),
     include_str!("../../fsg-core/src/ekf/mod.rs"),
-    include_str!("../../fsg-core/src/hierarchy.rs"),
-    include_str!("../../fsg-core/src/graph.rs"),
-    include_str!("../../fsg-core/src/loopclose/mod.rs"),
+    include_str!("../../fsg-core/src/global/hierarchy.rs"),
+    include_str!("../../fsg-core/src/global/graph.rs"),
+    include_str!("../../fsg-core/src/matching/correlative/mod.rs"),
 ];
 
 /// A documented item (field or variant) of a struct or enum.
@@ -298,7 +298,7 @@ mod tests {
     fn partial_files_take_defaults_and_bad_keys_are_named() {
         let c = from_toml("mode = \"paper\"\n[grid]\ncell_size_m = 0.1\n").unwrap();
         assert_eq!(c.grid.cell_size_m, 0.1);
-        assert_eq!(c.wlsm, fsg_core::wlsm::WlsmConfig::default());
+        assert_eq!(c.wlsm, fsg_core::matching::wlsm::WlsmConfig::default());
         let e = from_toml("[grid]\ncel_size_m = 0.1\n").unwrap_err();
         assert!(e.contains("cel_size_m"), "{e}");
         let e = from_toml("[wlsm]\nmodel = \"nearest\"\n").unwrap_err();

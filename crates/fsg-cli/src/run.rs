@@ -1,7 +1,7 @@
 //! Running the pipeline over a source of scans (the simulator or a log) and collecting what the
 //! outputs need. The pipeline does the work; this only drives it and keeps the results.
 
-use fsg_core::graph::EdgeKind;
+use fsg_core::global::graph::EdgeKind;
 use fsg_core::pipeline::EkfStep;
 use fsg_core::{Pipeline, PipelineConfig, Pose2, ScanEstimate, Segment};
 use fsg_io::record::StampedPose;

@@ -9,33 +9,24 @@
 
 #![deny(missing_docs)]
 
-pub mod altodom;
 pub mod chi2;
-pub mod cluster;
 pub mod ekf;
 pub mod frontend;
 pub mod geometry;
-pub mod graph;
-pub mod grid;
-pub mod hierarchy;
-pub mod iepf;
-pub mod linefit;
-pub mod loopclose;
+pub mod global;
 pub mod map_consistency;
+pub mod matching;
 pub mod odometry;
 pub mod pipeline;
-pub mod scan;
-pub mod segment;
 pub mod sensor;
-pub mod wlsm;
 
 pub use ekf::{EkfConfig, EkfSlam};
+pub use frontend::grid::{CellSets, FuzzyGrid, GridConfig, GridError};
+pub use frontend::segment::Segment;
 pub use frontend::{ExtractError, ExtractStats, Extractor, ExtractorConfig, SegmentBuffer};
 pub use geometry::Pose2;
-pub use grid::{CellSets, FuzzyGrid, GridConfig, GridError};
 pub use pipeline::{Mode, Pipeline, PipelineConfig, PipelineError, ScanEstimate, StepOutput};
-pub use scan::{Beam, Scan, ScanError};
-pub use segment::Segment;
+pub use sensor::scan::{Beam, Scan, ScanError};
 pub use sensor::{SensorConfig, SensorModel};
 
 /// A configuration parameter out of its domain.

@@ -3,7 +3,7 @@
 //! * **Every scan** is corrected by the sensor model and added to the fuzzy support grid, at the
 //!   best pose available: the last EKF pose compounded with the alternative odometry since.
 //! * **Scans between two EKF steps** feed WLSM; their increments, composed, are the
-//!   displacement of the EKF prediction ([`crate::altodom`]).
+//!   displacement of the EKF prediction ([`crate::odometry::altodom`]).
 //! * **One scan in N** (N = 10 as in the paper, or by time or distance travelled) is the feature
 //!   scan: its points with high support μ_S are clustered, split and fitted into segments that
 //!   update the EKF. It is never matched (the independence rule).
@@ -23,19 +23,21 @@ use std::time::Instant;
 
 use nalgebra::{Matrix3, Vector2};
 
-use crate::altodom::{AltOdomConfig, AltOdomError, AltOdometry, IncrementSource, ScanRole};
 use crate::ekf::{EkfConfig, EkfError, EkfSlam, UpdateReport};
+use crate::frontend::grid::{FuzzyGrid, GridConfig, GridError};
+use crate::frontend::segment::Segment;
 use crate::frontend::{ExtractError, ExtractStats, Extractor, ExtractorConfig, SegmentBuffer};
 use crate::geometry::{
     additive_to_differential, compound_differential, differential_to_additive, Pose2,
 };
-use crate::grid::{FuzzyGrid, GridConfig, GridError};
-use crate::hierarchy::{CloseReport, Hierarchy, HierarchyConfig, HierarchyError};
-use crate::odometry::{increment_from_poses, OdometryNoise};
-use crate::scan::{Scan, ScanError};
-use crate::segment::Segment;
+use crate::global::hierarchy::{CloseReport, Hierarchy, HierarchyConfig, HierarchyError};
+use crate::matching::wlsm::WlsmConfig;
+use crate::odometry::altodom::{
+    AltOdomConfig, AltOdomError, AltOdometry, IncrementSource, ScanRole,
+};
+use crate::odometry::wheel::{increment_from_poses, OdometryNoise};
+use crate::sensor::scan::{Scan, ScanError};
 use crate::sensor::{SensorConfig, SensorModel};
-use crate::wlsm::WlsmConfig;
 use crate::ConfigError;
 
 /// Which system runs.
@@ -169,7 +171,7 @@ impl PipelineConfig {
     }
 
     /// The paper's system in local maps under a global level (hierarchical SLAM,
-    /// [`crate::hierarchy`]): for logs of whole buildings, where one EKF map becomes
+    /// [`crate::global::hierarchy`]): for logs of whole buildings, where one EKF map becomes
     /// inconsistent. On the Intel log the relations error falls from 1.53 m (one map) to
     /// 0.034 m (`docs/ekf.md`).
     ///
@@ -426,9 +428,9 @@ impl Pipeline {
         let model = SensorModel::new(config.sensor)?;
         let mut altodom = AltOdometry::new(config.altodom, config.wlsm, config.max_beams)?;
         // The LMS 200 sweeps its beams over R mirror revolutions: correct the scans for the
-        // robot's motion during the sweep (crate::wlsm::lms200_beam_times).
+        // robot's motion during the sweep (crate::matching::wlsm::lms200_beam_times).
         let mut times = Vec::new();
-        crate::wlsm::lms200_beam_times(config.sensor.variant, &mut times);
+        crate::matching::wlsm::lms200_beam_times(config.sensor.variant, &mut times);
         if times.len() <= config.max_beams {
             altodom.set_beam_times(&times).map_err(|_| {
                 ConfigError::new("pipeline.max_beams", "below the sensor's beam count")

@@ -27,8 +27,8 @@
 //! Measured (median mean χ²/dof of the first pass at scale 1, and the scale inferred): Intel
 //! ≈ 1.0 (scale 1), MIT CSAIL ≈ 2.1, ACES ≈ 4.7; the simulator, whose noise is the model, ≈ 1.
 
+use fsg_core::matching::wlsm::{Matcher, WlsmConfig};
 use fsg_core::sensor::SensorConfig;
-use fsg_core::wlsm::{Matcher, WlsmConfig};
 use fsg_core::{Pose2, Scan, SensorModel};
 
 use crate::rangemode::NoReturn;

@@ -8,20 +8,20 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use pyo3::IntoPyObjectExt;
 
-use fsg_core::altodom::{AltOdomConfig, LidarOnlyGuess};
-use fsg_core::cluster::ClusterConfig;
 use fsg_core::ekf::{EkfConfig, FeatureValidation};
+use fsg_core::frontend::cluster::ClusterConfig;
+use fsg_core::frontend::grid::GridConfig;
+use fsg_core::frontend::iepf::{SplitConfig, SplitMethod};
+use fsg_core::frontend::linefit::FitConfig;
 use fsg_core::frontend::ExtractorConfig;
-use fsg_core::graph::PoseGraphConfig;
-use fsg_core::grid::GridConfig;
-use fsg_core::hierarchy::HierarchyConfig;
-use fsg_core::iepf::{SplitConfig, SplitMethod};
-use fsg_core::linefit::FitConfig;
-use fsg_core::loopclose::LoopMatcherConfig;
-use fsg_core::odometry::OdometryNoise;
+use fsg_core::global::graph::PoseGraphConfig;
+use fsg_core::global::hierarchy::HierarchyConfig;
+use fsg_core::matching::correlative::LoopMatcherConfig;
+use fsg_core::matching::wlsm::{CorrespondenceModel, WlsmConfig};
+use fsg_core::odometry::altodom::{AltOdomConfig, LidarOnlyGuess};
+use fsg_core::odometry::wheel::OdometryNoise;
 use fsg_core::pipeline::{FeatureSchedule, Mode, PipelineConfig};
 use fsg_core::sensor::{BiasCorrection, FieldOfView, RangeMode, Resolution, SensorConfig, Variant};
-use fsg_core::wlsm::{CorrespondenceModel, WlsmConfig};
 use fsg_core::Pose2;
 
 use crate::errors::config_err;
@@ -371,7 +371,7 @@ config_class! {
 }
 
 config_class! {
-    /// Wheel-odometry noise (`fsg_core::odometry::OdometryNoise`).
+    /// Wheel-odometry noise (`fsg_core::odometry::wheel::OdometryNoise`).
     PyOdometryNoise = "OdometryNoise" mirrors OdometryNoise, validate |v| v.validate();
     {
         /// Right-wheel travel variance per metre travelled (m²/m).
@@ -384,7 +384,7 @@ config_class! {
 }
 
 config_class! {
-    /// Fuzzy support grid (`fsg_core::grid::GridConfig`, paper §III).
+    /// Fuzzy support grid (`fsg_core::frontend::grid::GridConfig`, paper §III).
     PyGridConfig = "GridConfig" mirrors GridConfig, validate |v| v.validate();
     {
         /// Cell size (m).
@@ -416,7 +416,7 @@ config_class! {
 }
 
 config_class! {
-    /// Clustering of the supported points (`fsg_core::cluster::ClusterConfig`).
+    /// Clustering of the supported points (`fsg_core::frontend::cluster::ClusterConfig`).
     PyClusterConfig = "ClusterConfig" mirrors ClusterConfig, validate |v| v.validate();
     {
         /// Largest incidence angle of a valid reading φ_i,max (deg).
@@ -431,7 +431,7 @@ config_class! {
 }
 
 config_class! {
-    /// Splitting of clusters into lines (`fsg_core::iepf::SplitConfig`).
+    /// Splitting of clusters into lines (`fsg_core::frontend::iepf::SplitConfig`).
     PySplitConfig = "SplitConfig" mirrors SplitConfig, validate |v| v.validate();
     {
         /// 'iepf' (the paper's) or 'split-and-merge' (the baseline's).
@@ -450,7 +450,7 @@ config_class! {
 }
 
 config_class! {
-    /// Weighted line fit (`fsg_core::linefit::FitConfig`).
+    /// Weighted line fit (`fsg_core::frontend::linefit::FitConfig`).
     PyFitConfig = "FitConfig" mirrors FitConfig, validate |v| v.validate();
     {
         /// Most reweighting iterations (count).
@@ -484,7 +484,7 @@ config_class! {
 }
 
 config_class! {
-    /// WLSM scan matching (`fsg_core::wlsm::WlsmConfig`, paper §IV).
+    /// WLSM scan matching (`fsg_core::matching::wlsm::WlsmConfig`, paper §IV).
     PyWlsmConfig = "WlsmConfig" mirrors WlsmConfig, validate |v| v.validate();
     {
         /// Correspondence weights: 'point-to-line' or 'uniform'.
@@ -529,7 +529,7 @@ config_class! {
 }
 
 config_class! {
-    /// Alternative odometry (`fsg_core::altodom::AltOdomConfig`).
+    /// Alternative odometry (`fsg_core::odometry::altodom::AltOdomConfig`).
     PyAltOdomConfig = "AltOdomConfig" mirrors AltOdomConfig, validate |v| v.validate();
     {
         /// Fuse a degenerate match with the wheel increment instead of replacing it (lidar-only:
@@ -613,7 +613,7 @@ config_class! {
 }
 
 config_class! {
-    /// The global level's pose graph (`fsg_core::graph::PoseGraphConfig`): SE(2) nodes at the
+    /// The global level's pose graph (`fsg_core::global::graph::PoseGraphConfig`): SE(2) nodes at the
     /// local-map bases, Gauss–Newton/Levenberg–Marquardt with a Cauchy kernel on loop edges.
     PyPoseGraphConfig = "PoseGraphConfig" mirrors PoseGraphConfig, validate |v| v.validate();
     {
@@ -636,7 +636,7 @@ config_class! {
 }
 
 config_class! {
-    /// Loop-closure matching between local maps (`fsg_core::loopclose::LoopMatcherConfig`):
+    /// Loop-closure matching between local maps (`fsg_core::matching::correlative::LoopMatcherConfig`):
     /// correlative branch-and-bound search over a likelihood field, point-to-line refinement.
     PyLoopMatcherConfig = "LoopMatcherConfig" mirrors LoopMatcherConfig, validate |v| v.validate();
     {
@@ -685,7 +685,7 @@ config_class! {
 }
 
 config_class! {
-    /// Hierarchical SLAM (`fsg_core::hierarchy::HierarchyConfig`; Estrada, Neira and Tardós
+    /// Hierarchical SLAM (`fsg_core::global::hierarchy::HierarchyConfig`; Estrada, Neira and Tardós
     /// 2005): bounded local EKF maps under a global pose graph with loop closing.
     PyHierarchyConfig = "HierarchyConfig" mirrors HierarchyConfig, validate |v| v.validate();
     {

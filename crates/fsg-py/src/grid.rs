@@ -1,11 +1,11 @@
-//! The fuzzy support grid (`fsg_core::grid`, paper §III) with numpy views of its sets.
+//! The fuzzy support grid (`fsg_core::frontend::grid`, paper §III) with numpy views of its sets.
 
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use fsg_core::grid::{FuzzyGrid, GridConfig};
+use fsg_core::frontend::grid::{FuzzyGrid, GridConfig};
 use fsg_core::{Pose2, Scan};
 use nalgebra::Vector2;
 

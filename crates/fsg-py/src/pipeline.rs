@@ -5,10 +5,10 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
-use fsg_core::altodom::IncrementSource;
-use fsg_core::graph::EdgeKind;
-use fsg_core::hierarchy::CloseReport;
+use fsg_core::global::graph::EdgeKind;
+use fsg_core::global::hierarchy::CloseReport;
 use fsg_core::map_consistency::{ConsistencyConfig, MapRecorder, OccupancyConfig};
+use fsg_core::odometry::altodom::IncrementSource;
 use fsg_core::pipeline::{EkfStep, Pipeline, ScanEstimate, StepOutput};
 use fsg_core::{Pose2, Segment};
 

@@ -1,11 +1,11 @@
 //! Single stages: segment extraction (`fsg_core::frontend`) and WLSM matching
-//! (`fsg_core::wlsm`), one scan (pair) per call.
+//! (`fsg_core::matching::wlsm`), one scan (pair) per call.
 
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 
 use fsg_core::frontend::{ExtractorConfig, SegmentBuffer};
-use fsg_core::wlsm::{Match, Matcher, WlsmConfig};
+use fsg_core::matching::wlsm::{Match, Matcher, WlsmConfig};
 use fsg_core::{Extractor, Pose2, Scan, SensorModel};
 
 use crate::config::{PyExtractorConfig, PyWlsmConfig};

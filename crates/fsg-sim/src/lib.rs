@@ -11,7 +11,7 @@
 //!   truth; bearing noise of eq. (4).
 //! * Mixed pixels where the beam footprint straddles a depth discontinuity, people (two legs
 //!   each) crossing the scene, and wheel odometry with UMBmark systematic errors and wheel noise
-//!   proportional to the travel (`fsg_core::odometry`).
+//!   proportional to the travel (`fsg_core::odometry::wheel`).
 //! * Ground truth for every scan: the true pose, and a [`BeamLabel`] for every beam.
 //!
 //! ```

@@ -7,7 +7,7 @@
 //! | `office-loops` | office 20 × 14 m, two loops (figure eight) | 92.5 m, 12.5 Hz | 2 693 |
 //! | `featureless-corridor` | straight corridor 50 × 2 m, no features | 10 m, 37.5 Hz | 826 |
 
-use fsg_core::odometry::{OdometryNoise, SystematicErrors};
+use fsg_core::odometry::wheel::{OdometryNoise, SystematicErrors};
 use fsg_core::Pose2;
 use nalgebra::Vector2;
 use std::f64::consts::FRAC_PI_2;

@@ -1,7 +1,7 @@
 //! A scenario: world, people, robot path, scanner, odometry errors and the rates of the
 //! qualitative errors. Every field is public so tests can switch parts off.
 
-use fsg_core::odometry::{OdometryNoise, SystematicErrors};
+use fsg_core::odometry::wheel::{OdometryNoise, SystematicErrors};
 use fsg_core::sensor::MIRROR_PERIOD_S;
 use fsg_core::{ConfigError, PipelineConfig, Pose2, SensorConfig};
 

@@ -8,7 +8,7 @@
 //! [`Scenario::motion_during_scan`] is set. A frame's `stamp` is the midpoint of its first and
 //! last beam instants; `true_pose` and `odometry` are taken at the stamp.
 
-use fsg_core::odometry::{integrate, WheelTravel};
+use fsg_core::odometry::wheel::{integrate, WheelTravel};
 use fsg_core::sensor::{sigma_r_mm, Variant, MIRROR_PERIOD_S};
 use fsg_core::{ConfigError, Pose2, SensorModel};
 use nalgebra::Vector2;

@@ -1,7 +1,7 @@
 //! Odometry error statistics against the configured E_d, E_b and wheel noise (§9.2, §9.3).
 
 use fsg_core::geometry::wrap_angle;
-use fsg_core::odometry::{OdometryNoise, SystematicErrors, WheelTravel};
+use fsg_core::odometry::wheel::{OdometryNoise, SystematicErrors, WheelTravel};
 use fsg_core::Pose2;
 use fsg_sim::{Frame, OdometryErrorConfig, Path, Scenario, Simulator, World};
 use nalgebra::{Matrix3, Vector2};

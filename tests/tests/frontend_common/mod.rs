@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use fsg_core::grid::FuzzyGrid;
+use fsg_core::frontend::grid::FuzzyGrid;
 use fsg_core::{Extractor, Pose2, Scan, Segment, SegmentBuffer, SensorModel};
 use fsg_sim::{BeamLabel, Frame, Scenario, Simulator};
 
@@ -88,7 +88,7 @@ impl Composition {
 pub fn wall_error(seg: &Segment, pose: &Pose2, scenario: &Scenario, w: u32) -> Option<(f64, f64)> {
     let wall = &scenario.world.walls[w as usize];
     let loc = pose.compose(&seg.location);
-    fsg_core::linefit::spmodel_line_error(&loc, &wall.a, &wall.b).map(|e| (e.x, e.y))
+    fsg_core::frontend::linefit::spmodel_line_error(&loc, &wall.a, &wall.b).map(|e| (e.x, e.y))
 }
 
 /// Runs the extractor on the current scan, with or without the grid.

@@ -8,8 +8,8 @@
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix};
 
 use super::pairing::new_feature_jacobian;
+use crate::frontend::segment::Segment;
 use crate::geometry::{spmodel_jacobian, Pose2};
-use crate::segment::Segment;
 
 /// Validation state of a map feature (§10, optional policy of [`super::FeatureValidation`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -24,8 +24,8 @@ pub use pairing::{pairing, Pairing};
 use nalgebra::Matrix3;
 
 use crate::chi2::Chi2Table;
+use crate::frontend::segment::Segment;
 use crate::geometry::Pose2;
-use crate::segment::Segment;
 use crate::ConfigError;
 
 /// Optional validation of new features. **Not in the paper**, whose behaviour is [`Self::Off`].

@@ -23,8 +23,8 @@
 use nalgebra::{Matrix2, Vector2};
 
 use crate::chi2::chi2_quantile;
+use crate::frontend::linefit::{fit_line, normal_variance, FitConfig, LineFit};
 use crate::geometry::wrap_angle;
-use crate::linefit::{fit_line, normal_variance, FitConfig, LineFit};
 use crate::ConfigError;
 
 /// How a group is split.

@@ -88,7 +88,7 @@
 //! guess becomes the next keyframe, and the match after it, with no fresh velocity, is accepted
 //! unchecked. With [`AltOdomConfig::lidar_only_recovery`] every match that fails, leaves the
 //! gates, or follows a fallback is arbitrated by an exact correlative search of the scan
-//! against the keyframe around the guess ([`crate::loopclose::LoopMatcher`], branch and bound
+//! against the keyframe around the guess ([`crate::matching::correlative::LoopMatcher`], branch and bound
 //! over a likelihood field): WLSM is run again from the search's optimum; if it ends in the
 //! same minimum as the match from the guess, that match is kept (confirmed), if in another one
 //! that agrees with the optimum, it replaces it (rematched); a match agrees with the optimum
@@ -125,9 +125,9 @@ use crate::geometry::{
     additive_to_differential, compound, compound_differential, differential_to_additive,
     inverse_covariance, symmetrize3, wrap_angle, Pose2,
 };
-use crate::loopclose::{LoopMatcher, LoopMatcherConfig};
-use crate::scan::Scan;
-use crate::wlsm::{se2_exp, se2_log, Match, MatchError, Matcher, WlsmConfig};
+use crate::matching::correlative::{LoopMatcher, LoopMatcherConfig};
+use crate::matching::wlsm::{se2_exp, se2_log, Match, MatchError, Matcher, WlsmConfig};
+use crate::sensor::scan::Scan;
 use crate::ConfigError;
 
 /// Half-size of the recovery's likelihood field around the keyframe (m): the LMS 200's 8 m mode
@@ -299,7 +299,7 @@ pub struct AltOdomConfig {
     /// fallback, so that the guess is no prediction), an exact correlative search of the scan
     /// against the keyframe over [`AltOdomConfig::recovery_search_m`] ×
     /// [`AltOdomConfig::recovery_search_rad`] around the guess
-    /// ([`crate::loopclose::LoopMatcher`]) and WLSM from its optimum arbitrate; only when no
+    /// ([`crate::matching::correlative::LoopMatcher`]) and WLSM from its optimum arbitrate; only when no
     /// match agrees with the optimum does the increment fall back to the prior. Default true,
     /// by measurement: on the Intel log lidar-only the whole system went from 4.39 m to
     /// 0.58–0.73 m (all relations; the single EKF map from 3.05 m to 1.45 m) and the alternative

@@ -20,8 +20,8 @@
 use nalgebra::{Matrix2, Vector2};
 use std::f64::consts::PI;
 
+use crate::frontend::segment::Segment;
 use crate::geometry::{wrap_angle, Pose2};
-use crate::segment::Segment;
 use crate::ConfigError;
 
 /// Configuration of the weighted refinement.

@@ -75,7 +75,7 @@ use nalgebra::Vector2;
 use std::f64::consts::SQRT_2;
 
 use crate::geometry::Pose2;
-use crate::scan::Scan;
+use crate::sensor::scan::Scan;
 use crate::ConfigError;
 
 /// Configuration of the fuzzy support grid.

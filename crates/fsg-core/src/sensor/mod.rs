@@ -6,6 +6,8 @@
 //! The polynomials are written in millimetres, as in the paper; everything the model hands out
 //! is in metres and radians.
 
+pub mod scan;
+
 use nalgebra::Matrix2;
 use std::f64::consts::PI;
 

@@ -55,7 +55,7 @@ use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector2, Vector3};
 
 use crate::chi2::chi2_quantile;
 use crate::geometry::{rot2, symmetrize3, wrap_angle, Pose2};
-use crate::scan::Scan;
+use crate::sensor::scan::Scan;
 use crate::ConfigError;
 
 /// How the error of a correspondence is modelled (§8.4, §8.8).

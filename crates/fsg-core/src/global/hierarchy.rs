@@ -8,11 +8,11 @@
 //! in it, `x̂_{B_i B_{i+1}}` with its covariance `P_RR`, becomes the *sequential edge* from `B_i`
 //! to the next base, and the EKF starts an empty map there. Local maps are statistically
 //! independent (each starts with zero uncertainty and shares no measurement with the others), so
-//! the edges are independent measurements of a pose graph (`crate::graph`) over the bases.
+//! the edges are independent measurements of a pose graph (`crate::global::graph`) over the bases.
 //!
 //! Each local map keeps a cloud of its points (the supported points of its feature scans, in
 //! `B_i`). A closed map is matched against older maps whose cloud lies near it under the current
-//! graph estimate (`crate::loopclose`, correlative matching); a match above
+//! graph estimate (`crate::matching::correlative`, correlative matching); a match above
 //! [`HierarchyConfig::min_score`] becomes a *loop edge* once a second match from a nearby map
 //! agrees with it through the graph (pairwise consistency of the cycle they close, χ²₃; the
 //! score alone cannot tell a look-alike room from the same room). After new loop edges the
@@ -30,10 +30,10 @@
 use nalgebra::{Matrix3, Vector2};
 
 use crate::chi2::chi2_quantile;
+use crate::frontend::segment::Segment;
 use crate::geometry::{spmodel_jacobian, Pose2};
-use crate::graph::{EdgeKind, GraphError, OptimizeReport, PoseGraph, PoseGraphConfig};
-use crate::loopclose::{LoopMatcher, LoopMatcherConfig};
-use crate::segment::Segment;
+use crate::global::graph::{EdgeKind, GraphError, OptimizeReport, PoseGraph, PoseGraphConfig};
+use crate::matching::correlative::{LoopMatcher, LoopMatcherConfig};
 use crate::ConfigError;
 
 /// Configuration of the hierarchy: local maps and the global level.
@@ -99,7 +99,7 @@ pub struct HierarchyConfig {
     /// Maps closed just before the current one are not loop candidates: their overlap is
     /// already in the sequential edges. Default 2 (the previous map).
     pub min_separation: usize,
-    /// Smallest match score ([`crate::loopclose::LoopMatch::score`], the fraction of query
+    /// Smallest match score ([`crate::matching::correlative::LoopMatch::score`], the fraction of query
     /// points explained) of a loop candidate. Default 0.5: on the simulator, correct matches of
     /// partly overlapping maps score their overlap, 0.5–0.7, while a wrong corridor of the same
     /// office reaches 0.8 (`tests/tests/loopclose_*.rs`), so the score only screens out

@@ -7,18 +7,18 @@
 //! with the FSG filter off and split-and-merge (§6.2) instead of IEPF. It keeps the same
 //! breakpoint detector so that the comparison isolates the FSG.
 //!
-//! The FSG itself (`crate::grid::FuzzyGrid`) is updated by the caller at every scan; the
+//! The FSG itself (`crate::frontend::grid::FuzzyGrid`) is updated by the caller at every scan; the
 //! extractor only reads it. All buffers are sized at construction for a maximum number of beams.
 
 use nalgebra::{Matrix2, Vector2};
 
-use crate::cluster::{ClusterConfig, RangeClustering, RangePoint};
+use crate::frontend::cluster::{ClusterConfig, RangeClustering, RangePoint};
+use crate::frontend::grid::FuzzyGrid;
+use crate::frontend::iepf::{Piece, Segmenter, SplitConfig, SplitMethod};
+use crate::frontend::linefit::FitConfig;
+use crate::frontend::segment::Segment;
 use crate::geometry::Pose2;
-use crate::grid::FuzzyGrid;
-use crate::iepf::{Piece, Segmenter, SplitConfig, SplitMethod};
-use crate::linefit::FitConfig;
-use crate::scan::Scan;
-use crate::segment::Segment;
+use crate::sensor::scan::Scan;
 use crate::ConfigError;
 
 /// Configuration of the extractor.
@@ -391,7 +391,7 @@ mod tests {
             .expect("box face");
         assert!((face.length() - 0.6).abs() < 0.03, "{}", face.length());
         // With the filter on and an empty grid, nothing is supported.
-        let grid = FuzzyGrid::new(crate::grid::GridConfig::default()).unwrap();
+        let grid = FuzzyGrid::new(crate::frontend::grid::GridConfig::default()).unwrap();
         let mut ex = Extractor::new(ExtractorConfig::default(), 361).unwrap();
         let st = ex
             .extract(&scan, Some((&grid, &Pose2::IDENTITY)), &mut out)

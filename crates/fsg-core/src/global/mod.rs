@@ -1,0 +1,5 @@
+//! The global level of hierarchical SLAM: local maps of the paper's EKF, closed into bases of a
+//! pose graph, with loop edges between them.
+
+pub mod graph;
+pub mod hierarchy;
