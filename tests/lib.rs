@@ -89,6 +89,7 @@ pub mod replay {
     use fsg_io::record::StampedPose;
     use fsg_io::relations::{evaluate, read_relations, RelationsConfig, RelationsReport};
     use fsg_io::replay::{scan_rate_hz, OdomSync, RATE_PROBE_SCANS};
+    use fsg_io::retime::Retime;
     use fsg_io::{open_log, OpenOptions};
 
     /// What to change in a replay.
@@ -118,7 +119,7 @@ pub mod replay {
     /// Replays `log` (CARMEN or MCAP) and scores it against `relations`.
     pub fn run(log: &Path, relations: &Path, opts: &Options) -> Outcome {
         let mut reader = open_log(log, &OpenOptions::default()).expect("log opens");
-        let injector = FaultInjector::new(reader.by_ref(), opts.faults.clone());
+        let injector = FaultInjector::new(Retime::new(reader.by_ref()), opts.faults.clone());
         let scans: Vec<_> = DropEvery::new(OdomSync::new(injector), opts.drop_every)
             .filter_map(Result::ok)
             .collect();

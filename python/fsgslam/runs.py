@@ -189,7 +189,9 @@ def replay_log(
 
     Scans use the odometry they carry (CARMEN), else the log's odometry records (ROS MCAP:
     nav_msgs/Odometry or /tf) interpolated at their stamps, by the same code as ``fsg-cli
-    replay`` (``read_scans``, ``fsg_io::replay::OdomSync``)."""
+    replay`` (``read_scans``, ``fsg_io::replay::OdomSync``). A CARMEN scan's odometry that is a
+    held copy of the last ODOM line, in a log whose stamps are acquisition times, is replaced by
+    the ODOM lines interpolated at its stamp (``fsg_io::retime``)."""
     if lidar_only and mode == "baseline":
         raise ValueError(
             "the baseline needs wheel odometry: lidar_only goes with mode='paper' or 'hierarchical'"

@@ -45,8 +45,9 @@ fn intel_with_wheel_faults_stays_within_125_percent_of_clean() {
     check("intel");
 }
 
+/// Met, but on a clean run far off its own target (ACES 0.927 m clean, 0.908 m with the five
+/// faults; docs/accuracy.md): the bound says the faults add nothing, not that the run is good.
 #[test]
-#[ignore = "not met: ACES 0.0890 m clean, 0.6983 m with the five faults (7.85x; docs/accuracy.md)"]
 fn aces_with_wheel_faults_stays_within_125_percent_of_clean() {
     check("aces");
 }

@@ -112,7 +112,7 @@ fn run_log(
     odometry: bool,
 ) -> (f64, ConsistencyScore) {
     let reader = fsg_io::open_log(log, &fsg_io::OpenOptions::default()).unwrap();
-    let scans: Vec<_> = fsg_io::replay::OdomSync::new(reader)
+    let scans: Vec<_> = fsg_io::replay::OdomSync::new(fsg_io::retime::Retime::new(reader))
         .filter_map(Result::ok)
         .collect();
     config.sensor.range_mode = RangeMode::covering(scans[0].range_max);

@@ -159,13 +159,21 @@ fn convert(input: &std::path::Path, output: &std::path::Path) -> Result<(), Stri
     for e in &s.first_errors {
         eprintln!("warning: {e}");
     }
+    let odometry = if s.odometry_retimed {
+        "the scans' held odometry dropped for the odometry records, interpolated at the scan \
+         stamps on replay"
+            .to_string()
+    } else {
+        format!(
+            "{} odometry records left out: the scans carry their own",
+            s.odometry_records_left_out
+        )
+    };
     eprintln!(
-        "{}: {} scans, {} odometry messages ({} odometry records left out: the scans carry \
-         their own), {} bad records skipped",
+        "{}: {} scans, {} odometry messages ({odometry}), {} bad records skipped",
         output.display(),
         s.scans,
         s.odometry,
-        s.odometry_records_left_out,
         s.bad_records
     );
     match s.fatal {

@@ -281,9 +281,10 @@ fn replay_log(
     };
     let mut reader = input.into_reader(&options).map_err(|e| e.to_string())?;
     let mut config = base.clone();
-    // Wheel faults act on the odometry as logged; scans are then given their odometry
-    // (interpolated when the log has it as separate records) and thinned.
-    let mut injector = faults::FaultInjector::new(reader.by_ref(), plan);
+    // Scans whose odometry is a held copy of the odometry records are to get it at their
+    // stamps (fsg_io::retime); wheel faults act on the odometry as logged; scans are then given
+    // their odometry (interpolated when the log has it as separate records) and thinned.
+    let mut injector = faults::FaultInjector::new(Retime::new(reader.by_ref()), plan);
     let mut records =
         perturb::DropEvery::new(fsg_io::replay::OdomSync::new(injector.by_ref()), drop_every);
     // The first scans give the log's scan rate, to which the grid's per-update evidence is
@@ -417,6 +418,15 @@ fn replay_log(
             inference.reason
         ));
     }
+    let retime = injector.records().decision();
+    if let Some(d) = retime.filter(|d| d.retimed) {
+        notes.push(format!(
+            "The scans' odometry was a held copy of the log's odometry records (all {} scans \
+             of the probe taken while moving) and their stamps acquisition times: each scan got \
+             the odometry interpolated at its stamp (fsg_io::retime).",
+            d.moving_scans
+        ));
+    }
     if let Some(n) = &range_noise {
         notes.push(format!(
             "σ_r was scaled by {:.3} to the range noise measured on the log's scans \
@@ -436,6 +446,21 @@ fn replay_log(
                 "passes": n.passes,
                 "probe_scans": n.probe_scans,
                 "reason": n.reason,
+            }),
+        );
+    }
+    if let Some(d) = retime {
+        extra.insert(
+            "odometry_timing".into(),
+            serde_json::json!({
+                "retimed": d.retimed,
+                "probe_scans": d.probe_scans,
+                "odometry_records": d.odometry_records,
+                "own_odometry_scans": d.own_odometry_scans,
+                "moving_scans": d.moving_scans,
+                "held_scans": d.held_scans,
+                "short_interval_share": finite(d.short_interval_share),
+                "reason": d.reason(),
             }),
         );
     }
@@ -564,6 +589,7 @@ fn finish_with(
 
 use fsg_io::input::InputReport;
 use fsg_io::replay::{scan_rate_hz, RATE_PROBE_SCANS};
+use fsg_io::retime::Retime;
 
 /// The relations metric of the estimate and of the odometry.
 fn evaluate_relations(path: &Path, result: &run::RunResult) -> Result<serde_json::Value, String> {

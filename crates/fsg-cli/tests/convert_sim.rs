@@ -110,39 +110,53 @@ fn converted_carmen_log_replays_to_the_same_trajectory_bit_for_bit() {
     assert!(fin > 1.0, "final x {fin}");
 }
 
-/// The Intel log (when the shared data is there): the converted log gives the CARMEN
-/// trajectory to the bit. About 35 s in release mode.
-#[test]
-fn converted_intel_log_replays_to_the_carmen_trajectory() {
+/// A log of the shared data converted to MCAP and both replayed: the trajectories, bit for
+/// bit, and the CARMEN replay's summary; None (with a message) when the data is absent.
+fn converted_replays_alike(name: &str) -> Option<serde_json::Value> {
     let base = std::env::var_os("FSG_SHARED")
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    let clf = base.join("data/intel/intel.clf.bz2");
+    let clf = base.join(format!("data/{name}/{name}.clf.bz2"));
     if !clf.exists() {
         eprintln!(
             "SKIPPED: {} not found (the shared reference data is absent)",
             clf.display()
         );
-        return;
+        return None;
     }
-    let d = tmp("cs-intel");
-    let mcap = d.join("intel.mcap");
+    let d = tmp(&format!("cs-{name}"));
+    let mcap = d.join(format!("{name}.mcap"));
     ok(&["convert", s(&clf), s(&mcap)]);
     let (a, b) = (d.join("clf"), d.join("mcap"));
-    let ra = replay(&clf, &a, &[]);
-    assert!(
-        ra.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ra.stderr)
-    );
-    let rb = replay(&mcap, &b, &[]);
-    assert!(
-        rb.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rb.stderr)
-    );
-    assert_eq!(summary(&a)["scans"], 13631);
+    for (log, out) in [(&clf, &a), (&mcap, &b)] {
+        let r = replay(log, out, &[]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
     assert!(read(&a.join("trajectory.tum")) == read(&b.join("trajectory.tum")));
+    Some(summary(&a))
+}
+
+/// The Intel log: its scans' held odometry stays (its stamps are receive times), the
+/// converted log gives the CARMEN trajectory to the bit. About 35 s in release mode.
+#[test]
+fn converted_intel_log_replays_to_the_carmen_trajectory() {
+    let Some(sum) = converted_replays_alike("intel") else {
+        return;
+    };
+    assert_eq!(sum["scans"], 13631);
+    assert_eq!(sum["odometry_timing"]["retimed"], false);
+}
+
+/// The ACES log: its scans' held odometry is re-timed to their stamps, and the converted log
+/// (which carries the ODOM lines instead) gives the same trajectory to the bit. About 15 s in
+/// release mode.
+#[test]
+fn converted_aces_log_replays_to_the_re_timed_carmen_trajectory() {
+    let Some(sum) = converted_replays_alike("aces") else {
+        return;
+    };
+    assert_eq!(sum["scans"], 7374);
+    assert_eq!(sum["odometry_timing"]["retimed"], true, "{sum}");
 }
 
 #[test]

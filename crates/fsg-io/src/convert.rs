@@ -10,8 +10,10 @@
 //! Odometry: when the scans carry their own (CARMEN `FLASER` `odom_x odom_y odom_theta`,
 //! `ROBOTLASER1` `robot_pose`), each scan's pose is published at the scan's stamp, right after
 //! the scan, and separate odometry records (`ODOM`) are left out: a reader that interpolates the
-//! odometry at the scan stamps then finds exactly the logged pose. Otherwise (`RAWLASER` logs)
-//! the odometry records are published as they come. The choice is made on the first scan.
+//! odometry at the scan stamps then finds exactly the logged pose. Otherwise (`RAWLASER` logs,
+//! and logs whose scans carry a held copy of the latest odometry record with acquisition stamps,
+//! [`crate::retime`]) the odometry records are published as they come. The choice is made on the
+//! first scan.
 //!
 //! Stamps: `header.stamp` is the logged stamp (CARMEN `ipc_timestamp`, to the nanosecond);
 //! `log_time` is made non-decreasing ([`WriterOptions::monotonic_log_time`]) so the file keeps
@@ -29,6 +31,7 @@ use nalgebra::Matrix3;
 use crate::mcap::msgs::{Header, LaserScan, Odometry, Time, Transform};
 use crate::mcap::{McapError, McapWriter, WriterOptions};
 use crate::record::{LogRecord, OdomRecord};
+use crate::retime::Retime;
 use crate::LogReader;
 
 /// Names used in the converted file.
@@ -70,6 +73,9 @@ pub struct ConvertSummary {
     pub odometry: u64,
     /// Odometry records left out because the scans carry their own.
     pub odometry_records_left_out: u64,
+    /// The scans' own odometry was a held copy of the odometry records, dropped so that the
+    /// records are published and interpolated at the scan stamps ([`crate::retime`]).
+    pub odometry_retimed: bool,
     /// Records that did not read (skipped), and the first few of their errors.
     pub bad_records: u64,
     /// The first errors of bad records (at most 5).
@@ -148,7 +154,10 @@ pub fn convert_to_mcap(
     // Odometry records seen before the first scan, and whether scans carry their own.
     let mut early: Vec<OdomRecord> = Vec::new();
     let mut scan_odometry: Option<bool> = None;
-    while let Some(rec) = reader.next_record() {
+    // Held odometry is dropped where the scans are to get it at their stamps, so that the
+    // odometry records are published and a replay of the file interpolates them the same way.
+    let mut records = Retime::new(std::iter::from_fn(|| reader.next_record()));
+    for rec in records.by_ref() {
         match rec {
             Err(e) => {
                 if e.ends_input() {
@@ -198,6 +207,7 @@ pub fn convert_to_mcap(
             }
         }
     }
+    out.summary.odometry_retimed = records.decision().is_some_and(|d| d.retimed);
     // A log of odometry alone.
     for o in early {
         out.odometry(o.stamp, o.pose, o.tv, o.rv, o.covariance)?;

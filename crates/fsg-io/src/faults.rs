@@ -359,6 +359,11 @@ impl<I> FaultInjector<I> {
         &self.plan
     }
 
+    /// The records the faults are injected into.
+    pub fn records(&self) -> &I {
+        &self.records
+    }
+
     /// How many odometry poses (odometry records and scans' odometry) each fault changed so far.
     pub fn counts(&self) -> &FaultCounts {
         &self.counts

@@ -33,6 +33,7 @@ pub mod rangemode;
 pub mod record;
 pub mod relations;
 pub mod replay;
+pub mod retime;
 pub mod segmap;
 pub mod tum;
 

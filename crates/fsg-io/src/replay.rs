@@ -1,5 +1,7 @@
 //! The set-up of a replay shared by `fsg-cli replay` and the Python `replay_log`: odometry
-//! synchronised onto the scans ([`OdomSync`]) and the scan-rate probe ([`scan_rate_hz`]).
+//! synchronised onto the scans ([`OdomSync`], after [`crate::retime::Retime`] has dropped the
+//! held odometry of scans that are to get it at their stamps) and the scan-rate probe
+//! ([`scan_rate_hz`]).
 //!
 //! Odometry for the scans of a log whose odometry comes as separate records (ROS 2 MCAP:
 //! nav_msgs/Odometry or /tf): each scan gets the odometry pose interpolated at its stamp between
@@ -104,6 +106,8 @@ impl FedStamps {
 /// Scans with odometry, from the records of a log reader.
 pub struct OdomSync<I> {
     records: I,
+    /// The two latest odometry records, the older first.
+    prev: Option<(f64, Pose2)>,
     last: Option<(f64, Pose2)>,
     pending: VecDeque<ScanRecord>,
     ready: VecDeque<Result<ScanRecord, LogError>>,
@@ -115,6 +119,7 @@ impl<I: Iterator<Item = Result<LogRecord, LogError>>> OdomSync<I> {
     pub fn new(records: I) -> Self {
         OdomSync {
             records,
+            prev: None,
             last: None,
             pending: VecDeque::new(),
             ready: VecDeque::new(),
@@ -130,17 +135,26 @@ impl<I: Iterator<Item = Result<LogRecord, LogError>>> OdomSync<I> {
         s
     }
 
+    /// A new odometry record `(t, pose)`: the scans waiting for it get theirs. A scan between
+    /// the last record and this one is interpolated between the two; one stamped exactly at
+    /// this record gets its pose (a converted log writes each scan's pose at its stamp); one
+    /// logged after a later record (its stamp is before the last record's: the ACES log's
+    /// ODOM lines now and then) is interpolated between the two records before this one.
     fn odometry(&mut self, t: f64, pose: Pose2) {
         while self.pending.front().is_some_and(|s| s.stamp <= t) {
             let mut s = self.pending.pop_front().expect("front exists");
-            s.odom = match self.last {
-                Some((ta, a)) if ta <= s.stamp => Some(interpolate(ta, &a, t, &pose, s.stamp)),
+            s.odom = match (self.prev, self.last) {
+                (_, Some((ta, a))) if ta <= s.stamp => Some(interpolate(ta, &a, t, &pose, s.stamp)),
+                _ if s.stamp == t => Some(pose),
+                (Some((tp, p)), Some((ta, a))) if tp <= s.stamp => {
+                    Some(interpolate(tp, &p, ta, &a, s.stamp))
+                }
                 // Before the first odometry record: the first pose when it is close enough.
                 _ => ((t - s.stamp) <= HOLD_S).then_some(pose),
             };
             self.ready.push_back(Ok(s));
         }
-        self.last = Some((t, pose));
+        self.prev = self.last.replace((t, pose));
     }
 }
 
@@ -252,5 +266,23 @@ mod tests {
             out.iter().map(|s| s.stamp).collect::<Vec<_>>(),
             [0.25, 0.5, 1.2, 9.0]
         );
+    }
+
+    #[test]
+    fn a_scan_logged_after_a_later_odometry_record_is_interpolated_between_the_two() {
+        let recs = vec![
+            odo(0.0, Pose2::new(0.0, 0.0, 0.0)),
+            odo(1.0, Pose2::new(1.0, 0.0, 0.5)),
+            scan(0.75),
+            scan(1.0),
+            scan(1.5),
+            odo(2.0, Pose2::new(3.0, 0.0, 0.5)),
+        ];
+        let out: Vec<ScanRecord> = OdomSync::new(recs.into_iter().map(Ok))
+            .map(|r| r.unwrap())
+            .collect();
+        let x: Vec<f64> = out.iter().map(|s| s.odom.unwrap().x).collect();
+        assert_eq!(x, [0.75, 1.0, 2.0]);
+        assert_eq!(out[0].odom.unwrap().phi, 0.375);
     }
 }

@@ -213,10 +213,11 @@ pub(crate) fn read_log(path: PathBuf, skip_errors: bool) -> PyResult<PyLogReader
     })
 }
 
-type Synced = fsg_io::replay::OdomSync<Box<dyn LogReader + Send>>;
+type Synced = fsg_io::replay::OdomSync<fsg_io::retime::Retime<Box<dyn LogReader + Send>>>;
 
 /// An iterator over the scans of a log with their odometry: a scan's own (CARMEN), else the
-/// odometry records interpolated at its stamp (ROS MCAP: nav_msgs/Odometry or /tf), as
+/// odometry records interpolated at its stamp (ROS MCAP: nav_msgs/Odometry or /tf, and CARMEN
+/// logs whose scans carry a held copy of the latest ODOM line: `fsg_io::retime`), as
 /// `fsg-cli replay` feeds them (`fsg_io::replay::OdomSync`).
 #[pyclass(name = "ScanReader", module = "fsgslam._native")]
 pub struct PyScanReader {
@@ -262,8 +263,9 @@ impl PyScanReader {
 }
 
 /// Opens a log like `read_log` and iterates its scans only, each with its odometry (its own,
-/// or the log's odometry records interpolated at its stamp; None where there is none within
-/// 0.5 s). Bad records are skipped (counted) unless `skip_errors=False`.
+/// or the log's odometry records interpolated at its stamp, also in place of its own when that
+/// is a held copy of the last record and the stamps are acquisition times; None where there is
+/// none within 0.5 s). Bad records are skipped (counted) unless `skip_errors=False`.
 #[pyfunction]
 #[pyo3(signature = (path, skip_errors = true))]
 pub(crate) fn read_scans(path: PathBuf, skip_errors: bool) -> PyResult<PyScanReader> {
@@ -273,7 +275,9 @@ pub(crate) fn read_scans(path: PathBuf, skip_errors: bool) -> PyResult<PyScanRea
         .into_inner()
         .map_err(|_| input_err("reader poisoned"))?;
     Ok(PyScanReader {
-        reader: Mutex::new(fsg_io::replay::OdomSync::new(reader)),
+        reader: Mutex::new(fsg_io::replay::OdomSync::new(fsg_io::retime::Retime::new(
+            reader,
+        ))),
         fed: FedStamps::new(),
         skip_errors,
         skipped: 0,

@@ -83,8 +83,8 @@ pub struct HierarchyConfig {
     pub candidate_probability: f64,
     /// At most this many maps are searched so per closed map, and at most
     /// [`Self::wide_checks`] marginal covariances computed for them. Default 3, by the
-    /// criterion of `docs/tuning-sweeps.md`: the third reaches ACES's two long revisits (all
-    /// relations 0.296 → 0.089 m); the confirmation needs a second match from the next map.
+    /// criterion of `docs/tuning-sweeps.md` (there the third reached ACES's two long revisits);
+    /// the confirmation needs a second match from the next map.
     pub wide_candidates: usize,
     /// Marginal covariances computed per closed map for the search above, the nearest maps (by
     /// the shrunk centroid offset) first among those the chain's own compounded covariance
