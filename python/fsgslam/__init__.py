@@ -6,6 +6,8 @@ Units are SI throughout: metres, radians (degrees only where a field name says `
 seconds. Poses are ``(x, y, phi)``.
 """
 
+from typing import TYPE_CHECKING, Any
+
 from ._native import (
     AltOdomConfig,
     ClusterConfig,
@@ -59,7 +61,12 @@ from ._native import (
 )
 from .runs import Run, replay_log, run_scenario
 
+if TYPE_CHECKING:
+    from .batch import LogResult, replay_many
+
 __all__ = [
+    "LogResult",
+    "replay_many",
     "Run",
     "replay_log",
     "run_scenario",
@@ -113,3 +120,16 @@ __all__ = [
     "write_tum",
     "__version__",
 ]
+
+
+if not TYPE_CHECKING:
+    # Hidden from type checkers, which would otherwise take any misspelt name for this.
+
+    def __getattr__(name: str) -> Any:
+        # The batch module is loaded on first use: `python -m fsgslam.batch` must find it not
+        # yet imported by the package, else runpy warns that it runs a second copy.
+        if name in ("LogResult", "replay_many"):
+            from . import batch
+
+            return getattr(batch, name)
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
