@@ -1,4 +1,5 @@
-"""Replay of the Intel Research Lab log (CARMEN) and a plot of the trajectory.
+"""Replay of the Intel Research Lab log (CARMEN) scan by scan, and a plot of the map and the
+trajectory.
 
     python3 python/examples/replay_intel.py [LOG] [--mode hierarchical|paper|baseline]
         [--max-scans N] [--lidar-only] [--out intel.png]
@@ -31,17 +32,35 @@ def main() -> None:
     log = Path(args.log)
 
     t0 = time.perf_counter()
-    run = fsgslam.replay_log(
-        log, mode=args.mode, lidar_only=args.lidar_only, max_scans=args.max_scans
-    )
+    # The log made ready as `fsg-cli replay` makes it (range mode, range noise, scan rate,
+    # mount, odometry at each scan, stamps that never go back), then one step per scan.
+    prepared = fsgslam.prepare_log(log, mode=args.mode, lidar_only=args.lidar_only)
+    slam = fsgslam.Pipeline(prepared.config)
+    estimates, stamp_of, refused = [], {}, 0
+    for n, s in enumerate(prepared):
+        if args.max_scans is not None and n >= args.max_scans:
+            break
+        stamp_of[n] = s.stamp
+        try:
+            out = slam.step(s.ranges, s.angle_min, s.angle_increment, s.fed_stamp, s.odometry)
+        except fsgslam.InputError:
+            refused += 1
+            continue
+        estimates.extend(out.estimates)
+    last = slam.finish()
+    if last is not None:
+        estimates.append(last)
     dt = time.perf_counter() - t0
-    ends, _ = run.pipeline.map_segments()
+    # With local maps, each scan's pose on its map's base as the optimised graph has it.
+    poses = slam.smoothed_poses(estimates).reshape(-1, 3)
+    stamps = np.array([stamp_of[e.index] for e in estimates])
+    ends, _ = slam.map_segments()
     print(
-        f"{log.name}: {len(run.stamps)} scans in {dt:.1f} s ({len(run.stamps) / dt:.0f} scans/s), "
-        f"{len(run.skipped)} refused, map of {len(ends)} segments"
+        f"{log.name}: {len(stamps)} scans in {dt:.1f} s ({len(stamps) / dt:.0f} scans/s), "
+        f"{refused} refused, map of {len(ends)} segments"
     )
-    if run.hierarchy is not None:
-        h = run.hierarchy
+    h = slam.hierarchy_stats()
+    if h is not None:
         print(
             f"local maps: {h['maps']}, loop edges {h['loop_edges']} in use, "
             f"{h['loop_edges_rejected']} rejected"
@@ -49,13 +68,13 @@ def main() -> None:
 
     rel = log.with_name(log.name.split(".clf")[0] + ".relations")
     if rel.exists():
-        r = fsgslam.relations_error(rel, run.stamps, run.poses)
+        r = fsgslam.relations_error(rel, stamps, poses)
         t, a = r["translation_m"], r["rotation_deg"]
         print(
             f"relations ({r['relations']} matched, {r['unmatched']} unmatched): translation "
             f"{t['mean']:.3f} ± {t['std']:.3f} m, rotation {a['mean']:.2f} ± {a['std']:.2f} deg"
         )
-        odo = _odometry(log, run.stamps)
+        odo = _odometry(log, stamps)
         if odo is not None:
             r = fsgslam.relations_error(rel, *odo)
             t, a = r["translation_m"], r["rotation_deg"]
@@ -72,7 +91,7 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(9, 9))
     for e in ends:
         ax.plot([e[0], e[2]], [e[1], e[3]], color="tab:blue", lw=0.8)
-    ax.plot(run.poses[:, 0], run.poses[:, 1], color="tab:red", lw=0.6, label="estimate")
+    ax.plot(poses[:, 0], poses[:, 1], color="tab:red", lw=0.6, label="estimate")
     ax.set_aspect("equal")
     ax.set_title(f"fsgslam: {log.name}")
     ax.set_xlabel("x (m)")

@@ -59,7 +59,7 @@ from ._native import (
     write_tum,
     __version__,
 )
-from .runs import Run, replay_log, run_scenario
+from .runs import PreparedLog, PreparedScan, Run, prepare_log, replay_log, run_scenario
 
 if TYPE_CHECKING:
     from .batch import LogResult, replay_many
@@ -68,6 +68,9 @@ __all__ = [
     "LogResult",
     "replay_many",
     "Run",
+    "PreparedLog",
+    "PreparedScan",
+    "prepare_log",
     "replay_log",
     "run_scenario",
     "scan_rate_hz",
