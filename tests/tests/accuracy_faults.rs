@@ -40,7 +40,7 @@ fn check(name: &str) {
 }
 
 #[test]
-#[ignore = "not met: Intel 0.0243 m clean, 0.0350 m with the five faults (1.44x; docs/accuracy.md)"]
+#[ignore = "not met: Intel 0.0237 m clean, 0.0340 m with the five faults (1.43x; docs/accuracy.md)"]
 fn intel_with_wheel_faults_stays_within_125_percent_of_clean() {
     check("intel");
 }

@@ -13,6 +13,10 @@ struct Run {
     maps: usize,
     loops: usize,
     rejected: usize,
+    /// Largest difference between the final trajectory's step and the chain's step across a
+    /// map boundary whose sequential edge the optimum leaves within its gate (m): the final
+    /// poses as `smoothed_pose` gives them, and placed rigidly on their maps' bases.
+    boundary_step_m: (f64, f64),
 }
 
 fn run(preset: &str, seed: u64, config: PipelineConfig) -> Run {
@@ -50,7 +54,32 @@ fn run(preset: &str, seed: u64, config: PipelineConfig) -> Run {
         };
         (h.maps(), count(true), count(false))
     });
+    let mut boundary_step_m = (0.0f64, 0.0f64);
+    if let Some(h) = pipeline.hierarchy() {
+        let mut sorted = estimates.clone();
+        sorted.sort_by_key(|e| e.index);
+        for w in sorted.windows(2) {
+            let (a, b) = (&w[0], &w[1]);
+            let Some(z) = h.sequential_end(a.local_map as usize) else {
+                continue;
+            };
+            if b.local_map != a.local_map + 1 || !h.sequential_within_gate(a.local_map as usize) {
+                continue;
+            }
+            // The chain's step: from `a` to the end of its map, then into the next map.
+            let chain = a.local_pose.between(&z).compose(&b.local_pose);
+            let step =
+                |pa: Pose2, pb: Pose2| (pa.between(&pb).translation() - chain.translation()).norm();
+            let smooth = step(pipeline.smoothed_pose(a), pipeline.smoothed_pose(b));
+            let rigid = step(
+                h.to_world(a.local_map as usize, &a.local_pose),
+                h.to_world(b.local_map as usize, &b.local_pose),
+            );
+            boundary_step_m = (boundary_step_m.0.max(smooth), boundary_step_m.1.max(rigid));
+        }
+    }
     Run {
+        boundary_step_m,
         rms_m: (sq / truth.len() as f64).sqrt(),
         maps,
         loops,
@@ -69,6 +98,15 @@ fn office_loops_are_closed_between_local_maps() {
         h.rms_m, h.maps, h.loops, h.rejected, single.rms_m
     );
     assert!(h.maps > 30, "maps of 2 m over 92 m ({})", h.maps);
+    // The final trajectory has no step at a map boundary that the chain does not have (where
+    // the edge's residual is within its gate); placed rigidly on the optimised bases it would
+    // jump by the sequential edges' residuals.
+    let (smooth, rigid) = h.boundary_step_m;
+    eprintln!("largest step at a map boundary: {smooth:.5} m (rigid maps: {rigid:.5} m)");
+    assert!(
+        smooth < 0.1 * rigid && smooth < 0.005,
+        "{smooth} vs {rigid}"
+    );
     assert!(h.loops >= 4, "the revisits close loops ({})", h.loops);
     assert!(h.rms_m < 0.05, "{}", h.rms_m);
     assert!(

@@ -31,7 +31,7 @@ use crate::geometry::{
     additive_to_differential, compound_differential, differential_to_additive, Pose2,
 };
 use crate::global::hierarchy::{CloseReport, Hierarchy, HierarchyConfig, HierarchyError};
-use crate::matching::wlsm::WlsmConfig;
+use crate::matching::wlsm::{se2_exp, se2_log, WlsmConfig};
 use crate::odometry::altodom::{
     AltOdomConfig, AltOdomError, AltOdometry, IncrementSource, ScanRole,
 };
@@ -419,6 +419,9 @@ pub struct Pipeline {
     chain_base: Pose2,
     /// Travel in the current local map (m).
     map_travel: f64,
+    /// Index of the scan that closed each local map (its last scan; the next map starts after
+    /// it), for [`Pipeline::smoothed_pose`].
+    map_ends: Vec<u64>,
 }
 
 impl Pipeline {
@@ -463,6 +466,7 @@ impl Pipeline {
             },
             chain_base: Pose2::IDENTITY,
             map_travel: 0.0,
+            map_ends: Vec::with_capacity(config.hierarchy.graph.max_nodes),
             config,
         })
     }
@@ -488,12 +492,38 @@ impl Pipeline {
     }
 
     /// The final pose of a scan estimate: its local pose on its map's base as the global level
-    /// has it now (the estimate's own pose with one map).
+    /// has it now (the estimate's own pose with one map). In a closed map the optimum moves the
+    /// next base off the end its sequential edge measured, `x_{B_i B_i+1} = C ⊕ z_i`; when that
+    /// residual is within the edge's χ² gate, the scan at fraction `u` of the map's scans gets
+    /// the part `exp(u log C)` of the correction, so that the trajectory is continuous at the
+    /// map boundary (as a pose graph with a node per scan spreads an edge's residual over a
+    /// chain of like increments) instead of jumping by the residual at the next base (Intel
+    /// within 10 s: 0.0175 → 0.0168 m, `docs/tuning-loops.md`). The map being built is placed
+    /// rigidly on its base.
     pub fn smoothed_pose(&self, e: &ScanEstimate) -> Pose2 {
-        match &self.hierarchy {
-            Some(h) => h.to_world(e.local_map as usize, &e.local_pose),
-            None => e.pose,
+        let Some(h) = &self.hierarchy else {
+            return e.pose;
+        };
+        let i = e.local_map as usize;
+        let (Some(z), Some(&end)) = (h.sequential_end(i), self.map_ends.get(i)) else {
+            return h.to_world(i, &e.local_pose);
+        };
+        // A residual beyond the edge's covariance is a slip somewhere in the map, not an
+        // error spread over it: the map stays rigid, the slip at its end.
+        if !h.sequential_within_gate(i) {
+            return h.to_world(i, &e.local_pose);
         }
+        // The map runs from the scan that closed the previous one (its base) to `end`.
+        let start = if i == 0 { 0 } else { self.map_ends[i - 1] };
+        let u = if end > start {
+            (e.index.saturating_sub(start) as f64 / (end - start) as f64).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let base = h.base(i);
+        let correction = base.between(&h.base(i + 1)).compose(&z.inverse());
+        let part = se2_exp(&(se2_log(&correction) * u));
+        base.compose(&part.compose(&e.local_pose))
     }
 
     /// The map in W with the covariances of its segments: with local maps, every map's
@@ -713,6 +743,7 @@ impl Pipeline {
     /// The local maps (hierarchical SLAM), when on.
     fn grow_local_map(
         &mut self,
+        index: u64,
         grid_pose: Option<Pose2>,
     ) -> Result<Option<CloseReport>, PipelineError> {
         let Some(h) = self.hierarchy.as_mut() else {
@@ -746,6 +777,9 @@ impl Pipeline {
             )
             .map_err(PipelineError::Hierarchy)?;
         if report.is_some() {
+            if self.map_ends.len() < self.map_ends.capacity() {
+                self.map_ends.push(index);
+            }
             self.chain_base = self.chain_base.compose(&local);
             self.ekf.start_local_map();
             self.map_travel = 0.0;
@@ -845,7 +879,7 @@ impl Pipeline {
                 &self.ekf.map().robot_covariance(),
             );
             out.push(estimate);
-            let closed_map = self.grow_local_map(Some(pose))?;
+            let closed_map = self.grow_local_map(p.index, Some(pose))?;
             out.ekf = Some(EkfStep {
                 index: p.index,
                 stamp: p.stamp,
@@ -902,7 +936,7 @@ impl Pipeline {
             let (local, cov) = self.local_estimate();
             let estimate = self.estimate(self.index, self.scan.stamp, true, local, &cov);
             let chain_pose = self.chain_base.compose(&local);
-            let closed_map = self.grow_local_map(None)?;
+            let closed_map = self.grow_local_map(self.index, None)?;
             out.ekf = Some(EkfStep {
                 index: self.index,
                 stamp: self.scan.stamp,

@@ -315,6 +315,9 @@ pub struct Hierarchy {
     /// Covariance of each sequential edge `k → k + 1` (m², m·rad, rad²), for the chain's
     /// compounded covariance.
     seq_cov: Vec<Matrix3<f64>>,
+    /// Measurement of each sequential edge `k → k + 1`: the robot's estimate at the end of map
+    /// `k` in its base's frame (m, m, rad), and the edge's index in the graph.
+    seq_end: Vec<(Pose2, usize)>,
     /// Per older map, the chain's compounded covariance of its base relative to the closed one
     /// (scratch of the search by uncertainty).
     chain_cov: Vec<Matrix3<f64>>,
@@ -361,6 +364,7 @@ impl Hierarchy {
             matcher: LoopMatcher::new(config.matcher)?,
             wide: LoopMatcher::new(config.wide_matcher())?,
             seq_cov: Vec::with_capacity(n),
+            seq_end: Vec::with_capacity(n),
             chain_cov: vec![Matrix3::zeros(); n],
             cand_chi2: (
                 chi2_quantile(config.candidate_probability, 2),
@@ -405,6 +409,21 @@ impl Hierarchy {
     /// The base of local map `i` in W under the current global estimate (m, rad).
     pub fn base(&self, i: usize) -> Pose2 {
         self.graph.node(i)
+    }
+
+    /// The end of closed map `i` as its sequential edge measured it (the robot's estimate at the
+    /// close, in the map's base frame); None for the map being built.
+    pub fn sequential_end(&self, i: usize) -> Option<Pose2> {
+        self.seq_end.get(i).map(|(z, _)| *z)
+    }
+
+    /// Whether the optimum leaves closed map `i`'s sequential edge within the gate of
+    /// [`HierarchyConfig::loop_gate_probability`] (χ²₃): its residual is then the chain's
+    /// random error, not a slip that the loops broke it at.
+    pub fn sequential_within_gate(&self, i: usize) -> bool {
+        self.seq_end
+            .get(i)
+            .is_some_and(|&(_, e)| self.graph.edge_chi2(e) <= self.gate_chi2)
     }
 
     /// A pose given in local map `i`'s frame, in W under the current global estimate.
@@ -512,6 +531,7 @@ impl Hierarchy {
             .graph
             .add_node(self.graph.node(closed).compose(end))
             .map_err(HierarchyError::Graph)?;
+        let edge = self.graph.edges().len();
         self.graph
             .add_edge(closed, next, *end, &cov, EdgeKind::Sequential)
             .map_err(HierarchyError::Graph)?;
@@ -519,6 +539,7 @@ impl Hierarchy {
         self.centroids.push(centroid);
         self.spreads.push(cloud_spread(&cov));
         self.seq_cov.push(cov);
+        self.seq_end.push((*end, edge));
         self.starts.push(self.points.len());
         let room = self.segments.capacity() - self.segments.len();
         self.segments
