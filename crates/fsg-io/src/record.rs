@@ -240,3 +240,39 @@ impl Iterator for dyn LogReader + Send + '_ {
         self.next_record()
     }
 }
+
+/// Records for the unit tests of the stages that rework a log's records.
+#[cfg(test)]
+pub(crate) mod fixtures {
+    use super::*;
+
+    /// A one-beam scan at `t` (s) with its own odometry `odom`.
+    pub fn scan(t: f64, odom: Option<Pose2>) -> LogRecord {
+        LogRecord::Scan(ScanRecord {
+            stamp: t,
+            logger_stamp: None,
+            source: ScanSource::McapChannel(0),
+            angle_min: 0.0,
+            angle_increment: 0.01,
+            range_min: 0.0,
+            range_max: 8.0,
+            ranges: vec![1.0],
+            intensities: Vec::new(),
+            laser_offset: Pose2::IDENTITY,
+            odom,
+            logged_pose: None,
+        })
+    }
+
+    /// An odometry record of pose `p` at `t` (s), no velocities.
+    pub fn odometry(t: f64, p: Pose2) -> LogRecord {
+        LogRecord::Odometry(OdomRecord {
+            stamp: t,
+            logger_stamp: None,
+            pose: p,
+            tv: None,
+            rv: None,
+            covariance: None,
+        })
+    }
+}

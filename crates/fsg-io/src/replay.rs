@@ -198,7 +198,11 @@ impl<I: Iterator<Item = Result<LogRecord, LogError>>> Iterator for OdomSync<I> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::{OdomRecord, ScanSource};
+    use crate::record::fixtures::{odometry as odo, scan as scan_with};
+
+    fn scan(t: f64) -> LogRecord {
+        scan_with(t, None)
+    }
 
     #[test]
     fn fed_stamps_hold_a_stamp_that_goes_back_and_skip_non_finite_ones() {
@@ -209,34 +213,6 @@ mod tests {
             .map(|&t| f.feed(t))
             .collect();
         assert_eq!(fed, [1.0, 2.0, 2.0, 2.0, 2.0, 3.0, 3.0, 3.0]);
-    }
-
-    fn scan(t: f64) -> LogRecord {
-        LogRecord::Scan(ScanRecord {
-            stamp: t,
-            logger_stamp: None,
-            source: ScanSource::McapChannel(0),
-            angle_min: 0.0,
-            angle_increment: 0.01,
-            range_min: 0.0,
-            range_max: 8.0,
-            ranges: vec![1.0],
-            intensities: Vec::new(),
-            laser_offset: Pose2::IDENTITY,
-            odom: None,
-            logged_pose: None,
-        })
-    }
-
-    fn odo(t: f64, p: Pose2) -> LogRecord {
-        LogRecord::Odometry(OdomRecord {
-            stamp: t,
-            logger_stamp: None,
-            pose: p,
-            tv: None,
-            rv: None,
-            covariance: None,
-        })
     }
 
     #[test]

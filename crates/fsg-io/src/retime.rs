@@ -214,35 +214,7 @@ pub fn short_interval_share(stamps: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::{OdomRecord, ScanRecord, ScanSource};
-
-    fn scan(t: f64, odom: Option<Pose2>) -> LogRecord {
-        LogRecord::Scan(ScanRecord {
-            stamp: t,
-            logger_stamp: None,
-            source: ScanSource::McapChannel(0),
-            angle_min: 0.0,
-            angle_increment: 0.01,
-            range_min: 0.0,
-            range_max: 8.0,
-            ranges: vec![1.0],
-            intensities: Vec::new(),
-            laser_offset: Pose2::IDENTITY,
-            odom,
-            logged_pose: None,
-        })
-    }
-
-    fn odo(t: f64, p: Pose2) -> LogRecord {
-        LogRecord::Odometry(OdomRecord {
-            stamp: t,
-            logger_stamp: None,
-            pose: p,
-            tv: None,
-            rv: None,
-            covariance: None,
-        })
-    }
+    use crate::record::fixtures::{odometry as odo, scan};
 
     /// A robot turning at 1 rad/s, odometry at 10 Hz, scans at `scan_dt` with either the
     /// latest odometry record's pose (held) or the true pose at their stamp.
