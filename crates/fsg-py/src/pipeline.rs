@@ -562,8 +562,9 @@ impl PyPipeline {
     }
 
     /// The final pose `[x, y, phi]` of a scan estimate (m, m, rad), shape (3,): its local pose
-    /// on its map's base as the global level has it now (the estimate's own pose with one
-    /// map). After the last scan this is the smoothed trajectory `fsg-cli` writes.
+    /// on its map's base as the global level has it now, with its share of the correction at
+    /// the map's end, so that the trajectory is continuous across bases (the estimate's own
+    /// pose with one map). After the last scan this is the smoothed trajectory `fsg-cli` writes.
     fn smoothed_pose<'py>(
         &self,
         py: Python<'py>,
