@@ -326,7 +326,8 @@ pub struct ScanEstimate {
     pub local_map: u32,
     /// The pose in that local map's base frame (m, m, rad); equal to `pose` with one map. The
     /// final estimate of the scan is the map's base, as the global level has it at the end,
-    /// compounded with this ([`Hierarchy::to_world`]).
+    /// compounded with this and its share of the correction at the map's end
+    /// ([`Pipeline::smoothed_pose`]).
     pub local_pose: Pose2,
 }
 
