@@ -6,45 +6,9 @@ use lms200::command::{Baud, Command, ModeRequest};
 use lms200::config::Config;
 use lms200::session::{ConfigPatch, Session, SessionConfig, SessionEvent, Transmit};
 use lms200::{Decoder, Encoded, Event};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::Ordering;
-
-struct Counting;
-/// Allocations of this thread only: the test harness allocates in its own threads meanwhile.
-struct ThreadCount;
-
-thread_local! {
-    static THREAD_ALLOCS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
-}
-
-impl ThreadCount {
-    fn fetch_add(&self, n: usize, _: Ordering) {
-        THREAD_ALLOCS.with(|c| c.set(c.get() + n));
-    }
-    fn load(&self, _: Ordering) -> usize {
-        THREAD_ALLOCS.with(std::cell::Cell::get)
-    }
-    fn store(&self, v: usize, _: Ordering) {
-        THREAD_ALLOCS.with(|c| c.set(v));
-    }
-}
-
-static ALLOCS: ThreadCount = ThreadCount;
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded to the system allocator with the caller's layout.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: `p` was allocated by `System.alloc` with layout `l`.
-        unsafe { System.dealloc(p, l) }
-    }
-}
 
 #[global_allocator]
-static A: Counting = Counting;
+static GLOBAL: fsg_testkit::CountingAllocator = fsg_testkit::CountingAllocator;
 
 fn reply(code: u8, data: &[u8]) -> Encoded {
     Encoded::new(0x80, code, data, Some(0x10)).unwrap()
@@ -71,11 +35,11 @@ fn decoder_and_streaming_session_allocate_nothing_per_scan() {
     let mut dec = Decoder::default();
     let mut n = 0;
     dec.feed(&stream, |e| n += matches!(e, Event::Telegram(_)) as usize);
-    ALLOCS.store(0, Ordering::Relaxed);
+    let before = fsg_testkit::allocations();
     for chunk in stream.chunks(97) {
         dec.feed(chunk, |e| n += matches!(e, Event::Telegram(_)) as usize);
     }
-    assert_eq!(ALLOCS.load(Ordering::Relaxed), 0, "decoder allocated");
+    assert_eq!(fsg_testkit::allocations() - before, 0, "decoder allocated");
     assert_eq!(n, 10);
 
     // A session scripted to Ready + streaming, then fed scans.
@@ -119,12 +83,12 @@ fn decoder_and_streaming_session_allocate_nothing_per_scan() {
         }
     };
     drive(&mut s, t); // warm-up
-    ALLOCS.store(0, Ordering::Relaxed);
+    let before = fsg_testkit::allocations();
     for _ in 0..20 {
         t += Duration::from_millis(200);
         drive(&mut s, t);
     }
-    assert_eq!(ALLOCS.load(Ordering::Relaxed), 0, "session allocated");
+    assert_eq!(fsg_testkit::allocations() - before, 0, "session allocated");
     assert_eq!(scans, 21 * 5);
     let _ = (n, Command::SetMode(ModeRequest::OnRequest));
 }

@@ -3,23 +3,8 @@
 
 use std::path::PathBuf;
 
-/// `shared/data/<rel>` beside the repository (or under `$FSG_SHARED/data`), or `None` after
-/// printing a SKIPPED line.
-pub fn shared_data(rel: &str) -> Option<PathBuf> {
-    let base = std::env::var_os("FSG_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    let p = base.join("data").join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!(
-            "SKIPPED: {} not found (the shared reference data is absent)",
-            p.display()
-        );
-        None
-    }
-}
+#[allow(unused_imports)] // not every test binary reads the shared data
+pub use fsg_testkit::shared_data;
 
 /// A fresh temporary directory for one test.
 pub fn temp_dir(name: &str) -> PathBuf {

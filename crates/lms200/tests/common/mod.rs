@@ -1,22 +1,8 @@
 //! Functions shared by the integration tests.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
-
-/// The shared data file `rel` (under `shared/data/`), or `None` after printing a SKIPPED line.
-/// Located via `FSG_SHARED` or `CARGO_MANIFEST_DIR/../../../shared`.
-pub fn shared_data(rel: &str) -> Option<PathBuf> {
-    let root = std::env::var_os("FSG_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    let p = root.join("data").join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        println!("SKIPPED: shared data {} not found", p.display());
-        None
-    }
-}
+#[allow(unused_imports)] // not every test binary reads the shared data
+pub use fsg_testkit::shared_data;
 
 /// Parses space-separated hex bytes.
 pub fn hex(s: &str) -> Vec<u8> {
