@@ -521,8 +521,13 @@ impl Pipeline {
         } else {
             1.0
         };
-        let base = h.base(i);
-        let correction = base.between(&h.base(i + 1)).compose(&z.inverse());
+        let (base, next) = (h.base(i), h.base(i + 1));
+        // A base the optimum has not moved off its chain: nothing to spread (and bit for bit the
+        // rigid pose, whatever the rounding of a null correction).
+        if base.compose(&z) == next {
+            return h.to_world(i, &e.local_pose);
+        }
+        let correction = base.between(&next).compose(&z.inverse());
         let part = se2_exp(&(se2_log(&correction) * u));
         base.compose(&part.compose(&e.local_pose))
     }
