@@ -1,4 +1,4 @@
-//! Test helpers shared by the crates of the workspace (a dev-dependency only): the global
+//! Test support shared by the crates of the workspace (a dev-dependency only): the global
 //! allocator that counts allocations for the zero-allocation tests, and the lookup of the
 //! reference data in `../shared/data` that tests on real logs skip without.
 
