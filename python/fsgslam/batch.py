@@ -24,7 +24,6 @@ import math
 import multiprocessing
 import os
 import sys
-import tempfile
 import time
 import types
 from collections.abc import Callable, Iterator, Sequence
@@ -183,30 +182,8 @@ def _relations_figures(path: Path, run: Run) -> dict[str, dict[str, Any]]:
     """``relations_error`` of the run's trajectory over all relations and over those spanning
     at most ``SHORT_RELATIONS_S``, without the per-relation arrays."""
     every = relations_error(path, run.stamps, run.poses)
-    with tempfile.TemporaryDirectory(prefix="fsgslam-relations-") as tmp:
-        short = Path(tmp) / path.name
-        short.write_text("".join(_short_relation_lines(path)))
-        within = relations_error(short, run.stamps, run.poses)
+    within = every.pop("within_10s")
     return {"all": _stats_only(every), "within_10s": _stats_only(within)}
-
-
-def _short_relation_lines(path: Path) -> Iterator[str]:
-    """The lines of a relations file whose ``|t2 - t1| <= SHORT_RELATIONS_S`` (s); comments and
-    lines that do not parse are kept, so that ``relations_error`` judges them as it did the
-    whole file."""
-    with open(path) as f:
-        for line in f:
-            cols = line.split()
-            if len(cols) < 2 or line.lstrip().startswith("#"):
-                yield line
-                continue
-            try:
-                span = abs(float(cols[1]) - float(cols[0]))
-            except ValueError:
-                yield line
-                continue
-            if span <= SHORT_RELATIONS_S:
-                yield line if line.endswith("\n") else line + "\n"
 
 
 def _stats_only(r: dict[str, Any]) -> dict[str, Any]:

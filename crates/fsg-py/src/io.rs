@@ -317,8 +317,10 @@ fn stats<'py>(py: Python<'py>, s: &Stats) -> PyResult<Bound<'py, PyDict>> {
 
 /// The relations metric (Kümmerle et al. 2009) of a trajectory: stamps (N,) (s) and poses
 /// (N, 3) against a relations file. Returns a dict: 'relations', 'unmatched' (counts),
-/// 'translation_m' and 'rotation_deg' ({'count', 'mean', 'std', 'max'}), and the per-relation
-/// errors 'errors_translation_m', 'errors_rotation_deg' (arrays).
+/// 'translation_m' and 'rotation_deg' ({'count', 'mean', 'std', 'max'}), 'within_10s' (the
+/// same figures over the relations with |t2 − t1| ≤ 10 s: 'relations', 'translation_m',
+/// 'rotation_deg'), and the per-relation errors 'errors_translation_m', 'errors_rotation_deg'
+/// (arrays).
 #[pyfunction]
 #[pyo3(signature = (relations_path, stamps, poses, tolerance_s = 1e-3))]
 pub(crate) fn relations_error<'py>(
@@ -345,6 +347,11 @@ pub(crate) fn relations_error<'py>(
     d.set_item("unmatched", r.unmatched.len())?;
     d.set_item("translation_m", stats(py, &r.translation_m)?)?;
     d.set_item("rotation_deg", stats(py, &r.rotation_deg)?)?;
+    let short = PyDict::new(py);
+    short.set_item("relations", r.short_translation_m.count)?;
+    short.set_item("translation_m", stats(py, &r.short_translation_m)?)?;
+    short.set_item("rotation_deg", stats(py, &r.short_rotation_deg)?)?;
+    d.set_item("within_10s", short)?;
     let tr: Vec<f64> = r.errors.iter().map(|e| e.translation_m).collect();
     let ro: Vec<f64> = r.errors.iter().map(|e| e.rotation_deg).collect();
     d.set_item("errors_translation_m", PyArray1::from_vec(py, tr))?;
