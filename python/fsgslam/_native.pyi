@@ -438,6 +438,8 @@ class HierarchyConfig:
     """A local map closes once the robot has travelled this far in it (m)."""
     local_map_features: int
     """… or once its EKF map holds this many features (count)."""
+    turn_scale_sigma: float
+    """Heading error of the front end per radian turned in a local map, added to the sequential edge's heading variance (rad/rad, ≥ 0)."""
     cloud_points: int
     """Most points kept in one local map's cloud (points)."""
     cloud_spacing_m: float
@@ -470,7 +472,7 @@ class HierarchyConfig:
     """The global level."""
     matcher: LoopMatcherConfig
     """The loop-closure matcher."""
-    def __new__(cls, *, enabled: bool = ..., local_map_travel_m: float = ..., local_map_features: int = ..., cloud_points: int = ..., cloud_spacing_m: float = ..., loop_closure: bool = ..., confirm_window: int = ..., candidate_radius_m: float = ..., max_candidates: int = ..., candidate_probability: float = ..., wide_candidates: int = ..., wide_checks: int = ..., wide_search_xy_m: float = ..., wide_search_phi_rad: float = ..., min_separation: int = ..., min_score: float = ..., loop_gate_probability: float = ..., graph: PoseGraphConfig = ..., matcher: LoopMatcherConfig = ...) -> HierarchyConfig: ...
+    def __new__(cls, *, enabled: bool = ..., local_map_travel_m: float = ..., local_map_features: int = ..., turn_scale_sigma: float = ..., cloud_points: int = ..., cloud_spacing_m: float = ..., loop_closure: bool = ..., confirm_window: int = ..., candidate_radius_m: float = ..., max_candidates: int = ..., candidate_probability: float = ..., wide_candidates: int = ..., wide_checks: int = ..., wide_search_xy_m: float = ..., wide_search_phi_rad: float = ..., min_separation: int = ..., min_score: float = ..., loop_gate_probability: float = ..., graph: PoseGraphConfig = ..., matcher: LoopMatcherConfig = ...) -> HierarchyConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...

@@ -420,6 +420,8 @@ pub struct Pipeline {
     chain_base: Pose2,
     /// Travel in the current local map (m).
     map_travel: f64,
+    /// Angle turned in the current local map (rad), `Σ|Δφ|`.
+    map_turn: f64,
     /// Index of the scan that closed each local map (its last scan; the next map starts after
     /// it), for [`Pipeline::smoothed_pose`].
     map_ends: Vec<u64>,
@@ -467,6 +469,7 @@ impl Pipeline {
             },
             chain_base: Pose2::IDENTITY,
             map_travel: 0.0,
+            map_turn: 0.0,
             map_ends: Vec::with_capacity(config.hierarchy.graph.max_nodes),
             config,
         })
@@ -775,10 +778,13 @@ impl Pipeline {
             return Ok(None);
         }
         let map = self.ekf.map();
+        // The rotation-scale error of the front end, which the matches' covariance lacks.
+        let mut covariance = map.robot_covariance();
+        covariance[(2, 2)] += (h.config().turn_scale_sigma * self.map_turn).powi(2);
         let report = h
             .close(
                 &local,
-                &map.robot_covariance(),
+                &covariance,
                 (0..map.len()).map(|j| map.feature_segment(j)),
             )
             .map_err(PipelineError::Hierarchy)?;
@@ -789,6 +795,7 @@ impl Pipeline {
             self.chain_base = self.chain_base.compose(&local);
             self.ekf.start_local_map();
             self.map_travel = 0.0;
+            self.map_turn = 0.0;
         }
         Ok(report)
     }
@@ -797,6 +804,7 @@ impl Pipeline {
         let d = self.last_pose.between(pose);
         self.last_step = d;
         self.map_travel += d.translation().norm();
+        self.map_turn += d.phi.abs();
         self.travel.0 += d.translation().norm();
         self.travel.1 += d.phi.abs();
         self.last_pose = *pose;

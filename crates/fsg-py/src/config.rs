@@ -695,6 +695,9 @@ config_class! {
         local_map_travel_m: f64,
         /// … or once its EKF map holds this many features (count).
         local_map_features: usize,
+        /// Heading error of the front end per radian turned in a local map, added to the
+        /// sequential edge's heading variance (rad/rad, ≥ 0).
+        turn_scale_sigma: f64,
         /// Most points kept in one local map's cloud (points).
         cloud_points: usize,
         /// Along a scan, a point joins the cloud only this far from the last one kept (m).

@@ -53,6 +53,14 @@ pub struct HierarchyConfig {
     /// … or when its EKF map holds this many features. Default 150: keeps the O(n²) update of
     /// one step below a millisecond.
     pub local_map_features: usize,
+    /// Standard deviation of the front end's heading error per radian the robot turned in a
+    /// local map (rad/rad): `(k · Σ|Δφ|)²` is added to the heading variance of the map's
+    /// sequential edge. The matches' own covariance holds their noise, not the error of their
+    /// rotation scale, which adds up with every degree turned: without loop closing the front
+    /// end's heading drifts by 0.3–0.9 % of the absolute rotation on ACES (16–55° over 5,936°),
+    /// and the graph that does not admit it misses the revisits. Default 0.01, by the
+    /// criterion of `docs/tuning.md` over 0, 0.005, 0.01, 0.02 (`docs/tuning-loops.md`).
+    pub turn_scale_sigma: f64,
     /// Largest number of points kept in one local map's cloud. Default 2048: several LMS 200
     /// scans at the spacing below.
     pub cloud_points: usize,
@@ -126,6 +134,7 @@ impl Default for HierarchyConfig {
             enabled: false,
             local_map_travel_m: 2.0,
             local_map_features: 150,
+            turn_scale_sigma: 0.01,
             cloud_points: 2048,
             cloud_spacing_m: 0.05,
             loop_closure: true,
@@ -202,6 +211,12 @@ impl HierarchyConfig {
             return Err(ConfigError::new(
                 "hierarchy.wide_search_xy_m",
                 "wide_search_xy_m and wide_search_phi_rad must be finite and > 0",
+            ));
+        }
+        if !(self.turn_scale_sigma.is_finite() && self.turn_scale_sigma >= 0.0) {
+            return Err(ConfigError::new(
+                "hierarchy.turn_scale_sigma",
+                "must be finite and ≥ 0",
             ));
         }
         if self.confirm_window == 0 {
