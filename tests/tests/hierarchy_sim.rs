@@ -88,7 +88,7 @@ fn run(preset: &str, seed: u64, config: PipelineConfig) -> Run {
 }
 
 /// `office-loops` drives a figure eight twice: its revisits are loops between local maps.
-/// Measured: 0.013 m RMS with 42 maps and 43 loop edges (the single map: 0.021 m).
+/// Measured: 0.013 m RMS with 42 maps and 38 loop edges (the single map: 0.020 m).
 #[test]
 fn office_loops_are_closed_between_local_maps() {
     let single = run("office-loops", 1, PipelineConfig::paper());
@@ -128,4 +128,62 @@ fn corridor_people_with_local_maps() {
     );
     assert!(h.maps > 5);
     assert!(h.rms_m < 0.03, "{}", h.rms_m);
+}
+
+/// Each sequential edge admits the front end's rotation-scale error
+/// (`HierarchyConfig::turn_scale_sigma`): its heading variance grows by `(k · Σ|Δφ|)²`, the
+/// angle the robot turned in the map, and nothing else in the chain changes. On the figure
+/// eight the angles so recovered add up to the true path's absolute rotation.
+#[test]
+fn sequential_edges_admit_the_heading_error_of_the_turns() {
+    let k = 0.01;
+    let edges = |turn_scale_sigma: f64| {
+        let scenario = Scenario::preset("office-loops").unwrap();
+        let mut config = scenario.configure(PipelineConfig::hierarchical());
+        config.hierarchy.turn_scale_sigma = turn_scale_sigma;
+        let mut pipeline = Pipeline::new(config).unwrap();
+        let mut sim = Simulator::new(scenario, 1);
+        let mut frame = Frame::default();
+        let (mut truth_turn, mut last) = (0.0, None::<f64>);
+        while sim.next_frame(&mut frame) {
+            if let Some(phi) = last {
+                truth_turn += fsg_core::geometry::wrap_angle(frame.true_pose.phi - phi).abs();
+            }
+            last = Some(frame.true_pose.phi);
+            pipeline
+                .step_words(&frame.words, frame.stamp, Some(frame.odometry))
+                .expect("simulated scans are valid");
+        }
+        let h = pipeline.hierarchy().expect("hierarchical");
+        let sequential: Vec<(Pose2, f64)> = h
+            .graph()
+            .edges()
+            .iter()
+            .filter(|e| e.kind == EdgeKind::Sequential)
+            .map(|e| (e.measurement, e.information.try_inverse().unwrap()[(2, 2)]))
+            .collect();
+        (sequential, truth_turn)
+    };
+    let (plain, truth_turn) = edges(0.0);
+    let (admitted, _) = edges(k);
+    assert_eq!(plain.len(), admitted.len(), "the same maps");
+    assert!(plain.len() > 30);
+    let mut turned = 0.0;
+    for (i, ((z0, v0), (z1, v1))) in plain.iter().zip(&admitted).enumerate() {
+        assert_eq!(z0, z1, "edge {i}: the chain is the same");
+        assert!(v1 >= v0, "edge {i}: {v1} < {v0}");
+        let t = (v1 - v0).sqrt() / k;
+        // The angle turned in a map is at least its net rotation.
+        assert!(
+            t >= z0.phi.abs() - 1e-6,
+            "edge {i}: turned {t} < |{}|",
+            z0.phi
+        );
+        turned += t;
+    }
+    eprintln!("angle turned by the edges {turned:.3} rad, by the true path {truth_turn:.3} rad");
+    assert!(
+        (turned - truth_turn).abs() < 0.1 * truth_turn,
+        "{turned} vs {truth_turn}"
+    );
 }
