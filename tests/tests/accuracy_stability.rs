@@ -89,8 +89,8 @@ fn check(name: &str) {
     assert!(failed.is_empty(), "{name}: {failed:?}");
 }
 
+/// Measured: −0.5 % (dropped scans) to +9.0 % (stamp jitter).
 #[test]
-#[ignore = "not met: the all-relations figure moves by more than 20 % (docs/robustness.md)"]
 fn intel_is_stable_under_perturbations() {
     check("intel");
 }
