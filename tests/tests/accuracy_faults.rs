@@ -40,12 +40,12 @@ fn check(name: &str) {
 }
 
 #[test]
-#[ignore = "not met: Intel 0.0237 m clean, 0.0340 m with the five faults (1.43x; docs/accuracy.md)"]
+#[ignore = "not met: Intel 0.0233 m clean, 0.0300 m with the five faults (1.29x; docs/accuracy.md)"]
 fn intel_with_wheel_faults_stays_within_125_percent_of_clean() {
     check("intel");
 }
 
-/// Met, but on a clean run far off its own target (ACES 0.927 m clean, 0.908 m with the five
+/// Met, but on a clean run far off its own target (ACES 0.529 m clean, 0.568 m with the five
 /// faults; docs/accuracy.md): the bound says the faults add nothing, not that the run is good.
 #[test]
 fn aces_with_wheel_faults_stays_within_125_percent_of_clean() {
