@@ -1,37 +1,35 @@
 //! `fsg-cli run --port PATH`: SLAM live on an LMS 200 (or `fsg-cli emulate`).
 //!
-//! The `lms200` session (baud detection, target baud, variant, mm units, streaming) runs over
-//! the serial port in a loop like `lms200::driver::Driver`'s, with one addition: every byte
-//! read is also given to a second decoder, the *tap*, whose CRC-valid telegrams are what the
-//! pipeline is fed and what `--record` writes (see [`crate::telegrams`]). Feeding from the tap
-//! rather than from the session's measurement events is what makes a replay of the recording
-//! reproduce the run exactly: both apply [`telegrams::scan_words`] to the same telegram bytes
-//! with the same receive times. The pipeline is built when the session is ready (the device's
-//! measuring mode, hence the range mode, is then known); only telegrams after that are fed.
+//! The `lms200` driver runs the session (baud detection, target baud, variant, mm units,
+//! streaming) over the serial port and owns the reconnection; this module is one loop over its
+//! events. The driver's tap ([`LiveTap`]) sees every byte read and gives it to a second decoder,
+//! whose CRC-valid telegrams are what the pipeline is fed and what `--record` writes (see
+//! [`crate::telegrams`]). Feeding from the tap rather than from the session's measurement events
+//! is what makes a replay of the recording reproduce the run exactly: both apply
+//! [`telegrams::scan_words`] to the same telegram bytes with the same receive times. The
+//! pipeline is built when the session is ready (the device's measuring mode, hence the range
+//! mode, is then known); only telegrams after that are fed.
 //!
-//! Stamps: the receive time of a telegram, i.e. the host's monotonic clock since the run
+//! Stamps: the receive time of a telegram, i.e. the driver's monotonic clock since the run
 //! started, read when the port read that completed the telegram returned (resolution: one read,
 //! ≤ 10 ms of blocking). The LMS 200 has no clock of its own to stamp scans with.
 //!
-//! Reconnection: when the port fails (a USB adapter unplugged: the read or write errors, or
-//! the read hits end of file and the path is gone), the run keeps its pipeline, recording and
-//! results folder, reports the loss and tries to reopen the same path after 0.5 s, then at
-//! intervals doubling to 5 s ([`Backoff`]), forever or until `--reconnect-timeout`. On the
+//! Reconnection (the driver's policy): when the port fails (a USB adapter unplugged: the read or
+//! write errors, or the read hits end of file and the path is gone), the run keeps its pipeline,
+//! recording and results folder, reports the loss and the driver reopens the same path after
+//! 0.5 s, then at intervals doubling to 5 s, forever or until `--reconnect-timeout`. On the
 //! reopened port the whole `lms200` set-up runs again (baud detection, target baud, variant,
 //! continuous mode) and the same pipeline is fed on, with stamps on the same clock. Everything
-//! read before the failure was already handled (each read goes to the session and the tap as it
-//! returns); a telegram cut by the loss can never complete and is dropped, counted in the
-//! summary (`live.partial_telegrams_dropped`). The same outage logic covers a device that stops
-//! answering while the port stays (its power lost): once the pipeline runs, "no answer at any
-//! baud" probes on instead of ending the run. The `lms200` driver's own reconnection is not used
-//! because it does not expose the bytes the tap needs.
+//! read before the failure was already handled; a telegram cut by the loss can never complete
+//! and is dropped, counted in the summary (`live.partial_telegrams_dropped`). The same outage
+//! logic covers a device that stops answering while the port stays (its power lost): once the
+//! device has been ready, "no answer at any baud" probes on instead of ending the run.
 
 use std::collections::BTreeMap;
-use std::io::{Read, Write};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use crate::args::{base_from, mode_name, ModeArg};
 use crate::lmsformat::{core_variant, range_mode, range_mode_name};
@@ -40,7 +38,8 @@ use crate::{output, run};
 use fsg_core::sensor::RangeMode;
 use fsg_core::PipelineConfig;
 use lms200::decoder::{Decoder, DecoderConfig, Event};
-use lms200::session::{Session, SessionConfig, SessionError, SessionEvent, Transmit, MAX_VALUES};
+use lms200::driver::{Cut, Driver, DriverConfig, DriverError, DriverEvent, Outage, Tap};
+use lms200::session::{Session, SessionConfig, SessionEvent, MAX_VALUES};
 use lms200::{Baud, Variant};
 
 /// Arguments of `fsg-cli run`.
@@ -121,8 +120,12 @@ pub fn live_config(
 /// set-up takes a few seconds: a few dozen telegrams); beyond this they are not recorded.
 const MAX_SETUP_TELEGRAMS: usize = 4096;
 
-/// What the tap does with telegrams.
-struct Tap {
+/// First wait before reopening a lost port; the driver doubles it up to 5 s.
+const REOPEN_FIRST: Duration = Duration::from_millis(500);
+
+/// What the run does with the bytes the driver reads: decodes them into telegrams, records
+/// them and feeds the scans to the pipeline.
+struct LiveTap {
     decoder: Decoder,
     rec: Option<TelegramWriter>,
     setup: Vec<(u64, Vec<u8>)>,
@@ -135,9 +138,48 @@ struct Tap {
     error: Option<String>,
     /// Receive time given to the last telegram (ns).
     last_ns: u64,
+    /// Telegrams cut by a loss of the port (begun, never completed).
+    partial_dropped: u64,
+    /// Bytes buffered in the decoder when the port was lost (the cut telegrams' beginnings).
+    bytes_dropped: u64,
 }
 
-impl Tap {
+impl Tap for LiveTap {
+    fn received(&mut self, at: Duration, baud: Baud, bytes: &[u8]) {
+        self.feed(at, bytes, baud.bits_per_second());
+    }
+
+    fn cut(&mut self, _at: Duration, why: Cut) {
+        // Everything read so far has been handled; only a telegram the loss cut is lost.
+        if why == Cut::PortLost {
+            if self.decoder.has_partial() {
+                self.partial_dropped += 1;
+            }
+            self.bytes_dropped += self.decoder.buffered() as u64;
+        }
+        self.decoder.clear();
+    }
+}
+
+impl LiveTap {
+    fn new(beams: usize) -> Self {
+        LiveTap {
+            decoder: Decoder::new(DecoderConfig::default()),
+            rec: None,
+            setup: Vec::new(),
+            setup_dropped: 0,
+            runner: None,
+            beams,
+            words: [0; MAX_VALUES],
+            fed: 0,
+            not_scans: 0,
+            error: None,
+            last_ns: 0,
+            partial_dropped: 0,
+            bytes_dropped: 0,
+        }
+    }
+
     /// Takes `bytes`, read at `now` from a line at `baud_bps`. A read that completes several
     /// telegrams (the adapter or a busy host delivered them in one burst) would give them one
     /// receive time; a telegram cannot complete sooner after the one before than its own bytes
@@ -145,7 +187,7 @@ impl Tap {
     /// one: stamps keep increasing, and the recording holds the times the pipeline used.
     fn feed(&mut self, now: Duration, bytes: &[u8], baud_bps: u32) {
         let read_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
-        let Tap {
+        let LiveTap {
             decoder,
             rec,
             setup,
@@ -157,6 +199,7 @@ impl Tap {
             not_scans,
             error,
             last_ns,
+            ..
         } = self;
         decoder.feed(bytes, |ev| {
             let Event::Telegram(t) = ev else { return };
@@ -191,122 +234,26 @@ impl Tap {
     }
 }
 
-fn no_answer(port: &str) -> String {
-    format!(
-        "no answer from an LMS on {port} at 9600, 19200, 38400 or 500000 Bd (check power, cable, \
-         the RS-232/RS-422 jumper, and that pins 2/3 are not double-crossed)"
-    )
+/// The JSON of an outage (times in s since the run started), for the summary.
+fn outage_json(o: &Outage) -> serde_json::Value {
+    let s = |d: Option<Duration>| d.map(|d| d.as_secs_f64());
+    serde_json::json!({
+        "cause": o.cause,
+        "lost_at_s": o.lost_at.as_secs_f64(),
+        "reopen_attempts": o.reopen_attempts,
+        "reopened_at_s": s(o.reopened_at),
+        "ready_at_s": s(o.ready_at),
+    })
 }
 
-/// First wait before reopening a lost port: a quick replug, or a USB adapter re-enumerating
-/// (about a second), is caught on the first or second attempt.
-const REOPEN_FIRST: Duration = Duration::from_millis(500);
-/// Longest wait between reopening attempts: a replug is noticed within 5 s, while a long
-/// outage costs one `open` (and one log line) per 5 s.
-const REOPEN_MAX: Duration = Duration::from_secs(5);
-
-/// When to try reopening a lost port next: [`REOPEN_FIRST`] after the loss, then intervals
-/// doubling up to [`REOPEN_MAX`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Backoff {
-    next_at: Duration,
-    delay: Duration,
+/// The checked limits of a run.
+struct Limits {
+    baud: Baud,
+    connect_timeout: Duration,
+    reconnect_timeout: Option<Duration>,
 }
 
-impl Backoff {
-    fn start(now: Duration) -> Self {
-        Backoff {
-            next_at: now + REOPEN_FIRST,
-            delay: REOPEN_FIRST,
-        }
-    }
-
-    fn due(&self, now: Duration) -> bool {
-        now >= self.next_at
-    }
-
-    /// An attempt at `now` failed: wait twice as long (at most [`REOPEN_MAX`]).
-    fn failed(&mut self, now: Duration) {
-        self.delay = (self.delay * 2).min(REOPEN_MAX);
-        self.next_at = now + self.delay;
-    }
-}
-
-/// One loss of the scanner (times since the run started), for the summary.
-#[derive(Debug, Clone)]
-struct Outage {
-    cause: String,
-    lost_at: Duration,
-    reopen_attempts: u32,
-    reopened_at: Option<Duration>,
-    ready_at: Option<Duration>,
-}
-
-impl Outage {
-    fn json(&self) -> serde_json::Value {
-        let s = |d: Option<Duration>| d.map(|d| d.as_secs_f64());
-        serde_json::json!({
-            "cause": self.cause,
-            "lost_at_s": self.lost_at.as_secs_f64(),
-            "reopen_attempts": self.reopen_attempts,
-            "reopened_at_s": s(self.reopened_at),
-            "ready_at_s": s(self.ready_at),
-        })
-    }
-}
-
-/// The link to the scanner across losses.
-struct Link {
-    /// Every loss; the last is in progress while its `ready_at` is `None`.
-    outages: Vec<Outage>,
-    /// Until when "no answer at any baud" just probes again: the connect timeout from the
-    /// start, and again from every reopening (a replugged LMS may be booting).
-    probe_until: Duration,
-    /// Range mode and line rate the pipeline was built for.
-    built_for: Option<(RangeMode, u32)>,
-    /// Ports reopened.
-    reopened: u64,
-    /// Telegrams cut by a loss of the port (begun, never completed).
-    partial_dropped: u64,
-    /// Bytes buffered in the tap when the port was lost (the cut telegrams' beginnings).
-    bytes_dropped: u64,
-}
-
-impl Link {
-    fn in_outage(&self) -> Option<&Outage> {
-        self.outages.last().filter(|o| o.ready_at.is_none())
-    }
-
-    /// Starts an outage at `now` unless one is in progress; true when it started one.
-    fn lose(&mut self, now: Duration, cause: String) -> bool {
-        if self.in_outage().is_some() {
-            return false;
-        }
-        self.outages.push(Outage {
-            cause,
-            lost_at: now,
-            reopen_attempts: 0,
-            reopened_at: None,
-            ready_at: None,
-        });
-        true
-    }
-}
-
-/// Whether a session failure after the pipeline was built is worth another set-up: the line
-/// or device may have been in transition (replug, reboot). Refusals are final.
-fn retriable(e: SessionError) -> bool {
-    matches!(
-        e,
-        SessionError::NoAnswer
-            | SessionError::Timeout { .. }
-            | SessionError::Nak { .. }
-            | SessionError::BadReply { .. }
-    )
-}
-
-/// Runs `run`.
-pub fn run(a: &RunArgs) -> Result<(), String> {
+fn check_args(a: &RunArgs) -> Result<Limits, String> {
     let baud = Baud::from_bits_per_second(a.baud).ok_or_else(|| {
         format!(
             "unsupported baud {}: use 9600, 19200, 38400 or 500000",
@@ -327,274 +274,329 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         }
         t => t.map(Duration::from_secs_f64),
     };
+    Ok(Limits {
+        baud,
+        connect_timeout: Duration::from_secs_f64(a.connect_timeout),
+        reconnect_timeout,
+    })
+}
+
+/// The message of a driver error for the user.
+fn driver_error(port: &str, e: DriverError) -> String {
+    match e {
+        DriverError::Session(e) => format!("{port}: {e}"),
+        e => e.to_string(),
+    }
+}
+
+/// Opens the port with the driver and the tap on it (the recording file is created once the
+/// port is open: a wrong path fails fast and leaves no file).
+fn open(a: &RunArgs, port: &str, limits: &Limits) -> Result<Driver<LiveTap>, String> {
+    let session = SessionConfig {
+        target_baud: limits.baud,
+        variant: Some(a.variant),
+        stream: true,
+        ..SessionConfig::default()
+    };
+    session.validate().map_err(|e| e.to_string())?;
+    let cfg = DriverConfig {
+        session,
+        reconnect_interval: REOPEN_FIRST,
+        reconnect_max_interval: Duration::from_secs(5),
+        reconnect_timeout: limits.reconnect_timeout,
+        connect_timeout: limits.connect_timeout,
+        retry_after_ready: true,
+        ..DriverConfig::new(port)
+    };
+    let tap = LiveTap::new(core_variant(a.variant).beam_count());
+    let mut driver = Driver::with_tap(cfg, tap).map_err(|e| driver_error(port, e))?;
+    if let Some(p) = &a.record {
+        driver.tap_mut().rec = Some(TelegramWriter::create(p)?);
+    }
+    Ok(driver)
+}
+
+/// Runs `run`.
+pub fn run(a: &RunArgs) -> Result<(), String> {
+    let limits = check_args(a)?;
     // Where the results and the recording go is checked before the sensor is touched: a live
     // session cannot be repeated.
     crate::output::prepare_dir(&a.out, "results folder --out")?;
     if let Some(p) = &a.record {
         crate::output::prepare_file(p, "recording --record")?;
     }
-    let port_name = a
+    let port = a
         .port
         .to_str()
         .ok_or_else(|| format!("port path {} is not UTF-8", a.port.display()))?
         .to_owned();
-    let scfg = SessionConfig {
-        target_baud: baud,
-        variant: Some(a.variant),
-        stream: true,
-        ..SessionConfig::default()
-    };
-    scfg.validate().map_err(|e| e.to_string())?;
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
             .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))?;
     }
-    // A wrong path fails fast; only a port that was open is waited for.
-    let mut port = Some(
-        lms200::driver::open_port(&port_name, scfg.probe_order()[0]).map_err(|e| e.to_string())?,
-    );
-    let rec = match &a.record {
-        Some(p) => Some(TelegramWriter::create(p)?),
-        None => None,
-    };
-    let epoch = Instant::now();
-    let mut session = Session::new(scfg, Duration::ZERO).map_err(|e| e.to_string())?;
-    let beams = core_variant(a.variant).beam_count();
-    let mut tap = Tap {
-        decoder: Decoder::new(DecoderConfig::default()),
-        rec,
-        setup: Vec::new(),
-        setup_dropped: 0,
-        runner: None,
-        beams,
-        words: [0; MAX_VALUES],
-        fed: 0,
-        not_scans: 0,
-        error: None,
-        last_ns: 0,
-    };
-    let mut link = Link {
-        outages: Vec::new(),
-        probe_until: Duration::from_secs_f64(a.connect_timeout),
+    let driver = open(a, &port, &limits)?;
+    let mut live = Live {
+        a,
+        port,
+        driver,
         built_for: None,
-        reopened: 0,
-        partial_dropped: 0,
-        bytes_dropped: 0,
+        status_at: Duration::ZERO,
+        status_fed: 0,
     };
-    let mut backoff = Backoff::start(Duration::ZERO);
-    let mut buf = [0u8; 1024];
-    let mut status_at = Duration::ZERO;
-    let mut status_fed = 0u64;
-    let mut end_reason = "ctrl-c";
-    let mut failure: Option<String> = None;
-    loop {
-        if let Some(w) = tap.rec.as_mut() {
-            if let Err(e) = w.tick(epoch.elapsed()) {
-                tap.error.get_or_insert(e);
-            }
-        }
-        if stop.load(Ordering::Relaxed) {
-            break;
-        }
-        if a.max_scans.is_some_and(|m| tap.fed >= m) {
-            end_reason = "max-scans";
-            break;
-        }
-        if a.duration
-            .is_some_and(|d| epoch.elapsed().as_secs_f64() >= d)
-        {
-            end_reason = "duration";
-            break;
-        }
-        if let Some(e) = tap.error.take() {
-            failure = Some(e);
-            break;
-        }
-        if let (Some(o), Some(t)) = (link.in_outage(), reconnect_timeout) {
-            if epoch.elapsed() >= o.lost_at + t {
-                failure = Some(format!(
-                    "{port_name}: scanner lost at {:.1} s ({}) and not back within the \
-                     reconnect timeout of {:.1} s",
-                    o.lost_at.as_secs_f64(),
-                    o.cause,
-                    t.as_secs_f64()
-                ));
-                break;
-            }
-        }
-        let Some(p) = port.as_mut() else {
-            // Lost: reopen the same path when the backoff says so.
-            let now = epoch.elapsed();
-            if !backoff.due(now) {
-                let left = backoff.next_at.saturating_sub(now);
-                // Short sleeps: Ctrl-C and the limits stay responsive.
-                std::thread::sleep(left.min(Duration::from_millis(20)));
-                continue;
-            }
-            if let Some(o) = link.outages.last_mut() {
-                o.reopen_attempts += 1;
-            }
-            match lms200::driver::open_port(&port_name, session.baud()) {
-                Ok(p) => {
-                    port = Some(p);
-                    link.reopened += 1;
-                    link.probe_until = now + Duration::from_secs_f64(a.connect_timeout);
-                    if let Some(o) = link.outages.last_mut() {
-                        o.reopened_at = Some(now);
-                    }
-                    // The whole set-up again: the device may have been power-cycled too.
-                    tap.decoder.clear();
-                    session.restart(now);
-                    if !a.quiet {
-                        eprintln!("\n{port_name} reopened: set-up restarts");
-                    }
-                }
-                Err(e) => {
-                    backoff.failed(now);
-                    if !a.quiet {
-                        eprint!(
-                            "\r{port_name} lost ({e}); next attempt in {:.1} s   ",
-                            backoff.delay.as_secs_f64()
-                        );
-                    }
+    let (end_reason, failure) = live.run_loop(&stop);
+    live.finish(end_reason, failure)
+}
+
+/// The state of a live run around its driver.
+struct Live<'a> {
+    a: &'a RunArgs,
+    port: String,
+    driver: Driver<LiveTap>,
+    /// Range mode and line rate the pipeline was built for.
+    built_for: Option<(RangeMode, u32)>,
+    status_at: Duration,
+    status_fed: u64,
+}
+
+impl Live<'_> {
+    /// Feeds the driver's events to the run until a limit, Ctrl-C or an error; returns the end
+    /// reason and the error.
+    fn run_loop(&mut self, stop: &AtomicBool) -> (&'static str, Option<String>) {
+        let a = self.a;
+        loop {
+            let now = self.driver.elapsed();
+            let tap = self.driver.tap_mut();
+            if let Some(w) = tap.rec.as_mut() {
+                if let Err(e) = w.tick(now) {
+                    tap.error.get_or_insert(e);
                 }
             }
-            continue;
-        };
-        // Line output the session asks for.
-        let mut port_error = None;
-        // When the line was last seen (the read's return): the session's timers (inter-byte,
-        // ACK, stream watchdog) are judged at that instant, not after the pipeline's work on
-        // the bytes, which would count processing time as line silence.
-        let mut line_seen = epoch.elapsed();
-        while let Some(t) = session.poll_transmit() {
-            let r = match t {
-                Transmit::SetBaud(b) => {
-                    tap.decoder.clear();
-                    p.set_baud_rate(b.bits_per_second())
-                        .and_then(|_| p.clear(serialport::ClearBuffer::Input))
-                        .map_err(std::io::Error::from)
-                }
-                Transmit::Write(e) => p.write_all(e.as_bytes()).and_then(|_| p.flush()),
+            if stop.load(Ordering::Relaxed) {
+                return ("ctrl-c", None);
+            }
+            if a.max_scans.is_some_and(|m| tap.fed >= m) {
+                return ("max-scans", None);
+            }
+            if a.duration.is_some_and(|d| now.as_secs_f64() >= d) {
+                return ("duration", None);
+            }
+            if let Some(e) = tap.error.take() {
+                return ("error", Some(e));
+            }
+            let r = match self.driver.poll(Duration::ZERO) {
+                Ok(Some(ev)) => self.on_event(ev),
+                Ok(None) => Ok(()),
+                Err(e) => Err(driver_error(&self.port, e)),
             };
             if let Err(e) = r {
-                port_error = Some(e);
-                break;
+                return ("error", Some(e));
+            }
+            self.status_line();
+        }
+    }
+
+    fn status_line(&mut self) {
+        let now = self.driver.elapsed();
+        if self.a.quiet || now < self.status_at + Duration::from_millis(500) {
+            return;
+        }
+        let dt = (now - self.status_at).as_secs_f64();
+        let d = self.driver.session().decoder_stats();
+        let tap = self.driver.tap();
+        eprint!(
+            "\r{} scans, {:.1} Hz, CRC errors {}, skipped {} B, map {} segments   ",
+            tap.fed,
+            (tap.fed - self.status_fed) as f64 / dt,
+            d.crc_errors,
+            d.skipped_bytes,
+            tap.runner
+                .as_ref()
+                .map_or(0, |r| r.pipeline.ekf().map().len())
+        );
+        self.status_fed = tap.fed;
+        self.status_at = now;
+    }
+
+    /// Handles one event of the driver: builds the pipeline when the session first becomes
+    /// ready, checks the device after a reconnection, reports losses.
+    fn on_event(&mut self, ev: DriverEvent) -> Result<(), String> {
+        let quiet = self.a.quiet;
+        let port = &self.port;
+        let driver = &self.driver;
+        let fed = driver.tap().fed;
+        let started = driver.tap().runner.is_some();
+        match ev {
+            DriverEvent::Session(SessionEvent::Ready) if started => self.check_resumed()?,
+            DriverEvent::Session(SessionEvent::Ready) => self.start()?,
+            _ if quiet => {}
+            DriverEvent::Recovered { lost_for } => eprintln!(
+                "\nscanner back after {:.1} s: {port}, run continues at scan {fed}",
+                lost_for.as_secs_f64()
+            ),
+            DriverEvent::Disconnected => eprintln!(
+                "\n{}: scanner lost after {fed} scans; the map is kept, reopening in {:.1} s",
+                driver.port_error().unwrap_or(port),
+                REOPEN_FIRST.as_secs_f64()
+            ),
+            DriverEvent::ReopenFailed { error, retry_in } => eprint!(
+                "\r{port} lost ({error}); next attempt in {:.1} s   ",
+                retry_in.as_secs_f64()
+            ),
+            DriverEvent::Reconnected => eprintln!("\n{port} reopened: set-up restarts"),
+            DriverEvent::SetupRestarted { cause } => eprintln!("\n{cause}; set-up restarts"),
+            DriverEvent::Session(SessionEvent::PowerOn) => {
+                eprintln!("\nLMS power-on: set-up restarts")
+            }
+            DriverEvent::Session(SessionEvent::StreamLost) if started => {
+                eprintln!("\nno scan within the stream timeout: set-up restarts")
+            }
+            DriverEvent::Session(SessionEvent::DeviceFault(s)) => {
+                eprintln!("\nLMS status reports a fault: {:02x}h", s.0)
+            }
+            DriverEvent::Session(SessionEvent::OperationFailed(e)) => eprintln!("\n{e}"),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Back after a loss (of the port, the stream or the device's power): the same pipeline
+    /// goes on, if the device still measures the same way.
+    fn check_resumed(&mut self) -> Result<(), String> {
+        let port = &self.port;
+        let session = self.driver.session();
+        let (_, _, range) = measuring(session, port)?;
+        let baud = session.baud().bits_per_second();
+        if let Some((r0, b0)) = self.built_for.filter(|b| *b != (range, baud)) {
+            return Err(format!(
+                "{port}: after the reconnection the LMS measures in the {} range at {baud} Bd, \
+                 not the {} range at {b0} Bd the map was built with",
+                range_mode_name(range),
+                range_mode_name(r0)
+            ));
+        }
+        Ok(())
+    }
+
+    /// The session is ready for the first time: builds the pipeline and opens the recording's
+    /// channel, with the telegrams of the set-up first.
+    fn start(&mut self) -> Result<(), String> {
+        let a = self.a;
+        let port = &self.port;
+        let driver = &mut self.driver;
+        let (units, mode, range) = measuring(driver.session(), port)?;
+        let baud = driver.session().baud().bits_per_second();
+        let base = base_from(a.config.as_deref(), a.mode)?;
+        let config = live_config(base.clone(), a.variant, range, baud);
+        let tap = driver.tap_mut();
+        tap.runner = Some(run::Runner::new(config, port)?);
+        if let Some(w) = tap.rec.as_mut() {
+            let fed_from = u64::from(w.sequence()) + tap.setup.len() as u64;
+            let units = match units {
+                lms200::Units::Millimetres => "mm",
+                lms200::Units::Centimetres => "cm",
+            };
+            let meta: BTreeMap<String, String> = [
+                ("port", port.clone()),
+                ("baud", baud.to_string()),
+                ("variant", a.variant.to_string()),
+                ("units", units.to_owned()),
+                ("measuring_mode", mode.code().to_string()),
+                ("range_mode", range_mode_name(range).to_owned()),
+                ("pipeline_mode", mode_name(base.mode).to_owned()),
+                (
+                    "pipeline_config",
+                    toml::to_string(&base).map_err(|e| e.to_string())?,
+                ),
+                ("fed_from_sequence", fed_from.to_string()),
+            ]
+            .into_iter()
+            .map(|(k, v)| (k.to_owned(), v))
+            .collect();
+            w.open_channel(&meta)?;
+            for (ns, b) in std::mem::take(&mut tap.setup) {
+                w.write(ns, &b)?;
             }
         }
-        let now = epoch.elapsed();
-        let wait = session
-            .poll_timeout()
-            .map_or(Duration::from_millis(10), |t| t.saturating_sub(now))
-            .clamp(Duration::from_millis(1), Duration::from_millis(10));
-        if port_error.is_none() {
-            let _ = p.set_timeout(wait);
-            let r = p.read(&mut buf);
-            line_seen = epoch.elapsed();
-            match r {
-                // End of file: a hung-up tty whose device node is gone (unplugged).
-                Ok(0) if !a.port.exists() => {
-                    port_error = Some(std::io::Error::new(
-                        std::io::ErrorKind::UnexpectedEof,
-                        "end of file, and the port is gone",
-                    ))
-                }
-                Ok(0) => {}
-                Ok(n) => {
-                    let now = line_seen;
-                    session.handle_input(now, &buf[..n]);
-                    if let Err(e) = drain(&mut session, &mut tap, &mut link, a, &port_name, now) {
-                        failure = Some(e);
-                        break;
-                    }
-                    tap.feed(now, &buf[..n], session.baud().bits_per_second());
-                }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::TimedOut
-                            | std::io::ErrorKind::WouldBlock
-                            | std::io::ErrorKind::Interrupted
-                    ) => {}
-                Err(e) => port_error = Some(e),
-            }
-        }
-        if let Some(e) = port_error {
-            // Everything read so far has been handled; only a telegram the loss cut is lost.
-            let now = epoch.elapsed();
-            if tap.decoder.has_partial() {
-                link.partial_dropped += 1;
-            }
-            link.bytes_dropped += tap.decoder.buffered() as u64;
-            tap.decoder.clear();
-            port = None;
-            backoff = Backoff::start(now);
-            let cause = format!("{port_name}: {e}");
-            if !a.quiet {
-                eprintln!(
-                    "\n{cause}: scanner lost after {} scans; the map is kept, reopening in {:.1} s",
-                    tap.fed,
-                    REOPEN_FIRST.as_secs_f64()
-                );
-            }
-            link.lose(now, cause);
-            continue;
-        }
-        session.handle_timeout(line_seen);
-        if let Err(e) = drain(&mut session, &mut tap, &mut link, a, &port_name, line_seen) {
-            failure = Some(e);
-            break;
-        }
-        let now = epoch.elapsed();
-        if !a.quiet && now >= status_at + Duration::from_millis(500) {
-            let dt = (now - status_at).as_secs_f64();
-            let d = session.decoder_stats();
-            eprint!(
-                "\r{} scans, {:.1} Hz, CRC errors {}, skipped {} B, map {} segments   ",
-                tap.fed,
-                (tap.fed - status_fed) as f64 / dt,
-                d.crc_errors,
-                d.skipped_bytes,
-                tap.runner
-                    .as_ref()
-                    .map_or(0, |r| r.pipeline.ekf().map().len())
+        self.built_for = Some((range, baud));
+        if !a.quiet {
+            eprintln!(
+                "ready: {port} at {baud} Bd, {} in {units:?}, measuring mode {:#04x}",
+                a.variant,
+                mode.code()
             );
-            status_at = now;
-            status_fed = tap.fed;
+        }
+        Ok(())
+    }
+
+    /// Writes the results of what was read (also after an error, which is still returned).
+    fn finish(mut self, end_reason: &str, failure: Option<String>) -> Result<(), String> {
+        let a = self.a;
+        if !a.quiet {
+            eprintln!();
+        }
+        let driver = &mut self.driver;
+        let elapsed = driver.elapsed().as_secs_f64();
+        if let Some(w) = driver.tap_mut().rec.take() {
+            w.finish()?;
+        }
+        let Some(runner) = driver.tap_mut().runner.take() else {
+            return Err(failure.unwrap_or_else(|| {
+                format!(
+                    "{}: the session never became ready; no scan was processed",
+                    self.port
+                )
+            }));
+        };
+        let mut result = runner.finish();
+        result.config = a
+            .config
+            .as_deref()
+            .map(crate::config::load)
+            .transpose()?
+            .or_else(|| Some(crate::args::base_config(a.mode.unwrap_or(ModeArg::Paper))));
+        result.config_notes = vec![
+            "The live run then took the variant and range mode from the device and scaled the \
+             grid evidence to the delivered scan rate."
+                .into(),
+        ];
+        let title = format!("fsgslam live: {}", self.port);
+        let mut s = output::write_all(&a.out, &result, &title)?;
+        s["live"] = live_json(a, &self.port, driver, end_reason, &failure, elapsed);
+        let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
+        std::fs::write(a.out.join("summary.json"), &text).map_err(|e| e.to_string())?;
+        println!("{text}");
+        eprintln!(
+            "{} scans in {elapsed:.1} s; results in {}/",
+            driver.tap().fed,
+            a.out.display()
+        );
+        match failure {
+            // The results of what was read are written; the failure is still an error.
+            Some(e) => Err(e),
+            None => Ok(()),
         }
     }
-    if !a.quiet {
-        eprintln!();
-    }
-    let elapsed = epoch.elapsed().as_secs_f64();
-    let d = session.decoder_stats();
-    let st = session.stats();
-    if let Some(w) = tap.rec.take() {
-        w.finish()?;
-    }
-    let Some(runner) = tap.runner.take() else {
-        return Err(failure.unwrap_or_else(|| {
-            format!("{port_name}: the session never became ready; no scan was processed")
-        }));
-    };
-    let mut result = runner.finish();
-    result.config = a
-        .config
-        .as_deref()
-        .map(crate::config::load)
-        .transpose()?
-        .or_else(|| Some(crate::args::base_config(a.mode.unwrap_or(ModeArg::Paper))));
-    result.config_notes = vec![
-        "The live run then took the variant and range mode from the device and scaled the \
-         grid evidence to the delivered scan rate."
-            .into(),
-    ];
-    let title = format!("fsgslam live: {port_name}");
-    let mut s = output::write_all(&a.out, &result, &title)?;
-    s["live"] = serde_json::json!({
-        "port": port_name,
+}
+
+/// The `live` section of summary.json.
+fn live_json(
+    a: &RunArgs,
+    port: &str,
+    driver: &Driver<LiveTap>,
+    end_reason: &str,
+    failure: &Option<String>,
+    elapsed: f64,
+) -> serde_json::Value {
+    let (d, st, tap) = (
+        driver.session().decoder_stats(),
+        driver.session().stats(),
+        driver.tap(),
+    );
+    let outages = driver.outages();
+    serde_json::json!({
+        "port": port,
         "end": if failure.is_some() { "error" } else { end_reason },
         "error": failure,
         "seconds": elapsed,
@@ -611,24 +613,11 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
         "measurements": st.measurements,
         "setup_telegrams_not_recorded": tap.setup_dropped,
         "record": a.record.as_ref().map(|p| p.display().to_string()),
-        "reconnects": link.reopened,
-        "partial_telegrams_dropped": link.partial_dropped,
-        "bytes_dropped_at_losses": link.bytes_dropped,
-        "outages": link.outages.iter().map(Outage::json).collect::<Vec<_>>(),
-    });
-    let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
-    std::fs::write(a.out.join("summary.json"), &text).map_err(|e| e.to_string())?;
-    println!("{text}");
-    eprintln!(
-        "{} scans in {elapsed:.1} s; results in {}/",
-        tap.fed,
-        a.out.display()
-    );
-    match failure {
-        // The results of what was read are written; the failure is still an error.
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+        "reconnects": outages.reopened(),
+        "partial_telegrams_dropped": tap.partial_dropped,
+        "bytes_dropped_at_losses": tap.bytes_dropped,
+        "outages": outages.all().iter().map(outage_json).collect::<Vec<_>>(),
+    })
 }
 
 /// How a ready session's device measures: units, measuring mode and their range mode.
@@ -653,177 +642,9 @@ fn measuring(
     Ok((units, mode, range))
 }
 
-/// Handles the session's events; builds the pipeline (and opens the recording's channel) when
-/// the session becomes ready, and tracks losses of the device while the port stays.
-fn drain(
-    session: &mut Session,
-    tap: &mut Tap,
-    link: &mut Link,
-    a: &RunArgs,
-    port: &str,
-    now: Duration,
-) -> Result<(), String> {
-    while let Some(e) = session.poll_event() {
-        match e {
-            SessionEvent::Failed(SessionError::NoAnswer) if now < link.probe_until => {
-                // Not answering yet (still booting): probe again.
-                session.restart(now);
-            }
-            SessionEvent::Failed(e) if tap.runner.is_some() && retriable(e) => {
-                // The pipeline runs: keep its state and set up again until the device is back
-                // (or the reconnect timeout ends the run).
-                let cause = match e {
-                    SessionError::NoAnswer => no_answer(port),
-                    e => format!("{port}: {e}"),
-                };
-                if !a.quiet {
-                    eprintln!("\n{cause}; set-up restarts");
-                }
-                link.lose(now, cause);
-                session.restart(now);
-            }
-            SessionEvent::Failed(SessionError::NoAnswer) => return Err(no_answer(port)),
-            SessionEvent::Failed(e) => return Err(format!("{port}: {e}")),
-            SessionEvent::Ready if tap.runner.is_some() => {
-                // Back after a loss (of the port, the stream or the device's power): the same
-                // pipeline goes on, if the device still measures the same way.
-                let (_, _, range) = measuring(session, port)?;
-                let baud = session.baud().bits_per_second();
-                if let Some((r0, b0)) = link.built_for.filter(|b| *b != (range, baud)) {
-                    return Err(format!(
-                        "{port}: after the reconnection the LMS measures in the {} range at \
-                         {baud} Bd, not the {} range at {b0} Bd the map was built with",
-                        range_mode_name(range),
-                        range_mode_name(r0)
-                    ));
-                }
-                if let Some(o) = link.outages.last_mut().filter(|o| o.ready_at.is_none()) {
-                    o.ready_at = Some(now);
-                    if !a.quiet {
-                        eprintln!(
-                            "\nscanner back after {:.1} s: {port}, run continues at scan {}",
-                            (now - o.lost_at).as_secs_f64(),
-                            tap.fed
-                        );
-                    }
-                }
-            }
-            SessionEvent::Ready => {
-                let (units, mode, range) = measuring(session, port)?;
-                let baud = session.baud().bits_per_second();
-                let base = base_from(a.config.as_deref(), a.mode)?;
-                let config = live_config(base.clone(), a.variant, range, baud);
-                tap.runner = Some(run::Runner::new(config, port)?);
-                link.built_for = Some((range, baud));
-                // A loss during the first set-up ends here too.
-                if let Some(o) = link.outages.last_mut().filter(|o| o.ready_at.is_none()) {
-                    o.ready_at = Some(now);
-                }
-                if let Some(w) = tap.rec.as_mut() {
-                    let fed_from = u64::from(w.sequence()) + tap.setup.len() as u64;
-                    let meta: BTreeMap<String, String> = [
-                        ("port", port.to_owned()),
-                        ("baud", baud.to_string()),
-                        ("variant", a.variant.to_string()),
-                        (
-                            "units",
-                            match units {
-                                lms200::Units::Millimetres => "mm",
-                                lms200::Units::Centimetres => "cm",
-                            }
-                            .to_owned(),
-                        ),
-                        ("measuring_mode", mode.code().to_string()),
-                        ("range_mode", range_mode_name(range).to_owned()),
-                        ("pipeline_mode", mode_name(base.mode).to_owned()),
-                        (
-                            "pipeline_config",
-                            toml::to_string(&base).map_err(|e| e.to_string())?,
-                        ),
-                        ("fed_from_sequence", fed_from.to_string()),
-                    ]
-                    .into_iter()
-                    .map(|(k, v)| (k.to_owned(), v))
-                    .collect();
-                    w.open_channel(&meta)?;
-                    for (ns, b) in std::mem::take(&mut tap.setup) {
-                        w.write(ns, &b)?;
-                    }
-                }
-                if !a.quiet {
-                    eprintln!(
-                        "ready: {port} at {baud} Bd, {} in {units:?}, measuring mode {:#04x}",
-                        a.variant,
-                        mode.code()
-                    );
-                }
-            }
-            SessionEvent::PowerOn if tap.runner.is_some() => {
-                link.lose(now, format!("{port}: LMS power-on (90h)"));
-                if !a.quiet {
-                    eprintln!("\nLMS power-on: set-up restarts");
-                }
-            }
-            SessionEvent::StreamLost if tap.runner.is_some() => {
-                link.lose(now, format!("{port}: no scan within the stream timeout"));
-                if !a.quiet {
-                    eprintln!("\nno scan within the stream timeout: set-up restarts");
-                }
-            }
-            SessionEvent::PowerOn if !a.quiet => eprintln!("\nLMS power-on: set-up restarts"),
-            SessionEvent::DeviceFault(s) if !a.quiet => {
-                eprintln!("\nLMS status reports a fault: {:02x}h", s.0)
-            }
-            SessionEvent::OperationFailed(e) if !a.quiet => eprintln!("\n{e}"),
-            _ => {}
-        }
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn reopening_waits_half_a_second_then_doubling_to_five() {
-        let t0 = Duration::from_secs(10);
-        let mut b = Backoff::start(t0);
-        assert!(!b.due(t0 + Duration::from_millis(499)));
-        assert!(b.due(t0 + Duration::from_millis(500)));
-        let mut now = b.next_at;
-        let mut waits = Vec::new();
-        for _ in 0..6 {
-            b.failed(now);
-            waits.push((b.next_at - now).as_secs_f64());
-            now = b.next_at;
-        }
-        assert_eq!(waits, [1.0, 2.0, 4.0, 5.0, 5.0, 5.0]);
-    }
-
-    #[test]
-    fn one_outage_until_the_session_is_ready_again() {
-        let mut l = Link {
-            outages: Vec::new(),
-            probe_until: Duration::ZERO,
-            built_for: None,
-            reopened: 0,
-            partial_dropped: 0,
-            bytes_dropped: 0,
-        };
-        assert!(l.in_outage().is_none());
-        assert!(l.lose(Duration::from_secs(1), "port".into()));
-        // The stream watchdog or a failed set-up during the same outage adds none.
-        assert!(!l.lose(Duration::from_secs(2), "stream".into()));
-        assert_eq!(l.in_outage().map(|o| o.cause.as_str()), Some("port"));
-        l.outages[0].ready_at = Some(Duration::from_secs(3));
-        assert!(l.in_outage().is_none());
-        assert!(l.lose(Duration::from_secs(4), "power-on".into()));
-        assert_eq!(l.outages.len(), 2);
-        assert!(retriable(SessionError::NoAnswer));
-        assert!(!retriable(SessionError::ConfigRejected));
-        assert!(!retriable(SessionError::VariantRefused));
-    }
 
     #[test]
     fn delivered_rate_follows_the_wire_time() {

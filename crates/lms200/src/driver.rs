@@ -1,5 +1,6 @@
-//! IO glue (feature `serial`): the [`Session`] over a real serial port, with reconnection, and
-//! the [`EmulatorCore`] on a pseudo-terminal.
+//! IO glue (feature `serial`): the [`Session`] over a real serial port, with a [`Tap`] on the
+//! line and the reconnection policy of [`crate::link`], and the [`EmulatorCore`] on a
+//! pseudo-terminal.
 //!
 //! This is the only module that reads a clock or touches a port. The port is opened with
 //! `serialport` without default features, so no libudev is needed; the pseudo-terminal comes
@@ -8,10 +9,12 @@
 
 use crate::command::Baud;
 use crate::emulator::{EmulatorConfig, EmulatorCore, EmulatorStats, Fault, ScanSource};
+pub use crate::link::{Backoff, Cut, NoTap, Outage, Outages, Tap};
 use crate::session::{
     Session, SessionConfig, SessionConfigError, SessionError, SessionEvent, Transmit,
 };
 use core::fmt;
+use std::collections::VecDeque;
 use std::io::{self, Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
@@ -40,6 +43,18 @@ pub enum DriverError {
     Session(SessionError),
     /// Bad settings.
     Config(SessionConfigError),
+    /// The scanner was lost (the port, or the device's answers) for longer than
+    /// [`DriverConfig::reconnect_timeout`].
+    NotBack {
+        /// The path.
+        path: String,
+        /// When the outage began (driver clock).
+        lost_at: Duration,
+        /// What was lost.
+        cause: String,
+        /// The reconnect timeout.
+        timeout: Duration,
+    },
     /// Any other IO or port error.
     Io {
         /// The path.
@@ -61,6 +76,18 @@ impl fmt::Display for DriverError {
                 f,
                 "no answer from an LMS on {path} at 9600, 19200, 38400 or 500000 Bd \
                  (check power, cable, the RS-232/RS-422 jumper, and that pins 2/3 are not double-crossed)"
+            ),
+            DriverError::NotBack {
+                path,
+                lost_at,
+                cause,
+                timeout,
+            } => write!(
+                f,
+                "{path}: scanner lost at {:.1} s ({cause}) and not back within the reconnect \
+                 timeout of {:.1} s",
+                lost_at.as_secs_f64(),
+                timeout.as_secs_f64()
             ),
             DriverError::Session(e) => write!(f, "{e}"),
             DriverError::Config(e) => write!(f, "{e}"),
@@ -123,12 +150,24 @@ pub struct DriverConfig {
     pub path: String,
     /// The session's settings.
     pub session: SessionConfig,
-    /// Interval between attempts to reopen a vanished port: 1 s (a USB adapter re-enumerates
-    /// within about a second).
+    /// First wait before reopening a lost port: 0.5 s (a quick replug, or a USB adapter
+    /// re-enumerating in about a second, is caught at the first or second attempt).
     pub reconnect_interval: Duration,
-    /// Whether "no answer at any baud" after a reconnection is retried (true) or returned as an
-    /// error (false, the default at first connection: a wrong port should fail fast).
-    pub retry_no_answer: bool,
+    /// Longest wait between reopening attempts, which double from `reconnect_interval`: 5 s (a
+    /// replug is noticed within 5 s, while a long outage costs one `open` per 5 s).
+    pub reconnect_max_interval: Duration,
+    /// How long an outage may last before [`Driver::poll`] returns [`DriverError::NotBack`];
+    /// `None` (the default): retry forever.
+    pub reconnect_timeout: Option<Duration>,
+    /// How long "no answer at any baud" probes again instead of failing, from the start and
+    /// from every reopening of the port. Zero by default (a wrong port fails fast); an LMS 200
+    /// switched on with the host needs about 30 s of self-test before it answers.
+    pub connect_timeout: Duration,
+    /// Whether, once the device has been ready, a failed set-up that may be transient (no
+    /// answer, no ACK or reply, NAKs, a malformed reply) starts an outage and restarts the
+    /// set-up on the same port (true), or is returned as an error (false, the default).
+    /// Refusals (configuration, variant, mode) are returned either way.
+    pub retry_after_ready: bool,
 }
 
 impl DriverConfig {
@@ -137,8 +176,11 @@ impl DriverConfig {
         DriverConfig {
             path: path.into(),
             session: SessionConfig::default(),
-            reconnect_interval: Duration::from_secs(1),
-            retry_no_answer: false,
+            reconnect_interval: Duration::from_millis(500),
+            reconnect_max_interval: Duration::from_secs(5),
+            reconnect_timeout: None,
+            connect_timeout: Duration::ZERO,
+            retry_after_ready: false,
         }
     }
 }
@@ -150,49 +192,116 @@ impl DriverConfig {
 pub enum DriverEvent {
     /// An event of the session.
     Session(SessionEvent),
-    /// The port vanished or failed; the driver will try to reopen it.
+    /// The port vanished or failed ([`Driver::port_error`] says how); the driver will try to
+    /// reopen it.
     Disconnected,
+    /// An attempt to reopen the lost port failed.
+    ReopenFailed {
+        /// Why.
+        error: String,
+        /// Wait until the next attempt.
+        retry_in: Duration,
+    },
     /// The port was reopened; the set-up restarts.
     Reconnected,
+    /// The set-up failed after the device had been ready; it restarts on the same port
+    /// (with [`DriverConfig::retry_after_ready`]).
+    SetupRestarted {
+        /// The failure, with the port path.
+        cause: String,
+    },
+    /// The device is ready again after an outage that began once it had been ready (it
+    /// follows the [`SessionEvent::Ready`] that ended it).
+    Recovered {
+        /// How long the outage lasted.
+        lost_for: Duration,
+    },
 }
 
-/// The session over a serial port.
-pub struct Driver {
+/// Bytes read at most per read call.
+const READ_CHUNK: usize = 1024;
+
+/// The session over a serial port, with a [`Tap`] on the line and the reconnection policy of
+/// its [`DriverConfig`].
+pub struct Driver<T: Tap = NoTap> {
     cfg: DriverConfig,
     port: Option<Box<dyn serialport::SerialPort>>,
     session: Session,
+    tap: T,
     epoch: Instant,
-    next_reconnect: Instant,
-    pending: std::collections::VecDeque<DriverEvent>,
-    was_connected_once: bool,
+    backoff: Backoff,
+    outages: Outages,
+    pending: VecDeque<DriverEvent>,
+    was_ready: bool,
+    /// Until when "no answer at any baud" probes again.
+    probe_until: Duration,
+    /// When the line was last seen (the return of the last read): the session's timers and
+    /// the events of a read are judged at that instant, not after the owner's work on the
+    /// bytes, which would count processing time as line silence.
+    line_seen: Duration,
+    /// The last read (time, length in `buf`), whose tap call and timers wait until the owner
+    /// has taken the events it caused.
+    unfinished: Option<(Duration, usize)>,
+    port_error: Option<String>,
+    buf: [u8; READ_CHUNK],
 }
 
-impl fmt::Debug for Driver {
+impl<T: Tap> fmt::Debug for Driver<T> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Driver")
             .field("path", &self.cfg.path)
             .field("connected", &self.port.is_some())
             .field("session", &self.session)
+            .field("outages", &self.outages)
             .finish()
     }
 }
 
-impl Driver {
+impl Driver<NoTap> {
     /// Opens the port and starts the session (baud detection first).
     pub fn open(cfg: DriverConfig) -> Result<Self, DriverError> {
+        Driver::with_tap(cfg, NoTap)
+    }
+}
+
+/// Whether a session failure may be transient: the line or device may have been in
+/// transition (replug, reboot). Refusals are final.
+fn retriable(e: SessionError) -> bool {
+    matches!(
+        e,
+        SessionError::NoAnswer
+            | SessionError::Timeout { .. }
+            | SessionError::Nak { .. }
+            | SessionError::BadReply { .. }
+    )
+}
+
+impl<T: Tap> Driver<T> {
+    /// Opens the port and starts the session, with `tap` on the line.
+    pub fn with_tap(cfg: DriverConfig, tap: T) -> Result<Self, DriverError> {
         cfg.session.validate().map_err(DriverError::Config)?;
-        let first = cfg.session.probe_order()[0];
-        let port = open_port(&cfg.path, first)?;
+        let port = open_port(&cfg.path, cfg.session.probe_order()[0])?;
         let epoch = Instant::now();
         let session = Session::new(cfg.session, Duration::ZERO).map_err(DriverError::Config)?;
         Ok(Driver {
-            next_reconnect: epoch,
+            backoff: Backoff::start(
+                Duration::ZERO,
+                cfg.reconnect_interval,
+                cfg.reconnect_max_interval,
+            ),
+            probe_until: cfg.connect_timeout,
             cfg,
             port: Some(port),
             session,
+            tap,
             epoch,
-            pending: std::collections::VecDeque::with_capacity(8),
-            was_connected_once: false,
+            outages: Outages::default(),
+            pending: VecDeque::with_capacity(8),
+            was_ready: false,
+            line_seen: Duration::ZERO,
+            unfinished: None,
+            port_error: None,
+            buf: [0; READ_CHUNK],
         })
     }
 
@@ -210,117 +319,254 @@ impl Driver {
         &mut self.session
     }
 
-    /// Time since the driver started (the clock the session and measurements use).
+    /// The tap.
+    pub fn tap(&self) -> &T {
+        &self.tap
+    }
+
+    /// The tap, to act on what it has seen.
+    pub fn tap_mut(&mut self) -> &mut T {
+        &mut self.tap
+    }
+
+    /// Every loss of the scanner so far, and the ports reopened.
+    pub fn outages(&self) -> &Outages {
+        &self.outages
+    }
+
+    /// How the port was last lost (with its path), if it was.
+    pub fn port_error(&self) -> Option<&str> {
+        self.port_error.as_deref()
+    }
+
+    /// Time since the driver started (the clock the session, the tap and the outages use).
     pub fn elapsed(&self) -> Duration {
         self.now()
     }
 
-    fn disconnect(&mut self) {
-        if self.port.take().is_some() {
-            self.pending.push_back(DriverEvent::Disconnected);
-        }
-        self.next_reconnect = Instant::now() + self.cfg.reconnect_interval;
-    }
-
-    fn flush_transmits(&mut self) {
-        while let Some(t) = self.session.poll_transmit() {
-            let Some(port) = self.port.as_mut() else {
-                return;
-            };
-            let r = match t {
-                Transmit::SetBaud(b) => port
-                    .set_baud_rate(b.bits_per_second())
-                    .and_then(|_| port.clear(serialport::ClearBuffer::Input))
-                    .map_err(io::Error::from),
-                Transmit::Write(e) => port.write_all(e.as_bytes()).and_then(|_| port.flush()),
-            };
-            if r.is_err() {
-                self.disconnect();
-                return;
-            }
-        }
-    }
-
-    /// Runs IO for at most `max_wait` and returns the next event, if any.
+    /// Runs IO and returns the next event, if any: at least one turn (a read of at most 10 ms,
+    /// or a wait of at most 20 ms for the next reopening attempt), then more until `max_wait`
+    /// has passed or an event is ready. With `max_wait` zero it returns after each read, once
+    /// its bytes have been given to the tap.
     pub fn poll(&mut self, max_wait: Duration) -> Result<Option<DriverEvent>, DriverError> {
         let deadline = Instant::now() + max_wait;
+        let mut turned = false;
         loop {
             if let Some(e) = self.pending.pop_front() {
                 return Ok(Some(e));
             }
             if let Some(e) = self.session.poll_event() {
-                match e {
-                    SessionEvent::Failed(SessionError::NoAnswer) => {
-                        if self.cfg.retry_no_answer && self.was_connected_once {
-                            self.disconnect();
-                        } else {
-                            return Err(DriverError::NoAnswer {
-                                path: self.cfg.path.clone(),
-                            });
-                        }
-                    }
-                    SessionEvent::Failed(err) => return Err(DriverError::Session(err)),
-                    SessionEvent::Ready => {
-                        self.was_connected_once = true;
-                        return Ok(Some(DriverEvent::Session(SessionEvent::Ready)));
-                    }
-                    e => return Ok(Some(DriverEvent::Session(e))),
+                match self.on_session_event(e)? {
+                    Some(e) => return Ok(Some(e)),
+                    None => continue,
                 }
+            }
+            if let Some((at, n)) = self.unfinished.take() {
+                self.finish_read(at, n);
+                turned = true;
                 continue;
             }
-            if Instant::now() >= deadline {
+            if turned && Instant::now() >= deadline {
                 return Ok(None);
             }
-            if self.port.is_none() {
-                if Instant::now() < self.next_reconnect {
-                    std::thread::sleep(
-                        Duration::from_millis(20).min(deadline - Instant::now().min(deadline)),
-                    );
-                    continue;
-                }
-                match open_port(&self.cfg.path, self.cfg.session.probe_order()[0]) {
-                    Ok(p) => {
-                        self.port = Some(p);
-                        let now = self.now();
-                        self.session.restart(now);
-                        self.pending.push_back(DriverEvent::Reconnected);
+            self.check_outage_length()?;
+            if self.port.is_some() {
+                self.read_turn();
+            } else {
+                self.reopen_turn();
+            }
+            turned = true;
+        }
+    }
+
+    /// Applies the reconnection policy to a session event; `None` when it is handled here.
+    fn on_session_event(&mut self, e: SessionEvent) -> Result<Option<DriverEvent>, DriverError> {
+        let now = self.line_seen;
+        let path = &self.cfg.path;
+        Ok(Some(match e {
+            SessionEvent::Failed(SessionError::NoAnswer) if now < self.probe_until => {
+                // Not answering yet (still booting): probe again.
+                self.session.restart(now);
+                return Ok(None);
+            }
+            SessionEvent::Failed(err)
+                if self.was_ready && self.cfg.retry_after_ready && retriable(err) =>
+            {
+                let cause = match err {
+                    SessionError::NoAnswer => {
+                        DriverError::NoAnswer { path: path.clone() }.to_string()
                     }
-                    Err(_) => self.next_reconnect = Instant::now() + self.cfg.reconnect_interval,
-                }
-                continue;
+                    e => format!("{path}: {e}"),
+                };
+                self.outages.lose(now, cause.as_str());
+                self.session.restart(now);
+                DriverEvent::SetupRestarted { cause }
             }
-            self.flush_transmits();
-            let now = self.now();
-            let wait = self
-                .session
-                .poll_timeout()
-                .map_or(Duration::from_millis(10), |t| t.saturating_sub(now))
-                .clamp(Duration::from_millis(1), Duration::from_millis(10));
-            let mut buf = [0u8; 1024];
+            SessionEvent::Failed(SessionError::NoAnswer) => {
+                return Err(DriverError::NoAnswer { path: path.clone() })
+            }
+            SessionEvent::Failed(err) => return Err(DriverError::Session(err)),
+            SessionEvent::Ready => {
+                let resumed = std::mem::replace(&mut self.was_ready, true);
+                if let Some(o) = self.outages.ready(now) {
+                    if resumed {
+                        let lost_for = now.saturating_sub(o.lost_at);
+                        self.pending.push_back(DriverEvent::Recovered { lost_for });
+                    }
+                }
+                DriverEvent::Session(SessionEvent::Ready)
+            }
+            SessionEvent::PowerOn if self.was_ready => {
+                self.outages
+                    .lose(now, format!("{path}: LMS power-on (90h)"));
+                DriverEvent::Session(SessionEvent::PowerOn)
+            }
+            SessionEvent::StreamLost if self.was_ready => {
+                let cause = format!("{path}: no scan within the stream timeout");
+                self.outages.lose(now, cause);
+                DriverEvent::Session(SessionEvent::StreamLost)
+            }
+            e => DriverEvent::Session(e),
+        }))
+    }
+
+    fn check_outage_length(&self) -> Result<(), DriverError> {
+        let (Some(o), Some(timeout)) = (self.outages.in_progress(), self.cfg.reconnect_timeout)
+        else {
+            return Ok(());
+        };
+        if self.now() < o.lost_at + timeout {
+            return Ok(());
+        }
+        Err(DriverError::NotBack {
+            path: self.cfg.path.clone(),
+            lost_at: o.lost_at,
+            cause: o.cause.clone(),
+            timeout,
+        })
+    }
+
+    /// Writes what the session asks for, reads once and hands the bytes to the session.
+    fn read_turn(&mut self) {
+        self.line_seen = self.now();
+        if let Err(e) = self.flush_transmits() {
+            return self.lose_port(e);
+        }
+        let now = self.now();
+        let wait = self
+            .session
+            .poll_timeout()
+            .map_or(Duration::from_millis(10), |t| t.saturating_sub(now))
+            .clamp(Duration::from_millis(1), Duration::from_millis(10));
+        let Some(port) = self.port.as_mut() else {
+            return;
+        };
+        let _ = port.set_timeout(wait);
+        let r = port.read(&mut self.buf);
+        self.line_seen = self.now();
+        match r {
+            // End of file on a hung-up tty whose device node is gone (unplugged).
+            Ok(0) if !std::path::Path::new(&self.cfg.path).exists() => {
+                self.lose_port(io::Error::new(
+                    io::ErrorKind::UnexpectedEof,
+                    "end of file, and the port is gone",
+                ))
+            }
+            Ok(n) => {
+                let n = n.min(READ_CHUNK);
+                self.session.handle_input(self.line_seen, &self.buf[..n]);
+                self.unfinished = Some((self.line_seen, n));
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::TimedOut
+                        | io::ErrorKind::WouldBlock
+                        | io::ErrorKind::Interrupted
+                ) =>
+            {
+                self.unfinished = Some((self.line_seen, 0));
+            }
+            Err(e) => self.lose_port(e),
+        }
+    }
+
+    /// The rest of a read, once its events are taken: the tap sees the bytes, then the
+    /// session's timers run at the read's time.
+    fn finish_read(&mut self, at: Duration, n: usize) {
+        if n > 0 {
+            self.tap.received(at, self.session.baud(), &self.buf[..n]);
+        }
+        self.session.handle_timeout(at);
+    }
+
+    fn flush_transmits(&mut self) -> io::Result<()> {
+        while let Some(t) = self.session.poll_transmit() {
             let Some(port) = self.port.as_mut() else {
-                continue;
+                return Ok(());
             };
-            let _ = port.set_timeout(wait);
-            match port.read(&mut buf) {
-                // End of file on a hung-up tty whose device node is gone (unplugged).
-                Ok(0) if !std::path::Path::new(&self.cfg.path).exists() => self.disconnect(),
-                Ok(0) => {}
-                Ok(n) => {
-                    let now = self.now();
-                    self.session.handle_input(now, &buf[..n]);
+            let now = self.epoch.elapsed();
+            match t {
+                Transmit::SetBaud(b) => {
+                    self.tap.cut(now, Cut::BaudSet(b));
+                    port.set_baud_rate(b.bits_per_second())
+                        .and_then(|_| port.clear(serialport::ClearBuffer::Input))
+                        .map_err(io::Error::from)?;
                 }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::TimedOut
-                            | io::ErrorKind::WouldBlock
-                            | io::ErrorKind::Interrupted
-                    ) => {}
-                Err(_) => self.disconnect(),
+                Transmit::Write(e) => {
+                    port.write_all(e.as_bytes()).and_then(|_| port.flush())?;
+                    self.tap.sent(now, e.as_bytes());
+                }
             }
-            let now = self.now();
-            self.session.handle_timeout(now);
-            self.flush_transmits();
+        }
+        Ok(())
+    }
+
+    /// The port failed: an outage starts (unless one is in progress), reopening is scheduled.
+    fn lose_port(&mut self, e: io::Error) {
+        let now = self.now();
+        self.tap.cut(now, Cut::PortLost);
+        self.port = None;
+        self.unfinished = None;
+        self.backoff = Backoff::start(
+            now,
+            self.cfg.reconnect_interval,
+            self.cfg.reconnect_max_interval,
+        );
+        let cause = format!("{}: {e}", self.cfg.path);
+        self.outages.lose(now, cause.as_str());
+        self.port_error = Some(cause);
+        self.pending.push_back(DriverEvent::Disconnected);
+    }
+
+    /// Lost: reopens the same path when the backoff says so, else waits a little.
+    fn reopen_turn(&mut self) {
+        let now = self.now();
+        self.line_seen = now;
+        if !self.backoff.due(now) {
+            // Short sleeps: the owner's checks (Ctrl-C, limits) stay responsive.
+            let left = self.backoff.next_at().saturating_sub(now);
+            std::thread::sleep(left.min(Duration::from_millis(20)));
+            return;
+        }
+        self.outages.attempt();
+        match open_port(&self.cfg.path, self.session.baud()) {
+            Ok(p) => {
+                self.port = Some(p);
+                self.outages.reopened_at(now);
+                self.probe_until = now + self.cfg.connect_timeout;
+                self.tap.cut(now, Cut::PortReopened);
+                // The whole set-up again: the device may have been power-cycled too.
+                self.session.restart(now);
+                self.pending.push_back(DriverEvent::Reconnected);
+            }
+            Err(e) => {
+                self.backoff.failed(now);
+                self.pending.push_back(DriverEvent::ReopenFailed {
+                    error: e.to_string(),
+                    retry_in: self.backoff.delay(),
+                });
+            }
         }
     }
 }

@@ -12,9 +12,11 @@
 //!   written only when it differs, variant, streaming, ACK timeouts and retries). It is handed the
 //!   current time and never reads a clock.
 //! * [`emulator`]: an LMS 200 that speaks the protocol, for tests and `fsg-cli emulate`.
+//! * [`link`]: the link across losses: the reopening backoff, the record of outages, and the
+//!   [`link::Tap`] that observes every byte on the line (sans-IO like the session).
 //! * [`capture`]: decoding a raw byte capture, the library side of `fsg-cli decode`.
-//! * `driver` (feature `serial`): the session over a real serial port, and the emulator on a
-//!   pseudo-terminal.
+//! * `driver` (feature `serial`): the session over a real serial port, with a tap and the
+//!   reconnection policy, and the emulator on a pseudo-terminal.
 //!
 //! Everything except `driver` is sans-IO: no serial port, no clock, no sleeps.
 //!
@@ -49,6 +51,7 @@ pub mod decoder;
 pub mod driver;
 pub mod emulator;
 pub mod frame;
+pub mod link;
 pub mod reply;
 pub mod session;
 
