@@ -156,7 +156,7 @@ pub fn item_json(item: &CaptureItem<'_>, values: bool) -> Value {
             match reply {
                 Err(e) => {
                     o.insert("name".into(), json!("malformed"));
-                    o.insert("error".into(), json!(e.to_string()));
+                    o.insert("error".into(), json!(crate::errors::with_causes(&e)));
                     o.insert("data".into(), json!(hex(telegram.data())));
                 }
                 Ok(r) => {

@@ -281,12 +281,9 @@ fn check_args(a: &RunArgs) -> Result<Limits, String> {
     })
 }
 
-/// The message of a driver error for the user.
-fn driver_error(port: &str, e: DriverError) -> String {
-    match e {
-        DriverError::Session(e) => format!("{port}: {e}"),
-        e => e.to_string(),
-    }
+/// The message of a driver error for the user, with its causes.
+fn driver_error(e: DriverError) -> String {
+    crate::errors::with_causes(&e)
 }
 
 /// Opens the port with the driver and the tap on it (the recording file is created once the
@@ -309,7 +306,7 @@ fn open(a: &RunArgs, port: &str, limits: &Limits) -> Result<Driver<LiveTap>, Str
         ..DriverConfig::new(port)
     };
     let tap = LiveTap::new(core_variant(a.variant).beam_count());
-    let mut driver = Driver::with_tap(cfg, tap).map_err(|e| driver_error(port, e))?;
+    let mut driver = Driver::with_tap(cfg, tap).map_err(driver_error)?;
     if let Some(p) = &a.record {
         driver.tap_mut().rec = Some(TelegramWriter::create(p)?);
     }
@@ -388,7 +385,7 @@ impl Live<'_> {
             let r = match self.driver.poll(Duration::ZERO) {
                 Ok(Some(ev)) => self.on_event(ev),
                 Ok(None) => Ok(()),
-                Err(e) => Err(driver_error(&self.port, e)),
+                Err(e) => Err(driver_error(e)),
             };
             if let Err(e) = r {
                 return ("error", Some(e));

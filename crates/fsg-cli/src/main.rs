@@ -6,6 +6,7 @@ mod config;
 mod decode;
 mod demo;
 mod emulate;
+mod errors;
 mod live;
 mod lmsformat;
 mod occupancy_out;

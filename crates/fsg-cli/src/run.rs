@@ -258,7 +258,9 @@ impl Runner {
                 o.ekf
             }
             Err(e) => {
-                self.result.skipped.push((self.scans - 1, e.to_string()));
+                self.result
+                    .skipped
+                    .push((self.scans - 1, crate::errors::with_causes(&e)));
                 None
             }
         }

@@ -286,25 +286,40 @@ pub enum PipelineError {
 
 impl std::fmt::Display for PipelineError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            PipelineError::Scan(e) => write!(f, "scan: {e}"),
+        // The inner error is the source, not repeated here.
+        f.write_str(match self {
+            PipelineError::Scan(_) => "the scan cannot be converted",
             PipelineError::BadStamp(t) => {
-                write!(f, "scan time stamp {t} is not finite or goes back")
+                return write!(f, "scan time stamp {t} is not finite or goes back")
             }
-            PipelineError::BadOdometry => write!(f, "odometry pose is not finite"),
+            PipelineError::BadOdometry => "odometry pose is not finite",
             PipelineError::OdometryRequired => {
-                write!(f, "the baseline mode needs wheel odometry with every scan")
+                "the baseline mode needs wheel odometry with every scan"
             }
-            PipelineError::AltOdom(e) => write!(f, "alternative odometry: {e:?}"),
-            PipelineError::Grid(e) => write!(f, "support grid: {e:?}"),
-            PipelineError::Extract(e) => write!(f, "extraction: {e:?}"),
-            PipelineError::Ekf(e) => write!(f, "EKF: {e:?}"),
-            PipelineError::Hierarchy(e) => write!(f, "hierarchy: {e}"),
-        }
+            PipelineError::AltOdom(_) => "the alternative odometry refused the scan",
+            PipelineError::Grid(_) => "the support grid refused the scan",
+            PipelineError::Extract(_) => "segment extraction failed",
+            PipelineError::Ekf(_) => "the EKF step failed",
+            PipelineError::Hierarchy(_) => "the global level (local maps, pose graph) failed",
+        })
     }
 }
 
-impl std::error::Error for PipelineError {}
+impl std::error::Error for PipelineError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            PipelineError::Scan(e) => Some(e),
+            PipelineError::AltOdom(e) => Some(e),
+            PipelineError::Grid(e) => Some(e),
+            PipelineError::Extract(e) => Some(e),
+            PipelineError::Ekf(e) => Some(e),
+            PipelineError::Hierarchy(e) => Some(e),
+            PipelineError::BadStamp(_)
+            | PipelineError::BadOdometry
+            | PipelineError::OdometryRequired => None,
+        }
+    }
+}
 
 /// The estimate of the robot at one scan.
 #[derive(Debug, Clone, Copy, PartialEq)]

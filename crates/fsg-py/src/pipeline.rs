@@ -17,7 +17,7 @@ use crate::convert::{
     describe, mat3_array, pose_arg, pose_array, segment_arrays, slice_or_copy, Ranges,
     SegmentArrays,
 };
-use crate::errors::{config_err, input_err};
+use crate::errors::{config_err, input_err_with_causes};
 use crate::grid::PyFuzzyGrid;
 
 /// The estimate of the robot at one scan.
@@ -367,7 +367,7 @@ impl PyPipeline {
                 })
             }
         }
-        .map_err(input_err)?;
+        .map_err(|e| input_err_with_causes(&e))?;
         step_result(py, out)
     }
 
@@ -399,7 +399,7 @@ impl PyPipeline {
                 }
                 out
             })
-            .map_err(input_err)?;
+            .map_err(|e| input_err_with_causes(&e))?;
         step_result(py, out)
     }
 

@@ -327,9 +327,10 @@ pub enum Command {
 }
 
 /// Why a request telegram is not a valid command.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum CommandError {
     /// The data length does not fit the command.
+    #[error("command {code:02X}h with {len} data bytes")]
     Length {
         /// Command code.
         code: u8,
@@ -337,27 +338,15 @@ pub enum CommandError {
         len: usize,
     },
     /// A parameter is out of its documented domain.
+    #[error("bad parameter for command {code:02X}h")]
     Parameter {
         /// Command code.
         code: u8,
     },
     /// Framing error while encoding.
-    Frame(FrameError),
+    #[error("cannot frame the command")]
+    Frame(#[source] FrameError),
 }
-
-impl fmt::Display for CommandError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            CommandError::Length { code, len } => {
-                write!(f, "command {code:02X}h with {len} data bytes")
-            }
-            CommandError::Parameter { code } => write!(f, "bad parameter for command {code:02X}h"),
-            CommandError::Frame(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for CommandError {}
 
 fn word(d: &[u8], i: usize) -> u16 {
     u16::from_le_bytes([d[i], d[i + 1]])
@@ -667,20 +656,9 @@ impl Command {
 }
 
 /// A variant string that is not `ANGLE/RESOLUTION` with a documented pair.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid variant '{0}': expected 180/1, 180/0.5, 100/1, 100/0.5 or 100/0.25")]
 pub struct ParseVariantError(pub String);
-
-impl fmt::Display for ParseVariantError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "invalid variant '{}': expected 180/1, 180/0.5, 100/1, 100/0.5 or 100/0.25",
-            self.0
-        )
-    }
-}
-
-impl std::error::Error for ParseVariantError {}
 
 impl core::str::FromStr for Variant {
     type Err = ParseVariantError;

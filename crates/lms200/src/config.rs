@@ -1,8 +1,6 @@
 //! The 34-byte configuration block of 77h / F4h / F7h (`lms200-protocol.md` §6.4, [TL] Table 7-122),
 //! the measuring modes (block D, §7.3) and the units (block E).
 
-use core::fmt;
-
 /// Size of the configuration block, bytes.
 pub const CONFIG_LEN: usize = 34;
 
@@ -121,21 +119,14 @@ impl MeasuringMode {
 }
 
 /// Why 34 bytes are not a configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum ConfigError {
     /// The block is not 34 bytes long (older firmware returns shorter records, §6.4).
+    #[error(
+        "configuration block of {0} bytes, expected 34 (older firmware returns shorter records)"
+    )]
     Length(usize),
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ConfigError::Length(n) => write!(f, "configuration block of {n} bytes, expected 34"),
-        }
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 /// One contour-evaluation block (L-P, Q-U, V-Z): 5 bytes as stored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]

@@ -22,29 +22,48 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 /// Errors of the driver, each with the port path where it helps.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum DriverError {
     /// The port does not exist (wrong path, adapter unplugged).
+    #[error("serial port {path} not found (check the path, and that the adapter is plugged in)")]
     NotFound {
         /// The path.
         path: String,
     },
     /// No permission to open the port (on Linux: add the user to the `dialout` group).
+    #[error("permission denied opening {path} (on Linux, add your user to the 'dialout' group)")]
     PermissionDenied {
         /// The path.
         path: String,
     },
     /// The LMS answered at no baud rate (cable, power, RS-232/422 jumper, crossed pins).
+    #[error(
+        "no answer from an LMS on {path} at 9600, 19200, 38400 or 500000 Bd (check power, cable, \
+         the RS-232/RS-422 jumper, and that pins 2/3 are not double-crossed)"
+    )]
     NoAnswer {
         /// The path.
         path: String,
     },
     /// The session failed for another reason.
-    Session(SessionError),
+    #[error("{path}: the session with the LMS failed")]
+    Session {
+        /// The path.
+        path: String,
+        /// The failure.
+        source: SessionError,
+    },
     /// Bad settings.
-    Config(SessionConfigError),
+    #[error("cannot start the driver")]
+    Config(#[source] SessionConfigError),
     /// The scanner was lost (the port, or the device's answers) for longer than
     /// [`DriverConfig::reconnect_timeout`].
+    #[error(
+        "{path}: scanner lost at {:.1} s ({cause}) and not back within the reconnect timeout of \
+         {:.1} s",
+        .lost_at.as_secs_f64(),
+        .timeout.as_secs_f64()
+    )]
     NotBack {
         /// The path.
         path: String,
@@ -56,6 +75,7 @@ pub enum DriverError {
         timeout: Duration,
     },
     /// Any other IO or port error.
+    #[error("cannot use {path} as a serial port")]
     Io {
         /// The path.
         path: String,
@@ -64,47 +84,16 @@ pub enum DriverError {
     },
 }
 
-impl fmt::Display for DriverError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            DriverError::NotFound { path } => write!(f, "serial port {path} not found"),
-            DriverError::PermissionDenied { path } => write!(
-                f,
-                "permission denied opening {path} (on Linux, add your user to the 'dialout' group)"
-            ),
-            DriverError::NoAnswer { path } => write!(
-                f,
-                "no answer from an LMS on {path} at 9600, 19200, 38400 or 500000 Bd \
-                 (check power, cable, the RS-232/RS-422 jumper, and that pins 2/3 are not double-crossed)"
-            ),
-            DriverError::NotBack {
-                path,
-                lost_at,
-                cause,
-                timeout,
-            } => write!(
-                f,
-                "{path}: scanner lost at {:.1} s ({cause}) and not back within the reconnect \
-                 timeout of {:.1} s",
-                lost_at.as_secs_f64(),
-                timeout.as_secs_f64()
-            ),
-            DriverError::Session(e) => write!(f, "{e}"),
-            DriverError::Config(e) => write!(f, "{e}"),
-            DriverError::Io { path, source } => write!(f, "{path}: {source}"),
-        }
+/// An error and its causes, `outer: inner: …`.
+fn with_causes(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
     }
-}
-
-impl std::error::Error for DriverError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            DriverError::Io { source, .. } => Some(source),
-            DriverError::Session(e) => Some(e),
-            DriverError::Config(e) => Some(e),
-            _ => None,
-        }
-    }
+    s
 }
 
 fn open_error(path: &str, e: serialport::Error) -> DriverError {
@@ -405,7 +394,12 @@ impl<T: Tap> Driver<T> {
             SessionEvent::Failed(SessionError::NoAnswer) => {
                 return Err(DriverError::NoAnswer { path: path.clone() })
             }
-            SessionEvent::Failed(err) => return Err(DriverError::Session(err)),
+            SessionEvent::Failed(source) => {
+                return Err(DriverError::Session {
+                    path: path.clone(),
+                    source,
+                })
+            }
             SessionEvent::Ready => {
                 let resumed = std::mem::replace(&mut self.was_ready, true);
                 if let Some(o) = self.outages.ready(now) {
@@ -563,7 +557,7 @@ impl<T: Tap> Driver<T> {
             Err(e) => {
                 self.backoff.failed(now);
                 self.pending.push_back(DriverEvent::ReopenFailed {
-                    error: e.to_string(),
+                    error: with_causes(&e),
                     retry_in: self.backoff.delay(),
                 });
             }

@@ -32,9 +32,10 @@ pub enum Direction {
 }
 
 /// Why bytes are not a telegram.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum FrameError {
     /// Fewer bytes than the header or the declared length needs.
+    #[error("truncated telegram: {got} of {needed} bytes")]
     Truncated {
         /// Bytes needed, counting from STX.
         needed: usize,
@@ -42,10 +43,13 @@ pub enum FrameError {
         got: usize,
     },
     /// The first byte is not STX (`02h`).
+    #[error("telegram starts with {0:02X}h, not STX")]
     NoStx(u8),
     /// `LEN` is 0 (no command byte), below 2 in a reply (no status), or above [`MAX_LEN`].
+    #[error("impossible telegram length {0}")]
     BadLength(u16),
     /// The CRC over STX…last byte does not match the transmitted one.
+    #[error("CRC mismatch: computed {computed:04X}h, received {received:04X}h")]
     Crc {
         /// CRC computed over the received bytes.
         computed: u16,
@@ -53,32 +57,12 @@ pub enum FrameError {
         received: u16,
     },
     /// The encoded telegram does not fit the output buffer.
+    #[error("output buffer too small ({needed} bytes needed)")]
     BufferTooSmall {
         /// Bytes needed.
         needed: usize,
     },
 }
-
-impl fmt::Display for FrameError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            FrameError::Truncated { needed, got } => {
-                write!(f, "truncated telegram: {got} of {needed} bytes")
-            }
-            FrameError::NoStx(b) => write!(f, "telegram starts with {b:02X}h, not STX"),
-            FrameError::BadLength(l) => write!(f, "impossible telegram length {l}"),
-            FrameError::Crc { computed, received } => write!(
-                f,
-                "CRC mismatch: computed {computed:04X}h, received {received:04X}h"
-            ),
-            FrameError::BufferTooSmall { needed } => {
-                write!(f, "output buffer too small ({needed} bytes needed)")
-            }
-        }
-    }
-}
-
-impl std::error::Error for FrameError {}
 
 /// A checked telegram borrowed from a buffer: STX through the CRC, with a valid CRC.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

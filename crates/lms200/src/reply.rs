@@ -3,7 +3,6 @@
 use crate::command::{Baud, Variant};
 use crate::config::{Config, ConfigError, MeasuringMode, Units, CONFIG_LEN};
 use crate::frame::{Direction, Telegram};
-use core::fmt;
 
 /// The status byte that ends every reply (§5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -61,11 +60,13 @@ impl StatusByte {
 }
 
 /// Why a CRC-valid telegram is not a well-formed reply.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum ReplyError {
     /// The telegram was parsed as a request.
+    #[error("not a reply telegram")]
     NotAReply,
     /// The data length is wrong for the reply code.
+    #[error("reply {code:02X}h with {len} data bytes")]
     Length {
         /// Reply code.
         code: u8,
@@ -73,6 +74,7 @@ pub enum ReplyError {
         len: usize,
     },
     /// B0h-style INFO word disagrees with the data length.
+    #[error("measured values: INFO announces {announced} values, {len} data bytes present")]
     ValueCount {
         /// Values announced by the INFO word.
         announced: usize,
@@ -80,29 +82,12 @@ pub enum ReplyError {
         len: usize,
     },
     /// Reserved units code in an INFO word (bits 14-15 = `1x`).
+    #[error("reserved units in INFO word {0:04X}h")]
     ReservedUnits(u16),
     /// The configuration block is malformed.
-    Config(ConfigError),
+    #[error("malformed configuration reply")]
+    Config(#[source] ConfigError),
 }
-
-impl fmt::Display for ReplyError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ReplyError::NotAReply => write!(f, "not a reply telegram"),
-            ReplyError::Length { code, len } => {
-                write!(f, "reply {code:02X}h with {len} data bytes")
-            }
-            ReplyError::ValueCount { announced, len } => write!(
-                f,
-                "measured values: INFO announces {announced} values, {len} data bytes present"
-            ),
-            ReplyError::ReservedUnits(i) => write!(f, "reserved units in INFO word {i:04X}h"),
-            ReplyError::Config(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for ReplyError {}
 
 /// The interlaced partial-scan index (INFO bits 11-12, when bit 13 is set).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

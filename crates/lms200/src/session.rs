@@ -157,16 +157,9 @@ impl Default for SessionConfig {
 }
 
 /// A bad session setting.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("invalid session configuration: {0}")]
 pub struct SessionConfigError(pub &'static str);
-
-impl fmt::Display for SessionConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "invalid session configuration: {}", self.0)
-    }
-}
-
-impl std::error::Error for SessionConfigError {}
 
 impl SessionConfig {
     /// Checks the settings.
@@ -208,26 +201,31 @@ impl SessionConfig {
 }
 
 /// Why the session failed or a step was refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum SessionError {
     /// No reply at any probed baud rate.
+    #[error("no answer from the LMS at any baud rate")]
     NoAnswer,
     /// A request got no ACK/reply after all attempts.
+    #[error("no reply to command {command:02X}h after all attempts")]
     Timeout {
         /// The command byte.
         command: u8,
     },
     /// A request was NAKed on every attempt.
+    #[error("command {command:02X}h NAKed on every attempt")]
     Nak {
         /// The command byte.
         command: u8,
     },
     /// 92h: the command is not acceptable in the current state (not retried).
+    #[error("LMS refused command {command:02X}h in its current state (92h)")]
     IncorrectCommand {
         /// The command byte.
         command: u8,
     },
     /// A0h with a non-zero result for a mode change (01: wrong password or fault).
+    #[error("mode change 20 {sub:02X} refused (A0h result {result:02X}h)")]
     ModeRefused {
         /// The 20h sub-command.
         sub: u8,
@@ -235,49 +233,21 @@ pub enum SessionError {
         result: u8,
     },
     /// F7h rejected the configuration, or echoed a different one.
+    #[error("configuration rejected by the LMS")]
     ConfigRejected,
     /// BBh refused the variant, or echoed a different one.
+    #[error("variant refused by the LMS")]
     VariantRefused,
     /// A reply with the expected code was malformed.
+    #[error("malformed reply {code:02X}h")]
     BadReply {
         /// The reply code.
         code: u8,
     },
     /// The operation needs a configured session.
+    #[error("session not configured yet")]
     NotReady,
 }
-
-impl fmt::Display for SessionError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SessionError::NoAnswer => write!(f, "no answer from the LMS at any baud rate"),
-            SessionError::Timeout { command } => {
-                write!(f, "no reply to command {command:02X}h after all attempts")
-            }
-            SessionError::Nak { command } => {
-                write!(f, "command {command:02X}h NAKed on every attempt")
-            }
-            SessionError::IncorrectCommand { command } => {
-                write!(
-                    f,
-                    "LMS refused command {command:02X}h in its current state (92h)"
-                )
-            }
-            SessionError::ModeRefused { sub, result } => {
-                write!(
-                    f,
-                    "mode change 20 {sub:02X} refused (A0h result {result:02X}h)"
-                )
-            }
-            SessionError::ConfigRejected => write!(f, "configuration rejected by the LMS"),
-            SessionError::VariantRefused => write!(f, "variant refused by the LMS"),
-            SessionError::BadReply { code } => write!(f, "malformed reply {code:02X}h"),
-            SessionError::NotReady => write!(f, "session not configured yet"),
-        }
-    }
-}
-
-impl std::error::Error for SessionError {}
 
 /// An owned measurement (B0h), ready for the pipeline.
 #[derive(Clone, PartialEq)]
