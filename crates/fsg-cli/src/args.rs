@@ -1,5 +1,6 @@
 //! Command-line values shared by several subcommands.
 
+use anyhow::bail;
 use fsg_core::sensor::RangeMode;
 use fsg_core::PipelineConfig;
 
@@ -58,12 +59,11 @@ pub fn base_config(mode: ModeArg) -> PipelineConfig {
 pub fn base_from(
     config: Option<&std::path::Path>,
     mode: Option<ModeArg>,
-) -> Result<PipelineConfig, String> {
+) -> anyhow::Result<PipelineConfig> {
     match (config, mode) {
-        (Some(_), Some(_)) => Err(
-            "--mode goes without --config: the configuration file says the mode (mode = ...)"
-                .into(),
-        ),
+        (Some(_), Some(_)) => {
+            bail!("--mode goes without --config: the configuration file says the mode (mode = ...)")
+        }
         (Some(path), None) => crate::config::load(path),
         (None, m) => Ok(base_config(m.unwrap_or(ModeArg::Hierarchical))),
     }
@@ -78,11 +78,9 @@ pub fn mode_name(mode: fsg_core::Mode) -> &'static str {
 }
 
 /// Refuses the baseline without odometry.
-pub fn check_lidar_only(mode: fsg_core::Mode, lidar_only: bool) -> Result<(), String> {
+pub fn check_lidar_only(mode: fsg_core::Mode, lidar_only: bool) -> anyhow::Result<()> {
     if lidar_only && mode == fsg_core::Mode::Baseline {
-        return Err(
-            "the baseline needs wheel odometry: --lidar-only goes with --mode paper".into(),
-        );
+        bail!("the baseline needs wheel odometry: --lidar-only goes with --mode paper");
     }
     Ok(())
 }

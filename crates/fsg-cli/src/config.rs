@@ -11,6 +11,7 @@
 //! read at run time from the sources embedded with `include_str!` (no build script, nothing
 //! written twice): a field's `///` lines become its `#` lines.
 
+use anyhow::Context;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -215,11 +216,9 @@ fn emit_table(out: &mut String, docs: &Docs, ty: &str, path: &str, table: &toml:
 }
 
 /// `config` as commented TOML, with the `header` lines as comments on top.
-pub fn to_toml(config: &PipelineConfig, header: &[String]) -> Result<String, String> {
-    let text = toml::to_string(config).map_err(|e| format!("configuration to TOML: {e}"))?;
-    let table: toml::Table = text
-        .parse()
-        .map_err(|e| format!("configuration to TOML: {e}"))?;
+pub fn to_toml(config: &PipelineConfig, header: &[String]) -> anyhow::Result<String> {
+    let text = toml::to_string(config).context("configuration to TOML")?;
+    let table: toml::Table = text.parse().context("configuration to TOML")?;
     let docs = parse_docs();
     let mut out = String::new();
     comment(&mut out, "", header);
@@ -233,16 +232,16 @@ pub fn to_toml(config: &PipelineConfig, header: &[String]) -> Result<String, Str
 
 /// A configuration from TOML text: missing keys take the defaults; unknown keys, values of
 /// the wrong type and values out of their domain are errors naming the key.
-pub fn from_toml(text: &str) -> Result<PipelineConfig, String> {
-    let c: PipelineConfig = toml::from_str(text).map_err(|e| e.to_string())?;
-    c.validate().map_err(|e| e.to_string())?;
+pub fn from_toml(text: &str) -> anyhow::Result<PipelineConfig> {
+    let c: PipelineConfig = toml::from_str(text)?;
+    c.validate()?;
     Ok(c)
 }
 
 /// Loads a configuration file (errors name the file).
-pub fn load(path: &Path) -> Result<PipelineConfig, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    from_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
+pub fn load(path: &Path) -> anyhow::Result<PipelineConfig> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    from_toml(&text).with_context(|| path.display().to_string())
 }
 
 /// The header of `fsg-cli config`.
@@ -299,13 +298,22 @@ mod tests {
         let c = from_toml("mode = \"paper\"\n[grid]\ncell_size_m = 0.1\n").unwrap();
         assert_eq!(c.grid.cell_size_m, 0.1);
         assert_eq!(c.wlsm, fsg_core::matching::wlsm::WlsmConfig::default());
-        let e = from_toml("[grid]\ncel_size_m = 0.1\n").unwrap_err();
+        let e = format!("{:#}", from_toml("[grid]\ncel_size_m = 0.1\n").unwrap_err());
         assert!(e.contains("cel_size_m"), "{e}");
-        let e = from_toml("[wlsm]\nmodel = \"nearest\"\n").unwrap_err();
+        let e = format!(
+            "{:#}",
+            from_toml("[wlsm]\nmodel = \"nearest\"\n").unwrap_err()
+        );
         assert!(e.contains("nearest"), "{e}");
-        let e = from_toml("[grid]\ncell_size_m = -1.0\n").unwrap_err();
+        let e = format!(
+            "{:#}",
+            from_toml("[grid]\ncell_size_m = -1.0\n").unwrap_err()
+        );
         assert!(e.contains("grid.cell_size_m"), "{e}");
-        let e = from_toml("schedule = { every_scans = 1 }\n").unwrap_err();
+        let e = format!(
+            "{:#}",
+            from_toml("schedule = { every_scans = 1 }\n").unwrap_err()
+        );
         assert!(e.contains("pipeline.schedule"), "{e}");
     }
 }

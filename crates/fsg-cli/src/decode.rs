@@ -3,11 +3,11 @@
 //! line. The tool to reach for when the hardware misbehaves. The capture is streamed (a file,
 //! a pipe, a FIFO or a serial device), never held whole.
 
+use anyhow::Context;
 use lms200::capture::{decode_capture_reader, CaptureItem, CaptureOptions, CaptureSummary};
 use lms200::reply::{ErrorCode, Reply, Severity};
 use lms200::{MeasuringMode, Units};
 use serde_json::{json, Map, Value};
-use std::error::Error;
 use std::io::{self, BufWriter, Write};
 use std::path::PathBuf;
 
@@ -28,19 +28,18 @@ pub struct DecodeArgs {
 }
 
 /// Runs `decode`: prints JSON lines on standard output.
-pub fn run(args: &DecodeArgs) -> Result<(), Box<dyn Error>> {
+pub fn run(args: &DecodeArgs) -> anyhow::Result<()> {
     let file = std::fs::File::open(&args.capture)
-        .map_err(|e| format!("cannot read {}: {e}", args.capture.display()))?;
+        .with_context(|| format!("cannot read {}", args.capture.display()))?;
     let assumed = match args.measuring_mode {
-        Some(m) => {
-            MeasuringMode::from_code(m).ok_or_else(|| format!("unknown measuring mode {m:#04x}"))?
-        }
+        Some(m) => MeasuringMode::from_code(m)
+            .with_context(|| format!("unknown measuring mode {m:#04x} (known: 0 to 6, 15, 63)"))?,
         None => MeasuringMode::default(),
     };
     let stdout = io::stdout();
     let mut out = BufWriter::new(stdout.lock());
     let summary = decode_to_writer(file, assumed, args.values, &mut out)
-        .map_err(|e| format!("{}: {e}", args.capture.display()))?;
+        .with_context(|| args.capture.display().to_string())?;
     out.flush()?;
     if let Some(w) = assumed_mode_warning(&summary, assumed, args.measuring_mode.is_some()) {
         eprintln!("warning: {}: {w}", args.capture.display());

@@ -1,5 +1,6 @@
 //! `fsg-cli demo`: full SLAM on a built-in simulator scenario.
 
+use anyhow::Context;
 use std::path::Path;
 
 use fsg_core::PipelineConfig;
@@ -9,8 +10,8 @@ use crate::{output, run};
 use fsg_sim::{Scenario, Simulator};
 
 /// The preset called `name`, or an error listing the presets.
-pub fn preset(name: &str) -> Result<Scenario, String> {
-    Scenario::preset(name).ok_or_else(|| {
+pub fn preset(name: &str) -> anyhow::Result<Scenario> {
+    Scenario::preset(name).with_context(|| {
         format!(
             "unknown scenario {name:?}; known: {}",
             fsg_sim::SCENARIOS.join(", ")
@@ -25,11 +26,11 @@ pub fn demo(
     base: PipelineConfig,
     lidar_only: bool,
     out: &Path,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let sc = preset(scenario)?;
     check_lidar_only(base.mode, lidar_only)?;
     output::prepare_dir(out, "results folder --out")?;
-    let sim = Simulator::try_new(sc, seed).map_err(|e| e.to_string())?;
+    let sim = Simulator::try_new(sc, seed)?;
     let mut result = run::run_simulation(sim, base.clone(), !lidar_only)?;
     result.config = Some(base);
     result.config_notes = vec![format!(
@@ -38,10 +39,7 @@ pub fn demo(
     )];
     let title = format!("fsgslam: {scenario} (seed {seed})");
     let s = output::write_all(out, &result, &title)?;
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
-    );
+    println!("{}", serde_json::to_string_pretty(&s)?);
     println!(
         "results in {}/ (trajectory.tum, map.json, map.svg, map.png, summary.json, config.toml)",
         out.display()

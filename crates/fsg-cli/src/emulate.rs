@@ -2,10 +2,10 @@
 //! of standard output), then serves scans from the given source at the real timing until the
 //! duration ends (or forever), and prints the emulator's counters as a JSON line at the end.
 
+use anyhow::Context;
 use lms200::driver::PtyEmulator;
 use lms200::emulator::{EmulatorConfig, FaultConfig, ScanSource};
 use lms200::{Baud, Variant};
-use std::error::Error;
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -69,8 +69,8 @@ pub struct EmulateArgs {
 }
 
 /// Runs `emulate` with scans from `source` (the simulator, in `fsg-cli`).
-pub fn run(args: &EmulateArgs, source: Box<dyn ScanSource + Send>) -> Result<(), Box<dyn Error>> {
-    let baud = Baud::from_bits_per_second(args.power_on_baud).ok_or_else(|| {
+pub fn run(args: &EmulateArgs, source: Box<dyn ScanSource + Send>) -> anyhow::Result<()> {
+    let baud = Baud::from_bits_per_second(args.power_on_baud).with_context(|| {
         format!(
             "unsupported baud {}: use 9600, 19200, 38400 or 500000",
             args.power_on_baud
@@ -78,7 +78,7 @@ pub fn run(args: &EmulateArgs, source: Box<dyn ScanSource + Send>) -> Result<(),
     })?;
     if let Some(d) = args.duration {
         if !d.is_finite() || d < 0.0 {
-            return Err(format!("invalid duration {d}").into());
+            anyhow::bail!("invalid duration {d}");
         }
     }
     let cfg = EmulatorConfig {
@@ -92,7 +92,7 @@ pub fn run(args: &EmulateArgs, source: Box<dyn ScanSource + Send>) -> Result<(),
     if let Some(link) = &args.link {
         let _ = std::fs::remove_file(link);
         std::os::unix::fs::symlink(emu.path(), link)
-            .map_err(|e| format!("cannot create link {}: {e}", link.display()))?;
+            .with_context(|| format!("cannot create link {}", link.display()))?;
     }
     {
         let mut out = std::io::stdout().lock();

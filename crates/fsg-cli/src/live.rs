@@ -25,6 +25,7 @@
 //! logic covers a device that stops answering while the port stays (its power lost): once the
 //! device has been ready, "no answer at any baud" probes on instead of ending the run.
 
+use anyhow::{anyhow, bail, Context};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -38,7 +39,7 @@ use crate::{output, run};
 use fsg_core::sensor::RangeMode;
 use fsg_core::PipelineConfig;
 use lms200::decoder::{Decoder, DecoderConfig, Event};
-use lms200::driver::{Cut, Driver, DriverConfig, DriverError, DriverEvent, Outage, Tap};
+use lms200::driver::{Cut, Driver, DriverConfig, DriverEvent, Outage, Tap};
 use lms200::session::{Session, SessionConfig, SessionEvent, MAX_VALUES};
 use lms200::{Baud, Variant};
 
@@ -135,7 +136,7 @@ struct LiveTap {
     words: [u16; MAX_VALUES],
     fed: u64,
     not_scans: u64,
-    error: Option<String>,
+    error: Option<anyhow::Error>,
     /// Receive time given to the last telegram (ns).
     last_ns: u64,
     /// Telegrams cut by a loss of the port (begun, never completed).
@@ -253,8 +254,8 @@ struct Limits {
     reconnect_timeout: Option<Duration>,
 }
 
-fn check_args(a: &RunArgs) -> Result<Limits, String> {
-    let baud = Baud::from_bits_per_second(a.baud).ok_or_else(|| {
+fn check_args(a: &RunArgs) -> anyhow::Result<Limits> {
+    let baud = Baud::from_bits_per_second(a.baud).with_context(|| {
         format!(
             "unsupported baud {}: use 9600, 19200, 38400 or 500000",
             a.baud
@@ -262,15 +263,15 @@ fn check_args(a: &RunArgs) -> Result<Limits, String> {
     })?;
     if let Some(d) = a.duration {
         if !d.is_finite() || d <= 0.0 {
-            return Err(format!("invalid duration {d}"));
+            bail!("invalid duration {d}");
         }
     }
     if !a.connect_timeout.is_finite() || a.connect_timeout < 0.0 {
-        return Err(format!("invalid connect timeout {}", a.connect_timeout));
+        bail!("invalid connect timeout {}", a.connect_timeout);
     }
     let reconnect_timeout = match a.reconnect_timeout {
         Some(t) if !t.is_finite() || t < 0.0 => {
-            return Err(format!("invalid reconnect timeout {t}"))
+            bail!("invalid reconnect timeout {t}")
         }
         t => t.map(Duration::from_secs_f64),
     };
@@ -281,21 +282,16 @@ fn check_args(a: &RunArgs) -> Result<Limits, String> {
     })
 }
 
-/// The message of a driver error for the user, with its causes.
-fn driver_error(e: DriverError) -> String {
-    crate::errors::with_causes(&e)
-}
-
 /// Opens the port with the driver and the tap on it (the recording file is created once the
 /// port is open: a wrong path fails fast and leaves no file).
-fn open(a: &RunArgs, port: &str, limits: &Limits) -> Result<Driver<LiveTap>, String> {
+fn open(a: &RunArgs, port: &str, limits: &Limits) -> anyhow::Result<Driver<LiveTap>> {
     let session = SessionConfig {
         target_baud: limits.baud,
         variant: Some(a.variant),
         stream: true,
         ..SessionConfig::default()
     };
-    session.validate().map_err(|e| e.to_string())?;
+    session.validate()?;
     let cfg = DriverConfig {
         session,
         reconnect_interval: REOPEN_FIRST,
@@ -306,7 +302,7 @@ fn open(a: &RunArgs, port: &str, limits: &Limits) -> Result<Driver<LiveTap>, Str
         ..DriverConfig::new(port)
     };
     let tap = LiveTap::new(core_variant(a.variant).beam_count());
-    let mut driver = Driver::with_tap(cfg, tap).map_err(driver_error)?;
+    let mut driver = Driver::with_tap(cfg, tap)?;
     if let Some(p) = &a.record {
         driver.tap_mut().rec = Some(TelegramWriter::create(p)?);
     }
@@ -314,7 +310,7 @@ fn open(a: &RunArgs, port: &str, limits: &Limits) -> Result<Driver<LiveTap>, Str
 }
 
 /// Runs `run`.
-pub fn run(a: &RunArgs) -> Result<(), String> {
+pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let limits = check_args(a)?;
     // Where the results and the recording go is checked before the sensor is touched: a live
     // session cannot be repeated.
@@ -325,13 +321,13 @@ pub fn run(a: &RunArgs) -> Result<(), String> {
     let port = a
         .port
         .to_str()
-        .ok_or_else(|| format!("port path {} is not UTF-8", a.port.display()))?
+        .with_context(|| format!("port path {} is not UTF-8", a.port.display()))?
         .to_owned();
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))?;
+            .context("cannot install the Ctrl-C handler")?;
     }
     let driver = open(a, &port, &limits)?;
     let mut live = Live {
@@ -360,7 +356,7 @@ struct Live<'a> {
 impl Live<'_> {
     /// Feeds the driver's events to the run until a limit, Ctrl-C or an error; returns the end
     /// reason and the error.
-    fn run_loop(&mut self, stop: &AtomicBool) -> (&'static str, Option<String>) {
+    fn run_loop(&mut self, stop: &AtomicBool) -> (&'static str, Option<anyhow::Error>) {
         let a = self.a;
         loop {
             let now = self.driver.elapsed();
@@ -385,7 +381,7 @@ impl Live<'_> {
             let r = match self.driver.poll(Duration::ZERO) {
                 Ok(Some(ev)) => self.on_event(ev),
                 Ok(None) => Ok(()),
-                Err(e) => Err(driver_error(e)),
+                Err(e) => Err(e.into()),
             };
             if let Err(e) = r {
                 return ("error", Some(e));
@@ -418,7 +414,7 @@ impl Live<'_> {
 
     /// Handles one event of the driver: builds the pipeline when the session first becomes
     /// ready, checks the device after a reconnection, reports losses.
-    fn on_event(&mut self, ev: DriverEvent) -> Result<(), String> {
+    fn on_event(&mut self, ev: DriverEvent) -> anyhow::Result<()> {
         let quiet = self.a.quiet;
         let port = &self.port;
         let driver = &self.driver;
@@ -460,25 +456,25 @@ impl Live<'_> {
 
     /// Back after a loss (of the port, the stream or the device's power): the same pipeline
     /// goes on, if the device still measures the same way.
-    fn check_resumed(&mut self) -> Result<(), String> {
+    fn check_resumed(&mut self) -> anyhow::Result<()> {
         let port = &self.port;
         let session = self.driver.session();
         let (_, _, range) = measuring(session, port)?;
         let baud = session.baud().bits_per_second();
         if let Some((r0, b0)) = self.built_for.filter(|b| *b != (range, baud)) {
-            return Err(format!(
+            bail!(
                 "{port}: after the reconnection the LMS measures in the {} range at {baud} Bd, \
                  not the {} range at {b0} Bd the map was built with",
                 range_mode_name(range),
                 range_mode_name(r0)
-            ));
+            );
         }
         Ok(())
     }
 
     /// The session is ready for the first time: builds the pipeline and opens the recording's
     /// channel, with the telegrams of the set-up first.
-    fn start(&mut self) -> Result<(), String> {
+    fn start(&mut self) -> anyhow::Result<()> {
         let a = self.a;
         let port = &self.port;
         let driver = &mut self.driver;
@@ -502,10 +498,7 @@ impl Live<'_> {
                 ("measuring_mode", mode.code().to_string()),
                 ("range_mode", range_mode_name(range).to_owned()),
                 ("pipeline_mode", mode_name(base.mode).to_owned()),
-                (
-                    "pipeline_config",
-                    toml::to_string(&base).map_err(|e| e.to_string())?,
-                ),
+                ("pipeline_config", toml::to_string(&base)?),
                 ("fed_from_sequence", fed_from.to_string()),
             ]
             .into_iter()
@@ -528,7 +521,7 @@ impl Live<'_> {
     }
 
     /// Writes the results of what was read (also after an error, which is still returned).
-    fn finish(mut self, end_reason: &str, failure: Option<String>) -> Result<(), String> {
+    fn finish(mut self, end_reason: &str, failure: Option<anyhow::Error>) -> anyhow::Result<()> {
         let a = self.a;
         if !a.quiet {
             eprintln!();
@@ -540,7 +533,7 @@ impl Live<'_> {
         }
         let Some(runner) = driver.tap_mut().runner.take() else {
             return Err(failure.unwrap_or_else(|| {
-                format!(
+                anyhow!(
                     "{}: the session never became ready; no scan was processed",
                     self.port
                 )
@@ -561,8 +554,8 @@ impl Live<'_> {
         let title = format!("fsgslam live: {}", self.port);
         let mut s = output::write_all(&a.out, &result, &title)?;
         s["live"] = live_json(a, &self.port, driver, end_reason, &failure, elapsed);
-        let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
-        std::fs::write(a.out.join("summary.json"), &text).map_err(|e| e.to_string())?;
+        let text = serde_json::to_string_pretty(&s)?;
+        std::fs::write(a.out.join("summary.json"), &text)?;
         println!("{text}");
         eprintln!(
             "{} scans in {elapsed:.1} s; results in {}/",
@@ -583,7 +576,7 @@ fn live_json(
     port: &str,
     driver: &Driver<LiveTap>,
     end_reason: &str,
-    failure: &Option<String>,
+    failure: &Option<anyhow::Error>,
     elapsed: f64,
 ) -> serde_json::Value {
     let (d, st, tap) = (
@@ -595,7 +588,7 @@ fn live_json(
     serde_json::json!({
         "port": port,
         "end": if failure.is_some() { "error" } else { end_reason },
-        "error": failure,
+        "error": failure.as_ref().map(|e| format!("{e:#}")),
         "seconds": elapsed,
         "scans_fed": tap.fed,
         "other_telegrams": tap.not_scans,
@@ -621,15 +614,15 @@ fn live_json(
 fn measuring(
     session: &Session,
     port: &str,
-) -> Result<(lms200::Units, lms200::MeasuringMode, RangeMode), String> {
+) -> anyhow::Result<(lms200::Units, lms200::MeasuringMode, RangeMode)> {
     let cfg = session
         .device_config()
-        .ok_or_else(|| format!("{port}: ready without a device configuration"))?;
+        .with_context(|| format!("{port}: ready without a device configuration"))?;
     let units = cfg.unit().unwrap_or(lms200::Units::Millimetres);
     let mode = cfg
         .mode()
         .unwrap_or(lms200::MeasuringMode::Bits13FieldsAbDazzle);
-    let range = range_mode(units, mode).ok_or_else(|| {
+    let range = range_mode(units, mode).with_context(|| {
         format!(
             "{port}: measuring mode {:#04x} in {units:?} is not a range mode the sensor model \
              knows",

@@ -21,6 +21,8 @@ mod simlog;
 mod telegrams;
 
 use std::path::PathBuf;
+
+use anyhow::anyhow;
 use std::process::ExitCode;
 
 use args::ModeArg;
@@ -123,13 +125,13 @@ enum Command {
 }
 
 /// `fsg-cli recover`: the counts go to stderr; what was dropped is reported, not an error.
-fn recover(input: &std::path::Path, output: Option<&std::path::Path>) -> Result<(), String> {
+fn recover(input: &std::path::Path, output: Option<&std::path::Path>) -> anyhow::Result<()> {
     let output = match output {
         Some(o) => o.to_path_buf(),
         None => input.with_extension("recovered.mcap"),
     };
     output::prepare_file(&output, "output")?;
-    let r = fsg_io::mcap::recover(input, &output).map_err(|e| e.to_string())?;
+    let r = fsg_io::mcap::recover(input, &output)?;
     eprintln!(
         "{}: kept {} messages from {} complete chunks ({} bytes of {}); dropped {} bytes at the tail",
         output.display(),
@@ -147,16 +149,15 @@ fn recover(input: &std::path::Path, output: Option<&std::path::Path>) -> Result<
 
 /// `fsg-cli convert`: the MCAP is complete and readable even when the input ends early; that
 /// error is reported after it is written.
-fn convert(input: &std::path::Path, output: &std::path::Path) -> Result<(), String> {
+fn convert(input: &std::path::Path, output: &std::path::Path) -> anyhow::Result<()> {
     output::prepare_file(output, "output")?;
     let mut reader =
-        fsg_io::open_log(input, &fsg_io::OpenOptions::default()).map_err(|e| e.to_string())?;
+        fsg_io::open_log(input, &fsg_io::OpenOptions::default()).map_err(errors::log_error)?;
     let s = fsg_io::convert::convert_to_mcap(
         reader.as_mut(),
         output,
         &fsg_io::convert::ConvertOptions::default(),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     for e in &s.first_errors {
         eprintln!("warning: {e}");
     }
@@ -178,8 +179,8 @@ fn convert(input: &std::path::Path, output: &std::path::Path) -> Result<(), Stri
         s.bad_records
     );
     match s.fatal {
-        Some(e) => Err(format!("{e} (the MCAP holds what was read before)")),
-        None if s.scans == 0 => Err(format!("{}: no laser scan in the log", input.display())),
+        Some(e) => Err(anyhow!("{e} (the MCAP holds what was read before)")),
+        None if s.scans == 0 => Err(anyhow!("{}: no laser scan in the log", input.display())),
         None => Ok(()),
     }
 }
@@ -229,19 +230,20 @@ fn main() -> ExitCode {
                 )
             }),
         Command::Recover { input, output } => recover(&input, output.as_deref()),
-        Command::Decode(a) => decode::run(&a).map_err(|e| e.to_string()),
+        Command::Decode(a) => decode::run(&a),
         Command::Emulate {
             world,
             world_seed,
             args,
         } => demo::preset(&world)
             .and_then(|sc| sim_source::SimSource::new(sc, world_seed))
-            .and_then(|src| emulate::run(&args, Box::new(src)).map_err(|e| e.to_string())),
+            .and_then(|src| emulate::run(&args, Box::new(src))),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            // The message, then its causes: `what failed: why`.
+            eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }

@@ -3,6 +3,7 @@
 //! beams the support grid held as static adding hits, written as `map.pgm` + `map.yaml` in the
 //! format of the ROS map_server / Nav2 (trinary) and as `/map` in `results.mcap`.
 
+use anyhow::Context;
 use std::path::Path;
 
 use fsg_core::map_consistency::{
@@ -110,7 +111,7 @@ pub fn yaml_text(g: &OccupancyGrid, image: &str) -> String {
 
 /// Writes `<stem>.pgm` and `<stem>.yaml` into `dir`. A grid without cells is written as one
 /// unknown pixel at the origin, so that the pair always loads.
-pub fn write_map(dir: &Path, stem: &str, g: &OccupancyGrid) -> Result<(), String> {
+pub fn write_map(dir: &Path, stem: &str, g: &OccupancyGrid) -> anyhow::Result<()> {
     let one;
     let g = if g.data.is_empty() {
         one = OccupancyGrid {
@@ -124,9 +125,9 @@ pub fn write_map(dir: &Path, stem: &str, g: &OccupancyGrid) -> Result<(), String
         g
     };
     let pgm = format!("{stem}.pgm");
-    std::fs::write(dir.join(&pgm), pgm_bytes(g)).map_err(|e| format!("{pgm}: {e}"))?;
+    std::fs::write(dir.join(&pgm), pgm_bytes(g)).context(pgm.clone())?;
     let yaml = format!("{stem}.yaml");
-    std::fs::write(dir.join(&yaml), yaml_text(g, &pgm)).map_err(|e| format!("{yaml}: {e}"))
+    std::fs::write(dir.join(&yaml), yaml_text(g, &pgm)).context(yaml)
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 //! summary of the metrics. Everything written here is a function of the estimates alone, so
 //! the same input and configuration give the same bytes (timings go to `timing.json`).
 
+use anyhow::{anyhow, bail, Context};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
@@ -382,41 +383,38 @@ pub fn map_json(map: &[Segment]) -> Value {
     })
 }
 
-fn write_json(path: &Path, v: &Value) -> Result<(), String> {
-    let f = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::to_writer_pretty(BufWriter::new(f), v)
-        .map_err(|e| format!("{}: {e}", path.display()))
+fn write_json(path: &Path, v: &Value) -> anyhow::Result<()> {
+    let f = File::create(path).with_context(|| path.display().to_string())?;
+    serde_json::to_writer_pretty(BufWriter::new(f), v).with_context(|| path.display().to_string())
 }
 
-fn write_tum(path: &Path, poses: &[StampedPose]) -> Result<(), String> {
-    let f = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+fn write_tum(path: &Path, poses: &[StampedPose]) -> anyhow::Result<()> {
+    let f = File::create(path).with_context(|| path.display().to_string())?;
     fsg_io::tum::write_tum(BufWriter::new(f), poses)
         .map(|_| ())
-        .map_err(|e| format!("{}: {e}", path.display()))
+        .with_context(|| path.display().to_string())
 }
 
 /// The trajectory in KITTI form (`trajectory.kitti`, 3×4 row-major per line) with its stamps
 /// (`trajectory.times`), for evo's `kitti` input.
-fn write_kitti(dir: &Path, poses: &[StampedPose]) -> Result<(), String> {
+fn write_kitti(dir: &Path, poses: &[StampedPose]) -> anyhow::Result<()> {
     let open = |name: &str| {
         let p = dir.join(name);
         File::create(&p)
             .map(BufWriter::new)
-            .map_err(|e| format!("{}: {e}", p.display()))
+            .with_context(|| p.display().to_string())
     };
-    fsg_io::kitti::write_kitti(open("trajectory.kitti")?, poses)
-        .map_err(|e| format!("trajectory.kitti: {e}"))?;
-    fsg_io::kitti::write_times(open("trajectory.times")?, poses)
-        .map_err(|e| format!("trajectory.times: {e}"))?;
+    fsg_io::kitti::write_kitti(open("trajectory.kitti")?, poses).context("trajectory.kitti")?;
+    fsg_io::kitti::write_times(open("trajectory.times")?, poses).context("trajectory.times")?;
     Ok(())
 }
 
 /// Makes the folder `dir` (with its parents) and checks that files can be written in it, by
 /// creating and removing a probe file, so that a folder that cannot hold the results fails
 /// before any work rather than after it. `what` names the folder in the error.
-pub fn prepare_dir(dir: &Path, what: &str) -> Result<(), String> {
+pub fn prepare_dir(dir: &Path, what: &str) -> anyhow::Result<()> {
     let fail = |e: std::io::Error| {
-        format!(
+        anyhow!(
             "{what} {}: cannot be written: {e} (checked before starting)",
             dir.display()
         )
@@ -433,9 +431,9 @@ pub fn prepare_dir(dir: &Path, what: &str) -> Result<(), String> {
 
 /// Checks that the file `path` can be written: its folder is made and probed
 /// ([`prepare_dir`]); the file itself is not touched.
-pub fn prepare_file(path: &Path, what: &str) -> Result<(), String> {
+pub fn prepare_file(path: &Path, what: &str) -> anyhow::Result<()> {
     if path.is_dir() {
-        return Err(format!("{what} {}: is a directory", path.display()));
+        bail!("{what} {}: is a directory", path.display());
     }
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -445,8 +443,8 @@ pub fn prepare_file(path: &Path, what: &str) -> Result<(), String> {
 }
 
 /// Writes the results folder.
-pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> anyhow::Result<Value> {
+    std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
     let est = trajectory(r);
     write_tum(&dir.join("trajectory.tum"), &est)?;
     write_kitti(dir, &est)?;
@@ -464,7 +462,8 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String
         ];
         header.extend(r.config_notes.iter().cloned());
         let text = crate::config::to_toml(c, &header)?;
-        std::fs::write(dir.join("config.toml"), text + "\n").map_err(|e| e.to_string())?;
+        let p = dir.join("config.toml");
+        std::fs::write(&p, text + "\n").with_context(|| p.display().to_string())?;
     }
     let s = summary(r);
     write_json(&dir.join("summary.json"), &s)?;
@@ -504,7 +503,8 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> Result<Value, String
     )?;
     let occupancy = crate::occupancy_out::occupancy(r);
     let pic = picture(r, title, Some(&occupancy));
-    std::fs::write(dir.join("map.svg"), pic.to_svg()).map_err(|e| e.to_string())?;
+    let p = dir.join("map.svg");
+    std::fs::write(&p, pic.to_svg()).with_context(|| p.display().to_string())?;
     pic.save_png(&dir.join("map.png"))?;
     crate::occupancy_out::write_map(dir, "map", &occupancy)?;
     crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r, &occupancy)?;

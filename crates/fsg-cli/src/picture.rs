@@ -9,6 +9,7 @@
 //! The PNG's text uses the embedded [`crate::bitmap_font`], so no system font is read and the
 //! same run gives the same bytes.
 
+use anyhow::Context;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -653,14 +654,14 @@ impl Picture {
     }
 
     /// Renders the picture into PNG bytes.
-    pub fn to_png(&self) -> Result<Vec<u8>, String> {
+    pub fn to_png(&self) -> anyhow::Result<Vec<u8>> {
         use tiny_skia::{Color, FillRule, Mask, PathBuilder, Pixmap, Rect, Transform};
         let l = self.layout();
         let (plot, overlay) = self.prims(&l);
         let (w, h) = (l.size[0] as u32, l.size[1] as u32);
-        let mut pm = Pixmap::new(w, h).ok_or_else(|| "picture too large".to_string())?;
+        let mut pm = Pixmap::new(w, h).context("picture too large")?;
         pm.fill(Color::WHITE);
-        let mut clip = Mask::new(w, h).ok_or_else(|| "picture too large".to_string())?;
+        let mut clip = Mask::new(w, h).context("picture too large")?;
         let [x0, y0, x1, y1] = l.plot.map(|v| v as f32);
         if let Some(r) = Rect::from_ltrb(x0, y0, x1, y1) {
             clip.fill_path(
@@ -672,13 +673,13 @@ impl Picture {
         }
         plot.iter().for_each(|p| png_prim(&mut pm, p, Some(&clip)));
         overlay.iter().for_each(|p| png_prim(&mut pm, p, None));
-        pm.encode_png().map_err(|e| e.to_string())
+        Ok(pm.encode_png()?)
     }
 
     /// Writes the picture as a PNG file.
-    pub fn save_png(&self, path: &Path) -> Result<(), String> {
+    pub fn save_png(&self, path: &Path) -> anyhow::Result<()> {
         let bytes = self.to_png()?;
-        std::fs::write(path, bytes).map_err(|e| format!("{}: {e}", path.display()))
+        std::fs::write(path, bytes).with_context(|| path.display().to_string())
     }
 }
 

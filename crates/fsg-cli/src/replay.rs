@@ -1,5 +1,7 @@
 //! `fsg-cli replay LOG`: SLAM offline on a log; writes the results folder.
 
+use crate::errors::log_error;
+use anyhow::{anyhow, bail, Context};
 use std::path::{Path, PathBuf};
 
 use crate::args::{base_config, base_from, check_lidar_only, ModeArg, RangeModeArg};
@@ -75,34 +77,35 @@ pub struct ReplayArgs {
     pub strict: bool,
 }
 
+// A clap value parser: clap prints the message with the option it belongs to.
 fn parse_faults(s: &str) -> Result<fsg_io::faults::FaultSpec, String> {
     s.parse()
 }
 
 /// Runs `replay`.
-pub fn replay(a: &ReplayArgs) -> Result<(), String> {
+pub fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
     // The results folder is checked before the log is read: a replay can take minutes.
     output::prepare_dir(&a.out, "results folder --out")?;
     // The log is opened once; its topics (MCAP) come from the one open file.
-    let mut input = fsg_io::input::LogInput::open(&a.log).map_err(|e| e.to_string())?;
-    let topics = input.mcap_topics().transpose().map_err(|e| e.to_string())?;
+    let mut input = fsg_io::input::LogInput::open(&a.log)?;
+    let topics = input.mcap_topics().transpose().map_err(log_error)?;
     if topics
         .as_deref()
         .is_some_and(telegrams::has_telegram_channel)
     {
         if a.config.is_some() || a.mode.is_some() {
-            return Err(format!(
+            bail!(
                 "{}: a telegram recording replays with the live run's configuration \
                  (from its metadata): no --config or --mode",
                 a.log.display()
-            ));
+            );
         }
         if a.faults.is_some() || a.drop_every.is_some() || a.stamp_jitter_ms.is_some() {
-            return Err(format!(
+            bail!(
                 "{}: a telegram recording replays as recorded: no --faults, --drop-every or \
                  --stamp-jitter-ms",
                 a.log.display()
-            ));
+            );
         }
         let total = topics
             .as_deref()
@@ -110,9 +113,7 @@ pub fn replay(a: &ReplayArgs) -> Result<(), String> {
         let reader = match input.into_mcap_file() {
             Some(f) => telegrams::TelegramReader::from_file(&a.log, f)?,
             // A rosbag2 directory: its one .mcap file.
-            None => telegrams::TelegramReader::open(
-                &fsg_io::mcap::resolve_mcap_path(&a.log).map_err(|e| e.to_string())?,
-            )?,
+            None => telegrams::TelegramReader::open(&fsg_io::mcap::resolve_mcap_path(&a.log)?)?,
         };
         return replay_telegrams(a, reader, total);
     }
@@ -124,7 +125,7 @@ pub fn replay(a: &ReplayArgs) -> Result<(), String> {
     if let Some(n) = a.feature_every {
         base.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(n);
     }
-    base.validate().map_err(|e| e.to_string())?;
+    base.validate()?;
     let total = topics.as_deref().and_then(|t| {
         mcap_total(t, |t| match &a.scan_topic {
             Some(name) => &t.topic == name,
@@ -142,7 +143,7 @@ fn replay_telegrams(
     a: &ReplayArgs,
     mut reader: telegrams::TelegramReader,
     total: Option<u64>,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     // Every telegram counts towards the total (most are scans once streaming).
     let mut progress = Progress::new(a.quiet, total);
@@ -191,13 +192,13 @@ fn replay_telegrams(
         Some(r) => r,
         None => {
             return Err(failure
-                .unwrap_or_else(|| format!("{}: no telegram in the recording", a.log.display())))
+                .unwrap_or_else(|| anyhow!("{}: no telegram in the recording", a.log.display())))
         }
     };
     finish_with(runner, a, t0, None, serde_json::Map::new(), &report)?;
     match failure {
-        Some(e) => Err(format!(
-            "{e} (results written for the {fed} scans read before)"
+        Some(e) => Err(anyhow!(
+            "{e:#} (results written for the {fed} scans read before)"
         )),
         None => strict_check(a, &report),
     }
@@ -207,16 +208,16 @@ fn replay_telegrams(
 fn telegram_config(
     meta: &std::collections::BTreeMap<String, String>,
     a: &ReplayArgs,
-) -> Result<(fsg_core::PipelineConfig, u32), String> {
+) -> anyhow::Result<(fsg_core::PipelineConfig, u32)> {
     let get = |k: &str| {
         meta.get(k).ok_or_else(|| {
-            format!(
+            anyhow!(
                 "{}: telegram channel without metadata {k:?}",
                 a.log.display()
             )
         })
     };
-    let bad = |k: &str, v: &str| format!("{}: bad metadata {k} = {v:?}", a.log.display());
+    let bad = |k: &str, v: &str| anyhow!("{}: bad metadata {k} = {v:?}", a.log.display());
     let variant: lms200::Variant = get("variant")?
         .parse()
         .map_err(|_| bad("variant", get("variant").map_or("", |s| s)))?;
@@ -227,7 +228,7 @@ fn telegram_config(
     // Recordings of a run with --config carry the whole base configuration.
     let base = match meta.get("pipeline_config") {
         Some(text) => crate::config::from_toml(text)
-            .map_err(|e| format!("{}: metadata pipeline_config: {e}", a.log.display()))?,
+            .with_context(|| format!("{}: metadata pipeline_config", a.log.display()))?,
         None => {
             let pm = get("pipeline_mode")?;
             match pm.as_str() {
@@ -247,7 +248,7 @@ fn replay_log(
     mut base: fsg_core::PipelineConfig,
     input: fsg_io::input::LogInput,
     total: Option<u64>,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     use fsg_io::{faults, noise, perturb, rangemode};
     let log = &a.log;
     let mut options = fsg_io::OpenOptions::default();
@@ -257,29 +258,30 @@ fn replay_log(
         // `spread` needs the log's span before its first scan: a second read, which only a
         // file allows.
         Some(faults::FaultSpec::Spread) if input.is_stream() => {
-            return Err(format!(
+            bail!(
                 "{}: --faults spread reads the log twice (for its span): give a file, not a \
                  pipe",
                 log.display()
-            ));
+            );
         }
-        Some(spec) => spec.plan_for(log, &options)?,
+        Some(spec) => spec.plan_for(log, &options).map_err(anyhow::Error::msg)?,
         None => faults::FaultPlan::default(),
     };
     let jitter = a
         .stamp_jitter_ms
         .map(|ms| perturb::StampJitter::from_ms(ms, a.jitter_seed))
-        .transpose()?;
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
     let drop_every = a.drop_every.unwrap_or(0);
     if a.drop_every.is_some() && drop_every < 2 {
-        return Err("--drop-every: N must be at least 2".into());
+        bail!("--drop-every: N must be at least 2");
     }
     // The time the estimator is fed for the k-th scan it gets.
     let fed_at = |k: u64, stamp: f64| match jitter {
         Some(j) => stamp + j.offset_s(k),
         None => stamp,
     };
-    let mut reader = input.into_reader(&options).map_err(|e| e.to_string())?;
+    let mut reader = input.into_reader(&options).map_err(log_error)?;
     let mut config = base.clone();
     // Scans whose odometry is a held copy of the odometry records are to get it at their
     // stamps (fsg_io::retime); wheel faults act on the odometry as logged; scans are then given
@@ -361,7 +363,7 @@ fn replay_log(
                 report.error(&e);
                 // A truncated or unreadable file: nothing follows; the results of what was
                 // read are still written, then the error is reported.
-                fatal = Some(e.to_string());
+                fatal = Some(log_error(e));
                 continue;
             }
             Err(e) => {
@@ -404,7 +406,7 @@ fn replay_log(
     let dropped = records.dropped();
     drop(records);
     let Some(runner) = runner else {
-        return Err(fatal.unwrap_or_else(|| format!("{}: no laser scan in the log", log.display())));
+        return Err(fatal.unwrap_or_else(|| anyhow!("{}: no laser scan in the log", log.display())));
     };
     let mut notes = vec![format!(
         "The replay scaled the grid evidence to the log's scan rate ({rate:.3} Hz) and took \
@@ -498,20 +500,20 @@ fn replay_log(
     }
     finish_with(runner, a, t0, Some((base, notes)), extra, &report)?;
     match fatal {
-        Some(e) => Err(format!("{e} (results written for what was read before)")),
+        Some(e) => Err(anyhow!("{e:#} (results written for what was read before)")),
         None => strict_check(a, &report),
     }
 }
 
 /// With `--strict`, anything dropped or repaired in the input fails the replay (the results
 /// are written by then).
-fn strict_check(a: &ReplayArgs, report: &InputReport) -> Result<(), String> {
+fn strict_check(a: &ReplayArgs, report: &InputReport) -> anyhow::Result<()> {
     if a.strict && report.total() > 0 {
-        return Err(format!(
+        bail!(
             "{}: --strict: the input had {} records dropped or repaired ({report})",
             a.log.display(),
             report.total()
-        ));
+        );
     }
     Ok(())
 }
@@ -546,7 +548,7 @@ fn finish_with(
     given: Option<(fsg_core::PipelineConfig, Vec<String>)>,
     mut extra: serde_json::Map<String, serde_json::Value>,
     report: &InputReport,
-) -> Result<(), String> {
+) -> anyhow::Result<()> {
     extra.insert("input_report".into(), report_json(report, a.strict));
     let own = runner.pipeline.config().clone();
     let mut result = runner.finish();
@@ -569,13 +571,10 @@ fn finish_with(
         s["relations"] = evaluate_relations(&path, &result)?;
     }
     if rewrite {
-        let text = serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?;
-        std::fs::write(a.out.join("summary.json"), text).map_err(|e| e.to_string())?;
+        let text = serde_json::to_string_pretty(&s)?;
+        std::fs::write(a.out.join("summary.json"), text)?;
     }
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&s).map_err(|e| e.to_string())?
-    );
+    println!("{}", serde_json::to_string_pretty(&s)?);
     eprintln!(
         "{} scans in {:.1} s; results in {}/",
         result.estimates.len(),
@@ -592,12 +591,12 @@ use fsg_io::replay::{scan_rate_hz, RATE_PROBE_SCANS};
 use fsg_io::retime::Retime;
 
 /// The relations metric of the estimate and of the odometry.
-fn evaluate_relations(path: &Path, result: &run::RunResult) -> Result<serde_json::Value, String> {
+fn evaluate_relations(path: &Path, result: &run::RunResult) -> anyhow::Result<serde_json::Value> {
     use fsg_io::relations::{evaluate, read_relations, RelationsConfig, RelationsReport};
-    let rel = read_relations(path).map_err(|e| e.to_string())?;
+    let rel = read_relations(path)?;
     let config = RelationsConfig::default();
-    let est = evaluate(&rel, &output::trajectory(result), &config).map_err(|e| e.to_string())?;
-    let odo = evaluate(&rel, &result.odometry, &config).map_err(|e| e.to_string())?;
+    let est = evaluate(&rel, &output::trajectory(result), &config)?;
+    let odo = evaluate(&rel, &result.odometry, &config)?;
     eprintln!("relations, estimate: {est}");
     eprintln!("relations, odometry: {odo}");
     let js = |r: &RelationsReport| {

@@ -17,6 +17,7 @@
 //! `scan_time` and `time_increment` are 0 (unknown; interlaced LMS scans have no single
 //! `time_increment`, `formats.md` §5.1).
 
+use anyhow::Context;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -84,8 +85,8 @@ pub fn write_results_mcap(
     path: &Path,
     r: &RunResult,
     map: &fsg_core::map_consistency::OccupancyGrid,
-) -> Result<(), String> {
-    let e = |e: fsg_io::mcap::McapError| e.to_string();
+) -> anyhow::Result<()> {
+    let e = |e: fsg_io::mcap::McapError| anyhow::Error::new(e).context(path.display().to_string());
     let mut w = McapWriter::create(path, &WriterOptions::default()).map_err(e)?;
     let estimates: BTreeMap<u64, &ScanEstimate> =
         r.estimates.iter().map(|x| (x.index, x)).collect();
@@ -94,7 +95,7 @@ pub fn write_results_mcap(
         .map_err(e)?;
     let mut grids = r.grids.iter().peekable();
     for t in r.scans.iter() {
-        let t = &t.map_err(|e| format!("the run's scans could not be read back: {e}"))?;
+        let t = &t.context("the run's scans could not be read back")?;
         while let Some(g) = grids.next_if(|g| g.scan <= t.index) {
             write_grid(&mut w, g).map_err(e)?;
         }

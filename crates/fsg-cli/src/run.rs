@@ -178,9 +178,9 @@ pub struct Runner {
 
 impl Runner {
     /// A runner for a configuration.
-    pub fn new(config: PipelineConfig, input: &str) -> Result<Self, String> {
+    pub fn new(config: PipelineConfig, input: &str) -> anyhow::Result<Self> {
         Ok(Runner {
-            pipeline: Pipeline::new(config.clone()).map_err(|e| e.to_string())?,
+            pipeline: Pipeline::new(config.clone())?,
             result: RunResult {
                 input: input.to_string(),
                 mount: config.mount,
@@ -364,7 +364,7 @@ pub fn run_simulation(
     mut sim: Simulator,
     config: PipelineConfig,
     use_odometry: bool,
-) -> Result<RunResult, String> {
+) -> anyhow::Result<RunResult> {
     let scenario = sim.scenario().clone();
     let config = scenario.configure(config);
     let mut runner = Runner::new(config, &scenario.name)?;

@@ -25,8 +25,8 @@ pub struct SimSource {
 
 impl SimSource {
     /// A source for a scenario (its own sensor format until the host changes it).
-    pub fn new(scenario: Scenario, seed: u64) -> Result<Self, String> {
-        let sim = Simulator::try_new(scenario.clone(), seed).map_err(|e| e.to_string())?;
+    pub fn new(scenario: Scenario, seed: u64) -> anyhow::Result<Self> {
+        let sim = Simulator::try_new(scenario.clone(), seed)?;
         let frame = Frame::with_capacity(scenario.sensor.variant.beam_count());
         let mask = scenario.sensor.range_mode.distance_mask();
         Ok(SimSource {

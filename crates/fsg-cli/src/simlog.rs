@@ -64,13 +64,13 @@ pub fn write_sim_log(
     seed: u64,
     scans: Option<u64>,
     out: &Path,
-) -> Result<SimLogSummary, String> {
+) -> anyhow::Result<SimLogSummary> {
     let sc = crate::demo::preset(scenario)?;
     let mode = sc.sensor.range_mode;
     let variant = sc.sensor.variant;
     let period = 1.0 / sc.effective_scan_rate_hz();
-    let mut sim = Simulator::try_new(sc.clone(), seed).map_err(|e| e.to_string())?;
-    let e = |e: fsg_io::mcap::McapError| e.to_string();
+    let mut sim = Simulator::try_new(sc.clone(), seed)?;
+    let e = |e: fsg_io::mcap::McapError| anyhow::Error::new(e).context(out.display().to_string());
     let mut w = McapWriter::create(out, &WriterOptions::default()).map_err(e)?;
     let mut frame = Frame::with_capacity(variant.beam_count());
     let mut n = 0u64;

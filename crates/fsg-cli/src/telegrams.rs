@@ -23,6 +23,7 @@
 //! holds every telegram received more than a second before. The summary section is written
 //! at the end of a run.
 
+use anyhow::anyhow;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufReader;
@@ -74,13 +75,14 @@ pub struct TelegramWriter {
     buf: Vec<u8>,
 }
 
-fn err(path: &Path, e: impl std::fmt::Display) -> String {
-    format!("{}: {e}", path.display())
+/// `e` with the file's path as its context.
+fn err(path: &Path, e: impl std::error::Error + Send + Sync + 'static) -> anyhow::Error {
+    anyhow::Error::new(e).context(path.display().to_string())
 }
 
 impl TelegramWriter {
     /// Creates (truncates) the file; the channel is made by [`TelegramWriter::open_channel`].
-    pub fn create(path: &Path) -> Result<Self, String> {
+    pub fn create(path: &Path) -> anyhow::Result<Self> {
         let file = File::create(path).map_err(|e| err(path, e))?;
         let options = mcap::WriteOptions::new()
             .library(format!("fsgslam {}", env!("CARGO_PKG_VERSION")))
@@ -101,7 +103,7 @@ impl TelegramWriter {
     }
 
     /// Makes the channel with its metadata (once).
-    pub fn open_channel(&mut self, metadata: &BTreeMap<String, String>) -> Result<(), String> {
+    pub fn open_channel(&mut self, metadata: &BTreeMap<String, String>) -> anyhow::Result<()> {
         if self.channel.is_some() {
             return Ok(());
         }
@@ -123,10 +125,10 @@ impl TelegramWriter {
     }
 
     /// Writes one telegram; the channel must be open.
-    pub fn write(&mut self, receive_time_ns: u64, telegram: &[u8]) -> Result<(), String> {
+    pub fn write(&mut self, receive_time_ns: u64, telegram: &[u8]) -> anyhow::Result<()> {
         let channel_id = self
             .channel
-            .ok_or_else(|| err(&self.path, "telegram channel not open"))?;
+            .ok_or_else(|| anyhow!("{}: telegram channel not open", self.path.display()))?;
         self.buf.clear();
         self.buf.extend_from_slice(&receive_time_ns.to_le_bytes());
         self.buf.extend_from_slice(telegram);
@@ -150,7 +152,7 @@ impl TelegramWriter {
     /// Writes the chunk in progress when its oldest telegram is [`FLUSH_EVERY_NS`] old at
     /// `now` (time since the run started, the clock of the receive times), so that telegrams
     /// reach the file while the line is quiet too.
-    pub fn tick(&mut self, now: Duration) -> Result<(), String> {
+    pub fn tick(&mut self, now: Duration) -> anyhow::Result<()> {
         let now_ns = u64::try_from(now.as_nanos()).unwrap_or(u64::MAX);
         match self.pending_since {
             Some(since) if now_ns >= since.saturating_add(FLUSH_EVERY_NS) => self.flush(),
@@ -158,13 +160,13 @@ impl TelegramWriter {
         }
     }
 
-    fn flush(&mut self) -> Result<(), String> {
+    fn flush(&mut self) -> anyhow::Result<()> {
         self.pending_since = None;
         self.inner.flush().map_err(|e| err(&self.path, e))
     }
 
     /// Writes the summary and closes the file.
-    pub fn finish(mut self) -> Result<(), String> {
+    pub fn finish(mut self) -> anyhow::Result<()> {
         self.inner.finish().map_err(|e| err(&self.path, e))?;
         self.inner
             .into_inner()
@@ -202,13 +204,13 @@ pub struct TelegramReader {
 
 impl TelegramReader {
     /// Opens the file.
-    pub fn open(path: &Path) -> Result<Self, String> {
+    pub fn open(path: &Path) -> anyhow::Result<Self> {
         let file = File::open(path).map_err(|e| err(path, e))?;
         TelegramReader::from_file(path, file)
     }
 
     /// Reads a file already open, from its start (`path` names it in errors).
-    pub fn from_file(path: &Path, file: File) -> Result<Self, String> {
+    pub fn from_file(path: &Path, file: File) -> anyhow::Result<Self> {
         let len = file.metadata().map_err(|e| err(path, e))?.len();
         let stream = mcap::io::MessageReader::new_with_options(
             BufReader::with_capacity(1 << 16, file),
@@ -224,7 +226,7 @@ impl TelegramReader {
 }
 
 impl Iterator for TelegramReader {
-    type Item = Result<Recorded, String>;
+    type Item = anyhow::Result<Recorded>;
 
     fn next(&mut self) -> Option<Self::Item> {
         while !self.done {
@@ -247,9 +249,10 @@ impl Iterator for TelegramReader {
                 self.metadata = m.channel.metadata.clone();
             }
             if m.data.len() < 8 {
-                return Some(Err(err(
-                    &self.path,
-                    format!("telegram message {} shorter than 8 bytes", m.sequence),
+                return Some(Err(anyhow!(
+                    "{}: telegram message {} shorter than 8 bytes",
+                    self.path.display(),
+                    m.sequence
                 )));
             }
             let mut t = [0u8; 8];
