@@ -333,10 +333,12 @@ impl<T: Tap> Driver<T> {
         self.now()
     }
 
-    /// Runs IO and returns the next event, if any: at least one turn (a read of at most 10 ms,
-    /// or a wait of at most 20 ms for the next reopening attempt), then more until `max_wait`
-    /// has passed or an event is ready. With `max_wait` zero it returns after each read, once
-    /// its bytes have been given to the tap.
+    /// Returns the next event, running IO until one is ready or `max_wait` has passed. When no
+    /// event is pending it runs at least one turn: a read (blocking at most 10 ms) or, while
+    /// the port is lost, a reopening attempt or a wait of at most 20 ms for the next one. With
+    /// `max_wait` zero it runs one turn per call, so that the owner acts between turns; a
+    /// read's bytes reach the tap in the call after the one that returned their first event
+    /// (in the same call when they caused none).
     pub fn poll(&mut self, max_wait: Duration) -> Result<Option<DriverEvent>, DriverError> {
         let deadline = Instant::now() + max_wait;
         let mut turned = false;

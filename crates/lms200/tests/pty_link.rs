@@ -187,7 +187,20 @@ fn a_pulled_cable_is_reopened_with_a_doubling_backoff_and_its_outage_recorded() 
     // Plugged back in: reopened, set up again, the stream goes on.
     let path = e.replug().unwrap().to_owned();
     std::os::unix::fs::symlink(&path, &link).unwrap();
-    let ev = scans(&mut d, 10, Duration::from_secs(20));
+    // The LMS streamed on: its scans arrive during the set-up too, so wait for the end of
+    // the outage, then for scans after it.
+    let mut ev = Vec::new();
+    let end = Instant::now() + Duration::from_secs(20);
+    while !ev
+        .iter()
+        .any(|(_, e)| matches!(e, DriverEvent::Recovered { .. }))
+    {
+        assert!(Instant::now() < end, "not recovered: {ev:?}");
+        if let Some(e) = d.poll(Duration::from_millis(20)).unwrap() {
+            ev.push((d.elapsed(), e));
+        }
+    }
+    scans(&mut d, 10, Duration::from_secs(20));
     let at = |want: fn(&DriverEvent) -> bool| ev.iter().find(|(_, e)| want(e)).map(|x| x.0);
     let reconnected = at(|e| *e == DriverEvent::Reconnected).expect("Reconnected");
     let recovered = ev.iter().find_map(|(_, e)| match e {
