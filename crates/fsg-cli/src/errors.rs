@@ -1,0 +1,24 @@
+//! Errors as the user sees them: the text of an error with its causes (for the fields of the
+//! outputs that hold one), and the log errors of `fsg_io` without their wrapper.
+
+/// The message of `e` followed by each of its causes: `outer: inner: …`.
+pub fn with_causes(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
+}
+
+/// A log error as its cause: `LogError` only wraps the reader's error and prints it as its
+/// own message, which a chain would then say twice.
+pub fn log_error(e: fsg_io::LogError) -> anyhow::Error {
+    match e {
+        fsg_io::LogError::Carmen(e) => e.into(),
+        fsg_io::LogError::Mcap(e) => e.into(),
+        fsg_io::LogError::Input(e) => e.into(),
+    }
+}
