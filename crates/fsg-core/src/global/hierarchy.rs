@@ -277,13 +277,20 @@ pub enum HierarchyError {
 
 impl std::fmt::Display for HierarchyError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The graph's error is the source, not repeated here.
         match self {
-            HierarchyError::Graph(e) => write!(f, "global level: {e}"),
+            HierarchyError::Graph(_) => f.write_str("the pose graph refused the closed map"),
         }
     }
 }
 
-impl std::error::Error for HierarchyError {}
+impl std::error::Error for HierarchyError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            HierarchyError::Graph(e) => Some(e),
+        }
+    }
+}
 
 /// What closing a local map did.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -1011,6 +1018,15 @@ fn centroid(points: &[Vector2<f64>]) -> Vector2<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_graph_error_is_the_source_and_not_repeated() {
+        use std::error::Error;
+        let e = HierarchyError::Graph(GraphError::Singular);
+        let source = e.source().expect("the graph's error").to_string();
+        assert_eq!(source, GraphError::Singular.to_string());
+        assert!(!e.to_string().contains(&source), "{e}");
+    }
 
     /// A hierarchy whose graph holds `n` bases along a straight line 2 m apart, joined by exact
     /// sequential edges with σ 1 cm, 0.2°.
