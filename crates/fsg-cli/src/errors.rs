@@ -1,17 +1,7 @@
 //! Errors as the user sees them: the text of an error with its causes (for the fields of the
 //! outputs that hold one), and the log errors of `fsg_io` without their wrapper.
 
-/// The message of `e` followed by each of its causes: `outer: inner: …`.
-pub fn with_causes(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        cause = c.source();
-    }
-    s
-}
+pub use fsg_core::error_with_causes as with_causes;
 
 /// A log error as its cause: `LogError` only wraps the reader's error and prints it as its
 /// own message, which a chain would then say twice.

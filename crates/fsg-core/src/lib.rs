@@ -52,3 +52,16 @@ impl std::fmt::Display for ConfigError {
 }
 
 impl std::error::Error for ConfigError {}
+
+/// The message of `e` followed by each of its causes, `outer: inner: …`: the text of an error
+/// where no error-reporting crate prints the chain (an output field, a Python exception).
+pub fn error_with_causes(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
+}

@@ -35,14 +35,7 @@ pub(crate) fn input_err(e: impl std::fmt::Display) -> PyErr {
 
 /// A refused input whose error has causes: the message, then each cause (`outer: inner`).
 pub(crate) fn input_err_with_causes(e: &dyn std::error::Error) -> PyErr {
-    let mut s = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        cause = c.source();
-    }
-    InputError::new_err(s)
+    InputError::new_err(fsg_core::error_with_causes(e))
 }
 
 /// Registers the exceptions.

@@ -1026,6 +1026,14 @@ mod tests {
         let source = e.source().expect("the graph's error").to_string();
         assert_eq!(source, GraphError::Singular.to_string());
         assert!(!e.to_string().contains(&source), "{e}");
+        let chain = crate::error_with_causes(&crate::PipelineError::Hierarchy(e));
+        assert_eq!(
+            chain,
+            format!(
+                "the global level (local maps, pose graph) failed: \
+                 the pose graph refused the closed map: {source}"
+            )
+        );
     }
 
     /// A hierarchy whose graph holds `n` bases along a straight line 2 m apart, joined by exact
