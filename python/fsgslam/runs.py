@@ -70,6 +70,9 @@ class Run:
     local_maps: Optional[npt.NDArray[np.int64]] = None
     #: Each scan's pose in its local map's base frame (N, 3) (m, m, rad).
     local_poses: Optional[npt.NDArray[np.float64]] = None
+    #: The global level's report on each closed local map (``Pipeline.close_reports()``);
+    #: empty with one map.
+    closed_maps: list[dict[str, Any]] = field(default_factory=list)
     #: ``Pipeline.hierarchy_stats()`` at the end (maps, loop_edges, loop_edges_rejected, ...);
     #: None with one map.
     hierarchy: Optional[dict[str, Any]] = None
@@ -122,6 +125,7 @@ class _Collector:
             online_poses=online,
             local_maps=maps,
             local_poses=local,
+            closed_maps=self.pipeline.close_reports(),
             hierarchy=self.pipeline.hierarchy_stats(),
         )
 

@@ -134,11 +134,14 @@ def test_step_many_local_and_to_world_agree_with_the_estimates():
     for k in range(len(poses)):
         out = a.step(scans[k], ANGLE_MIN, ANGLE_INC, stamps[k], poses[k])
         est.extend(out.estimates)
-        if out.ekf is not None and out.ekf.closed_map is not None:
-            closes.append(out.ekf.closed_map)
+        if out.closed_map is not None:
+            closes.append(out.closed_map)
     last = a.finish()
     if last is not None:
         est.append(last)
+    # the reports taken scan by scan, then the last one, taken by finish
+    assert closes == a.close_reports()[: len(closes)] and len(closes) >= len(a.close_reports()) - 1
+    closes = a.close_reports()
     stats = a.hierarchy_stats()
     assert stats is not None and stats["maps"] >= 3 and stats["sequential_edges"] == stats["maps"] - 1
     assert [c["new_map"] for c in closes] == list(range(1, stats["maps"]))
@@ -188,7 +191,7 @@ def test_the_paper_mode_has_one_map():
     for k in range(60):
         out = pl.step(scans[k], ANGLE_MIN, ANGLE_INC, stamps[k], poses[k])
         est.extend(out.estimates)
-        assert out.ekf is None or out.ekf.closed_map is None
+        assert (out.ekf is None or not out.ekf.closed_map) and out.closed_map is None
     assert pl.hierarchy_stats() is None
     assert all(e.local_map == 0 and np.array_equal(e.local_pose, e.pose) for e in est)
     assert np.array_equal(pl.smoothed_poses(est), np.array([e.pose for e in est]))
@@ -267,10 +270,11 @@ def test_office_loops_closes_loops_and_the_smoothed_trajectory_follows_the_truth
 def test_office_loops_reports_and_maps(office):
     h = office["hierarchical"]
     pl, st = h.pipeline, h.hierarchy
-    closes = [s.closed_map for s in h.ekf_steps if s.closed_map is not None]
-    assert len(closes) == st["maps"] - 1
+    closes = h.closed_maps
+    assert len(closes) == st["maps"] - 1 == sum(s.closed_map for s in h.ekf_steps)
+    assert [c["scan"] for c in closes] == [s.index for s in h.ekf_steps if s.closed_map]
     assert [c["new_map"] for c in closes] == list(range(1, st["maps"]))
-    assert all(set(c) == {"new_map", "candidates", "loops_added", "loops_rejected", "best_score",
+    assert all(set(c) == {"scan", "new_map", "candidates", "loops_added", "loops_rejected", "best_score",
                           "optimization"} for c in closes)
     # (loops_added may exceed candidates: a match waiting for its confirmation enters with it)
     # (near candidates, then at most wide_candidates searched by the graph's uncertainty)

@@ -35,8 +35,8 @@ fn check_on(name: &str, scans: usize, config: PipelineConfig, lidar_only: bool) 
     let allocs = allocations() - before;
     assert!(steps >= 30, "the run went through EKF steps ({steps})");
     let closed = pipeline
-        .hierarchy()
-        .map_or(0, |h| (0..h.maps()).map(|i| h.map_segments(i).len()).sum());
+        .global_level()
+        .map_or(0, |g| (0..g.maps()).map(|i| g.map_segments(i).len()).sum());
     assert!(pipeline.ekf().map().len() + closed > 5, "and built a map");
     assert_eq!(allocs, 0, "{allocs} allocations in the per-scan path");
     pipeline
@@ -47,8 +47,9 @@ fn the_paper_pipeline_allocates_nothing_per_scan() {
     check(PipelineConfig::paper(), false);
 }
 
-/// Local maps, loop matching and the graph optimisation included: the whole of `office-loops`,
-/// whose figure-eight revisits close loops.
+/// Local maps, loop matching and the graph optimisation included, on the global level's worker
+/// thread (the allocator counts every thread): the whole of `office-loops`, whose figure-eight
+/// revisits close loops.
 #[test]
 fn the_hierarchical_pipeline_allocates_nothing_per_scan() {
     let p = check_on(

@@ -15,6 +15,7 @@ use fsg_core::map_consistency::{OccupancyGrid, OCCUPIED};
 
 use crate::picture::{colour, stroke, CellRun, LegendEntry, Mark, Picture, Role, Shape, View};
 use crate::run::RunResult;
+use fsg_core::global::hierarchy::CloseReport;
 
 /// Distance (m) and angle (rad) within which a map segment lies on a true wall.
 const ON_WALL_M: f64 = 0.25;
@@ -140,7 +141,8 @@ pub fn summary(r: &RunResult) -> Value {
         // ones in use and the ones switched off as false closures.
         let candidates: usize = steps
             .iter()
-            .filter_map(|e| e.closed_map.map(|c| c.candidates))
+            .filter(|e| e.closed_map)
+            .filter_map(|e| close_of(r, e.index).map(|c| c.candidates))
             .sum();
         s["loop_edges"] = json!({
             "candidates": candidates,
@@ -484,7 +486,7 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> anyhow::Result<Value
                 "observations": e.update.observations, "matched": e.update.matched,
                 "matching_ratio": e.update.matching_ratio, "map_size": e.update.map_size,
                 "nis": e.update.nis, "nis_dof": e.update.nis_dof,
-                "closed_map": e.closed_map.map(|c| json!({
+                "closed_map": close_of(r, e.index).map(|c| json!({
                     "new_map": c.map, "candidates": c.candidates, "loops_added": c.loops_added,
                     "loops_rejected": c.loops_rejected, "best_score": c.best_score,
                     "optimization": c.optimization.map(|o| json!({
@@ -509,4 +511,9 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> anyhow::Result<Value
     crate::occupancy_out::write_map(dir, "map", &occupancy)?;
     crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r, &occupancy)?;
     Ok(s)
+}
+
+/// The global level's report on the local map that EKF step `scan` closed, if it closed one.
+fn close_of(r: &RunResult, scan: u64) -> Option<&CloseReport> {
+    r.closes.iter().find(|c| c.scan == scan)
 }

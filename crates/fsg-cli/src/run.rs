@@ -2,6 +2,7 @@
 //! outputs need. The pipeline does the work; this only drives it and keeps the results.
 
 use fsg_core::global::graph::EdgeKind;
+use fsg_core::global::hierarchy::CloseReport;
 use fsg_core::pipeline::EkfStep;
 use fsg_core::{Pipeline, PipelineConfig, Pose2, ScanEstimate, Segment};
 use fsg_io::record::StampedPose;
@@ -149,6 +150,8 @@ pub struct RunResult {
     pub config_notes: Vec<String>,
     /// The global level at the end, with local maps on.
     pub local_maps: Option<LocalMapsSummary>,
+    /// The global level's report on each closed local map, in order.
+    pub closes: Vec<CloseReport>,
 }
 
 /// The global level of a run with local maps.
@@ -342,6 +345,9 @@ impl Runner {
         }
         self.snapshot(true);
         self.result.map = self.pipeline.world_map().collect();
+        if let Some(g) = self.pipeline.global_level() {
+            self.result.closes = g.reports().to_vec();
+        }
         // Local maps: every estimate on its map's final base.
         if let Some(h) = self.pipeline.hierarchy() {
             self.result.local_maps = Some(LocalMapsSummary {

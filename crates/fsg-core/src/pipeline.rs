@@ -30,7 +30,8 @@ use crate::frontend::{ExtractError, ExtractStats, Extractor, ExtractorConfig, Se
 use crate::geometry::{
     additive_to_differential, compound_differential, differential_to_additive, Pose2,
 };
-use crate::global::hierarchy::{CloseReport, Hierarchy, HierarchyConfig, HierarchyError};
+use crate::global::hierarchy::{CloseReport, HierarchyConfig, HierarchyError};
+use crate::global::level::{GlobalLevel, HierarchyRef};
 use crate::matching::wlsm::{se2_exp, se2_log, WlsmConfig};
 use crate::odometry::altodom::{
     AltOdomConfig, AltOdomError, AltOdometry, IncrementSource, ScanRole,
@@ -364,8 +365,9 @@ pub struct EkfStep {
     pub wlsm_increments: u32,
     /// Number of the interval's increments from wheel odometry or the prior.
     pub fallback_increments: u32,
-    /// The local map closed after this step, when one was (hierarchical SLAM).
-    pub closed_map: Option<CloseReport>,
+    /// True when the local map was closed after this step (hierarchical SLAM); the global
+    /// level's report on it comes with [`StepOutput::closed_map`].
+    pub closed_map: bool,
 }
 
 /// The result of one step.
@@ -377,6 +379,10 @@ pub struct StepOutput {
     pub ekf: Option<EkfStep>,
     /// Source of the increment that reached the current scan (paper mode).
     pub increment_source: Option<IncrementSource>,
+    /// The global level's work on a closed local map (loop search, optimisation), taken at
+    /// this step: at the closing itself, or [`HierarchyConfig::result_delay_s`] later with the
+    /// worker thread ([`crate::global::level`]). [`CloseReport::scan`] names the closing step.
+    pub closed_map: Option<CloseReport>,
 }
 
 impl StepOutput {
@@ -429,7 +435,7 @@ pub struct Pipeline {
     /// Motion between the two previous scans (the free-space veto's guess without odometry).
     last_step: Pose2,
     /// Local maps and the global level, when on.
-    hierarchy: Option<Hierarchy>,
+    hierarchy: Option<GlobalLevel>,
     /// Base of the current local map in the frame of the grid: the sequential edges compounded
     /// (the grid needs poses without the jumps of loop closures). Identity with one map.
     chain_base: Pose2,
@@ -478,7 +484,7 @@ impl Pipeline {
             last_pose: Pose2::IDENTITY,
             last_step: Pose2::IDENTITY,
             hierarchy: if config.hierarchy.enabled {
-                Some(Hierarchy::new(config.hierarchy.clone())?)
+                Some(GlobalLevel::new(config.hierarchy.clone())?)
             } else {
                 None
             },
@@ -505,8 +511,16 @@ impl Pipeline {
         &self.ekf
     }
 
-    /// The local maps and the global level, when on ([`HierarchyConfig::enabled`]).
-    pub fn hierarchy(&self) -> Option<&Hierarchy> {
+    /// The local maps and the global level, when on ([`HierarchyConfig::enabled`]), once its
+    /// worker has done what it was given (this waits for it). It may be ahead of the bases the
+    /// scans are placed on ([`Self::global_level`]) until the result is taken.
+    pub fn hierarchy(&self) -> Option<HierarchyRef<'_>> {
+        self.hierarchy.as_ref().map(GlobalLevel::hierarchy)
+    }
+
+    /// The scan thread's side of the global level, when on: the bases the scans are placed on,
+    /// the closed maps' features, the reports of the closings.
+    pub fn global_level(&self) -> Option<&GlobalLevel> {
         self.hierarchy.as_ref()
     }
 
@@ -653,7 +667,13 @@ impl Pipeline {
     /// Closes a feature scan still waiting for its bridge at the end of the input, with the
     /// prediction alone (no later scan exists to match across it): its pose is the last pose
     /// compounded with the interval so far, and its segments are not used. Returns its estimate.
+    /// The global level's last result is taken first, so that [`Self::smoothed_pose`] gives
+    /// the final poses (its report is the last of [`GlobalLevel::reports`]; an error there
+    /// is dropped, as the closing's own step would have reported it).
     pub fn finish(&mut self) -> Option<ScanEstimate> {
+        if let Some(h) = self.hierarchy.as_mut() {
+            let _ = h.take();
+        }
         let p = self.pending.take()?;
         let (local, cov) = self.local_estimate();
         Some(self.estimate(p.index, p.stamp, true, local, &cov))
@@ -709,10 +729,16 @@ impl Pipeline {
         let stamp = self.scan.stamp;
         let wheel = self.wheel_increment(odometry)?;
         let role = self.role(stamp);
-        let out = match self.config.mode {
+        // The global level's result, when due at this scan: before the scan is placed.
+        let taken = match self.hierarchy.as_mut() {
+            Some(h) => h.poll(stamp).map_err(PipelineError::Hierarchy)?,
+            None => None,
+        };
+        let mut out = match self.config.mode {
             Mode::Paper => self.process_paper(role, wheel)?,
             Mode::Baseline => self.process_baseline(role, wheel)?,
         };
+        out.closed_map = out.closed_map.or(taken);
         self.last_stamp = Some(stamp);
         if role == ScanRole::Feature {
             self.since_feature = 0;
@@ -764,14 +790,16 @@ impl Pipeline {
         }
     }
 
-    /// The local maps (hierarchical SLAM), when on.
+    /// The local maps (hierarchical SLAM), when on: adds the scan's points to the current
+    /// map and closes it when due. Returns whether it was closed, and a result of the global
+    /// level taken meanwhile.
     fn grow_local_map(
         &mut self,
         index: u64,
         grid_pose: Option<Pose2>,
-    ) -> Result<Option<CloseReport>, PipelineError> {
+    ) -> Result<(bool, Option<CloseReport>), PipelineError> {
         let Some(h) = self.hierarchy.as_mut() else {
-            return Ok(None);
+            return Ok((false, None));
         };
         let local = self.ekf.robot();
         let scan = match self.config.mode {
@@ -790,20 +818,21 @@ impl Pipeline {
                 .map(|b| b.point),
         );
         if !h.due(self.map_travel, self.ekf.map().len()) {
-            return Ok(None);
+            return Ok((false, None));
         }
         let map = self.ekf.map();
         // The rotation-scale error of the front end, which the matches' covariance lacks.
         let mut covariance = map.robot_covariance();
         covariance[(2, 2)] += (h.config().turn_scale_sigma * self.map_turn).powi(2);
-        let report = h
-            .close(
-                &local,
-                &covariance,
-                (0..map.len()).map(|j| map.feature_segment(j)),
-            )
-            .map_err(PipelineError::Hierarchy)?;
-        if report.is_some() {
+        let stamp = scan.stamp;
+        let (closed, taken) = h.close(
+            index,
+            stamp,
+            &local,
+            &covariance,
+            (0..map.len()).map(|j| map.feature_segment(j)),
+        );
+        if closed {
             if self.map_ends.len() < self.map_ends.capacity() {
                 self.map_ends.push(index);
             }
@@ -812,7 +841,8 @@ impl Pipeline {
             self.map_travel = 0.0;
             self.map_turn = 0.0;
         }
-        Ok(report)
+        let taken = taken.map_err(PipelineError::Hierarchy)?;
+        Ok((closed, taken))
     }
 
     fn note_motion(&mut self, pose: &Pose2) {
@@ -908,7 +938,8 @@ impl Pipeline {
                 &self.ekf.map().robot_covariance(),
             );
             out.push(estimate);
-            let closed_map = self.grow_local_map(p.index, Some(pose))?;
+            let (closed_map, taken) = self.grow_local_map(p.index, Some(pose))?;
+            out.closed_map = taken;
             out.ekf = Some(EkfStep {
                 index: p.index,
                 stamp: p.stamp,
@@ -965,7 +996,8 @@ impl Pipeline {
             let (local, cov) = self.local_estimate();
             let estimate = self.estimate(self.index, self.scan.stamp, true, local, &cov);
             let chain_pose = self.chain_base.compose(&local);
-            let closed_map = self.grow_local_map(self.index, None)?;
+            let (closed_map, taken) = self.grow_local_map(self.index, None)?;
+            out.closed_map = taken;
             out.ekf = Some(EkfStep {
                 index: self.index,
                 stamp: self.scan.stamp,

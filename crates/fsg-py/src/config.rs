@@ -734,6 +734,10 @@ config_class! {
         graph: PoseGraphConfig,
         /// The loop-closure matcher.
         matcher: LoopMatcherConfig,
+        /// Loop search and optimisation on a worker thread (True) or on the scan thread.
+        background: bool,
+        /// A closing's result takes effect this long after it, in scan time (s, ≥ 0).
+        result_delay_s: f64,
     }
 }
 

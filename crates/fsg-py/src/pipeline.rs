@@ -147,18 +147,11 @@ impl PyEkfStep {
         d.set_item("jcbb_budget_exhausted", u.jcbb_budget_exhausted)?;
         Ok(d)
     }
-    /// The local map closed after this step (hierarchical SLAM), else None: new_map (index of
-    /// the map started), candidates (older maps matched), loops_added, loops_rejected (loop
-    /// edges switched off by the χ² gate, whole graph) (counts), best_score (dimensionless, 0
-    /// without candidates) and optimization (None, or iterations (count), initial_cost and
-    /// final_cost (dimensionless), converged), the keys of `fsg-cli`'s ekf_steps.json.
+    /// True when the local map was closed after this step (hierarchical SLAM); the global
+    /// level's report on it comes with `StepResult.closed_map`.
     #[getter]
-    fn closed_map<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        self.inner
-            .closed_map
-            .as_ref()
-            .map(|c| close_report(py, c))
-            .transpose()
+    fn closed_map(&self) -> bool {
+        self.inner.closed_map
     }
     fn __repr__(&self) -> String {
         format!(
@@ -184,10 +177,25 @@ pub struct PyStepResult {
     /// 'prior' (paper mode) or None.
     #[pyo3(get)]
     increment_source: Option<&'static str>,
+    report: Option<CloseReport>,
 }
 
 #[pymethods]
 impl PyStepResult {
+    /// The global level's work on a closed local map, taken at this step (hierarchical SLAM;
+    /// at the closing, or `hierarchy.result_delay_s` later with the worker thread), else None:
+    /// scan (index of the scan whose EKF step closed the map), new_map (index of the map
+    /// started), candidates (older maps matched), loops_added, loops_rejected (loop edges
+    /// switched off by the χ² gate, whole graph) (counts), best_score (dimensionless, 0
+    /// without candidates) and optimization (None, or iterations (count), initial_cost and
+    /// final_cost (dimensionless), converged), the keys of `fsg-cli`'s ekf_steps.json.
+    #[getter]
+    fn closed_map<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.report
+            .as_ref()
+            .map(|c| close_report(py, c))
+            .transpose()
+    }
     fn __len__(&self) -> usize {
         self.estimates.len()
     }
@@ -204,6 +212,7 @@ impl PyStepResult {
 /// A [`CloseReport`] as a dict (the keys of `fsg-cli`'s ekf_steps.json).
 fn close_report<'py>(py: Python<'py>, c: &CloseReport) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
+    d.set_item("scan", c.scan)?;
     d.set_item("new_map", c.map)?;
     d.set_item("candidates", c.candidates)?;
     d.set_item("loops_added", c.loops_added)?;
@@ -246,6 +255,7 @@ fn step_result(py: Python<'_>, out: StepOutput) -> PyResult<PyStepResult> {
         estimates,
         ekf,
         increment_source: out.increment_source.map(source_name),
+        report: out.closed_map,
     })
 }
 
@@ -691,6 +701,16 @@ impl PyPipeline {
                 PyArray1::from_vec(py, chi2).into_any(),
             ],
         )
+    }
+
+    /// The global level's report on every closing whose result was taken (a list of dicts,
+    /// the keys of `StepResult.closed_map`), in order; after `finish`, one per closed map.
+    /// Empty with the paper's single map.
+    fn close_reports<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let Some(g) = self.inner.global_level() else {
+            return Ok(Vec::new());
+        };
+        g.reports().iter().map(|c| close_report(py, c)).collect()
     }
 
     /// Statistics of the local maps and the global level, as `fsg-cli` writes them in

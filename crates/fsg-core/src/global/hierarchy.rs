@@ -30,7 +30,6 @@
 use nalgebra::{Matrix3, Vector2};
 
 use crate::chi2::chi2_quantile;
-use crate::frontend::segment::Segment;
 use crate::geometry::{spmodel_jacobian, Pose2};
 use crate::global::graph::{EdgeKind, GraphError, OptimizeReport, PoseGraph, PoseGraphConfig};
 use crate::matching::correlative::{LoopMatcher, LoopMatcherConfig};
@@ -125,6 +124,18 @@ pub struct HierarchyConfig {
     pub graph: PoseGraphConfig,
     /// The loop-closure matcher.
     pub matcher: LoopMatcherConfig,
+    /// Loop search and graph optimisation on a worker thread beside the scan thread (true) or
+    /// on the scan thread, which then waits for them at every closing (false;
+    /// [`crate::global::level`]). Default true: a closing costs up to tens of milliseconds,
+    /// several LMS 200 scan periods (13.3 ms at 75 Hz).
+    pub background: bool,
+    /// The result of a closing (the optimised bases) takes effect at the first scan this long
+    /// after the closing (s of scan time), at the next closing or at the end, whichever comes
+    /// first: a fixed point of the input, so that a replay is bit-identical to the live run.
+    /// Default 0.25 s: several times the longest closing measured on the logs, so that the
+    /// scan thread hardly ever waits, and a quarter second of online poses off the
+    /// correction at most (the final trajectory does not depend on it).
+    pub result_delay_s: f64,
 }
 
 impl Default for HierarchyConfig {
@@ -154,6 +165,8 @@ impl Default for HierarchyConfig {
                 ..PoseGraphConfig::default()
             },
             matcher,
+            background: true,
+            result_delay_s: 0.25,
         }
     }
 }
@@ -211,6 +224,12 @@ impl HierarchyConfig {
             return Err(ConfigError::new(
                 "hierarchy.wide_search_xy_m",
                 "wide_search_xy_m and wide_search_phi_rad must be finite and > 0",
+            ));
+        }
+        if !(self.result_delay_s.is_finite() && self.result_delay_s >= 0.0) {
+            return Err(ConfigError::new(
+                "hierarchy.result_delay_s",
+                "must be finite and ≥ 0",
             ));
         }
         if !(self.turn_scale_sigma.is_finite() && self.turn_scale_sigma >= 0.0) {
@@ -273,6 +292,9 @@ const PENDING: usize = 64;
 pub enum HierarchyError {
     /// The global level refused a node or an edge, or its optimisation failed.
     Graph(GraphError),
+    /// The worker thread of the global level failed while closing a map (a bug: please report
+    /// it with the input).
+    WorkerFailed,
 }
 
 impl std::fmt::Display for HierarchyError {
@@ -280,6 +302,9 @@ impl std::fmt::Display for HierarchyError {
         // The graph's error is the source, not repeated here.
         match self {
             HierarchyError::Graph(_) => f.write_str("the pose graph refused the closed map"),
+            HierarchyError::WorkerFailed => {
+                f.write_str("the global level's worker thread failed while closing a map")
+            }
         }
     }
 }
@@ -288,6 +313,7 @@ impl std::error::Error for HierarchyError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             HierarchyError::Graph(e) => Some(e),
+            HierarchyError::WorkerFailed => None,
         }
     }
 }
@@ -295,6 +321,8 @@ impl std::error::Error for HierarchyError {
 /// What closing a local map did.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CloseReport {
+    /// Index of the scan whose EKF step closed the map.
+    pub scan: u64,
     /// Index of the new local map.
     pub map: usize,
     /// Older maps matched against the closed one.
@@ -354,10 +382,6 @@ pub struct Hierarchy {
     /// Per closed map, the isotropic spread of its cloud's scan poses: half the robot's
     /// covariance at the map's end (m², m², rad², diagonal).
     spreads: Vec<Matrix3<f64>>,
-    /// The features of every closed map, in its base frame, one map after the other.
-    segments: Vec<Segment>,
-    /// Start of each closed map's features in `segments`, and the end of the last.
-    segment_starts: Vec<usize>,
     /// True when the global level is full: the current map then just goes on.
     full: bool,
     /// See [`Hierarchy::base_covariance`].
@@ -380,8 +404,6 @@ impl Hierarchy {
             .map_err(|_| ConfigError::new("hierarchy.graph.max_nodes", "must be ≥ 1"))?;
         let mut starts = Vec::with_capacity(n + 1);
         starts.push(0);
-        let mut segment_starts = Vec::with_capacity(n + 1);
-        segment_starts.push(0);
         Ok(Hierarchy {
             matcher: LoopMatcher::new(config.matcher)?,
             wide: LoopMatcher::new(config.wide_matcher())?,
@@ -396,8 +418,6 @@ impl Hierarchy {
             starts,
             centroids: Vec::with_capacity(n),
             spreads: Vec::with_capacity(n),
-            segments: Vec::with_capacity(n * config.local_map_features),
-            segment_starts,
             full: false,
             base_covariance: Matrix3::zeros(),
             pending: Vec::with_capacity(PENDING),
@@ -459,15 +479,6 @@ impl Hierarchy {
         &self.points[self.starts[i]..end]
     }
 
-    /// The features of closed local map `i` in its base frame (empty for the current map, whose
-    /// features are the EKF's).
-    pub fn map_segments(&self, i: usize) -> &[Segment] {
-        match (self.segment_starts.get(i), self.segment_starts.get(i + 1)) {
-            (Some(&a), Some(&b)) => &self.segments[a..b],
-            _ => &[],
-        }
-    }
-
     /// Number of edges of the global level of `kind` that are in use (`active`) or switched
     /// off (count).
     pub fn edge_count(&self, kind: EdgeKind, active: bool) -> usize {
@@ -498,18 +509,35 @@ impl Hierarchy {
     /// beyond the cloud's capacity are dropped.
     pub fn add_points(&mut self, pose: &Pose2, points: impl Iterator<Item = Vector2<f64>>) {
         let start = self.starts[self.current()];
-        let spacing2 = self.config.cloud_spacing_m * self.config.cloud_spacing_m;
-        let mut last: Option<Vector2<f64>> = None;
-        for p in points {
-            if self.points.len() - start >= self.config.cloud_points {
-                break;
-            }
-            if last.is_some_and(|q| (p - q).norm_squared() < spacing2) {
-                continue;
-            }
-            last = Some(p);
-            self.points.push(pose.transform_point(&p));
+        let (cap, spacing) = (self.config.cloud_points, self.config.cloud_spacing_m);
+        push_spaced(&mut self.points, start, cap, spacing, pose, points);
+    }
+
+    /// Adds points already in the current map's frame and spaced (m) to its cloud, up to its
+    /// capacity.
+    pub fn extend_cloud(&mut self, points: &[Vector2<f64>]) {
+        let have = self.points.len() - self.starts[self.current()];
+        let room = self.config.cloud_points.saturating_sub(have);
+        self.points
+            .extend_from_slice(&points[..points.len().min(room)]);
+    }
+
+    /// Whether a global level of `config` with `nodes` nodes and `edges` edges has room for the
+    /// next map: a node, its sequential edge, and the loop edges of one closing.
+    pub fn has_room(config: &HierarchyConfig, nodes: usize, edges: usize) -> bool {
+        nodes < config.graph.max_nodes
+            && edges + 1 + config.max_candidates <= config.graph.max_edges
+    }
+
+    /// A closed map's covariance with a floor, so that its edge has an information matrix: a
+    /// map with no motion and no update has a zero covariance (1 µm, 1 µrad: far below any
+    /// real uncertainty).
+    pub fn floored(covariance: &Matrix3<f64>) -> Matrix3<f64> {
+        let mut cov = *covariance;
+        for k in 0..3 {
+            cov[(k, k)] = cov[(k, k)].max(1e-12);
         }
+        cov
     }
 
     /// True when the current map is due to be closed after `travel_m` (m) of motion in it with
@@ -522,33 +550,23 @@ impl Hierarchy {
 
     /// Closes the current local map: `end` is the robot's estimate in it and `covariance` its
     /// differential covariance (the EKF's `x̂_{B_i R}`, `P_RR`), which become the base of the next
-    /// map and the sequential edge to it; `features` are the closed map's (kept for the global
-    /// map, at most [`HierarchyConfig::local_map_features`] of them). Then the closed map is matched against older maps near
+    /// map and the sequential edge to it. Then the closed map is matched against older maps near
     /// it, and the graph optimised when loop edges were added. Returns `Ok(None)` without
     /// closing when the global level is full.
     pub fn close(
         &mut self,
         end: &Pose2,
         covariance: &Matrix3<f64>,
-        features: impl Iterator<Item = Segment>,
     ) -> Result<Option<CloseReport>, HierarchyError> {
         if self.full {
             return Ok(None);
         }
         let closed = self.current();
-        if self.graph.len() >= self.config.graph.max_nodes
-            || self.graph.edges().len() + 1 + self.config.max_candidates
-                > self.config.graph.max_edges
-        {
+        if !Hierarchy::has_room(&self.config, self.graph.len(), self.graph.edges().len()) {
             self.full = true;
             return Ok(None);
         }
-        // A map with no motion and no update has a zero covariance: floor it so that the edge
-        // has an information matrix (1 µm, 1 µrad: far below any real uncertainty).
-        let mut cov = *covariance;
-        for k in 0..3 {
-            cov[(k, k)] = cov[(k, k)].max(1e-12);
-        }
+        let cov = Hierarchy::floored(covariance);
         let next = self
             .graph
             .add_node(self.graph.node(closed).compose(end))
@@ -563,10 +581,6 @@ impl Hierarchy {
         self.seq_cov.push(cov);
         self.seq_end.push((*end, edge));
         self.starts.push(self.points.len());
-        let room = self.segments.capacity() - self.segments.len();
-        self.segments
-            .extend(features.take(room.min(self.config.local_map_features)));
-        self.segment_starts.push(self.segments.len());
         let mut report = CloseReport {
             map: next,
             ..CloseReport::default()
@@ -998,6 +1012,31 @@ struct Candidate {
     covariance: Matrix3<f64>,
 }
 
+/// Appends to `points` (a cloud starting at `start`, of at most `cap` points) the `points` of
+/// one scan seen from `pose`, in scan order: a point joins only when it lies `spacing` (m) from
+/// the last one kept of the same scan.
+pub(crate) fn push_spaced(
+    cloud: &mut Vec<Vector2<f64>>,
+    start: usize,
+    cap: usize,
+    spacing: f64,
+    pose: &Pose2,
+    points: impl Iterator<Item = Vector2<f64>>,
+) {
+    let spacing2 = spacing * spacing;
+    let mut last: Option<Vector2<f64>> = None;
+    for p in points {
+        if cloud.len() - start >= cap {
+            break;
+        }
+        if last.is_some_and(|q| (p - q).norm_squared() < spacing2) {
+            continue;
+        }
+        last = Some(p);
+        cloud.push(pose.transform_point(&p));
+    }
+}
+
 /// The uncertainty a local map's cloud carries from its scan poses, as a diagonal covariance
 /// that does not depend on the frame: the robot's uncertainty grows from zero at the base to
 /// `end` (differential, at the map's end), so a scan's pose has on average half of it; its
@@ -1186,30 +1225,19 @@ mod tests {
     }
 
     #[test]
-    fn closing_a_map_adds_the_sequential_edge_and_keeps_its_features() {
+    fn closing_a_map_adds_the_sequential_edge() {
         let mut h = Hierarchy::new(HierarchyConfig {
             enabled: true,
             ..HierarchyConfig::default()
         })
         .unwrap();
         let end = Pose2::new(2.0, 0.5, 0.3);
-        let seg = Segment {
-            location: Pose2::new(1.0, 1.0, 0.0),
-            covariance: nalgebra::Matrix2::identity() * 1e-4,
-            s_min: -1.0,
-            s_max: 1.0,
-            points: 20,
-            first_beam: 0,
-            last_beam: 19,
-        };
         let r = h
-            .close(&end, &(Matrix3::identity() * 1e-4), std::iter::once(seg))
+            .close(&end, &(Matrix3::identity() * 1e-4))
             .unwrap()
             .unwrap();
         assert_eq!((r.map, h.maps(), h.current()), (1, 2, 1));
         assert_eq!(h.base(1), end);
-        assert_eq!(h.map_segments(0), &[seg]);
-        assert!(h.map_segments(1).is_empty());
         let local = Pose2::new(1.0, 0.0, 0.0);
         assert_eq!(h.to_world(1, &local), end.compose(&local));
     }

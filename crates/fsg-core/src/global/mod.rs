@@ -3,3 +3,4 @@
 
 pub mod graph;
 pub mod hierarchy;
+pub mod level;
