@@ -1,5 +1,5 @@
-//! `PoseGraph::optimize` from the odometry-only initial guess, on 100 and 300 nodes with about
-//! 10 % loop edges, and `PoseGraph::relative_covariance` after it.
+//! `PoseGraph::optimize` from the odometry-only initial guess and `PoseGraph::relative_covariance`
+//! after it, on 100, 400 and 1,600 nodes: a chain with seeded loop edges to distant nodes.
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
 use fsg_core::global::graph::{EdgeKind, PoseGraph, PoseGraphConfig};
@@ -20,7 +20,8 @@ impl Noise {
 
 /// Laps of a 24 m × 12 m rectangle with bases 2 m apart (18 per lap, like local maps along the
 /// corridors of a lab); noisy sequential edges; every 10th node gets a loop edge to the node at
-/// the same place in a pseudo-random earlier lap (so the factor's envelope is wide).
+/// the same place in a pseudo-random earlier lap, so loop edges reach distant nodes (the
+/// envelope of the normal matrix is then nearly full).
 fn setup(n: usize) -> PoseGraph {
     const LAP: usize = 18;
     let mut noise = Noise(0x9E37_79B9_7F4A_7C15 ^ n as u64);
@@ -70,10 +71,12 @@ fn setup(n: usize) -> PoseGraph {
     g
 }
 
+const SIZES: [usize; 3] = [100, 400, 1600];
+
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("graph_optimize");
     group.sample_size(10);
-    for n in [100usize, 300] {
+    for n in SIZES {
         let g = setup(n);
         let check = g.clone().optimize().unwrap();
         assert!(check.converged, "{check:?}");
@@ -92,7 +95,7 @@ fn bench(c: &mut Criterion) {
     // solves.
     let mut group = c.benchmark_group("graph_relative_covariance");
     group.sample_size(10);
-    for n in [100usize, 300] {
+    for n in SIZES {
         let mut g = setup(n);
         g.optimize().unwrap();
         group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
@@ -101,6 +104,18 @@ fn bench(c: &mut Criterion) {
                 |g| g.relative_covariance(n / 3, n - 1).unwrap(),
                 BatchSize::LargeInput,
             )
+        });
+    }
+    group.finish();
+
+    // Further covariances at the same estimate: the solves alone, as the loop search calls it.
+    let mut group = c.benchmark_group("graph_relative_covariance_factored");
+    for n in SIZES {
+        let mut g = setup(n);
+        g.optimize().unwrap();
+        g.relative_covariance(1, 2).unwrap();
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| g.relative_covariance(n / 3, n - 1).unwrap())
         });
     }
     group.finish();
