@@ -6,8 +6,9 @@
 //!   of its SPmodel perturbation `d`: the true relative location is `z ⊕ d` (§3.2), exactly the
 //!   form of the EKF's robot estimate at the end of a local map.
 //! * [`PoseGraph::optimize`] minimises `Σ ρ(rᵀ Ω r)` over the nodes by Gauss–Newton with
-//!   Levenberg–Marquardt damping, a robust (Cauchy) kernel on the loop edges and a dense,
-//!   envelope-aware Cholesky factor of the normal equations in buffers sized at construction.
+//!   Levenberg–Marquardt damping, a robust (Cauchy) kernel on the loop edges and a sparse
+//!   block Cholesky factor of the normal equations in a minimum-degree order
+//!   ([`cholesky`], [`ordering`]), in buffers sized at construction.
 //!
 //! Residual of an edge (SPmodel differential form): with `x_ij = ⊖x_i ⊕ x_j`,
 //! `e = ⊖z ⊕ x_ij` and `r = (e_x, e_y, wrap(e_φ))`, i.e. `x_ij = z ⊕ r`.
@@ -33,26 +34,41 @@
 //!   iterations (23 iterations from 2.4 rad, none from 4.8 rad); beyond 2π the wrapped loop
 //!   residuals have other minima. Optimising after every new loop keeps the drift small.
 //!
-//! Nothing is allocated after [`PoseGraph::new`]: nodes, edges, the packed lower triangle of the
-//! normal matrix, the right-hand side, the step, a backup of the nodes for rejected steps and
-//! the envelope of the factor all have their capacity fixed there.
+//! The factor. Loop edges join distant nodes, so an envelope (skyline) factor in node order
+//! fills the whole band between them and its cost grows with the run (measured on
+//! `benches/benches/graph.rs`, a chain with loop edges to earlier laps: one `optimize` of 1,600
+//! nodes took 9.9 s with it). The minimum-degree order keeps the fill to the cycles the loops
+//! close, and the left-looking block factor works on those blocks only (the same `optimize`:
+//! 19 ms). A library's sparse Cholesky (faer's) was not adopted: its symbolic analysis returns
+//! an owned structure it allocates, and the analysis must be redone whenever a loop edge enters
+//! or leaves the graph, which would break the allocation-free steady state.
+//!
+//! Nothing is allocated after [`PoseGraph::new`]: nodes, edges, the bit-set elimination graph of
+//! the ordering, the factor's structure and blocks (sized for a full lower triangle, the worst
+//! fill), the right-hand side, the step and a backup of the nodes for rejected steps all have
+//! their capacity fixed there.
+
+mod cholesky;
+mod ordering;
 
 use nalgebra::{Matrix3, Matrix3x6, Matrix6, Vector3};
 
 use crate::geometry::{rot3, wrap_angle, Pose2};
 use crate::ConfigError;
+use cholesky::BlockCholesky;
 
 /// Configuration of the pose graph.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct PoseGraphConfig {
-    /// Capacity in nodes (count, ≥ 1; node 0 is the gauge). The normal matrix is stored as the
-    /// packed lower triangle of a dense `3(n−1) × 3(n−1)` f64 matrix, 9.4 MB at 512 nodes
-    /// (38 MB at 1024). 512: the Intel log gives about 100–400 local maps of tens of scans each.
-    /// Time is not the limit: the factor works inside the envelope of the matrix (measured:
-    /// a whole [`PoseGraph::optimize`] of 300 nodes in 3.5 ms, against 375 ms with the full
-    /// dense factor; `benches/benches/graph.rs`).
+    /// Capacity in nodes (count, ≥ 1; node 0 is the gauge). The factor's blocks are reserved
+    /// for the worst fill, a full lower triangle of `(n−1)(n−2)/2` 3×3 f64 blocks: 9.4 MB of
+    /// address space at 512 nodes (38 MB at 1024), of which only the pages the fill reaches are
+    /// touched. 512: the Intel log gives about 100–400 local maps of tens of scans each. Time
+    /// is not the limit: the sparse factor works on the fill of the minimum-degree order
+    /// (measured: a whole [`PoseGraph::optimize`] of 1,600 nodes with loops in 19 ms;
+    /// `benches/benches/graph.rs`).
     pub max_nodes: usize,
     /// Capacity in edges (count, ≥ 1). Default `4 · max_nodes`: one sequential edge per node and
     /// room for three loop edges per local map, far more than a lab's revisits produce.
@@ -97,7 +113,7 @@ impl Default for PoseGraphConfig {
     }
 }
 
-/// Largest accepted [`PoseGraphConfig::max_nodes`]: 2048 nodes take 151 MB of normal matrix.
+/// Largest accepted [`PoseGraphConfig::max_nodes`]: 2048 nodes reserve 151 MB for the factor.
 pub const MAX_NODES_LIMIT: usize = 2048;
 
 impl PoseGraphConfig {
@@ -222,25 +238,16 @@ pub struct PoseGraph {
     nodes: Vec<Pose2>,
     backup: Vec<Pose2>,
     edges: Vec<Edge>,
-    /// Packed lower triangle of the normal matrix (row-major), then its Cholesky factor.
-    h: Vec<f64>,
-    /// Right-hand side, then the forward-substitution result.
+    /// The normal matrix on the structure of its factor, then the factor.
+    chol: BlockCholesky,
+    /// Right-hand side `b` of `H δ = −b` (node blocks); a unit vector for the covariances.
     b: Vec<f64>,
-    /// The step.
+    /// The step, or a column of `H⁻¹`.
     dx: Vec<f64>,
-    /// Envelope of each scalar row of the normal matrix: its first non-zero column.
-    first: Vec<usize>,
-    /// Whether `h` holds the undamped factor at the current estimate (for the covariances).
+    /// Whether `chol` holds the order and structure of the current active edges.
+    analysed: bool,
+    /// Whether `chol` holds the undamped factor at the current estimate (for the covariances).
     factored: bool,
-}
-
-/// Smallest pivot, relative to the diagonal element it comes from, that counts as positive.
-const PIVOT_EPS: f64 = 1e-12;
-
-/// Start offset of packed row `i`.
-#[inline]
-fn row(i: usize) -> usize {
-    i * (i + 1) / 2
 }
 
 /// Residual `r` of an edge (module documentation) at nodes `xi`, `xj`.
@@ -286,10 +293,10 @@ impl PoseGraph {
             nodes: Vec::with_capacity(config.max_nodes),
             backup: Vec::with_capacity(config.max_nodes),
             edges: Vec::with_capacity(config.max_edges),
-            h: vec![0.0; row(nv)],
+            chol: BlockCholesky::new(config.max_nodes - 1),
             b: vec![0.0; nv],
             dx: vec![0.0; nv],
-            first: vec![0; nv],
+            analysed: false,
             factored: false,
             config,
         })
@@ -304,6 +311,7 @@ impl PoseGraph {
     /// Node 0 is the gauge and never moves.
     pub fn add_node(&mut self, initial: Pose2) -> Result<usize, GraphError> {
         self.factored = false;
+        self.analysed = false;
         if !initial.is_finite() {
             return Err(GraphError::NotFinite);
         }
@@ -327,6 +335,7 @@ impl PoseGraph {
         kind: EdgeKind,
     ) -> Result<usize, GraphError> {
         self.factored = false;
+        self.analysed = false;
         for i in [from, to] {
             if i >= self.nodes.len() {
                 return Err(GraphError::UnknownNode(i));
@@ -407,6 +416,7 @@ impl PoseGraph {
     /// Includes edge `e` in, or excludes it from, the optimisation. An unknown index is ignored.
     pub fn set_edge_active(&mut self, e: usize, active: bool) {
         self.factored = false;
+        self.analysed = false;
         if let Some(edge) = self.edges.get_mut(e) {
             edge.active = active;
         }
@@ -415,6 +425,7 @@ impl PoseGraph {
     /// Removes every node and edge; the capacity is kept.
     pub fn clear(&mut self) {
         self.factored = false;
+        self.analysed = false;
         self.nodes.clear();
         self.edges.clear();
     }
@@ -479,7 +490,7 @@ impl PoseGraph {
             return Err(GraphError::NotFinite);
         }
         let nv = 3 * (n - 1);
-        self.envelope(nv);
+        self.analyse();
         let mut cost = cost0;
         let mut lambda = 0.0_f64;
         report.converged = false;
@@ -487,11 +498,9 @@ impl PoseGraph {
             report.iterations += 1;
             self.linearise(nv);
             if lambda > 0.0 {
-                for i in 0..nv {
-                    self.h[row(i) + i] *= 1.0 + lambda;
-                }
+                self.chol.damp(lambda);
             }
-            self.factor(nv)?;
+            self.factor()?;
             self.solve(nv);
             let step = self.dx[..nv].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
             if !step.is_finite() {
@@ -534,9 +543,9 @@ impl PoseGraph {
     /// `j` in the gauge frame. First-order: with `e = 0` the Jacobians of the residual of the
     /// edge `z = x_ij` give `d ≈ ∂r/∂δ_i δ_i + δ_j`, so `C = [J_i I] Σ_ij,ij [J_i I]ᵀ`.
     ///
-    /// The normal matrix is factored on the first call after a change of the graph (O of its
-    /// envelope, as one iteration of [`Self::optimize`]); each call then solves for six columns
-    /// of `H⁻¹`. Allocates nothing.
+    /// The normal matrix is factored on the first call after a change of the graph (as one
+    /// iteration of [`Self::optimize`]); each call then solves for six columns of `H⁻¹`, each
+    /// in time linear in the factor's blocks. Exact up to rounding. Allocates nothing.
     pub fn relative_covariance(&mut self, i: usize, j: usize) -> Result<Matrix3<f64>, GraphError> {
         for k in [i, j] {
             if k >= self.nodes.len() {
@@ -548,9 +557,9 @@ impl PoseGraph {
         }
         let nv = 3 * (self.nodes.len() - 1);
         if !self.factored {
-            self.envelope(nv);
+            self.analyse();
             self.linearise(nv);
-            self.factor(nv)?;
+            self.factor()?;
             self.factored = true;
         }
         // Variable indices of δ_i and δ_j (node 0 has none) and the 6×6 block of H⁻¹.
@@ -564,8 +573,8 @@ impl PoseGraph {
         for (c, col) in idx.iter().enumerate() {
             let Some(col) = *col else { continue };
             self.b[..nv].fill(0.0);
-            self.b[col] = -1.0;
-            self.solve(nv);
+            self.b[col] = 1.0;
+            self.chol.solve(&self.b[..nv], &mut self.dx[..nv]);
             for (r, row) in idx.iter().enumerate() {
                 if let Some(row) = *row {
                     sigma[(r, c)] = self.dx[row];
@@ -613,35 +622,25 @@ impl PoseGraph {
         Ok(r.dot(&chol.solve(&r)))
     }
 
-    /// First non-zero column of each scalar row of the normal matrix (its envelope), from the
-    /// active edges. Cholesky fill stays inside the envelope, so the factor skips what is left of
-    /// it.
-    fn envelope(&mut self, nv: usize) {
-        for (i, f) in self.first[..nv].iter_mut().enumerate() {
-            *f = i - i % 3;
+    /// Orders the free nodes and lays out the factor's structure from the active edges, when
+    /// they changed since the last analysis.
+    fn analyse(&mut self) {
+        if self.analysed {
+            return;
         }
-        for e in self.edges.iter().filter(|e| e.active) {
-            if e.from == 0 || e.to == 0 {
-                continue;
-            }
-            let (lo, hi) = if e.from < e.to {
-                (e.from, e.to)
-            } else {
-                (e.to, e.from)
-            };
-            let col = 3 * (lo - 1);
-            for f in &mut self.first[3 * (hi - 1)..3 * hi] {
-                *f = (*f).min(col);
-            }
-        }
+        let n = self.nodes.len().saturating_sub(1);
+        let pairs = self
+            .edges
+            .iter()
+            .filter(|e| e.active && e.from != 0 && e.to != 0)
+            .map(|e| (e.from - 1, e.to - 1));
+        self.chol.analyse(n, pairs);
+        self.analysed = true;
     }
 
     /// Builds the weighted normal equations `H δ = −b` at the current estimate.
     fn linearise(&mut self, nv: usize) {
-        for i in 0..nv {
-            let f = self.first[i];
-            self.h[row(i) + f..row(i) + i + 1].fill(0.0);
-        }
+        self.chol.clear();
         self.b[..nv].fill(0.0);
         for k in 0..self.edges.len() {
             let e = self.edges[k];
@@ -657,43 +656,16 @@ impl PoseGraph {
             let jj_t_om = jj.transpose() * om;
             if e.from != 0 {
                 let p = e.from - 1;
-                self.add_block(p, p, &(ji_t_om * ji));
+                self.chol.add(p, p, &(ji_t_om * ji));
                 self.add_rhs(p, &(ji.transpose() * omr));
             }
             if e.to != 0 {
                 let q = e.to - 1;
-                self.add_block(q, q, &(jj_t_om * jj));
+                self.chol.add(q, q, &(jj_t_om * jj));
                 self.add_rhs(q, &(jj.transpose() * omr));
             }
             if e.from != 0 && e.to != 0 {
-                self.add_block(e.from - 1, e.to - 1, &(ji_t_om * jj));
-            }
-        }
-    }
-
-    /// Adds `m` to block `(p, q)` of `H` (and its transpose to `(q, p)`), lower triangle only.
-    #[inline]
-    fn add_block(&mut self, p: usize, q: usize, m: &Matrix3<f64>) {
-        if p == q {
-            for a in 0..3 {
-                let o = row(3 * p + a) + 3 * p;
-                for c in 0..=a {
-                    self.h[o + c] += m[(a, c)];
-                }
-            }
-        } else if p > q {
-            for a in 0..3 {
-                let o = row(3 * p + a) + 3 * q;
-                for c in 0..3 {
-                    self.h[o + c] += m[(a, c)];
-                }
-            }
-        } else {
-            for a in 0..3 {
-                let o = row(3 * q + a) + 3 * p;
-                for c in 0..3 {
-                    self.h[o + c] += m[(c, a)];
-                }
+                self.chol.add(e.from - 1, e.to - 1, &(ji_t_om * jj));
             }
         }
     }
@@ -705,53 +677,16 @@ impl PoseGraph {
         }
     }
 
-    /// In-place Cholesky `H = L Lᵀ` of the packed lower triangle, row by row
-    /// (Cholesky–Banachiewicz), inside the envelope.
-    fn factor(&mut self, nv: usize) -> Result<(), GraphError> {
-        for i in 0..nv {
-            let ri = row(i);
-            let fi = self.first[i];
-            for j in fi..=i {
-                let rj = row(j);
-                let k0 = fi.max(self.first[j]);
-                let mut sum = self.h[ri + j];
-                let (li, lj) = (&self.h[ri + k0..ri + j], &self.h[rj + k0..rj + j]);
-                sum -= li.iter().zip(lj).map(|(a, b)| a * b).sum::<f64>();
-                if j == i {
-                    let diag = self.h[ri + i];
-                    if sum.is_nan() || sum <= PIVOT_EPS * diag || sum.is_infinite() {
-                        return Err(GraphError::Singular);
-                    }
-                    self.h[ri + i] = sum.sqrt();
-                } else {
-                    self.h[ri + j] = sum / self.h[rj + j];
-                }
-            }
-        }
-        Ok(())
+    /// Factors the normal matrix in place ([`cholesky`]).
+    fn factor(&mut self) -> Result<(), GraphError> {
+        self.chol.factor().map_err(|_| GraphError::Singular)
     }
 
-    /// Solves `L Lᵀ δ = −b` into `dx` with the factor in `h`.
+    /// Solves `H δ = −b` into `dx` with the factor.
     fn solve(&mut self, nv: usize) {
-        for i in 0..nv {
-            let ri = row(i);
-            let fi = self.first[i];
-            let s: f64 = self.h[ri + fi..ri + i]
-                .iter()
-                .zip(&self.b[fi..i])
-                .map(|(l, y)| l * y)
-                .sum();
-            self.b[i] = (-self.b[i] - s) / self.h[ri + i];
-        }
-        self.dx[..nv].copy_from_slice(&self.b[..nv]);
-        for i in (0..nv).rev() {
-            let ri = row(i);
-            let fi = self.first[i];
-            let xi = self.dx[i] / self.h[ri + i];
-            self.dx[i] = xi;
-            for (k, l) in (fi..i).zip(&self.h[ri + fi..ri + i]) {
-                self.dx[k] -= l * xi;
-            }
+        self.chol.solve(&self.b[..nv], &mut self.dx[..nv]);
+        for v in &mut self.dx[..nv] {
+            *v = -*v;
         }
     }
 }
@@ -1044,10 +979,11 @@ mod tests {
         }
     }
 
-    /// The envelope factor and solve against nalgebra's dense Cholesky of the same normal
-    /// equations, and the covariance against the dense inverse.
+    /// The normal equations on the factor's structure against a dense assembly from the
+    /// edges, the sparse factor and solve against nalgebra's dense Cholesky of them, and the
+    /// covariance against the dense inverse.
     #[test]
-    fn envelope_factor_matches_a_dense_reference() {
+    fn sparse_factor_matches_a_dense_reference() {
         use nalgebra::{DMatrix, DVector};
         let mut rng = ChaCha8Rng::seed_from_u64(21);
         let n = 30;
@@ -1070,22 +1006,34 @@ mod tests {
             let z = random_pose(&mut rng, 2.0);
             g.add_edge(a, b, z, &c, EdgeKind::Loop).unwrap();
         }
+        // An edge to the gauge and a robust loop edge far off, so that the weights matter.
+        g.add_edge(0, 9, random_pose(&mut rng, 2.0), &c, EdgeKind::Loop)
+            .unwrap();
         let nv = 3 * (n - 1);
-        g.envelope(nv);
-        g.linearise(nv);
         let mut h = DMatrix::zeros(nv, nv);
-        for i in 0..nv {
-            for j in 0..=i {
-                h[(i, j)] = g.h[row(i) + j];
-                h[(j, i)] = g.h[row(i) + j];
+        let mut b_ref = DVector::zeros(nv);
+        for e in g.edges() {
+            let (r, ji, jj) = edge_jacobians(&g.node(e.from), &g.node(e.to), &e.measurement);
+            let om = e.information * g.weight(e.kind, r.dot(&(e.information * r)));
+            let mut jac = DMatrix::zeros(3, nv);
+            for (k, jk) in [(e.from, ji), (e.to, jj)] {
+                if k > 0 {
+                    jac.fixed_view_mut::<3, 3>(0, 3 * (k - 1)).copy_from(&jk);
+                }
             }
-            // Outside the envelope the normal matrix is zero.
-            for j in 0..g.first[i] {
-                assert_eq!(g.h[row(i) + j], 0.0);
-            }
+            let omd = DMatrix::from_column_slice(3, 3, om.as_slice());
+            h += jac.transpose() * &omd * &jac;
+            b_ref += jac.transpose() * &omd * DVector::from_column_slice(r.as_slice());
         }
+        g.analyse();
+        g.linearise(nv);
+        let assembled = g.chol.dense();
+        assert!((&assembled - &h).amax() < 1e-9 * h.amax());
         let b = DVector::from_column_slice(&g.b[..nv]);
-        g.factor(nv).unwrap();
+        assert!((&b - &b_ref).amax() < 1e-9 * (1.0 + b_ref.amax()));
+        // Fewer blocks than the lower triangle: the order keeps the fill down.
+        assert!(g.chol.blocks() < (n - 1) * (n - 2) / 2, "{}", g.chol.blocks());
+        g.factor().unwrap();
         g.solve(nv);
         let chol = h.clone().cholesky().unwrap();
         let dx = chol.solve(&(-b));
