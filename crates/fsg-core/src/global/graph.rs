@@ -36,12 +36,14 @@
 //!
 //! The factor. Loop edges join distant nodes, so an envelope (skyline) factor in node order
 //! fills the whole band between them and its cost grows with the run (measured on
-//! `benches/benches/graph.rs`, a chain with loop edges to earlier laps: one `optimize` of 1,600
-//! nodes took 9.9 s with it). The minimum-degree order keeps the fill to the cycles the loops
-//! close, and the left-looking block factor works on those blocks only (the same `optimize`:
-//! 19 ms). A library's sparse Cholesky (faer's) was not adopted: its symbolic analysis returns
-//! an owned structure it allocates, and the analysis must be redone whenever a loop edge enters
-//! or leaves the graph, which would break the allocation-free steady state.
+//! `benches/benches/graph.rs`, laps of a building with a loop edge from every 10th node to a
+//! seeded earlier lap: one `optimize` of 1,600 nodes took 4.5 s with it, at a load average of
+//! 8–10). The minimum-degree order keeps the fill to the cycles the loops close, and the
+//! left-looking block factor works on those blocks only (the same `optimize`: 32 ms; 400
+//! nodes: 3.7 ms against 67 ms). A library's sparse Cholesky (faer's) was not adopted: its
+//! symbolic analysis returns an owned structure it allocates, and the analysis must be redone
+//! whenever a loop edge enters or leaves the graph, which would break the allocation-free
+//! steady state.
 //!
 //! Nothing is allocated after [`PoseGraph::new`]: nodes, edges, the bit-set elimination graph of
 //! the ordering, the factor's structure and blocks (sized for a full lower triangle, the worst
@@ -67,7 +69,7 @@ pub struct PoseGraphConfig {
     /// address space at 512 nodes (38 MB at 1024), of which only the pages the fill reaches are
     /// touched. 512: the Intel log gives about 100–400 local maps of tens of scans each. Time
     /// is not the limit: the sparse factor works on the fill of the minimum-degree order
-    /// (measured: a whole [`PoseGraph::optimize`] of 1,600 nodes with loops in 19 ms;
+    /// (measured: a whole [`PoseGraph::optimize`] of 1,600 nodes with loops in 32 ms;
     /// `benches/benches/graph.rs`).
     pub max_nodes: usize,
     /// Capacity in edges (count, ≥ 1). Default `4 · max_nodes`: one sequential edge per node and
@@ -1032,7 +1034,11 @@ mod tests {
         let b = DVector::from_column_slice(&g.b[..nv]);
         assert!((&b - &b_ref).amax() < 1e-9 * (1.0 + b_ref.amax()));
         // Fewer blocks than the lower triangle: the order keeps the fill down.
-        assert!(g.chol.blocks() < (n - 1) * (n - 2) / 2, "{}", g.chol.blocks());
+        assert!(
+            g.chol.blocks() < (n - 1) * (n - 2) / 2,
+            "{}",
+            g.chol.blocks()
+        );
         g.factor().unwrap();
         g.solve(nv);
         let chol = h.clone().cholesky().unwrap();
