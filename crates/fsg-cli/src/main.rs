@@ -18,6 +18,7 @@ mod run;
 mod scan_log;
 mod sim_source;
 mod simlog;
+mod spill;
 mod telegrams;
 
 use std::path::PathBuf;

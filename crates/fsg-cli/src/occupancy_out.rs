@@ -49,19 +49,31 @@ pub fn static_beams(
 /// failure, and stderr says so.
 pub fn hit_miss_grid(r: &RunResult) -> ConsistencyGrid {
     let mut grid = ConsistencyGrid::new(ConsistencyConfig::default()).expect("valid defaults");
-    let mut poses: Vec<(u64, fsg_core::Pose2)> =
-        r.estimates.iter().map(|e| (e.index, e.pose)).collect();
-    poses.sort_by_key(|p| p.0);
+    // The estimates and the scans are both in scan order: read side by side.
+    let mut poses = r.by_index.iter().peekable();
+    let stop = |e: std::io::Error| {
+        eprintln!("warning: the map and the consistency score stop at a scan that could not be read back: {e}");
+    };
     for s in r.scans.iter() {
         let s = match s {
             Ok(s) => s,
             Err(e) => {
-                eprintln!("warning: the map and the consistency score stop at a scan that could not be read back: {e}");
+                stop(e);
                 break;
             }
         };
-        if let Ok(k) = poses.binary_search_by_key(&s.index, |p| p.0) {
-            let sensor = poses[k].1.compose(&r.mount);
+        let mut pose = None;
+        while let Some(p) = poses.next_if(|p| p.as_ref().map_or(true, |p| p.index <= s.index)) {
+            match p {
+                Ok(p) => pose = (p.index == s.index).then_some(p.pose),
+                Err(e) => {
+                    stop(e);
+                    return grid;
+                }
+            }
+        }
+        if let Some(pose) = pose {
+            let sensor = pose.compose(&r.mount);
             grid.add_scan_for_map(
                 &sensor,
                 s.angle_min,

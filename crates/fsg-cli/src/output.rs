@@ -4,7 +4,7 @@
 
 use anyhow::{anyhow, bail, Context};
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use fsg_core::Segment;
@@ -76,12 +76,20 @@ pub fn trajectory_error(est: &[StampedPose], truth: &[StampedPose]) -> Value {
     })
 }
 
-/// The estimated trajectory as stamped poses.
-pub fn trajectory(r: &RunResult) -> Vec<StampedPose> {
+/// The estimated trajectory as stamped poses, in memory (for the metrics that need it whole).
+pub fn trajectory(r: &RunResult) -> anyhow::Result<Vec<StampedPose>> {
     r.estimates
         .iter()
-        .map(|e| StampedPose::new(e.stamp, e.pose))
-        .collect()
+        .map(|e| e.map(|e| StampedPose::new(e.stamp, e.pose)))
+        .collect::<std::io::Result<_>>()
+        .context("the run's estimates could not be read back")
+}
+
+/// The wheel odometry of the run, in memory (for the metrics that need it whole).
+pub fn odometry(r: &RunResult) -> anyhow::Result<Vec<StampedPose>> {
+    r.odometry
+        .to_vec()
+        .context("the run's wheel odometry could not be read back")
 }
 
 /// The ground-truth-free consistency score of a run (`fsg_core::map_consistency`): every
@@ -101,32 +109,30 @@ fn consistency_json(r: &RunResult) -> Value {
 }
 
 /// The summary of a run (deterministic).
-pub fn summary(r: &RunResult) -> Value {
-    let steps = &r.ekf_steps;
-    let n = steps.len().max(1) as f64;
-    let mean =
-        |f: &dyn Fn(&fsg_core::pipeline::EkfStep) -> f64| steps.iter().map(f).sum::<f64>() / n;
-    let est = trajectory(r);
+pub fn summary(r: &RunResult) -> anyhow::Result<Value> {
+    let steps = &r.steps;
+    let n = steps.count.max(1) as f64;
+    let mean = |k: usize| steps.sums[k] / n;
     let mut s = json!({
         "input": r.input,
         "scans": r.estimates.len(),
-        "skipped_scans": r.skipped.len(),
-        "ekf_steps": steps.len(),
+        "skipped_scans": r.skipped,
+        "ekf_steps": steps.count,
         "map_segments": r.map.len(),
-        "mean_observations": mean(&|e| e.update.observations as f64),
-        "mean_matched": mean(&|e| e.update.matched as f64),
-        "mean_matching_ratio": mean(&|e| e.update.matching_ratio),
-        "mean_nis_per_dof": mean(&|e| if e.update.nis_dof > 0 { e.update.nis / e.update.nis_dof as f64 } else { 0.0 }),
-        "wlsm_increments": steps.iter().map(|e| u64::from(e.wlsm_increments)).sum::<u64>(),
-        "fallback_increments": steps.iter().map(|e| u64::from(e.fallback_increments)).sum::<u64>(),
-        "final_pose": est.last().map(|p| json!([p.pose.x, p.pose.y, p.pose.phi])),
+        "mean_observations": mean(0),
+        "mean_matched": mean(1),
+        "mean_matching_ratio": mean(2),
+        "mean_nis_per_dof": mean(3),
+        "wlsm_increments": steps.increments[0],
+        "fallback_increments": steps.increments[1],
+        "final_pose": r.last_estimate().map(|e| json!([e.pose.x, e.pose.y, e.pose.phi])),
         "consistency": consistency_json(r),
     });
     if let Some(t) = &r.truth {
         let spurious = r.map.iter().filter(|m| !on_true_wall(m, &t.walls)).count();
         s["truth"] = json!({
-            "trajectory_error": trajectory_error(&est, &t.poses),
-            "odometry_error": trajectory_error(&r.odometry, &t.poses),
+            "trajectory_error": trajectory_error(&trajectory(r)?, &t.poses),
+            "odometry_error": trajectory_error(&odometry(r)?, &t.poses),
             "map_segments_off_walls": spurious,
             "observed_segments": t.observations,
             "observed_segments_mostly_dynamic_or_mixed": t.spurious_observations,
@@ -138,20 +144,16 @@ pub fn summary(r: &RunResult) -> Value {
         });
         // Loop edges: candidate matches tried, edges that entered the graph, and of those the
         // ones in use and the ones switched off as false closures.
-        let candidates: usize = steps
-            .iter()
-            .filter_map(|e| e.closed_map.map(|c| c.candidates))
-            .sum();
         s["loop_edges"] = json!({
-            "candidates": candidates,
+            "candidates": steps.candidates,
             "proposed": h.loop_edges + h.loop_edges_rejected,
             "accepted": h.loop_edges, "rejected": h.loop_edges_rejected,
         });
     }
-    if let Some((i, why)) = r.skipped.first() {
+    if let Some((i, why)) = &r.first_skipped {
         s["first_skipped"] = json!({"scan": i, "reason": why});
     }
-    s
+    Ok(s)
 }
 
 /// Pose covariance ellipses drawn: about this many along the path.
@@ -182,14 +184,6 @@ fn occupied_runs(g: &OccupancyGrid) -> Vec<CellRun> {
     runs
 }
 
-/// The estimates in scan order (a feature scan's estimate is final after the scans that follow
-/// it, so the run lists them out of order).
-fn estimates_in_scan_order(r: &RunResult) -> Vec<&fsg_core::ScanEstimate> {
-    let mut e: Vec<_> = r.estimates.iter().collect();
-    e.sort_by_key(|e| e.index);
-    e
-}
-
 /// The true walls and path of a simulated world.
 fn push_truth(p: &mut Picture, t: &crate::run::Truth) {
     for w in &t.walls {
@@ -213,13 +207,27 @@ fn push_truth(p: &mut Picture, t: &crate::run::Truth) {
     );
 }
 
-/// The 3σ position ellipse of about [`PICTURE_ELLIPSES`] feature scans along the path, drawn
-/// where they fall in the frame (a large one would otherwise shrink the map); returns the
-/// number of EKF steps from one to the next, `None` when none is drawn.
-fn push_ellipses(p: &mut Picture, estimates: &[&fsg_core::ScanEstimate]) -> Option<usize> {
-    let feature: Vec<_> = estimates.iter().filter(|e| e.feature).collect();
-    let every = (feature.len() / PICTURE_ELLIPSES).max(1);
-    for e in feature.iter().step_by(every) {
+/// The estimated path in scan order (a feature scan's estimate is final after the scans that
+/// follow it, so the run lists them out of order), and the 3σ position ellipse of about
+/// [`PICTURE_ELLIPSES`] feature scans along it, drawn where they fall in the frame (a large one
+/// would otherwise shrink the map); returns the path and the number of EKF steps from one
+/// ellipse to the next, `None` when none is drawn.
+fn push_ellipses(p: &mut Picture, r: &RunResult) -> anyhow::Result<(Vec<[f64; 2]>, Option<usize>)> {
+    let back = "the run's estimates could not be read back";
+    let mut features = 0usize;
+    let mut path = Vec::new();
+    for e in r.by_index.iter() {
+        let e = e.context(back)?;
+        features += usize::from(e.feature);
+        path.push([e.pose.x, e.pose.y]);
+    }
+    let every = (features / PICTURE_ELLIPSES).max(1);
+    let feature = r
+        .by_index
+        .iter()
+        .filter(|e| e.as_ref().map_or(true, |e| e.feature));
+    for e in feature.step_by(every) {
+        let e = e.context(back)?;
         let c = e.covariance;
         p.push(
             Shape::Ellipse {
@@ -231,14 +239,14 @@ fn push_ellipses(p: &mut Picture, estimates: &[&fsg_core::ScanEstimate]) -> Opti
             Role::Context,
         );
     }
-    (!feature.is_empty()).then_some(every)
+    Ok((path, (features > 0).then_some(every)))
 }
 
 /// The legend label of the wheel odometry, saying how far it leaves the frame (m) if it does.
-fn odometry_label(view: &View, odometry: &[StampedPose]) -> String {
+fn odometry_label(view: &View, odometry: &[[f64; 2]]) -> String {
     let farthest = odometry
         .iter()
-        .map(|s| view.distance([s.pose.x, s.pose.y]))
+        .map(|&p| view.distance(p))
         .fold(0.0, f64::max);
     if farthest > 0.0 {
         format!("wheel odometry (clipped: up to {farthest:.0} m outside)")
@@ -250,7 +258,11 @@ fn odometry_label(view: &View, odometry: &[StampedPose]) -> String {
 /// The map picture, framed on the map and the estimated path: the occupied cells of the global
 /// occupancy grid as a light background, true walls and path (simulator), wheel odometry
 /// (clipped to the frame), 3σ position ellipses, the estimated path and the map segments.
-pub fn picture(r: &RunResult, title: &str, grid: Option<&OccupancyGrid>) -> Picture {
+pub fn picture(
+    r: &RunResult,
+    title: &str,
+    grid: Option<&OccupancyGrid>,
+) -> anyhow::Result<Picture> {
     let mut p = Picture {
         title: title.to_string(),
         ..Picture::default()
@@ -270,21 +282,26 @@ pub fn picture(r: &RunResult, title: &str, grid: Option<&OccupancyGrid>) -> Pict
     if let Some(t) = &r.truth {
         push_truth(&mut p, t);
     }
-    if !r.odometry.is_empty() {
+    let odometry: Vec<[f64; 2]> = r
+        .odometry
+        .iter()
+        .map(|s| s.map(|s| [s.pose.x, s.pose.y]))
+        .collect::<std::io::Result<_>>()
+        .context("the run's wheel odometry could not be read back")?;
+    if !odometry.is_empty() {
         p.push(
             Shape::Polyline {
-                points: r.odometry.iter().map(|s| [s.pose.x, s.pose.y]).collect(),
+                points: odometry.clone(),
                 colour: colour::ODOMETRY,
                 width: stroke::PATH,
             },
             Role::Context,
         );
     }
-    let estimates = estimates_in_scan_order(r);
-    let ellipses_every = push_ellipses(&mut p, &estimates);
+    let (path, ellipses_every) = push_ellipses(&mut p, r)?;
     p.push(
         Shape::Polyline {
-            points: estimates.iter().map(|e| [e.pose.x, e.pose.y]).collect(),
+            points: path,
             colour: colour::ESTIMATE,
             width: stroke::ESTIMATE,
         },
@@ -307,8 +324,8 @@ pub fn picture(r: &RunResult, title: &str, grid: Option<&OccupancyGrid>) -> Pict
             Role::Framed,
         );
     }
-    p.legend = legend(&p.view(), r, grid, ellipses_every);
-    p
+    p.legend = legend(&p.view(), r, &odometry, grid, ellipses_every);
+    Ok(p)
 }
 
 /// The legend, the map and the estimate first; the odometry's entry says how far it leaves
@@ -316,6 +333,7 @@ pub fn picture(r: &RunResult, title: &str, grid: Option<&OccupancyGrid>) -> Pict
 fn legend(
     view: &View,
     r: &RunResult,
+    odometry: &[[f64; 2]],
     grid: Option<&OccupancyGrid>,
     ellipses_every: Option<usize>,
 ) -> Vec<LegendEntry> {
@@ -336,8 +354,8 @@ fn legend(
         colour::ESTIMATE,
         Mark::Line(stroke::ESTIMATE),
     ));
-    if !r.odometry.is_empty() {
-        let label = odometry_label(view, &r.odometry);
+    if !odometry.is_empty() {
+        let label = odometry_label(view, odometry);
         l.push(LegendEntry::new(
             label,
             colour::ODOMETRY,
@@ -388,25 +406,115 @@ fn write_json(path: &Path, v: &Value) -> anyhow::Result<()> {
     serde_json::to_writer_pretty(BufWriter::new(f), v).with_context(|| path.display().to_string())
 }
 
-fn write_tum(path: &Path, poses: &[StampedPose]) -> anyhow::Result<()> {
-    let f = File::create(path).with_context(|| path.display().to_string())?;
-    fsg_io::tum::write_tum(BufWriter::new(f), poses)
-        .map(|_| ())
+fn create(path: &Path) -> anyhow::Result<BufWriter<File>> {
+    File::create(path)
+        .map(BufWriter::new)
         .with_context(|| path.display().to_string())
 }
 
+/// Streams `poses` into the TUM file `path`.
+fn write_tum(
+    path: &Path,
+    poses: impl Iterator<Item = std::io::Result<StampedPose>>,
+) -> anyhow::Result<()> {
+    let name = || path.display().to_string();
+    let mut w = fsg_io::tum::TumWriter::new(create(path)?);
+    for p in poses {
+        w.write(&p.with_context(name)?).with_context(name)?;
+    }
+    w.finish().map(|_| ()).with_context(name)
+}
+
 /// The trajectory in KITTI form (`trajectory.kitti`, 3×4 row-major per line) with its stamps
-/// (`trajectory.times`), for evo's `kitti` input.
-fn write_kitti(dir: &Path, poses: &[StampedPose]) -> anyhow::Result<()> {
-    let open = |name: &str| {
-        let p = dir.join(name);
-        File::create(&p)
-            .map(BufWriter::new)
-            .with_context(|| p.display().to_string())
-    };
-    fsg_io::kitti::write_kitti(open("trajectory.kitti")?, poses).context("trajectory.kitti")?;
-    fsg_io::kitti::write_times(open("trajectory.times")?, poses).context("trajectory.times")?;
+/// (`trajectory.times`), for evo's `kitti` input, streamed from the run's estimates.
+fn write_kitti(dir: &Path, r: &RunResult) -> anyhow::Result<()> {
+    let mut kitti = fsg_io::kitti::KittiWriter::new(create(&dir.join("trajectory.kitti"))?);
+    let mut times = create(&dir.join("trajectory.times"))?;
+    for (i, e) in r.estimates.iter().enumerate() {
+        let e = e.context("the run's estimates could not be read back")?;
+        kitti.write(&e.pose).context("trajectory.kitti")?;
+        // One stamp a line, as `fsg_io::kitti::write_times` writes them.
+        if !e.stamp.is_finite() {
+            bail!("trajectory.times: line {}: a stamp is not finite", i + 1);
+        }
+        writeln!(times, "{}", e.stamp).context("trajectory.times")?;
+    }
+    kitti.finish().context("trajectory.kitti")?;
+    times.flush().context("trajectory.times")?;
     Ok(())
+}
+
+/// The JSON record of one EKF step in `ekf_steps.json`, pretty-printed as an element of its
+/// array (without the array's indentation); `sigma` is the pose σ of the step's scan (m, m,
+/// rad).
+pub fn ekf_step_json(e: &fsg_core::pipeline::EkfStep, sigma: Option<[f64; 3]>) -> String {
+    let v = json!({
+        "pose_sigma": sigma,
+        "wlsm_increments": e.wlsm_increments, "fallback_increments": e.fallback_increments,
+        "scan": e.index, "stamp": e.stamp,
+        "observations": e.update.observations, "matched": e.update.matched,
+        "matching_ratio": e.update.matching_ratio, "map_size": e.update.map_size,
+        "nis": e.update.nis, "nis_dof": e.update.nis_dof,
+        "closed_map": e.closed_map.map(|c| json!({
+            "new_map": c.map, "candidates": c.candidates, "loops_added": c.loops_added,
+            "loops_rejected": c.loops_rejected, "best_score": c.best_score,
+            "optimization": c.optimization.map(|o| json!({
+                "iterations": o.iterations, "initial_cost": o.initial_cost,
+                "final_cost": o.final_cost, "converged": o.converged,
+            })),
+        })),
+    });
+    serde_json::to_string_pretty(&v).expect("a JSON value prints")
+}
+
+/// Writes pretty-printed JSON `items` as the array `serde_json::to_writer_pretty` writes:
+/// each item's lines indented by `indent` + 2 spaces, the brackets by `indent`.
+fn write_json_array(
+    w: &mut impl Write,
+    items: impl Iterator<Item = std::io::Result<String>>,
+    indent: &str,
+) -> anyhow::Result<()> {
+    let mut first = true;
+    for item in items {
+        let item = item.context("the run's EKF steps could not be read back")?;
+        w.write_all(if first { b"[\n" } else { b",\n" })?;
+        first = false;
+        for (k, line) in item.split('\n').enumerate() {
+            if k > 0 {
+                w.write_all(b"\n")?;
+            }
+            write!(w, "{indent}  {line}")?;
+        }
+    }
+    if first {
+        w.write_all(b"[]")?;
+    } else {
+        write!(w, "\n{indent}]")?;
+    }
+    Ok(())
+}
+
+/// `ekf_steps.json` and `timing.json`, streamed from the run's records.
+fn write_steps(dir: &Path, r: &RunResult) -> anyhow::Result<()> {
+    let p = dir.join("ekf_steps.json");
+    let mut w = create(&p)?;
+    write_json_array(&mut w, r.steps.json.iter(), "")
+        .and_then(|()| w.flush().map_err(Into::into))
+        .with_context(|| p.display().to_string())?;
+    let p = dir.join("timing.json");
+    let mut w = create(&p)?;
+    let times = r
+        .steps
+        .times
+        .iter()
+        .map(|t| t.map(|t| serde_json::to_string(&json!(t)).expect("a JSON value prints")));
+    (|| {
+        w.write_all(b"{\n  \"estimation_time_s\": ")?;
+        write_json_array(&mut w, times, "  ")?;
+        w.write_all(b"\n}")?;
+        w.flush().map_err(anyhow::Error::from)
+    })()
+    .with_context(|| p.display().to_string())
 }
 
 /// Makes the folder `dir` (with its parents) and checks that files can be written in it, by
@@ -442,17 +550,21 @@ pub fn prepare_file(path: &Path, what: &str) -> anyhow::Result<()> {
     prepare_dir(dir, &format!("the folder of {what}"))
 }
 
-/// Writes the results folder.
+/// Writes the results folder. The outputs drawn from the whole run are written one after the
+/// other, each from the run's records on disk, so that the memory of one is free for the next.
 pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> anyhow::Result<Value> {
     std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
-    let est = trajectory(r);
-    write_tum(&dir.join("trajectory.tum"), &est)?;
-    write_kitti(dir, &est)?;
+    let trajectory = r
+        .estimates
+        .iter()
+        .map(|e| e.map(|e| StampedPose::new(e.stamp, e.pose)));
+    write_tum(&dir.join("trajectory.tum"), trajectory)?;
+    write_kitti(dir, r)?;
     if !r.odometry.is_empty() {
-        write_tum(&dir.join("odometry.tum"), &r.odometry)?;
+        write_tum(&dir.join("odometry.tum"), r.odometry.iter())?;
     }
     if let Some(t) = &r.truth {
-        write_tum(&dir.join("truth.tum"), &t.poses)?;
+        write_tum(&dir.join("truth.tum"), t.poses.iter().copied().map(Ok))?;
     }
     write_json(&dir.join("map.json"), &map_json(&r.map))?;
     if let Some(c) = &r.config {
@@ -465,48 +577,15 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> anyhow::Result<Value
         let p = dir.join("config.toml");
         std::fs::write(&p, text + "\n").with_context(|| p.display().to_string())?;
     }
-    let s = summary(r);
+    let s = summary(r)?;
     write_json(&dir.join("summary.json"), &s)?;
-    let sigma_of = |index: u64| {
-        r.estimates.iter().find(|e| e.index == index).map(|e| {
-            let c = e.covariance;
-            [c[(0, 0)].sqrt(), c[(1, 1)].sqrt(), c[(2, 2)].sqrt()]
-        })
-    };
-    let steps: Vec<Value> = r
-        .ekf_steps
-        .iter()
-        .map(|e| {
-            json!({
-                "pose_sigma": sigma_of(e.index),
-                "wlsm_increments": e.wlsm_increments, "fallback_increments": e.fallback_increments,
-                "scan": e.index, "stamp": e.stamp,
-                "observations": e.update.observations, "matched": e.update.matched,
-                "matching_ratio": e.update.matching_ratio, "map_size": e.update.map_size,
-                "nis": e.update.nis, "nis_dof": e.update.nis_dof,
-                "closed_map": e.closed_map.map(|c| json!({
-                    "new_map": c.map, "candidates": c.candidates, "loops_added": c.loops_added,
-                    "loops_rejected": c.loops_rejected, "best_score": c.best_score,
-                    "optimization": c.optimization.map(|o| json!({
-                        "iterations": o.iterations, "initial_cost": o.initial_cost,
-                        "final_cost": o.final_cost, "converged": o.converged,
-                    })),
-                })),
-            })
-        })
-        .collect();
-    write_json(&dir.join("ekf_steps.json"), &Value::Array(steps))?;
-    let times: Vec<f64> = r.ekf_steps.iter().map(|e| e.estimation_time_s).collect();
-    write_json(
-        &dir.join("timing.json"),
-        &json!({ "estimation_time_s": times }),
-    )?;
+    write_steps(dir, r)?;
     let occupancy = crate::occupancy_out::occupancy(r);
-    let pic = picture(r, title, Some(&occupancy));
+    crate::occupancy_out::write_map(dir, "map", &occupancy)?;
+    crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r, &occupancy)?;
+    let pic = picture(r, title, Some(&occupancy))?;
     let p = dir.join("map.svg");
     std::fs::write(&p, pic.to_svg()).with_context(|| p.display().to_string())?;
     pic.save_png(&dir.join("map.png"))?;
-    crate::occupancy_out::write_map(dir, "map", &occupancy)?;
-    crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r, &occupancy)?;
     Ok(s)
 }

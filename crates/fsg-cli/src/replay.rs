@@ -595,8 +595,8 @@ fn evaluate_relations(path: &Path, result: &run::RunResult) -> anyhow::Result<se
     use fsg_io::relations::{evaluate, read_relations, RelationsConfig, RelationsReport};
     let rel = read_relations(path)?;
     let config = RelationsConfig::default();
-    let est = evaluate(&rel, &output::trajectory(result), &config)?;
-    let odo = evaluate(&rel, &result.odometry, &config)?;
+    let est = evaluate(&rel, &output::trajectory(result)?, &config)?;
+    let odo = evaluate(&rel, &output::odometry(result)?, &config)?;
     eprintln!("relations, estimate: {est}");
     eprintln!("relations, odometry: {odo}");
     let js = |r: &RelationsReport| {

@@ -18,7 +18,6 @@
 //! `time_increment`, `formats.md` §5.1).
 
 use anyhow::Context;
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use fsg_core::{Pose2, ScanEstimate};
@@ -27,7 +26,6 @@ use fsg_io::mcap::msgs::{
     Transform,
 };
 use fsg_io::mcap::{McapWriter, WriterOptions};
-use fsg_io::record::StampedPose;
 use nalgebra::{Matrix3, Vector2};
 
 use crate::run::{RunResult, ScanTrace};
@@ -88,18 +86,25 @@ pub fn write_results_mcap(
 ) -> anyhow::Result<()> {
     let e = |e: fsg_io::mcap::McapError| anyhow::Error::new(e).context(path.display().to_string());
     let mut w = McapWriter::create(path, &WriterOptions::default()).map_err(e)?;
-    let estimates: BTreeMap<u64, &ScanEstimate> =
-        r.estimates.iter().map(|x| (x.index, x)).collect();
+    // The estimates and the scans are both in scan order: read side by side.
+    let mut estimates = r.by_index.iter().peekable();
+    let back = |what: &str| format!("the run's {what} could not be read back");
     let first = r.scans.first_stamp().unwrap_or(0.0);
     w.write_tf(&[tf(first, "base_link", "laser", r.mount)], true)
         .map_err(e)?;
     let mut grids = r.grids.iter().peekable();
     for t in r.scans.iter() {
-        let t = &t.context("the run's scans could not be read back")?;
-        while let Some(g) = grids.next_if(|g| g.scan <= t.index) {
-            write_grid(&mut w, g).map_err(e)?;
+        let t = &t.with_context(|| back("scans"))?;
+        while let Some(g) = grids.next_if(|g| g.as_ref().map_or(true, |g| g.scan <= t.index)) {
+            write_grid(&mut w, &g.with_context(|| back("grid snapshots"))?).map_err(e)?;
         }
-        if let Some(est) = estimates.get(&t.index) {
+        let mut est: Option<ScanEstimate> = None;
+        while let Some(x) = estimates.next_if(|x| x.as_ref().map_or(true, |x| x.index <= t.index)) {
+            let x = x.with_context(|| back("estimates"))?;
+            // An estimate of a scan not in the scan log is not drawn (as before).
+            est = (x.index == t.index).then_some(x);
+        }
+        if let Some(est) = est {
             let (map_odom, odom_base) = match t.odometry {
                 Some(o) => (est.pose.compose(&o.inverse()), o),
                 None => (Pose2::IDENTITY, est.pose),
@@ -153,18 +158,14 @@ pub fn write_results_mcap(
         }
     }
     for g in grids {
-        write_grid(&mut w, g).map_err(e)?;
+        write_grid(&mut w, &g.with_context(|| back("grid snapshots"))?).map_err(e)?;
     }
     let last = r.scans.last_stamp().unwrap_or(0.0);
     w.write_path(
         "/slam/path",
         &PathMsg {
             header: header(last, "map"),
-            poses: r
-                .estimates
-                .iter()
-                .map(|x| StampedPose::new(x.stamp, x.pose))
-                .collect(),
+            poses: crate::output::trajectory(r)?,
         },
     )
     .map_err(e)?;

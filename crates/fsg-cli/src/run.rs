@@ -8,7 +8,10 @@ use fsg_io::record::StampedPose;
 use fsg_io::replay::FedStamps;
 use fsg_sim::{BeamLabel, Frame, Simulator};
 
+use std::collections::VecDeque;
+
 use crate::scan_log::ScanLog;
+use crate::spill::{ByIndex, Spill};
 
 /// Ground truth of a simulated run, in W (the frame of the initial true pose).
 #[derive(Debug, Clone, Default)]
@@ -119,19 +122,25 @@ pub fn grid_snapshot(grid: &fsg_core::FuzzyGrid, scan: u64, stamp: f64) -> Optio
     })
 }
 
-/// Everything a run produced.
-#[derive(Debug, Clone, Default)]
+/// Everything a run produced. The per-scan records are on disk ([`crate::spill`],
+/// [`ScanLog`]), so that the memory of a run does not grow with its length.
+#[derive(Debug)]
 pub struct RunResult {
     /// Name of the input (scenario or file).
     pub input: String,
-    /// One estimate per processed scan, in scan order.
-    pub estimates: Vec<ScanEstimate>,
-    /// The EKF steps.
-    pub ekf_steps: Vec<EkfStep>,
-    /// Scans the pipeline refused, with the reason.
-    pub skipped: Vec<(u64, String)>,
+    /// One estimate per processed scan, in the order they became final (a feature scan's after
+    /// the scans that follow it), on their final poses once the run is finished.
+    pub estimates: Spill<ScanEstimate>,
+    /// The same estimates by scan index, once the run is finished.
+    pub by_index: ByIndex,
+    /// The EKF steps: their sums for the summary, their records for `ekf_steps.json`.
+    pub steps: StepLog,
+    /// Scans the pipeline refused (count).
+    pub skipped: u64,
+    /// The first scan the pipeline refused, with the reason.
+    pub first_skipped: Option<(u64, String)>,
     /// Wheel odometry of every scan that had it, in W (its first pose at the origin).
-    pub odometry: Vec<StampedPose>,
+    pub odometry: Spill<StampedPose>,
     /// The final map in W, with the 2×2 covariance of each segment.
     pub map: Vec<Segment>,
     /// Ground truth (simulator only).
@@ -141,7 +150,7 @@ pub struct RunResult {
     /// Sensor mount x_RS (m, m, rad).
     pub mount: Pose2,
     /// The support grid now and then ([`GRID_PERIOD_S`]), for `/fsg` of the results MCAP.
-    pub grids: Vec<GridSnapshot>,
+    pub grids: Spill<GridSnapshot>,
     /// The configuration the run was given (before the per-input adaptations the notes
     /// name), written to `config.toml`; `--config config.toml` repeats the run.
     pub config: Option<PipelineConfig>,
@@ -149,6 +158,143 @@ pub struct RunResult {
     pub config_notes: Vec<String>,
     /// The global level at the end, with local maps on.
     pub local_maps: Option<LocalMapsSummary>,
+}
+
+impl RunResult {
+    /// Nothing yet, for the input named `input` seen through the mount `mount`.
+    pub fn new(input: &str, mount: Pose2) -> Self {
+        RunResult {
+            input: input.to_string(),
+            estimates: Spill::new("the estimates"),
+            by_index: ByIndex::new(),
+            steps: StepLog::default(),
+            skipped: 0,
+            first_skipped: None,
+            odometry: Spill::new("the wheel odometry"),
+            map: Vec::new(),
+            truth: None,
+            scans: ScanLog::default(),
+            mount,
+            grids: Spill::new("the grid snapshots"),
+            config: None,
+            config_notes: Vec::new(),
+            local_maps: None,
+        }
+    }
+
+    /// The last estimate in the order they became final: the end of the trajectory.
+    pub fn last_estimate(&self) -> Option<&ScanEstimate> {
+        self.steps.last_estimate.as_ref()
+    }
+}
+
+/// EKF steps waiting for their scan's estimate (whose covariance `ekf_steps.json` gives) that
+/// are given up as without one: a feature scan's estimate is final a few scans after its step.
+const PENDING_STEPS: usize = 64;
+
+/// Feature estimates kept for the EKF steps that come after them.
+const RECENT_FEATURES: usize = 8;
+
+/// The EKF steps of a run: the sums the summary needs, and each step's JSON record
+/// (`ekf_steps.json`) and time (`timing.json`) on disk, in step order.
+#[derive(Debug)]
+pub struct StepLog {
+    /// Steps (count).
+    pub count: u64,
+    /// Sums over the steps, in step order: observations, matched, matching ratio, NIS per
+    /// degree of freedom (0 without one).
+    pub sums: [f64; 4],
+    /// Sums of the WLSM and fallback increments (count).
+    pub increments: [u64; 2],
+    /// Loop candidates tried at map closings (count).
+    pub candidates: usize,
+    /// The JSON of every step, pretty-printed, in step order.
+    pub json: Spill<String>,
+    /// `estimation_time_s` of every step (s), in step order.
+    pub times: Spill<f64>,
+    /// Steps whose scan's estimate is not final yet.
+    pending: VecDeque<(EkfStep, Option<[f64; 3]>)>,
+    /// The pose σ (m, m, rad) of the newest feature estimates, by scan index.
+    recent: VecDeque<(u64, [f64; 3])>,
+    last_estimate: Option<ScanEstimate>,
+}
+
+impl Default for StepLog {
+    fn default() -> Self {
+        // The sum of nothing as `Iterator::sum` gives it, so the means are those of a sum.
+        let zero: f64 = std::iter::empty::<f64>().sum();
+        StepLog {
+            count: 0,
+            sums: [zero; 4],
+            increments: [0; 2],
+            candidates: 0,
+            json: Spill::new("the EKF steps"),
+            times: Spill::new("the EKF step times"),
+            pending: VecDeque::new(),
+            recent: VecDeque::new(),
+            last_estimate: None,
+        }
+    }
+}
+
+fn sigma(e: &ScanEstimate) -> [f64; 3] {
+    let c = e.covariance;
+    [c[(0, 0)].sqrt(), c[(1, 1)].sqrt(), c[(2, 2)].sqrt()]
+}
+
+impl StepLog {
+    fn push(&mut self, e: EkfStep) {
+        self.count += 1;
+        let u = &e.update;
+        let nis = if u.nis_dof > 0 {
+            u.nis / u.nis_dof as f64
+        } else {
+            0.0
+        };
+        for (s, v) in self.sums.iter_mut().zip([
+            u.observations as f64,
+            u.matched as f64,
+            u.matching_ratio,
+            nis,
+        ]) {
+            *s += v;
+        }
+        self.increments[0] += u64::from(e.wlsm_increments);
+        self.increments[1] += u64::from(e.fallback_increments);
+        self.candidates += e.closed_map.map_or(0, |c| c.candidates);
+        self.times.push(&e.estimation_time_s);
+        let known = self.recent.iter().find(|r| r.0 == e.index).map(|r| r.1);
+        self.pending.push_back((e, known));
+        self.flush(false);
+    }
+
+    fn estimate(&mut self, e: &ScanEstimate) {
+        self.last_estimate = Some(*e);
+        if !e.feature {
+            return;
+        }
+        let s = sigma(e);
+        for p in self.pending.iter_mut().filter(|p| p.0.index == e.index) {
+            p.1.get_or_insert(s);
+        }
+        self.recent.push_back((e.index, s));
+        if self.recent.len() > RECENT_FEATURES {
+            self.recent.pop_front();
+        }
+        self.flush(false);
+    }
+
+    /// Writes the steps whose σ is known, in order (all of them at the end).
+    fn flush(&mut self, all: bool) {
+        while let Some((e, s)) = self.pending.front() {
+            if s.is_none() && !all && self.pending.len() <= PENDING_STEPS {
+                break;
+            }
+            let text = crate::output::ekf_step_json(e, *s);
+            self.json.push(&text);
+            self.pending.pop_front();
+        }
+    }
 }
 
 /// The global level of a run with local maps.
@@ -170,9 +316,18 @@ pub struct Runner {
     pub result: RunResult,
     odometry_origin: Option<Pose2>,
     scans: u64,
-    /// The stamp of every scan as given: the pipeline is fed a non-decreasing time (some logs,
-    /// the Intel one among them, have stamps that go back), the outputs carry the scan's own.
-    stamps: Vec<f64>,
+    /// The stamp of every scan as given, from the oldest without a final estimate: the
+    /// pipeline is fed a non-decreasing time (some logs, the Intel one among them, have stamps
+    /// that go back), the outputs carry the scan's own.
+    stamps: VecDeque<(f64, bool)>,
+    /// Scan index of the front of `stamps`.
+    stamps_from: u64,
+    /// The estimates as they became final, on their poses then.
+    raw: Spill<ScanEstimate>,
+    /// The given stamp of the last scan (s; 0 before the first).
+    last_stamp: f64,
+    /// Scan index and stamp of the last grid snapshot.
+    last_grid: Option<(u64, f64)>,
     fed: FedStamps,
 }
 
@@ -181,14 +336,14 @@ impl Runner {
     pub fn new(config: PipelineConfig, input: &str) -> anyhow::Result<Self> {
         Ok(Runner {
             pipeline: Pipeline::new(config.clone())?,
-            result: RunResult {
-                input: input.to_string(),
-                mount: config.mount,
-                ..RunResult::default()
-            },
+            result: RunResult::new(input, config.mount),
             odometry_origin: None,
             scans: 0,
-            stamps: Vec::new(),
+            stamps: VecDeque::new(),
+            stamps_from: 0,
+            raw: Spill::new("the estimates"),
+            last_stamp: 0.0,
+            last_grid: None,
             fed: FedStamps::new(),
         })
     }
@@ -197,7 +352,7 @@ impl Runner {
         let o = odometry?;
         let origin = *self.odometry_origin.get_or_insert(o);
         let rel = origin.between(&o);
-        self.result.odometry.push(StampedPose::new(stamp, rel));
+        self.result.odometry.push(&StampedPose::new(stamp, rel));
         Some(rel)
     }
 
@@ -222,7 +377,7 @@ impl Runner {
             static_beams: crate::occupancy_out::static_beams(
                 &self.pipeline,
                 self.scans - 1,
-                self.result.estimates.last(),
+                self.result.last_estimate(),
             ),
         });
         if let Some(step) = ekf {
@@ -237,6 +392,34 @@ impl Runner {
         }
     }
 
+    /// The given stamp of scan `index` (the estimate of which has become final).
+    fn stamp_of(&mut self, index: u64) -> f64 {
+        let k = index
+            .checked_sub(self.stamps_from)
+            .and_then(|k| usize::try_from(k).ok());
+        let Some(slot) = k.and_then(|k| self.stamps.get_mut(k)) else {
+            // Not a scan of this run's (the pipeline counts the scans it was given).
+            return f64::NAN;
+        };
+        slot.1 = true;
+        let stamp = slot.0;
+        self.release_stamps();
+        stamp
+    }
+
+    /// Forgets the stamps of the oldest scans that are done with.
+    fn release_stamps(&mut self) {
+        while self.stamps.front().is_some_and(|s| s.1) {
+            self.stamps.pop_front();
+            self.stamps_from += 1;
+        }
+    }
+
+    fn keep_estimate(&mut self, e: ScanEstimate) {
+        self.raw.push(&e);
+        self.result.steps.estimate(&e);
+    }
+
     fn collect(
         &mut self,
         out: Result<fsg_core::StepOutput, fsg_core::PipelineError>,
@@ -244,23 +427,27 @@ impl Runner {
         self.scans += 1;
         match out {
             Ok(o) => {
-                let stamps = &self.stamps;
-                self.result
-                    .estimates
-                    .extend(o.finished().map(|e| ScanEstimate {
-                        stamp: stamps[e.index as usize],
-                        ..*e
-                    }));
+                for e in o.finished() {
+                    let stamp = self.stamp_of(e.index);
+                    self.keep_estimate(ScanEstimate { stamp, ..*e });
+                }
                 if let Some(e) = o.ekf {
-                    self.result.ekf_steps.push(e);
+                    self.result.steps.push(e);
                     self.snapshot(false);
                 }
                 o.ekf
             }
             Err(e) => {
-                self.result
-                    .skipped
-                    .push((self.scans - 1, crate::errors::with_causes(&e)));
+                // A refused scan gets no estimate: its stamp is done with.
+                if let Some(s) = self.stamps.back_mut() {
+                    s.1 = true;
+                }
+                self.release_stamps();
+                self.result.skipped += 1;
+                if self.result.first_skipped.is_none() {
+                    self.result.first_skipped =
+                        Some((self.scans - 1, crate::errors::with_causes(&e)));
+                }
                 None
             }
         }
@@ -269,23 +456,23 @@ impl Runner {
     /// Keeps the grid when [`GRID_PERIOD_S`] has passed since the last snapshot (or `always`).
     fn snapshot(&mut self, always: bool) {
         let scan = self.scans.saturating_sub(1);
-        let stamp = self.stamps.last().copied().unwrap_or(0.0);
+        let stamp = self.last_stamp;
         let due = self
-            .result
-            .grids
-            .last()
-            .is_none_or(|g| stamp - g.stamp >= GRID_PERIOD_S || !stamp.is_finite());
-        let fresh = self.result.grids.last().is_none_or(|g| g.scan != scan);
+            .last_grid
+            .is_none_or(|g| stamp - g.1 >= GRID_PERIOD_S || !stamp.is_finite());
+        let fresh = self.last_grid.is_none_or(|g| g.0 != scan);
         if (always || due) && fresh {
             if let Some(g) = grid_snapshot(self.pipeline.grid(), scan, stamp) {
-                self.result.grids.push(g);
+                self.last_grid = Some((g.scan, g.stamp));
+                self.result.grids.push(&g);
             }
         }
     }
 
     /// Keeps `stamp` for the outputs; the time fed to the pipeline is `fed`, made non-decreasing.
     fn feed_stamp(&mut self, stamp: f64, fed: f64) -> f64 {
-        self.stamps.push(stamp);
+        self.stamps.push_back((stamp, false));
+        self.last_stamp = stamp;
         self.fed.feed(fed)
     }
 
@@ -334,25 +521,43 @@ impl Runner {
         step
     }
 
-    /// Closes the run: the pending feature scan, and the final map.
+    /// Closes the run: the pending feature scan, the final map, and every estimate on its
+    /// final pose (with local maps, its map's final base).
     pub fn finish(mut self) -> RunResult {
         if let Some(e) = self.pipeline.finish() {
-            let stamp = self.stamps[e.index as usize];
-            self.result.estimates.push(ScanEstimate { stamp, ..e });
+            let stamp = self.stamp_of(e.index);
+            self.keep_estimate(ScanEstimate { stamp, ..e });
         }
+        self.result.steps.flush(true);
         self.snapshot(true);
         self.result.map = self.pipeline.world_map().collect();
-        // Local maps: every estimate on its map's final base.
         if let Some(h) = self.pipeline.hierarchy() {
             self.result.local_maps = Some(LocalMapsSummary {
                 maps: h.maps(),
                 loop_edges: h.edge_count(EdgeKind::Loop, true),
                 loop_edges_rejected: h.edge_count(EdgeKind::Loop, false),
             });
-            for e in &mut self.result.estimates {
-                e.pose = self.pipeline.smoothed_pose(e);
-            }
         }
+        let mut last = None;
+        for e in self.raw.iter() {
+            let mut e = match e {
+                Ok(e) => e,
+                Err(err) => {
+                    eprintln!(
+                        "warning: the trajectory stops at an estimate that could not be read \
+                         back: {err}"
+                    );
+                    break;
+                }
+            };
+            if self.pipeline.hierarchy().is_some() {
+                e.pose = self.pipeline.smoothed_pose(&e);
+            }
+            self.result.estimates.push(&e);
+            self.result.by_index.put(&e);
+            last = Some(e);
+        }
+        self.result.steps.last_estimate = last;
         self.result
     }
 }

@@ -1,7 +1,7 @@
 //! The scans of a run, kept for the results written at its end (`/scan` and `/scan_filtered`
 //! of results.mcap, the occupancy grid): on disk, in an anonymous temporary file, so that a
 //! run's memory does not grow with its length (an LMS 200 at 75 Hz gives 270 000 scans an
-//! hour, about 1 KB each). The newest few stay in memory, since a feature scan's kept beams are
+//! hour, about 1 KB each; the other per-scan records are in `crate::spill`). The newest few stay in memory, since a feature scan's kept beams are
 //! known only when the next scan has been processed.
 //!
 //! Records are written in scan order, little-endian, floats as their bits (the results are
