@@ -88,6 +88,13 @@ pub struct RunArgs {
     /// No status line.
     #[arg(long)]
     pub quiet: bool,
+    /// Serve the live view of the run on ADDR:PORT (default 127.0.0.1:8765): the topics of
+    /// results.mcap over the Foxglove WebSocket protocol as they are produced (Foxglove: Open
+    /// connection). A slow viewer never holds up the mapping: what it cannot take is dropped
+    /// for it and counted (summary.json's `live_view`).
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1,
+          default_missing_value = crate::view::DEFAULT_ADDR, value_parser = crate::view::parse_addr)]
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// Scans per second the LMS delivers in continuous mode at a baud (one B0h every N scan
@@ -483,7 +490,7 @@ impl Live<'_> {
         let base = base_from(a.config.as_deref(), a.mode)?;
         let config = live_config(base.clone(), a.variant, range, baud);
         let tap = driver.tap_mut();
-        tap.runner = Some(run::Runner::new(config, port)?);
+        tap.runner = Some(run::Runner::new(config, port)?.live_view(a.foxglove, None)?);
         if let Some(w) = tap.rec.as_mut() {
             let fed_from = u64::from(w.sequence()) + tap.setup.len() as u64;
             let units = match units {

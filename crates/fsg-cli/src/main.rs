@@ -20,6 +20,7 @@ mod sim_source;
 mod simlog;
 mod spill;
 mod telegrams;
+mod view;
 
 use std::path::PathBuf;
 

@@ -577,10 +577,17 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> anyhow::Result<Value
         let p = dir.join("config.toml");
         std::fs::write(&p, text + "\n").with_context(|| p.display().to_string())?;
     }
-    let s = summary(r)?;
+    let occupancy = crate::occupancy_out::occupancy(r);
+    let mut s = summary(r)?;
+    if let Some(mut v) = r.view.borrow_mut().take() {
+        v.map(r.scans.last_stamp().unwrap_or(0.0), &occupancy);
+        let report = v.finish();
+        s["live_view"] = json!({
+            "port": report.port, "published": report.published, "dropped": report.dropped,
+        });
+    }
     write_json(&dir.join("summary.json"), &s)?;
     write_steps(dir, r)?;
-    let occupancy = crate::occupancy_out::occupancy(r);
     crate::occupancy_out::write_map(dir, "map", &occupancy)?;
     crate::results_mcap::write_results_mcap(&dir.join("results.mcap"), r, &occupancy)?;
     let pic = picture(r, title, Some(&occupancy))?;

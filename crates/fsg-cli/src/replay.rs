@@ -75,6 +75,17 @@ pub struct ReplayArgs {
     /// telegrams, read errors (summary.json's `input_report`).
     #[arg(long)]
     pub strict: bool,
+    /// Serve the live view of the run on ADDR:PORT (default 127.0.0.1:8765): the topics of
+    /// results.mcap over the Foxglove WebSocket protocol as they are produced (Foxglove: Open
+    /// connection). A slow viewer never holds up the mapping: what it cannot take is dropped
+    /// for it and counted (summary.json's `live_view`).
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1,
+          default_missing_value = crate::view::DEFAULT_ADDR, value_parser = crate::view::parse_addr)]
+    pub foxglove: Option<std::net::SocketAddr>,
+    /// Feed the scans at R times the log's speed (1: as recorded; with --foxglove, to watch
+    /// it). Default: as fast as they are mapped.
+    #[arg(long, value_name = "R", value_parser = crate::view::parse_rate)]
+    pub rate: Option<f64>,
 }
 
 // A clap value parser: clap prints the message with the option it belongs to.
@@ -168,7 +179,10 @@ fn replay_telegrams(
             let (config, from) = telegram_config(&reader.metadata, a)?;
             beams = config.sensor.variant.beam_count();
             fed_from = from;
-            runner = Some(run::Runner::new(config, &a.log.display().to_string())?);
+            runner = Some(
+                run::Runner::new(config, &a.log.display().to_string())?
+                    .live_view(a.foxglove, a.rate)?,
+            );
         }
         let r = runner.as_mut().expect("made above");
         if rec.sequence < fed_from {
@@ -384,10 +398,10 @@ fn replay_log(
             None => {
                 // The laser offset of the log is the sensor mount.
                 config.mount = scan.laser_offset;
-                runner.insert(run::Runner::new(
-                    config.clone(),
-                    &log.display().to_string(),
-                )?)
+                runner.insert(
+                    run::Runner::new(config.clone(), &log.display().to_string())?
+                        .live_view(a.foxglove, a.rate)?,
+                )
             }
         };
         let odo: Option<Pose2> = if a.lidar_only { None } else { scan.odom };

@@ -22,22 +22,21 @@ use std::path::Path;
 
 use fsg_core::{Pose2, ScanEstimate};
 use fsg_io::mcap::msgs::{
-    Header, LaserScan, LineListMarker, MarkerArray, OccupancyGrid, Odometry, Path as PathMsg, Time,
-    Transform,
+    Header, LaserScan, OccupancyGrid, Odometry, Path as PathMsg, Time, Transform,
 };
 use fsg_io::mcap::{McapWriter, WriterOptions};
-use nalgebra::{Matrix3, Vector2};
+use nalgebra::Matrix3;
 
 use crate::run::{RunResult, ScanTrace};
 
-fn header(stamp: f64, frame: &str) -> Header {
+pub fn header(stamp: f64, frame: &str) -> Header {
     Header {
         stamp: Time::from_secs(stamp),
         frame_id: frame.to_owned(),
     }
 }
 
-fn tf(stamp: f64, parent: &str, child: &str, pose: Pose2) -> Transform {
+pub fn tf(stamp: f64, parent: &str, child: &str, pose: Pose2) -> Transform {
     Transform {
         header: header(stamp, parent),
         child_frame_id: child.to_owned(),
@@ -45,7 +44,7 @@ fn tf(stamp: f64, parent: &str, child: &str, pose: Pose2) -> Transform {
     }
 }
 
-fn laser_scan(t: &ScanTrace, ranges: Vec<f32>) -> LaserScan {
+pub fn laser_scan(t: &ScanTrace, ranges: Vec<f32>) -> LaserScan {
     let n = ranges.len();
     LaserScan {
         header: header(t.stamp, "laser"),
@@ -61,21 +60,23 @@ fn laser_scan(t: &ScanTrace, ranges: Vec<f32>) -> LaserScan {
     }
 }
 
+/// A snapshot of the support grid as `/fsg` carries it.
+pub fn fsg_grid(g: &crate::run::GridSnapshot) -> OccupancyGrid {
+    OccupancyGrid {
+        header: header(g.stamp, "map"),
+        resolution: g.resolution as f32,
+        width: g.width,
+        height: g.height,
+        origin: Pose2::new(g.origin[0], g.origin[1], 0.0),
+        data: g.data.clone(),
+    }
+}
+
 fn write_grid(
     w: &mut McapWriter,
     g: &crate::run::GridSnapshot,
 ) -> Result<(), fsg_io::mcap::McapError> {
-    w.write_grid(
-        "/fsg",
-        &OccupancyGrid {
-            header: header(g.stamp, "map"),
-            resolution: g.resolution as f32,
-            width: g.width,
-            height: g.height,
-            origin: Pose2::new(g.origin[0], g.origin[1], 0.0),
-            data: g.data.clone(),
-        },
-    )
+    w.write_grid("/fsg", &fsg_grid(g))
 }
 
 /// Writes `results.mcap` into `path`.
@@ -169,20 +170,9 @@ pub fn write_results_mcap(
         },
     )
     .map_err(e)?;
-    let segments: Vec<(Vector2<f64>, Vector2<f64>)> = r.map.iter().map(|s| s.endpoints()).collect();
     w.write_markers(
         "/map_segments",
-        &MarkerArray {
-            header: header(last, "map"),
-            markers: vec![LineListMarker {
-                ns: "segments".into(),
-                id: 0,
-                delete_all: false,
-                width: 0.05,
-                color: [0.1, 0.3, 0.9, 1.0],
-                segments,
-            }],
-        },
+        &crate::view::markers(last, r.map.iter().copied()),
     )
     .map_err(e)?;
     w.write_grid(

@@ -10,8 +10,11 @@ use fsg_sim::{BeamLabel, Frame, Simulator};
 
 use std::collections::VecDeque;
 
+use std::net::SocketAddr;
+
 use crate::scan_log::ScanLog;
 use crate::spill::{ByIndex, Spill};
+use crate::view::LiveView;
 
 /// Ground truth of a simulated run, in W (the frame of the initial true pose).
 #[derive(Debug, Clone, Default)]
@@ -158,6 +161,8 @@ pub struct RunResult {
     pub config_notes: Vec<String>,
     /// The global level at the end, with local maps on.
     pub local_maps: Option<LocalMapsSummary>,
+    /// The live view (`--foxglove`), still serving until the results folder is written.
+    pub view: std::cell::RefCell<Option<LiveView>>,
 }
 
 impl RunResult {
@@ -179,6 +184,7 @@ impl RunResult {
             config: None,
             config_notes: Vec::new(),
             local_maps: None,
+            view: std::cell::RefCell::new(None),
         }
     }
 
@@ -329,6 +335,8 @@ pub struct Runner {
     /// Scan index and stamp of the last grid snapshot.
     last_grid: Option<(u64, f64)>,
     fed: FedStamps,
+    /// The live view (`--foxglove`).
+    view: Option<LiveView>,
 }
 
 impl Runner {
@@ -345,7 +353,21 @@ impl Runner {
             last_stamp: 0.0,
             last_grid: None,
             fed: FedStamps::new(),
+            view: None,
         })
+    }
+
+    /// Serves the live view on `addr` (`--foxglove`), the scans paced at `rate` times the
+    /// log's speed (`--rate`; `None`: as fast as they come).
+    pub fn live_view(
+        mut self,
+        addr: Option<SocketAddr>,
+        rate: Option<f64>,
+    ) -> anyhow::Result<Self> {
+        if let Some(addr) = addr {
+            self.view = Some(LiveView::start(addr, rate, self.result.mount)?);
+        }
+        Ok(self)
     }
 
     fn note_odometry(&mut self, stamp: f64, odometry: Option<Pose2>) -> Option<Pose2> {
@@ -366,7 +388,7 @@ impl Runner {
         ekf: Option<&EkfStep>,
     ) {
         let ranges = self.pipeline.last_scan().ranges_f32().collect();
-        self.result.scans.push(ScanTrace {
+        let trace = ScanTrace {
             index: self.scans - 1,
             stamp,
             angle_min,
@@ -379,7 +401,11 @@ impl Runner {
                 self.scans - 1,
                 self.result.last_estimate(),
             ),
-        });
+        };
+        if let Some(v) = &mut self.view {
+            v.scan(&trace);
+        }
+        self.result.scans.push(trace);
         if let Some(step) = ekf {
             let mut kept: Vec<u32> = (0..self.pipeline.last_segments().len())
                 .flat_map(|s| self.pipeline.extractor().segment_beams(s).iter().copied())
@@ -387,6 +413,9 @@ impl Runner {
             kept.sort_unstable();
             kept.dedup();
             if let Some(t) = self.result.scans.recent_mut(step.index) {
+                if let Some(v) = &mut self.view {
+                    v.kept(t, &kept);
+                }
                 t.kept = Some(kept);
             }
         }
@@ -416,6 +445,14 @@ impl Runner {
     }
 
     fn keep_estimate(&mut self, e: ScanEstimate) {
+        if let Some(v) = &mut self.view {
+            let odometry = self
+                .result
+                .scans
+                .recent_mut(e.index)
+                .and_then(|t| t.odometry);
+            v.estimate(&e, odometry);
+        }
         self.raw.push(&e);
         self.result.steps.estimate(&e);
     }
@@ -433,6 +470,9 @@ impl Runner {
                 }
                 if let Some(e) = o.ekf {
                     self.result.steps.push(e);
+                    if let Some(v) = &mut self.view {
+                        v.step(e.stamp, self.pipeline.world_map());
+                    }
                     self.snapshot(false);
                 }
                 o.ekf
@@ -464,6 +504,9 @@ impl Runner {
         if (always || due) && fresh {
             if let Some(g) = grid_snapshot(self.pipeline.grid(), scan, stamp) {
                 self.last_grid = Some((g.scan, g.stamp));
+                if let Some(v) = &mut self.view {
+                    v.grid(&g);
+                }
                 self.result.grids.push(&g);
             }
         }
@@ -478,6 +521,9 @@ impl Runner {
 
     /// One scan of LMS 200 words.
     pub fn words(&mut self, words: &[u16], stamp: f64, odometry: Option<Pose2>) -> Option<EkfStep> {
+        if let Some(v) = &mut self.view {
+            v.pace(stamp);
+        }
         let rel = self.note_odometry(stamp, odometry);
         let fed = self.feed_stamp(stamp, stamp);
         let out = self.pipeline.step_words(words, fed, odometry);
@@ -508,6 +554,9 @@ impl Runner {
         fed: f64,
         odometry: Option<Pose2>,
     ) -> Option<EkfStep> {
+        if let Some(v) = &mut self.view {
+            v.pace(stamp);
+        }
         let rel = self.note_odometry(stamp, odometry);
         let fed = self.feed_stamp(stamp, fed);
         let out = self
@@ -558,6 +607,7 @@ impl Runner {
             last = Some(e);
         }
         self.result.steps.last_estimate = last;
+        self.result.view = std::cell::RefCell::new(self.view.take());
         self.result
     }
 }
