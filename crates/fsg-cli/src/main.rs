@@ -18,7 +18,9 @@ mod run;
 mod scan_log;
 mod sim_source;
 mod simlog;
+mod spill;
 mod telegrams;
+mod view;
 
 use std::path::PathBuf;
 

@@ -18,28 +18,25 @@
 //! `time_increment`, `formats.md` §5.1).
 
 use anyhow::Context;
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use fsg_core::{Pose2, ScanEstimate};
 use fsg_io::mcap::msgs::{
-    Header, LaserScan, LineListMarker, MarkerArray, OccupancyGrid, Odometry, Path as PathMsg, Time,
-    Transform,
+    Header, LaserScan, OccupancyGrid, Odometry, Path as PathMsg, Time, Transform,
 };
 use fsg_io::mcap::{McapWriter, WriterOptions};
-use fsg_io::record::StampedPose;
-use nalgebra::{Matrix3, Vector2};
+use nalgebra::Matrix3;
 
 use crate::run::{RunResult, ScanTrace};
 
-fn header(stamp: f64, frame: &str) -> Header {
+pub fn header(stamp: f64, frame: &str) -> Header {
     Header {
         stamp: Time::from_secs(stamp),
         frame_id: frame.to_owned(),
     }
 }
 
-fn tf(stamp: f64, parent: &str, child: &str, pose: Pose2) -> Transform {
+pub fn tf(stamp: f64, parent: &str, child: &str, pose: Pose2) -> Transform {
     Transform {
         header: header(stamp, parent),
         child_frame_id: child.to_owned(),
@@ -47,7 +44,7 @@ fn tf(stamp: f64, parent: &str, child: &str, pose: Pose2) -> Transform {
     }
 }
 
-fn laser_scan(t: &ScanTrace, ranges: Vec<f32>) -> LaserScan {
+pub fn laser_scan(t: &ScanTrace, ranges: Vec<f32>) -> LaserScan {
     let n = ranges.len();
     LaserScan {
         header: header(t.stamp, "laser"),
@@ -63,21 +60,23 @@ fn laser_scan(t: &ScanTrace, ranges: Vec<f32>) -> LaserScan {
     }
 }
 
+/// A snapshot of the support grid as `/fsg` carries it.
+pub fn fsg_grid(g: &crate::run::GridSnapshot) -> OccupancyGrid {
+    OccupancyGrid {
+        header: header(g.stamp, "map"),
+        resolution: g.resolution as f32,
+        width: g.width,
+        height: g.height,
+        origin: Pose2::new(g.origin[0], g.origin[1], 0.0),
+        data: g.data.clone(),
+    }
+}
+
 fn write_grid(
     w: &mut McapWriter,
     g: &crate::run::GridSnapshot,
 ) -> Result<(), fsg_io::mcap::McapError> {
-    w.write_grid(
-        "/fsg",
-        &OccupancyGrid {
-            header: header(g.stamp, "map"),
-            resolution: g.resolution as f32,
-            width: g.width,
-            height: g.height,
-            origin: Pose2::new(g.origin[0], g.origin[1], 0.0),
-            data: g.data.clone(),
-        },
-    )
+    w.write_grid("/fsg", &fsg_grid(g))
 }
 
 /// Writes `results.mcap` into `path`.
@@ -88,18 +87,25 @@ pub fn write_results_mcap(
 ) -> anyhow::Result<()> {
     let e = |e: fsg_io::mcap::McapError| anyhow::Error::new(e).context(path.display().to_string());
     let mut w = McapWriter::create(path, &WriterOptions::default()).map_err(e)?;
-    let estimates: BTreeMap<u64, &ScanEstimate> =
-        r.estimates.iter().map(|x| (x.index, x)).collect();
+    // The estimates and the scans are both in scan order: read side by side.
+    let mut estimates = r.by_index.iter().peekable();
+    let back = |what: &str| format!("the run's {what} could not be read back");
     let first = r.scans.first_stamp().unwrap_or(0.0);
     w.write_tf(&[tf(first, "base_link", "laser", r.mount)], true)
         .map_err(e)?;
     let mut grids = r.grids.iter().peekable();
     for t in r.scans.iter() {
-        let t = &t.context("the run's scans could not be read back")?;
-        while let Some(g) = grids.next_if(|g| g.scan <= t.index) {
-            write_grid(&mut w, g).map_err(e)?;
+        let t = &t.with_context(|| back("scans"))?;
+        while let Some(g) = grids.next_if(|g| g.as_ref().map_or(true, |g| g.scan <= t.index)) {
+            write_grid(&mut w, &g.with_context(|| back("grid snapshots"))?).map_err(e)?;
         }
-        if let Some(est) = estimates.get(&t.index) {
+        let mut est: Option<ScanEstimate> = None;
+        while let Some(x) = estimates.next_if(|x| x.as_ref().map_or(true, |x| x.index <= t.index)) {
+            let x = x.with_context(|| back("estimates"))?;
+            // An estimate of a scan not in the scan log is not drawn (as before).
+            est = (x.index == t.index).then_some(x);
+        }
+        if let Some(est) = est {
             let (map_odom, odom_base) = match t.odometry {
                 Some(o) => (est.pose.compose(&o.inverse()), o),
                 None => (Pose2::IDENTITY, est.pose),
@@ -153,35 +159,20 @@ pub fn write_results_mcap(
         }
     }
     for g in grids {
-        write_grid(&mut w, g).map_err(e)?;
+        write_grid(&mut w, &g.with_context(|| back("grid snapshots"))?).map_err(e)?;
     }
     let last = r.scans.last_stamp().unwrap_or(0.0);
     w.write_path(
         "/slam/path",
         &PathMsg {
             header: header(last, "map"),
-            poses: r
-                .estimates
-                .iter()
-                .map(|x| StampedPose::new(x.stamp, x.pose))
-                .collect(),
+            poses: crate::output::trajectory(r)?,
         },
     )
     .map_err(e)?;
-    let segments: Vec<(Vector2<f64>, Vector2<f64>)> = r.map.iter().map(|s| s.endpoints()).collect();
     w.write_markers(
         "/map_segments",
-        &MarkerArray {
-            header: header(last, "map"),
-            markers: vec![LineListMarker {
-                ns: "segments".into(),
-                id: 0,
-                delete_all: false,
-                width: 0.05,
-                color: [0.1, 0.3, 0.9, 1.0],
-                segments,
-            }],
-        },
+        &crate::view::markers(last, r.map.iter().copied()),
     )
     .map_err(e)?;
     w.write_grid(
