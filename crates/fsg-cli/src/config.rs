@@ -23,7 +23,7 @@ const SOURCES: [&str; 15] = [
     include_str!("../../fsg-core/src/sensor/mod.rs"),
     include_str!("../../fsg-core/src/geometry.rs"),
     include_str!("../../fsg-core/src/odometry/wheel.rs"),
-    include_str!("../../fsg-core/src/frontend/grid.rs"),
+    include_str!("../../fsg-core/src/frontend/grid/config.rs"),
     include_str!("../../fsg-core/src/frontend/extract.rs"),
     include_str!("../../fsg-core/src/frontend/cluster.rs"),
     include_str!("../../fsg-core/src/frontend/iepf.rs"),
