@@ -33,7 +33,7 @@ const SOURCES: [&str; 15] = [
     include_str!("../../fsg-core/src/ekf/mod.rs"),
     include_str!("../../fsg-core/src/global/hierarchy.rs"),
     include_str!("../../fsg-core/src/global/graph.rs"),
-    include_str!("../../fsg-core/src/matching/correlative/mod.rs"),
+    include_str!("../../fsg-core/src/matching/correlative/config.rs"),
 ];
 
 /// A documented item (field or variant) of a struct or enum.

@@ -129,6 +129,21 @@ impl Field {
         if points.is_empty() {
             return;
         }
+        let Some(used) = self.nearest_points(points, radius) else {
+            return;
+        };
+        self.used = Some(used);
+        self.likelihood(used, sigma);
+        self.pyramid_levels(used);
+    }
+
+    /// The nearest point of every cell within `radius` (m) of a point; returns the box of the
+    /// cells written (`lo_i, lo_j, hi_i, hi_j`), `None` when no cell is.
+    fn nearest_points(
+        &mut self,
+        points: &[Vector2<f64>],
+        radius: f64,
+    ) -> Option<(usize, usize, usize, usize)> {
         let r_cells = (radius / self.res).ceil() as i64;
         let r2 = radius * radius;
         let n = self.n as i64;
@@ -165,10 +180,12 @@ impl Field {
                 }
             }
         }
-        if lo_i > hi_i {
-            return;
-        }
-        self.used = Some((lo_i, lo_j, hi_i, hi_j));
+        (lo_i <= hi_i).then_some((lo_i, lo_j, hi_i, hi_j))
+    }
+
+    /// Level 0 over the box `used`: the likelihood of each cell's nearest point.
+    fn likelihood(&mut self, used: (usize, usize, usize, usize), sigma: f64) {
+        let (lo_i, lo_j, hi_i, hi_j) = used;
         // Level 0: the likelihood of the nearest point (Olson's Gaussian-blurred rasterisation,
         // with the max over points instead of the sum so that dense walls do not outweigh sparse
         // ones).
@@ -187,6 +204,11 @@ impl Field {
                 }
             }
         }
+    }
+
+    /// The levels above level 0 over the box `used`.
+    fn pyramid_levels(&mut self, used: (usize, usize, usize, usize)) {
+        let (lo_i, lo_j, hi_i, hi_j) = used;
         // Level k from level k−1: four blocks of side h = 2^(k−1) cover the block of side 2h.
         for k in 1..self.pyramid.len() {
             let h = 1usize << (k - 1);

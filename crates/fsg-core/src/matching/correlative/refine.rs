@@ -12,7 +12,9 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, SymmetricEigen, Vector2, Vector3};
 
-use crate::geometry::{rot2, Pose2};
+use crate::geometry::{j2_compose, rot2, symmetrize3, Pose2};
+
+use super::*;
 
 /// Neighbourhoods whose smaller principal variance is below this fraction of the larger one are
 /// line-like. A straight wall over ±0.15 m (variance 7.5e-3 m² along it) has a ratio of 0.002
@@ -139,6 +141,122 @@ impl Normal {
         let proj = v * Matrix3::from_diagonal(&keep) * v.transpose();
         let pg = si * proj * s;
         (si * v * lam * v.transpose() * si, pg * self.g, removed, pg)
+    }
+}
+
+impl LoopMatcher {
+    /// Normal equations of the pairs at `x`: pairs within `correspondence_m` of their nearest
+    /// reference point whose residual `√(eᵀWe)` is at most [`RESIDUAL_GATE`]` × s` (`s` the
+    /// residual σ of the previous pass): query points on surfaces the reference never saw pair
+    /// with whatever lies near, and must not pull the estimate.
+    pub(super) fn normal(&self, query: &[Vector2<f64>], x: &Pose2, s: f64) -> Normal {
+        let mut acc = Normal::zero();
+        for p in query {
+            if let Some(k) = self.pair(x, p, s) {
+                let rank = self.ref_rank[k] as usize;
+                acc.add(x, p, &self.ref_anchor[k], &self.ref_w[k], rank);
+            }
+        }
+        acc
+    }
+
+    /// The reference model paired with query point `p` at `x` (see [`Self::normal`]).
+    #[inline]
+    pub(super) fn pair(&self, x: &Pose2, p: &Vector2<f64>, s: f64) -> Option<usize> {
+        let gate2 = self.config.correspondence_m * self.config.correspondence_m;
+        let w = x.transform_point(p);
+        let k = self.field.nearest_at(&w)?;
+        if self.ref_rank[k] == 0 || (w - self.ref_points[k]).norm_squared() > gate2 {
+            return None;
+        }
+        let e = w - self.ref_anchor[k];
+        ((e.transpose() * self.ref_w[k] * e)[0] <= (RESIDUAL_GATE * s).max(GATE_FLOOR).powi(2))
+            .then_some(k)
+    }
+
+    /// Information of the window term at `x` (in the differential coordinates of `x`), and its
+    /// gradient: `v = ⊖x₀ ⊕ x` for the search's optimum `x₀`, `∂v/∂d = J2⊕(v, 0) = R3(φ_v)`.
+    pub(super) fn prior(&self, x0: &Pose2, x: &Pose2) -> (Matrix3<f64>, Vector3<f64>) {
+        let v = x0.between(x);
+        let j = j2_compose(&v, &Pose2::IDENTITY);
+        let a2 = (self.run_xy_m.max(self.config.resolution_m)).powi(2) / 3.0;
+        let b2 = (self.run_phi_rad.max(1e-3)).powi(2) / 3.0;
+        let lambda = Matrix3::from_diagonal(&Vector3::new(1.0 / a2, 1.0 / a2, 1.0 / b2));
+        (
+            j.transpose() * lambda * j,
+            j.transpose() * lambda * v.to_vector(),
+        )
+    }
+
+    /// Gauss–Newton from `start`: the pose, its differential covariance, the residual σ, the
+    /// iterations, the unobservable directions and the pairs' RMS range (m), or `None` without
+    /// enough pairs.
+    #[allow(clippy::type_complexity)]
+    pub(super) fn refine(
+        &self,
+        query: &[Vector2<f64>],
+        start: &Pose2,
+    ) -> Option<(Pose2, Matrix3<f64>, f64, usize, usize, f64)> {
+        let mut x = *start;
+        let mut iterations = 0;
+        // The first pass admits every pair within the association gate.
+        let mut s = self.config.correspondence_m;
+        for it in 0..self.config.max_iterations {
+            let acc = self.normal(query, &x, s);
+            if acc.dof <= 3 {
+                return None;
+            }
+            // A 3σ-truncated Gaussian underestimates σ by 1.4 %: no correction.
+            let s2 = (acc.cost / (acc.dof - 3) as f64).max(SIGMA_FLOOR_M * SIGMA_FLOOR_M);
+            let (hp, gp) = self.prior(start, &x);
+            let (h, g, _, _) = acc.observable(self.config.degeneracy_ratio);
+            let hi = (h / s2 + hp).try_inverse()?;
+            let d = -(hi * (g / s2 + gp));
+            iterations = it + 1;
+            x = x.compose(&Pose2::from_vector(&d));
+            let s_new = s2.sqrt();
+            let settled = (s_new - s).abs() < 0.01 * s;
+            s = s_new;
+            if settled && d.x.abs() < 1e-7 && d.y.abs() < 1e-7 && d.z.abs() < 1e-8 {
+                break;
+            }
+        }
+        // The covariance at the final pose, from one more pass.
+        let acc = self.normal(query, &x, s);
+        if acc.dof <= 3 {
+            return None;
+        }
+        let s2 = (acc.cost / (acc.dof - 3) as f64).max(SIGMA_FLOOR_M * SIGMA_FLOOR_M);
+        let (hp, _) = self.prior(start, &x);
+        let (h, _, degenerate, _) = acc.observable(self.config.degeneracy_ratio);
+        // The data's information deflated by the measured optimism of the independent-pairs
+        // model; the window term as modelled; the local maps' own distortion added.
+        let kappa = self.config.covariance_inflation;
+        let mut cov = (h / (kappa * s2) + hp).try_inverse()?;
+        let (sm, sr) = (self.config.map_sigma_m, self.config.map_sigma_rad);
+        cov += Matrix3::from_diagonal(&Vector3::new(sm * sm, sm * sm, sr * sr)) * 2.0;
+        // Residuals wider than the points' own noise reveal distorted maps: the excess
+        // variance, as a displacement of the query map as a whole (one independent part per
+        // map: conservative) and as a rotation at the pairs' RMS range.
+        let excess = (s2 - self.config.point_sigma_m.powi(2)).max(0.0);
+        let rho2 = (acc.r2 / acc.pairs.max(1) as f64).max(1e-6);
+        cov += Matrix3::from_diagonal(&Vector3::new(excess, excess, excess / rho2));
+        symmetrize3(&mut cov);
+        Some((x, cov, s2.sqrt(), iterations, degenerate, rho2.sqrt()))
+    }
+
+    /// Query points within `inlier_distance_m` of their cell's nearest reference point at `x`.
+    pub(super) fn inliers(&self, query: &[Vector2<f64>], x: &Pose2) -> usize {
+        let d2 = self.config.inlier_distance_m * self.config.inlier_distance_m;
+        query
+            .iter()
+            .filter(|p| {
+                let w = x.transform_point(p);
+                self.field
+                    .nearest_at(&w)
+                    .is_some_and(|k| (w - self.ref_points[k]).norm_squared() <= d2)
+            })
+            .count()
     }
 }
 
