@@ -29,7 +29,7 @@ const SOURCES: [&str; 15] = [
     include_str!("../../fsg-core/src/frontend/iepf.rs"),
     include_str!("../../fsg-core/src/frontend/linefit.rs"),
     include_str!("../../fsg-core/src/matching/wlsm/config.rs"),
-    include_str!("../../fsg-core/src/odometry/altodom.rs"),
+    include_str!("../../fsg-core/src/odometry/altodom/config.rs"),
     include_str!("../../fsg-core/src/ekf/mod.rs"),
     include_str!("../../fsg-core/src/global/hierarchy.rs"),
     include_str!("../../fsg-core/src/global/graph.rs"),
