@@ -568,66 +568,12 @@ impl EkfSlam {
         };
         self.steps += 1;
         let step = self.steps;
-        // Endpoint extension (§10.8), with the updated and centred estimates.
-        let robot = self.map.robot();
-        for (c, &i) in self.pairs.iter().zip(&self.pair_obs) {
-            let o = &obs[i];
-            let x_fe = self.map.features()[c.feature]
-                .location
-                .inverse()
-                .compose(&robot)
-                .compose(&o.location);
-            let (a, b) = pairing::endpoints_in_feature(&x_fe, o.s_min, o.s_max);
-            let f = &self.map.features()[c.feature];
-            let (lo, hi) = (f.s_min.min(a), f.s_max.max(b));
-            let f = &mut self.map.features_mut()[c.feature];
-            f.s_min = lo;
-            f.s_max = hi;
-            if f.last_matched_step != step {
-                f.matches += 1;
-                f.last_matched_step = step;
-            }
-            if let FeatureValidation::Tentative { confirm_after, .. } = self.config.validation {
-                if f.matches >= confirm_after {
-                    f.status = FeatureStatus::Confirmed;
-                }
-            }
-        }
-        // Augmentation with the unmatched observations (§10.7).
-        let status = match self.config.validation {
-            FeatureValidation::Off => FeatureStatus::Confirmed,
-            FeatureValidation::Tentative { .. } => FeatureStatus::Tentative,
-        };
-        let (mut added, mut rejected, mut ambiguous) = (0, 0, 0);
-        for (i, o) in obs.iter().enumerate() {
-            if self.assoc.paired_feature(i).is_some() {
-                continue;
-            }
-            if self.assoc.candidate_count(i) > 0 {
-                ambiguous += 1;
-                if !self.config.augment_ambiguous {
-                    continue;
-                }
-            }
-            match self.map.augment(o, step, status) {
-                Some(_) => added += 1,
-                None => rejected += 1,
-            }
-        }
+        self.extend_matched(obs, step);
+        let (added, rejected, ambiguous) = self.augment_unmatched(obs, step);
         // Map hygiene: count the misses of never re-observed features in view, drop them.
         let mut pruned = self.prune_missed(step);
         // Validation policy: marginalise tentative features that were not confirmed in time.
-        if let FeatureValidation::Tentative { max_age, .. } = self.config.validation {
-            for j in (0..self.map.len()).rev() {
-                let f = self.map.feature(j);
-                if f.status == FeatureStatus::Tentative
-                    && step - f.created_step > u64::from(max_age)
-                {
-                    self.map.remove_feature(j);
-                    pruned += 1;
-                }
-            }
-        }
+        pruned += self.drop_unconfirmed(step);
         let matched = self.pairs.len();
         Ok(UpdateReport {
             observations: obs.len(),
@@ -654,6 +600,78 @@ impl EkfSlam {
             jcbb_nodes: self.assoc.nodes(),
             jcbb_budget_exhausted: self.assoc.budget_exhausted(),
         })
+    }
+
+    /// Endpoint extension (§10.8) of the matched features, with the updated and centred
+    /// estimates; their match counts, and confirmation under the validation policy.
+    fn extend_matched(&mut self, obs: &[Segment], step: u64) {
+        let robot = self.map.robot();
+        for (c, &i) in self.pairs.iter().zip(&self.pair_obs) {
+            let o = &obs[i];
+            let x_fe = self.map.features()[c.feature]
+                .location
+                .inverse()
+                .compose(&robot)
+                .compose(&o.location);
+            let (a, b) = pairing::endpoints_in_feature(&x_fe, o.s_min, o.s_max);
+            let f = &self.map.features()[c.feature];
+            let (lo, hi) = (f.s_min.min(a), f.s_max.max(b));
+            let f = &mut self.map.features_mut()[c.feature];
+            f.s_min = lo;
+            f.s_max = hi;
+            if f.last_matched_step != step {
+                f.matches += 1;
+                f.last_matched_step = step;
+            }
+            if let FeatureValidation::Tentative { confirm_after, .. } = self.config.validation {
+                if f.matches >= confirm_after {
+                    f.status = FeatureStatus::Confirmed;
+                }
+            }
+        }
+    }
+
+    /// Augmentation with the unmatched observations (§10.7): (added, rejected for capacity,
+    /// ambiguous) counts.
+    fn augment_unmatched(&mut self, obs: &[Segment], step: u64) -> (usize, usize, usize) {
+        let status = match self.config.validation {
+            FeatureValidation::Off => FeatureStatus::Confirmed,
+            FeatureValidation::Tentative { .. } => FeatureStatus::Tentative,
+        };
+        let (mut added, mut rejected, mut ambiguous) = (0, 0, 0);
+        for (i, o) in obs.iter().enumerate() {
+            if self.assoc.paired_feature(i).is_some() {
+                continue;
+            }
+            if self.assoc.candidate_count(i) > 0 {
+                ambiguous += 1;
+                if !self.config.augment_ambiguous {
+                    continue;
+                }
+            }
+            match self.map.augment(o, step, status) {
+                Some(_) => added += 1,
+                None => rejected += 1,
+            }
+        }
+        (added, rejected, ambiguous)
+    }
+
+    /// Validation policy: tentative features not confirmed in time are marginalised (count).
+    fn drop_unconfirmed(&mut self, step: u64) -> usize {
+        let mut dropped = 0;
+        if let FeatureValidation::Tentative { max_age, .. } = self.config.validation {
+            for j in (0..self.map.len()).rev() {
+                let f = self.map.feature(j);
+                if f.status == FeatureStatus::Tentative
+                    && step - f.created_step > u64::from(max_age)
+                {
+                    self.map.remove_feature(j);
+                    dropped += 1;
+                }
+            }
+        }
+        dropped
     }
 }
 

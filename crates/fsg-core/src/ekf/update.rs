@@ -124,8 +124,6 @@ pub struct JointUpdate {
 
 /// The joint update with the pairings `pairs` (candidates of the chosen hypothesis), followed by
 /// the centering. On failure nothing is modified.
-// Index loops mirror the block formulas (several buffers indexed by the same i).
-#[allow(clippy::needless_range_loop)]
 pub fn joint_update(
     map: &mut StochasticMap,
     buf: &mut UpdateBuffers,
@@ -140,46 +138,71 @@ pub fn joint_update(
         });
     }
     let z = 2 * p;
+    innovation_covariance(map, buf, pairs);
+    // S is factorised in place; K S is recomputed from the factor as L (Lᵀ K_r) below, which
+    // keeps the Joseph form's own round-off (K S differs from U by the solve's error).
+    if !cholesky(&mut buf.s, buf.zmax, z) {
+        return Err(UpdateFailure::SingularInnovation);
+    }
+    // NIS = hᵀ S⁻¹ h.
+    buf.tmp[..z].copy_from_slice(&buf.h[..z]);
+    chol_solve(&buf.s, buf.zmax, z, &mut buf.tmp[..z]);
+    let nis: f64 = (0..z).map(|i| buf.h[i] * buf.tmp[i]).sum();
+    gain_rows(map.dim(), buf, z)?;
+    centering_scales(map, buf);
+    joseph_covariance(map, buf, z);
+    let d_r = center_robot_and_fold(map, buf);
+    Ok(JointUpdate {
+        nis,
+        dof: z,
+        robot_correction: d_r,
+    })
+}
+
+/// `U = P Hᵀ`, the innovations `h` and their covariance `S = H U + R` (symmetrised) of the
+/// `z = 2p` rows of the pairings, into `buf`.
+// Index loops mirror the block formulas (several buffers indexed by the same i).
+#[allow(clippy::needless_range_loop)]
+fn innovation_covariance(map: &StochasticMap, buf: &mut UpdateBuffers, pairs: &[Candidate]) {
+    let z = 2 * pairs.len();
     let zs = buf.zmax;
     let n = map.dim();
-    {
-        let (pm, st) = map.raw();
-        // U = P Hᵀ: column block k is P[:,0..3] H_Rkᵀ + P[:,f..f+2] H_Fkᵀ.
-        for r in 0..n {
-            let row = &pm[r * st..r * st + n];
-            for (k, c) in pairs.iter().enumerate() {
-                let f = feature_index(c.feature);
-                for t in 0..2 {
-                    let hr = c.pairing.h_r.row(t);
-                    let hf = c.pairing.h_f.row(t);
-                    buf.u[r * zs + 2 * k + t] = row[0] * hr[0]
-                        + row[1] * hr[1]
-                        + row[2] * hr[2]
-                        + row[f] * hf[0]
-                        + row[f + 1] * hf[1];
-                }
-            }
-        }
-        // S = H U + R.
+    let (pm, st) = map.raw();
+    // U = P Hᵀ: column block k is P[:,0..3] H_Rkᵀ + P[:,f..f+2] H_Fkᵀ.
+    for r in 0..n {
+        let row = &pm[r * st..r * st + n];
         for (k, c) in pairs.iter().enumerate() {
             let f = feature_index(c.feature);
             for t in 0..2 {
                 let hr = c.pairing.h_r.row(t);
                 let hf = c.pairing.h_f.row(t);
-                for col in 0..z {
-                    let v = hr[0] * buf.u[col]
-                        + hr[1] * buf.u[zs + col]
-                        + hr[2] * buf.u[2 * zs + col]
-                        + hf[0] * buf.u[f * zs + col]
-                        + hf[1] * buf.u[(f + 1) * zs + col];
-                    buf.s[(2 * k + t) * zs + col] = v;
-                }
-                buf.h[2 * k + t] = c.pairing.h[t];
+                buf.u[r * zs + 2 * k + t] = row[0] * hr[0]
+                    + row[1] * hr[1]
+                    + row[2] * hr[2]
+                    + row[f] * hf[0]
+                    + row[f + 1] * hf[1];
             }
-            for t in 0..2 {
-                for v in 0..2 {
-                    buf.s[(2 * k + t) * zs + 2 * k + v] += c.r[(t, v)];
-                }
+        }
+    }
+    // S = H U + R.
+    for (k, c) in pairs.iter().enumerate() {
+        let f = feature_index(c.feature);
+        for t in 0..2 {
+            let hr = c.pairing.h_r.row(t);
+            let hf = c.pairing.h_f.row(t);
+            for col in 0..z {
+                let v = hr[0] * buf.u[col]
+                    + hr[1] * buf.u[zs + col]
+                    + hr[2] * buf.u[2 * zs + col]
+                    + hf[0] * buf.u[f * zs + col]
+                    + hf[1] * buf.u[(f + 1) * zs + col];
+                buf.s[(2 * k + t) * zs + col] = v;
+            }
+            buf.h[2 * k + t] = c.pairing.h[t];
+        }
+        for t in 0..2 {
+            for v in 0..2 {
+                buf.s[(2 * k + t) * zs + 2 * k + v] += c.r[(t, v)];
             }
         }
     }
@@ -190,15 +213,13 @@ pub fn joint_update(
             buf.s[b * zs + a] = v;
         }
     }
-    // S is factorised in place; K S is recomputed from the factor as L (Lᵀ K_r) below, which
-    // keeps the Joseph form's own round-off (K S differs from U by the solve's error).
-    if !cholesky(&mut buf.s, zs, z) {
-        return Err(UpdateFailure::SingularInnovation);
-    }
-    // NIS = hᵀ S⁻¹ h.
-    buf.tmp[..z].copy_from_slice(&buf.h[..z]);
-    chol_solve(&buf.s, zs, z, &mut buf.tmp[..z]);
-    let nis: f64 = (0..z).map(|i| buf.h[i] * buf.tmp[i]).sum();
+}
+
+/// Rows `K_r = S⁻¹ U_r` of the gain and `A_r = ½ (K S)_r − U_r`, packed for the covariance
+/// pass, and the perturbation estimate `p̂ = −K h`, for the `n` rows of the state.
+#[allow(clippy::needless_range_loop)]
+fn gain_rows(n: usize, buf: &mut UpdateBuffers, z: usize) -> Result<(), UpdateFailure> {
+    let zs = buf.zmax;
     // Rows K_r = S⁻¹ U_r and A_r = ½ (K S)_r − U_r, with (K S)_r = L (Lᵀ K_r) since S = L Lᵀ.
     // Rows of [A | K] and [K | A] packed with the stride 2z of this update (not 2·zmax): the
     // O(n²) pass below then reads contiguous memory instead of a power-of-two stride.
@@ -238,12 +259,24 @@ pub fn joint_update(
             return Err(UpdateFailure::NonFinite);
         }
     }
-    // Centering scales: cos p̂_φ on each feature's d_y index, 1 elsewhere (robot handled below).
+    Ok(())
+}
+
+/// The centering scales of the covariance: cos p̂_φ on each feature's d_y index, 1 elsewhere
+/// (the robot is handled by [`center_robot_and_fold`]).
+fn centering_scales(map: &StochasticMap, buf: &mut UpdateBuffers) {
+    let n = map.dim();
     buf.kc[..n].fill(1.0);
     for j in 0..map.len() {
         let k = feature_index(j);
         buf.kc[k] = buf.p_hat[k + 1].cos();
     }
+}
+
+/// The Joseph-form covariance with the centering, into the map.
+fn joseph_covariance(map: &mut StochasticMap, buf: &UpdateBuffers, z: usize) {
+    let n = map.dim();
+    let w = 2 * z;
     // P' = K_c (P + A Kᵀ + K Aᵀ) K_cᵀ on the upper triangle, then mirrored. Row r of the upper
     // triangle gets Σ_t X_rt Y_t[r..n] with the columns Y_t of [K | A] stored contiguously:
     // four columns per pass over the row (zz = 4p), in a fixed order (deterministic), so the
@@ -272,12 +305,6 @@ pub fn joint_update(
         }
         mirror_upper(pm, st, n);
     }
-    let d_r = center_robot_and_fold(map, buf);
-    Ok(JointUpdate {
-        nis,
-        dof: z,
-        robot_correction: d_r,
-    })
 }
 
 /// The robot part of the centering (`R3(−d̂_φ)` on the first three rows and columns of `P`) and
