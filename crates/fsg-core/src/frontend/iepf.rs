@@ -186,6 +186,44 @@ impl Segmenter {
             .max(self.config.min_distance_m)
     }
 
+    /// The splitting line `(n, r)`, `n·p = r`, of the inclusive range `[ia, ib]`: through its
+    /// end points (IEPF) or the TLS fit of its points (split-and-merge); `None` when the end
+    /// points coincide.
+    fn splitting_line(
+        method: SplitMethod,
+        pts: &[Vector2<f64>],
+        ia: usize,
+        ib: usize,
+    ) -> Option<(Vector2<f64>, f64)> {
+        match method {
+            SplitMethod::Iepf => {
+                let d = pts[ib] - pts[ia];
+                let l = d.norm();
+                if l > 0.0 {
+                    let n = Vector2::new(-d.y, d.x) / l;
+                    Some((n, n.dot(&pts[ia])))
+                } else {
+                    None
+                }
+            }
+            SplitMethod::SplitAndMerge => {
+                let sub = &pts[ia..=ib];
+                let k = sub.len() as f64;
+                let c = sub.iter().sum::<Vector2<f64>>() / k;
+                let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+                for p in sub {
+                    let d = p - c;
+                    sxx += d.x * d.x;
+                    syy += d.y * d.y;
+                    sxy += d.x * d.y;
+                }
+                let al = 0.5 * (-2.0 * sxy).atan2(syy - sxx);
+                let n = Vector2::new(al.cos(), al.sin());
+                Some((n, n.dot(&c)))
+            }
+        }
+    }
+
     /// The splitting recursion on the inclusive range `[a, b]`; pieces (inclusive) in order.
     fn split(&mut self, pts: &[Vector2<f64>], covs: &[Matrix2<f64>], a: u32, b: u32) {
         self.stack.clear();
@@ -197,34 +235,7 @@ impl Segmenter {
                 self.pieces.push((a, b));
                 continue;
             }
-            // The splitting line: (n, r) with n·p = r.
-            let line = match self.config.method {
-                SplitMethod::Iepf => {
-                    let d = pts[ib] - pts[ia];
-                    let l = d.norm();
-                    if l > 0.0 {
-                        let n = Vector2::new(-d.y, d.x) / l;
-                        Some((n, n.dot(&pts[ia])))
-                    } else {
-                        None
-                    }
-                }
-                SplitMethod::SplitAndMerge => {
-                    let sub = &pts[ia..=ib];
-                    let k = sub.len() as f64;
-                    let c = sub.iter().sum::<Vector2<f64>>() / k;
-                    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
-                    for p in sub {
-                        let d = p - c;
-                        sxx += d.x * d.x;
-                        syy += d.y * d.y;
-                        sxy += d.x * d.y;
-                    }
-                    let al = 0.5 * (-2.0 * sxy).atan2(syy - sxx);
-                    let n = Vector2::new(al.cos(), al.sin());
-                    Some((n, n.dot(&c)))
-                }
-            };
+            let line = Self::splitting_line(self.config.method, pts, ia, ib);
             let Some((n, r)) = line else {
                 self.pieces.push((a, b));
                 continue;
@@ -337,6 +348,42 @@ impl Segmenter {
         }
     }
 
+    /// The union of the neighbouring pieces `cur` and `next`, when their lines agree within the
+    /// gate and the union's fit is straight.
+    fn merged_piece(
+        &self,
+        pts: &[Vector2<f64>],
+        covs: &[Matrix2<f64>],
+        viewpoint: &Vector2<f64>,
+        cur: &Piece,
+        next: &Piece,
+    ) -> Option<Piece> {
+        let mut merged = None;
+        // The test compares independent estimates: a split point shared by both
+        // pieces is left out of the second one.
+        let shared = next.start + 1 == cur.end;
+        let test = if shared && next.end >= next.start + 3 {
+            let (ta, tb) = (next.start as usize + 1, next.end as usize);
+            fit_line(&pts[ta..tb], &covs[ta..tb], viewpoint, &self.fit).ok()
+        } else {
+            Some(next.fit)
+        };
+        let d2 = test.map_or(f64::INFINITY, |t| line_difference_d2(&cur.fit, &t));
+        if d2 <= self.gate {
+            let (ua, ub) = (cur.start as usize, next.end as usize);
+            if let Ok(fit) = fit_line(&pts[ua..ub], &covs[ua..ub], viewpoint, &self.fit) {
+                if self.union_is_straight(pts, covs, &fit, ua, ub) {
+                    merged = Some(Piece {
+                        start: cur.start,
+                        end: next.end,
+                        fit,
+                    });
+                }
+            }
+        }
+        merged
+    }
+
     /// Splits the group `[start, end)` of `pts`/`covs`, merges collinear neighbours, and appends
     /// the accepted pieces to `out` without growing it beyond its capacity. `viewpoint` is the
     /// sensor position in the frame of the points. Returns the number of accepted pieces that did
@@ -380,39 +427,13 @@ impl Segmenter {
             };
             current = match current.take() {
                 None => Some(next),
-                Some(cur) => {
-                    let mut merged = None;
-                    // The test compares independent estimates: a split point shared by both
-                    // pieces is left out of the second one.
-                    let shared = next.start + 1 == cur.end;
-                    let test = if shared && next.end >= next.start + 3 {
-                        let (ta, tb) = (next.start as usize + 1, next.end as usize);
-                        fit_line(&pts[ta..tb], &covs[ta..tb], viewpoint, &self.fit).ok()
-                    } else {
-                        Some(next.fit)
-                    };
-                    let d2 = test.map_or(f64::INFINITY, |t| line_difference_d2(&cur.fit, &t));
-                    if d2 <= self.gate {
-                        let (ua, ub) = (cur.start as usize, next.end as usize);
-                        if let Ok(fit) = fit_line(&pts[ua..ub], &covs[ua..ub], viewpoint, &self.fit)
-                        {
-                            if self.union_is_straight(pts, covs, &fit, ua, ub) {
-                                merged = Some(Piece {
-                                    start: cur.start,
-                                    end: next.end,
-                                    fit,
-                                });
-                            }
-                        }
+                Some(cur) => match self.merged_piece(pts, covs, viewpoint, &cur, &next) {
+                    Some(m) => Some(m),
+                    None => {
+                        self.merged.push(cur);
+                        Some(next)
                     }
-                    match merged {
-                        Some(m) => Some(m),
-                        None => {
-                            self.merged.push(cur);
-                            Some(next)
-                        }
-                    }
-                }
+                },
             };
         }
         if let Some(c) = current {

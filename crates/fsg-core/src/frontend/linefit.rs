@@ -253,19 +253,13 @@ pub fn joint_alpha_r_covariance(
     f.try_inverse()
 }
 
-/// Fits the weighted TLS line of `points` (with covariances `covariances`, same frame) and the
-/// §7.3 quantities. `viewpoint` is the sensor position in that frame: the line is oriented so
-/// that it lies on the free (left) side of E.
-pub fn fit_line(
+/// The normal angle α of the weighted TLS line: the unweighted fit, then the weights
+/// `w_k = 1/P_k(α)` iterated to their fixed point (§7.2).
+fn refined_normal(
     points: &[Vector2<f64>],
     covariances: &[Matrix2<f64>],
-    viewpoint: &Vector2<f64>,
     config: &FitConfig,
-) -> Result<LineFit, FitError> {
-    let np = points.len();
-    if np < 2 || covariances.len() != np {
-        return Err(FitError::TooFewPoints);
-    }
+) -> Result<f64, FitError> {
     // Start: unweighted TLS (§7.2, all weights 1).
     let (c0, _, sxx, syy, sxy) = scatter(points, |_| 1.0);
     if !(c0.x.is_finite() && c0.y.is_finite() && sxx.is_finite() && syy.is_finite()) {
@@ -310,6 +304,23 @@ pub fn fit_line(
             break;
         }
     }
+    Ok(alpha)
+}
+
+/// Fits the weighted TLS line of `points` (with covariances `covariances`, same frame) and the
+/// §7.3 quantities. `viewpoint` is the sensor position in that frame: the line is oriented so
+/// that it lies on the free (left) side of E.
+pub fn fit_line(
+    points: &[Vector2<f64>],
+    covariances: &[Matrix2<f64>],
+    viewpoint: &Vector2<f64>,
+    config: &FitConfig,
+) -> Result<LineFit, FitError> {
+    let np = points.len();
+    if np < 2 || covariances.len() != np {
+        return Err(FitError::TooFewPoints);
+    }
+    let mut alpha = refined_normal(points, covariances, config)?;
     // One pass at the final normal: information, centroid, and the abscissae s_k = t·p_k
     // (about the first point, for precision).
     let n = Vector2::new(alpha.cos(), alpha.sin());
