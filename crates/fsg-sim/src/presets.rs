@@ -72,6 +72,24 @@ impl Scenario {
 /// its direction, one towards it and back, one crossing the corridor in front of it from room to
 /// room, one coming out of a door niche, one coming from the far end. Every scan (37.5 Hz); mixed-pixel rate 0.5.
 pub fn corridor_people() -> Scenario {
+    let w = corridor_people_world();
+    let path = Path {
+        start: Pose2::new(1.0, 0.0, 0.0),
+        waypoints: waypoints(&[[24.5, -0.1]]),
+        max_speed_mps: 0.4,
+        ..Path::default()
+    };
+    let mut s = Scenario::new("corridor-people", w, path);
+    s.description =
+        "Fig. 6: corridor 26 x 2.5 m with recesses and rooms, five people walking by".into();
+    s.odometry = calibrated();
+    s.people = corridor_people_walkers();
+    s
+}
+
+/// The corridor of `corridor-people`: 26 × 2.5 m, door recesses, a pilaster, a cabinet, two
+/// rooms off open doorways and a door niche.
+fn corridor_people_world() -> World {
     let mut w = World::new();
     let h = 1.25;
     // South side, west to east.
@@ -136,17 +154,12 @@ pub fn corridor_people() -> Scenario {
     w.add_wall([26.0, -h], [26.0, h]);
     w.add_box([12.3, h - 0.2], [0.3, 0.2], 0.0);
     w.add_pillar([11.0, -2.8], 0.2, 8);
-    let path = Path {
-        start: Pose2::new(1.0, 0.0, 0.0),
-        waypoints: waypoints(&[[24.5, -0.1]]),
-        max_speed_mps: 0.4,
-        ..Path::default()
-    };
-    let mut s = Scenario::new("corridor-people", w, path);
-    s.description =
-        "Fig. 6: corridor 26 x 2.5 m with recesses and rooms, five people walking by".into();
-    s.odometry = calibrated();
-    s.people = vec![
+    w
+}
+
+/// The five people of `corridor-people`.
+fn corridor_people_walkers() -> Vec<Person> {
+    vec![
         // Ahead of the robot, in its direction, slightly faster: stays in view for ~40 s.
         Person::walking(&[[2.8, 0.25], [25.0, 0.25]], 0.55, 1.0, false),
         // Towards the robot along the north side, and back.
@@ -163,8 +176,7 @@ pub fn corridor_people() -> Scenario {
         Person::walking(&[[25.5, -0.7], [2.0, -0.7]], 1.0, 25.0, false),
         // Out of the door niche and down the corridor.
         Person::walking(&[[18.45, 2.6], [18.45, 0.9], [13.5, 0.9]], 1.1, 20.0, true),
-    ];
-    s
+    ]
 }
 
 /// The 15 × 10 m office loop of `poor-odometry-loop` and its 2.5 m corridors around a 10 × 5 m

@@ -369,54 +369,23 @@ impl Simulator {
     }
 
     fn scan(&mut self, t0: f64, stamp: f64, frame: &mut Frame) {
-        let sc = &self.scenario;
-        let variant = sc.sensor.variant;
+        let variant = self.scenario.sensor.variant;
         let n = variant.beam_count();
-        let mode = sc.sensor.range_mode;
-        let max_range = mode.max_range_m();
-        let unit_m = mode.unit_mm() * 1e-3;
-        let sigma_phi = if sc.sensor_noise {
+        let sigma_phi = if self.scenario.sensor_noise {
             self.model.sigma_phi_rad()
         } else {
             0.0
         };
-        let half_w = 0.5 * sc.beam_width_rad;
-        let gap = sc.mixed_pixel_min_gap_m;
-        let rate = sc.mixed_pixel_rate;
-        let noise = sc.sensor_noise;
-        let scale = sc.sensor.sigma_r_scale;
         let revolutions = variant.resolution.revolutions() as usize;
-
-        // Cull the walls once per scan around the sensor at the stamp.
-        let reference = self.trajectory.pose_at(stamp).compose(&sc.mount);
-        let o_ref = reference.translation();
-        let travel = sc.path.max_speed_mps * self.period
-            + sc.mount.translation().norm() * sc.path.max_turn_rate_rad_s * self.period;
-        let cull = max_range + 0.5 + travel;
-        self.candidates.clear();
-        for w in &sc.world.walls {
-            if point_segment_distance(&o_ref, &w.a, &w.b) <= cull {
-                self.candidates.push((w.a, w.b - w.a, w.id));
-            }
-        }
+        let (o_ref, cull) = self.cull_walls(stamp);
 
         frame.words.clear();
         frame.words.resize(n, 0);
         frame.labels.clear();
         frame.labels.resize(n, BeamLabel::NoReturn);
-        let no_echo = mode.distance_mask();
-        let out_of_range = mode.first_error_code();
 
         for k in 0..revolutions {
-            let tp = self.people_time(t0, k);
-            self.legs.clear();
-            for (pi, p) in self.scenario.people.iter().enumerate() {
-                for c in p.legs_at(tp) {
-                    if (c - o_ref).norm() <= cull {
-                        self.legs.push((c, p.leg_radius_m, pi as u32));
-                    }
-                }
-            }
+            self.legs_near(t0, k, &o_ref, cull);
             let mut i = k;
             while i < n {
                 let time = t0 + self.offsets[i];
@@ -430,49 +399,107 @@ impl Simulator {
                     0.0
                 };
                 let dir = sensor.phi + variant.bearing_rad(i) + dphi;
-                let centre = self.cast_culled(&o, dir);
-                let mut reading = centre.map(|h| (h.range, label_of(h.target)));
-                if rate > 0.0 && half_w > 0.0 {
-                    if let (Some(c), Some(l), Some(r)) = (
-                        centre,
-                        self.cast_culled(&o, dir + half_w),
-                        self.cast_culled(&o, dir - half_w),
-                    ) {
-                        let (near, far) = near_far(&[c, l, r]);
-                        if far.range - near.range > gap
-                            && far.target != near.target
-                            && self.rng_sensor.gen::<f64>() < rate
-                        {
-                            let u: f64 = self.rng_sensor.gen_range(0.1..0.9);
-                            reading = Some((
-                                near.range + u * (far.range - near.range),
-                                BeamLabel::MixedPixel,
-                            ));
-                        }
-                    }
-                }
-                let (word, label) = match reading {
-                    None => (no_echo, BeamLabel::NoReturn),
-                    Some((r, _)) if r > max_range + 1.0 => (out_of_range, BeamLabel::NoReturn),
-                    Some((r, label)) => {
-                        let r_noisy = if noise {
-                            let raw0 = self.inverse_bias(r);
-                            let sigma = sigma_r_mm(raw0 * 1e3) * 1e-3 * scale;
-                            r + sigma * self.rng_sensor.sample::<f64, _>(StandardNormal)
-                        } else {
-                            r
-                        };
-                        let v = (self.inverse_bias(r_noisy) / unit_m).round().max(0.0);
-                        if v >= f64::from(out_of_range) {
-                            (out_of_range, BeamLabel::NoReturn)
-                        } else {
-                            (v as u16, label)
-                        }
-                    }
-                };
+                let reading = self.beam_reading(&o, dir);
+                let (word, label) = self.beam_word(reading);
                 frame.words[i] = word;
                 frame.labels[i] = label;
                 i += revolutions;
+            }
+        }
+    }
+
+    /// The walls within reach of the scan, into `candidates`: the sensor's position at the
+    /// stamp and the reach around it (m), the range plus the travel over one period.
+    fn cull_walls(&mut self, stamp: f64) -> (Vector2<f64>, f64) {
+        let sc = &self.scenario;
+        let max_range = sc.sensor.range_mode.max_range_m();
+        // Cull the walls once per scan around the sensor at the stamp.
+        let reference = self.trajectory.pose_at(stamp).compose(&sc.mount);
+        let o_ref = reference.translation();
+        let travel = sc.path.max_speed_mps * self.period
+            + sc.mount.translation().norm() * sc.path.max_turn_rate_rad_s * self.period;
+        let cull = max_range + 0.5 + travel;
+        self.candidates.clear();
+        for w in &sc.world.walls {
+            if point_segment_distance(&o_ref, &w.a, &w.b) <= cull {
+                self.candidates.push((w.a, w.b - w.a, w.id));
+            }
+        }
+
+        (o_ref, cull)
+    }
+
+    /// The legs of the people within `cull` of `o_ref` during revolution `k` of the scan.
+    fn legs_near(&mut self, t0: f64, k: usize, o_ref: &Vector2<f64>, cull: f64) {
+        let tp = self.people_time(t0, k);
+        self.legs.clear();
+        for (pi, p) in self.scenario.people.iter().enumerate() {
+            for c in p.legs_at(tp) {
+                if (c - o_ref).norm() <= cull {
+                    self.legs.push((c, p.leg_radius_m, pi as u32));
+                }
+            }
+        }
+    }
+
+    /// The range and label of the beam from `o` along `dir`: the centre ray's hit, or at a
+    /// depth step under the beam's width, now and then a mixed pixel between the near and the
+    /// far hit.
+    fn beam_reading(&mut self, o: &Vector2<f64>, dir: f64) -> Option<(f64, BeamLabel)> {
+        let half_w = 0.5 * self.scenario.beam_width_rad;
+        let gap = self.scenario.mixed_pixel_min_gap_m;
+        let rate = self.scenario.mixed_pixel_rate;
+        let centre = self.cast_culled(o, dir);
+        let mut reading = centre.map(|h| (h.range, label_of(h.target)));
+        if rate > 0.0 && half_w > 0.0 {
+            if let (Some(c), Some(l), Some(r)) = (
+                centre,
+                self.cast_culled(o, dir + half_w),
+                self.cast_culled(o, dir - half_w),
+            ) {
+                let (near, far) = near_far(&[c, l, r]);
+                if far.range - near.range > gap
+                    && far.target != near.target
+                    && self.rng_sensor.gen::<f64>() < rate
+                {
+                    let u: f64 = self.rng_sensor.gen_range(0.1..0.9);
+                    reading = Some((
+                        near.range + u * (far.range - near.range),
+                        BeamLabel::MixedPixel,
+                    ));
+                }
+            }
+        }
+        reading
+    }
+
+    /// The value word of a reading: its range with the sensor's noise and bias, in the range
+    /// mode's unit, or the mode's no-echo and out-of-range codes.
+    fn beam_word(&mut self, reading: Option<(f64, BeamLabel)>) -> (u16, BeamLabel) {
+        let mode = self.scenario.sensor.range_mode;
+        let max_range = mode.max_range_m();
+        let unit_m = mode.unit_mm() * 1e-3;
+        let noise = self.scenario.sensor_noise;
+        let scale = self.scenario.sensor.sigma_r_scale;
+        let no_echo = mode.distance_mask();
+        let out_of_range = mode.first_error_code();
+        match reading {
+            None => (no_echo, BeamLabel::NoReturn),
+            Some((r, _)) if r > max_range + 1.0 => (out_of_range, BeamLabel::NoReturn),
+            Some((r, label)) => {
+                let r_noisy = if noise {
+                    let raw0 = self.inverse_bias(r);
+                    let sigma = sigma_r_mm(raw0 * 1e3) * 1e-3 * scale;
+                    r + sigma * self.rng_sensor.sample::<f64, _>(StandardNormal)
+                } else {
+                    r
+                };
+                let v = (self.inverse_bias(r_noisy) / unit_m).round().max(0.0);
+                if v >= f64::from(out_of_range) {
+                    (out_of_range, BeamLabel::NoReturn)
+                } else {
+                    (v as u16, label)
+                }
             }
         }
     }
