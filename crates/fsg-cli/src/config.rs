@@ -23,17 +23,17 @@ const SOURCES: [&str; 15] = [
     include_str!("../../fsg-core/src/sensor/mod.rs"),
     include_str!("../../fsg-core/src/geometry.rs"),
     include_str!("../../fsg-core/src/odometry/wheel.rs"),
-    include_str!("../../fsg-core/src/frontend/grid.rs"),
+    include_str!("../../fsg-core/src/frontend/grid/config.rs"),
     include_str!("../../fsg-core/src/frontend/extract.rs"),
     include_str!("../../fsg-core/src/frontend/cluster.rs"),
     include_str!("../../fsg-core/src/frontend/iepf.rs"),
     include_str!("../../fsg-core/src/frontend/linefit.rs"),
-    include_str!("../../fsg-core/src/matching/wlsm.rs"),
-    include_str!("../../fsg-core/src/odometry/altodom.rs"),
+    include_str!("../../fsg-core/src/matching/wlsm/config.rs"),
+    include_str!("../../fsg-core/src/odometry/altodom/config.rs"),
     include_str!("../../fsg-core/src/ekf/mod.rs"),
     include_str!("../../fsg-core/src/global/hierarchy.rs"),
     include_str!("../../fsg-core/src/global/graph.rs"),
-    include_str!("../../fsg-core/src/matching/correlative/mod.rs"),
+    include_str!("../../fsg-core/src/matching/correlative/config.rs"),
 ];
 
 /// A documented item (field or variant) of a struct or enum.
