@@ -19,6 +19,7 @@ pub mod matching;
 pub mod odometry;
 pub mod pipeline;
 pub mod sensor;
+pub mod system;
 
 pub use ekf::{EkfConfig, EkfSlam};
 pub use frontend::grid::{CellSets, FuzzyGrid, GridConfig, GridError};
@@ -28,6 +29,7 @@ pub use geometry::Pose2;
 pub use pipeline::{Mode, Pipeline, PipelineConfig, PipelineError, ScanEstimate, StepOutput};
 pub use sensor::scan::{Beam, Scan, ScanError};
 pub use sensor::{SensorConfig, SensorModel};
+pub use system::{System, UnknownSystem};
 
 /// A configuration parameter out of its domain.
 #[derive(Debug, Clone, PartialEq, Eq)]

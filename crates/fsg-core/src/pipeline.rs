@@ -38,14 +38,16 @@ use crate::odometry::altodom::{
 use crate::odometry::wheel::{increment_from_poses, OdometryNoise};
 use crate::sensor::scan::{Scan, ScanError};
 use crate::sensor::{SensorConfig, SensorModel};
+use crate::system::System;
 use crate::ConfigError;
 
-/// Which system runs.
+/// The estimator a configuration runs. With local maps on or off it makes the [`System`]
+/// ([`PipelineConfig::system`]), the name by which a system is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
 pub enum Mode {
-    /// The paper's system: FSG-supported extraction and WLSM alternative odometry.
+    /// The paper's: FSG-supported extraction and WLSM alternative odometry.
     #[default]
     Paper,
     /// The baseline of the paper's Figs. 6–8: split-and-merge on raw scans and wheel odometry.
@@ -84,7 +86,8 @@ impl Default for FeatureSchedule {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct PipelineConfig {
-    /// The system. Default: the paper's.
+    /// The estimator: the paper's or the baseline's. With `hierarchy.enabled` it makes the
+    /// system (`hierarchical` is `paper` with local maps). Default the paper's.
     pub mode: Mode,
     /// Sensor model (range mode, variant, noise). Defaults of the paper.
     pub sensor: SensorConfig,
@@ -120,13 +123,37 @@ pub struct PipelineConfig {
     pub free_space_veto: f64,
     /// EKF-SLAM.
     pub ekf: EkfConfig,
-    /// Local maps under a global level (hierarchical SLAM). Default off: the paper's one map.
+    /// Local maps under a global level (hierarchical SLAM). Default on: the default system is
+    /// the hierarchical one.
     pub hierarchy: HierarchyConfig,
 }
 
+/// The configuration of the default system, [`System::Hierarchical`].
 impl Default for PipelineConfig {
     fn default() -> Self {
-        PipelineConfig {
+        PipelineConfig::for_system(System::default())
+    }
+}
+
+impl PipelineConfig {
+    /// The configuration of `system` with its defaults.
+    ///
+    /// * [`System::Paper`]: every stage's default, one EKF map.
+    /// * [`System::Hierarchical`]: the paper's system in local maps under a global level
+    ///   ([`crate::global::hierarchy`]), for logs of whole buildings, where one EKF map becomes
+    ///   inconsistent (on the Intel log the relations error falls from 1.53 m to 0.034 m,
+    ///   `docs/ekf.md`). The prediction-fault test is off ([`EkfConfig::fault_sigma_m`] = 0): it
+    ///   was made for one map that must not freeze a WLSM jump into duplicated walls; in a 2 m
+    ///   local map the jump is left behind with the map, while the test's widened prior finds
+    ///   wrong pairings among the few features of a young map (Intel, relations under 10 s:
+    ///   0.035 m with it, 0.020 m without; the simulator scenarios stay within 1 cm either way).
+    /// * [`System::Baseline`]: split-and-merge on raw scans, wheel odometry, and the paper's
+    ///   EKF, i.e. without the prediction-fault test. That test is not in the paper, and it
+    ///   re-localises the robot at every step whose odometry error exceeds its gate: with it the
+    ///   baseline's RMS error on `poor-odometry-loop` falls from 2.27 m to 0.004 m, and the
+    ///   comparison of the paper's Figs. 7–8 would no longer be the paper's.
+    pub fn for_system(system: System) -> Self {
+        let paper = PipelineConfig {
             mode: Mode::Paper,
             sensor: SensorConfig::default(),
             mount: Pose2::IDENTITY,
@@ -141,58 +168,55 @@ impl Default for PipelineConfig {
             free_space_veto: 0.5,
             ekf: EkfConfig::default(),
             hierarchy: HierarchyConfig::default(),
+        };
+        let no_fault_test = EkfConfig {
+            fault_sigma_m: 0.0,
+            fault_sigma_rad: 0.0,
+            ..EkfConfig::default()
+        };
+        match system {
+            System::Paper => paper,
+            System::Hierarchical => PipelineConfig {
+                ekf: no_fault_test,
+                hierarchy: HierarchyConfig {
+                    enabled: true,
+                    ..HierarchyConfig::default()
+                },
+                ..paper
+            },
+            System::Baseline => PipelineConfig {
+                mode: Mode::Baseline,
+                extractor: ExtractorConfig::baseline(),
+                ekf: no_fault_test,
+                ..paper
+            },
         }
     }
-}
 
-impl PipelineConfig {
-    /// The paper's system with the defaults.
+    /// The system this configuration runs, by its estimator ([`PipelineConfig::mode`]) and
+    /// whether it has local maps (`hierarchy.enabled`); the other fields are that system's
+    /// parameters.
+    pub fn system(&self) -> System {
+        match (self.mode, self.hierarchy.enabled) {
+            (Mode::Baseline, _) => System::Baseline,
+            (Mode::Paper, true) => System::Hierarchical,
+            (Mode::Paper, false) => System::Paper,
+        }
+    }
+
+    /// [`PipelineConfig::for_system`] of [`System::Paper`].
     pub fn paper() -> Self {
-        PipelineConfig::default()
+        PipelineConfig::for_system(System::Paper)
     }
 
-    /// The baseline of the paper's comparison: split-and-merge on raw scans, wheel odometry,
-    /// and the paper's EKF, i.e. without the prediction-fault test
-    /// ([`EkfConfig::fault_sigma_m`] = 0). That test is not in the paper, and it re-localises
-    /// the robot at every step whose odometry error exceeds its gate: with it the baseline's
-    /// RMS error on `poor-odometry-loop` falls from 2.27 m to 0.004 m, and the comparison of
-    /// the paper's Figs. 7–8 would no longer be the paper's.
+    /// [`PipelineConfig::for_system`] of [`System::Baseline`].
     pub fn baseline() -> Self {
-        PipelineConfig {
-            mode: Mode::Baseline,
-            extractor: ExtractorConfig::baseline(),
-            ekf: EkfConfig {
-                fault_sigma_m: 0.0,
-                fault_sigma_rad: 0.0,
-                ..EkfConfig::default()
-            },
-            ..PipelineConfig::default()
-        }
+        PipelineConfig::for_system(System::Baseline)
     }
 
-    /// The paper's system in local maps under a global level (hierarchical SLAM,
-    /// [`crate::global::hierarchy`]): for logs of whole buildings, where one EKF map becomes
-    /// inconsistent. On the Intel log the relations error falls from 1.53 m (one map) to
-    /// 0.034 m (`docs/ekf.md`).
-    ///
-    /// The prediction-fault test is off ([`EkfConfig::fault_sigma_m`] = 0): it was made for one
-    /// map that must not freeze a WLSM jump into duplicated walls; in a 2 m local map the jump is
-    /// left behind with the map, while the test's widened prior finds wrong pairings among the few
-    /// features of a young map (Intel, relations under 10 s: 0.035 m with it, 0.020 m without;
-    /// the simulator scenarios stay within 1 cm either way).
+    /// [`PipelineConfig::for_system`] of [`System::Hierarchical`], the default.
     pub fn hierarchical() -> Self {
-        PipelineConfig {
-            ekf: EkfConfig {
-                fault_sigma_m: 0.0,
-                fault_sigma_rad: 0.0,
-                ..EkfConfig::default()
-            },
-            hierarchy: HierarchyConfig {
-                enabled: true,
-                ..HierarchyConfig::default()
-            },
-            ..PipelineConfig::default()
-        }
+        PipelineConfig::for_system(System::Hierarchical)
     }
 
     /// Checks every stage's parameters.
@@ -250,6 +274,12 @@ impl PipelineConfig {
         self.ekf.validate()?;
         if self.hierarchy.enabled {
             self.hierarchy.validate()?;
+        }
+        if self.mode == Mode::Baseline && self.hierarchy.enabled {
+            return Err(ConfigError::new(
+                "hierarchy.enabled",
+                "the baseline is the paper's one-map comparison: no local maps",
+            ));
         }
         if self.mode == Mode::Baseline && self.extractor.use_support {
             return Err(ConfigError::new(
