@@ -10,7 +10,10 @@
 //! * [`mcap`]: ROS 2 / ROS 1 / Foxglove MCAP logs in, ros2-profile MCAP out;
 //! * [`convert`]: any readable log (CARMEN) to a ROS 2 MCAP log;
 //! * [`segmap`]: the segment map as a JSON file that loads back;
-//! * [`replay`]: odometry synchronised onto the scans, and the scan-rate probe of a replay;
+//! * [`prepare`]: a log made ready for the pipeline, the one reader chain of every replay
+//!   (odometry re-timed and synchronised onto the scans, stamps that never go back, what was
+//!   repaired by kind) and its set-up (scan rate, range mode, range noise, mount);
+//! * [`replay`]: the pieces of that chain: odometry synchronisation, fed stamps, scan rate;
 //! * [`rangemode`]: the range mode and no-return value of a log, inferred from its ranges;
 //! * [`noise`]: the range noise of a log, measured on its own scan matches;
 //! * [`faults`]: wheel faults injected into the odometry of a log (robustness checks);
@@ -29,6 +32,7 @@ pub mod kitti;
 pub mod mcap;
 pub mod noise;
 pub mod perturb;
+pub mod prepare;
 pub mod rangemode;
 pub mod record;
 pub mod relations;

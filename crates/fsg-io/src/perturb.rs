@@ -43,6 +43,11 @@ impl<I> DropEvery<I> {
     pub fn dropped(&self) -> u64 {
         self.dropped
     }
+
+    /// The stream thinned.
+    pub fn get_ref(&self) -> &I {
+        &self.inner
+    }
 }
 
 impl<T, E, I: Iterator<Item = Result<T, E>>> Iterator for DropEvery<I> {

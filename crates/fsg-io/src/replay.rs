@@ -1,5 +1,5 @@
-//! The set-up of a replay shared by `fsg-cli replay` and the Python `replay_log`: odometry
-//! synchronised onto the scans ([`OdomSync`], after [`crate::retime::Retime`] has dropped the
+//! The pieces of a replay's reader chain ([`crate::prepare`]): odometry synchronised onto the
+//! scans ([`OdomSync`], after [`crate::retime::Retime`] has dropped the
 //! held odometry of scans that are to get it at their stamps) and the scan-rate probe
 //! ([`scan_rate_hz`]).
 //!
@@ -73,7 +73,7 @@ pub fn scan_rate_hz(stamps: impl Iterator<Item = f64>) -> f64 {
 /// The time each scan is fed to the estimator at: its logged stamp, held at the latest stamp
 /// so far when it goes back. Real logs have such stamps (the Intel log's ipc times step back
 /// 1,612 times); the estimator needs time that never decreases, and the outputs keep the
-/// logged stamp. `fsg-cli replay` and Python's `read_scans` both feed through it.
+/// logged stamp. Every replay feeds through it ([`crate::prepare::LogScans`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FedStamps {
     latest: f64,
@@ -125,6 +125,11 @@ impl<I: Iterator<Item = Result<LogRecord, LogError>>> OdomSync<I> {
             ready: VecDeque::new(),
             done: false,
         }
+    }
+
+    /// The records read.
+    pub fn get_ref(&self) -> &I {
+        &self.records
     }
 
     fn hold(&self, mut s: ScanRecord) -> ScanRecord {
