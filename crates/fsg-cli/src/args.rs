@@ -4,17 +4,8 @@ use anyhow::bail;
 use fsg_core::sensor::RangeMode;
 use fsg_core::PipelineConfig;
 
-/// Which system runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum ModeArg {
-    /// The paper's system in local maps under a pose graph with loop closing (hierarchical
-    /// SLAM): the default, for whole buildings.
-    Hierarchical,
-    /// The paper's system with one EKF map: FSG-supported extraction and WLSM odometry.
-    Paper,
-    /// The baseline: split-and-merge on raw scans and wheel odometry.
-    Baseline,
-}
+/// The value of `--mode`: the core's system, by its one name.
+pub use fsg_core::System as ModeArg;
 
 /// Range mode of a scanner, as on the command line.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -46,16 +37,13 @@ impl RangeModeArg {
 }
 
 /// The pipeline configuration of a system.
-pub fn base_config(mode: ModeArg) -> PipelineConfig {
-    match mode {
-        ModeArg::Hierarchical => PipelineConfig::hierarchical(),
-        ModeArg::Paper => PipelineConfig::paper(),
-        ModeArg::Baseline => PipelineConfig::baseline(),
-    }
+pub fn base_config(system: ModeArg) -> PipelineConfig {
+    PipelineConfig::for_system(system)
 }
 
 /// The base configuration of a run: the file's with `--config` (then `--mode` must not be
-/// given: the file says the mode), else the system `--mode` names (default hierarchical).
+/// given: the file says the mode), else the system `--mode` names (default the default
+/// system).
 pub fn base_from(
     config: Option<&std::path::Path>,
     mode: Option<ModeArg>,
@@ -65,7 +53,7 @@ pub fn base_from(
             bail!("--mode goes without --config: the configuration file says the mode (mode = ...)")
         }
         (Some(path), None) => crate::config::load(path),
-        (None, m) => Ok(base_config(m.unwrap_or(ModeArg::Hierarchical))),
+        (None, m) => Ok(base_config(m.unwrap_or_default())),
     }
 }
 
@@ -77,10 +65,14 @@ pub fn mode_name(mode: fsg_core::Mode) -> &'static str {
     }
 }
 
-/// Refuses the baseline without odometry.
-pub fn check_lidar_only(mode: fsg_core::Mode, lidar_only: bool) -> anyhow::Result<()> {
-    if lidar_only && mode == fsg_core::Mode::Baseline {
-        bail!("the baseline needs wheel odometry: --lidar-only goes with --mode paper");
+/// Refuses a system that needs wheel odometry (the baseline) without it.
+pub fn check_lidar_only(system: fsg_core::System, lidar_only: bool) -> anyhow::Result<()> {
+    if lidar_only && system.needs_odometry() {
+        bail!(
+            "the {system} needs wheel odometry: --lidar-only goes with --mode {} or {}",
+            fsg_core::System::Hierarchical,
+            fsg_core::System::Paper
+        );
     }
     Ok(())
 }

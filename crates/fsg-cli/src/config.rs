@@ -3,8 +3,8 @@
 //!
 //! The file is the serde form of [`PipelineConfig`] (fsg-core's `serde` feature): one table per
 //! stage, enums as snake_case strings (`mode = "paper"`), enums with data as inline tables
-//! (`schedule = { every_scans = 10 }`). Every key is optional and takes the paper's default
-//! when absent; an unknown key is an error naming it (`deny_unknown_fields`), and the values
+//! (`schedule = { every_scans = 10 }`). Every key is optional and takes the default system's
+//! value when absent ([`PipelineConfig::default`]); an unknown key is an error naming it (`deny_unknown_fields`), and the values
 //! are checked by [`PipelineConfig::validate`].
 //!
 //! The comments of the printed defaults are the doc comments of the fsg-core config structs,
@@ -247,12 +247,14 @@ pub fn load(path: &Path) -> anyhow::Result<PipelineConfig> {
 /// The header of `fsg-cli config`.
 pub fn defaults_header() -> Vec<String> {
     vec![
-        "fsgslam pipeline configuration (defaults: the paper's system).".into(),
+        "fsgslam pipeline configuration: one system's defaults (`fsg-cli config --mode NAME`)."
+            .into(),
+        "The system is `mode` with `hierarchy.enabled`: hierarchical = paper with local maps."
+            .into(),
         "Load with `fsg-cli replay|run|demo --config FILE`. Every key is optional: a missing key"
             .into(),
-        "takes the default printed here (the paper's, also when mode = \"baseline\"), an unknown"
-            .into(),
-        "key is an error. Units are given in each comment.".into(),
+        "takes the default system's value (the hierarchical one's, whatever mode says), an".into(),
+        "unknown key is an error. Units are given in each comment.".into(),
     ]
 }
 
@@ -297,6 +299,11 @@ mod tests {
     fn partial_files_take_defaults_and_bad_keys_are_named() {
         let c = from_toml("mode = \"paper\"\n[grid]\ncell_size_m = 0.1\n").unwrap();
         assert_eq!(c.grid.cell_size_m, 0.1);
+        // The rest is the default system's: local maps on.
+        assert_eq!(c.system(), fsg_core::System::Hierarchical);
+        let c = from_toml("[hierarchy]\nenabled = false\n").unwrap();
+        assert_eq!(c.system(), fsg_core::System::Paper);
+        assert_eq!(c.ekf, PipelineConfig::hierarchical().ekf);
         assert_eq!(c.wlsm, fsg_core::matching::wlsm::WlsmConfig::default());
         let e = format!("{:#}", from_toml("[grid]\ncel_size_m = 0.1\n").unwrap_err());
         assert!(e.contains("cel_size_m"), "{e}");

@@ -28,7 +28,7 @@ pub fn demo(
     out: &Path,
 ) -> anyhow::Result<()> {
     let sc = preset(scenario)?;
-    check_lidar_only(base.mode, lidar_only)?;
+    check_lidar_only(base.system(), lidar_only)?;
     output::prepare_dir(out, "results folder --out")?;
     let sim = Simulator::try_new(sc, seed)?;
     let mut result = run::run_simulation(sim, base.clone(), !lidar_only)?;

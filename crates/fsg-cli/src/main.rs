@@ -25,8 +25,8 @@ use std::path::PathBuf;
 use anyhow::anyhow;
 use std::process::ExitCode;
 
-use args::ModeArg;
 use clap::{Parser, Subcommand};
+use fsg_core::{PipelineConfig, System};
 use fsg_sim::Scenario;
 
 #[derive(Parser)]
@@ -52,7 +52,7 @@ enum Command {
         seed: u64,
         /// Which system (default hierarchical; not with --config).
         #[arg(long, value_enum)]
-        mode: Option<ModeArg>,
+        mode: Option<System>,
         /// Pipeline configuration file (TOML; `fsg-cli config` prints the defaults).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -67,7 +67,7 @@ enum Command {
     Config {
         /// Whose defaults (default hierarchical, the default system of every command).
         #[arg(long, value_enum)]
-        mode: Option<ModeArg>,
+        mode: Option<System>,
         /// The baseline's defaults (the same as `--mode baseline`).
         #[arg(long, conflicts_with = "mode")]
         baseline: bool,
@@ -198,10 +198,10 @@ fn main() -> ExitCode {
         } => args::base_from(config.as_deref(), mode)
             .and_then(|base| demo::demo(&scenario, seed, base, lidar_only, &out)),
         Command::Config { mode, baseline } => {
-            let c = args::base_config(if baseline {
-                ModeArg::Baseline
+            let c = PipelineConfig::for_system(if baseline {
+                System::Baseline
             } else {
-                mode.unwrap_or(ModeArg::Hierarchical)
+                mode.unwrap_or_default()
             });
             config::to_toml(&c, &config::defaults_header()).map(|t| println!("{t}"))
         }

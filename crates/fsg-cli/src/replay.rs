@@ -4,9 +4,8 @@ use crate::errors::log_error;
 use anyhow::{anyhow, bail, Context};
 use std::path::{Path, PathBuf};
 
-use crate::args::{base_config, base_from, check_lidar_only, ModeArg, RangeModeArg};
+use crate::args::{base_from, check_lidar_only, RangeModeArg};
 use crate::{output, run, telegrams};
-use fsg_core::Pose2;
 
 /// Arguments of `fsg-cli replay`.
 #[derive(clap::Args, Debug, Clone)]
@@ -22,7 +21,7 @@ pub struct ReplayArgs {
     pub out: PathBuf,
     /// Which system (default hierarchical; not with --config, whose file says it).
     #[arg(long, value_enum)]
-    pub mode: Option<ModeArg>,
+    pub mode: Option<fsg_core::System>,
     /// Pipeline configuration file (TOML; `fsg-cli config` prints the defaults). The flags
     /// below that are given override it.
     #[arg(long)]
@@ -118,7 +117,7 @@ pub fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
         return replay_telegrams(a, reader, total);
     }
     let mut base = base_from(a.config.as_deref(), a.mode)?;
-    check_lidar_only(base.mode, a.lidar_only)?;
+    check_lidar_only(base.system(), a.lidar_only)?;
     if let Some(rm) = a.range_mode {
         base.sensor.range_mode = rm.range_mode();
     }
@@ -231,11 +230,8 @@ fn telegram_config(
             .with_context(|| format!("{}: metadata pipeline_config", a.log.display()))?,
         None => {
             let pm = get("pipeline_mode")?;
-            match pm.as_str() {
-                "paper" => base_config(ModeArg::Paper),
-                "baseline" => base_config(ModeArg::Baseline),
-                _ => return Err(bad("pipeline_mode", pm)),
-            }
+            let system: fsg_core::System = pm.parse().map_err(|_| bad("pipeline_mode", pm))?;
+            fsg_core::PipelineConfig::for_system(system)
         }
     };
     let f = get("fed_from_sequence")?;
@@ -249,7 +245,7 @@ fn replay_log(
     input: fsg_io::input::LogInput,
     total: Option<u64>,
 ) -> anyhow::Result<()> {
-    use fsg_io::{faults, noise, perturb, rangemode};
+    use fsg_io::{faults, perturb, rangemode};
     let log = &a.log;
     let mut options = fsg_io::OpenOptions::default();
     options.mcap.scan_topic = a.scan_topic.clone();
@@ -276,98 +272,71 @@ fn replay_log(
     if a.drop_every.is_some() && drop_every < 2 {
         bail!("--drop-every: N must be at least 2");
     }
-    // The time the estimator is fed for the k-th scan it gets.
-    let fed_at = |k: u64, stamp: f64| match jitter {
-        Some(j) => stamp + j.offset_s(k),
-        None => stamp,
-    };
-    let mut reader = input.into_reader(&options).map_err(log_error)?;
-    let mut config = base.clone();
-    // Scans whose odometry is a held copy of the odometry records are to get it at their
-    // stamps (fsg_io::retime); wheel faults act on the odometry as logged; scans are then given
-    // their odometry (interpolated when the log has it as separate records) and thinned.
-    let mut injector = faults::FaultInjector::new(Retime::new(reader.by_ref()), plan);
-    let mut records =
-        perturb::DropEvery::new(fsg_io::replay::OdomSync::new(injector.by_ref()), drop_every);
-    // The first scans give the log's scan rate, to which the grid's per-update evidence is
-    // scaled, and its range mode and no-return value.
-    let mut head = Vec::new();
-    for rec in records.by_ref() {
-        head.push(rec);
-        if head.len() >= RATE_PROBE_SCANS.max(rangemode::PROBE_SCANS) {
-            break;
-        }
-    }
-    let ok_head = || head.iter().filter_map(|r| r.as_ref().ok());
-    let rate = scan_rate_hz(
-        ok_head()
-            .take(RATE_PROBE_SCANS)
-            .enumerate()
-            .map(|(k, s)| fed_at(k as u64, s.stamp)),
-    );
-    config.grid = config.grid.scaled_to_rate(rate);
-    let inference = rangemode::infer(ok_head().take(rangemode::PROBE_SCANS));
-    // Neither --range-mode nor a configuration file: the range mode is the one the log's
-    // ranges say (its no-return value, else its valid-range limit).
+    // The log's one reader chain and set-up (fsg_io::prepare): odometry re-timed where held,
+    // wheel faults, odometry synchronised onto the scans, thinning; the grid scaled to the scan
+    // rate, the range mode inferred (neither --range-mode nor a configuration file), σ_r scaled
+    // to the range noise (without a configuration file), the first scan's laser offset as mount.
     let inferred_mode = a.range_mode.is_none() && a.config.is_none();
-    let first = ok_head().next();
+    let prepare = fsg_io::prepare::PrepareOptions {
+        read: fsg_io::prepare::ReadOptions {
+            open: options,
+            faults: plan,
+            drop_every,
+            jitter,
+        },
+        infer_range_mode: inferred_mode,
+        measure_range_noise: a.config.is_none(),
+        lidar_only: a.lidar_only,
+    };
+    let mut log_scans =
+        fsg_io::prepare::PreparedLog::new(input, base.clone(), &prepare).map_err(log_error)?;
+    let config = log_scans.config().clone();
+    let found = log_scans.preparation().clone();
+    let rate = found.scan_rate_hz;
+    let inference = &found.range_mode;
     // A configuration file's range mode that cannot hold the log's ranges is most likely the
     // file's default, not a choice: say so (an explicit --range-mode is a choice).
-    if let (true, Some(first)) = (a.range_mode.is_none() && a.config.is_some(), first) {
-        let needed = fsg_core::sensor::RangeMode::covering(first.range_max);
+    if let (true, Some(range_max)) = (
+        a.range_mode.is_none() && a.config.is_some(),
+        found.first_range_max,
+    ) {
+        let needed = fsg_core::sensor::RangeMode::covering(range_max);
         if needed.max_range_m() > config.sensor.range_mode.max_range_m() {
             eprintln!(
                 "warning: {}: the log's ranges reach {:.2} m but the range mode {:?} stops at \
                  {:.2} m, so longer ranges count as out of range (--range-mode sets it)",
                 log.display(),
-                first.range_max,
+                range_max,
                 config.sensor.range_mode,
                 config.sensor.range_mode.max_range_m()
             );
         }
     }
-    if inferred_mode && first.is_some() {
-        config.sensor.range_mode = inference.mode;
-        // Recorded as given, so that `--config results/config.toml` repeats the run.
+    // Recorded as given, so that `--config results/config.toml` repeats the run.
+    if found.range_mode_inferred {
         base.sensor.range_mode = config.sensor.range_mode;
     }
-    // The no-return value is never a range, whichever mode was chosen.
     let no_return = inference.no_return;
-    // Without a configuration file, σ_r is scaled to the noise the log's own matches show.
-    let range_noise = a.config.is_none().then(|| {
-        noise::infer(
-            ok_head(),
-            &config.sensor,
-            &config.wlsm,
-            no_return,
-            !a.lidar_only,
-        )
-    });
-    if let Some(n) = &range_noise {
-        config.sensor.sigma_r_scale = n.scale;
+    let range_noise = &found.range_noise;
+    if let Some(n) = range_noise {
         base.sensor.sigma_r_scale = n.scale;
     }
-    let mut no_returns = 0u64;
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
     let mut fatal = None;
-    let mut report = InputReport::default();
     // A stream's length is unknown: the progress line then has no total.
     let mut progress = Progress::new(a.quiet, total);
     let t0 = std::time::Instant::now();
-    let mut fed_scans = 0u64;
-    for rec in head.into_iter().chain(records.by_ref()) {
-        let mut scan = match rec {
+    for rec in log_scans.by_ref() {
+        let scan = match rec {
             Ok(r) => r,
             Err(e) if e.ends_input() => {
-                report.error(&e);
                 // A truncated or unreadable file: nothing follows; the results of what was
                 // read are still written, then the error is reported.
                 fatal = Some(log_error(e));
                 continue;
             }
             Err(e) => {
-                report.error(&e);
                 bad_records += 1;
                 if bad_records <= 5 {
                     eprintln!("warning: {e}");
@@ -375,36 +344,29 @@ fn replay_log(
                 continue;
             }
         };
-        report.scan_stamp(scan.stamp);
-        if let Some(nr) = no_return {
-            no_returns += nr.apply(&mut scan.ranges, config.sensor.range_mode) as u64;
-        }
         let r = match runner.as_mut() {
             Some(r) => r,
-            None => {
-                // The laser offset of the log is the sensor mount.
-                config.mount = scan.laser_offset;
-                runner.insert(run::Runner::new(
-                    config.clone(),
-                    &log.display().to_string(),
-                )?)
-            }
+            None => runner.insert(run::Runner::new(
+                config.clone(),
+                &log.display().to_string(),
+            )?),
         };
-        let odo: Option<Pose2> = if a.lidar_only { None } else { scan.odom };
+        let s = &scan.scan;
         r.ranges(
-            &scan.ranges,
-            scan.angle_min,
-            scan.angle_increment,
-            scan.stamp,
-            fed_at(fed_scans, scan.stamp),
-            odo,
+            &s.ranges,
+            s.angle_min,
+            s.angle_increment,
+            s.stamp,
+            scan.fed_stamp,
+            s.odom,
         );
-        fed_scans += 1;
         progress.tick(r.result.scans.len(), r.pipeline.ekf().map().len());
     }
     progress.done();
-    let dropped = records.dropped();
-    drop(records);
+    let chain = log_scans.scans();
+    let dropped = chain.dropped();
+    let report = chain.report().clone();
+    let no_returns = log_scans.no_returns_marked();
     let Some(runner) = runner else {
         return Err(fatal.unwrap_or_else(|| anyhow!("{}: no laser scan in the log", log.display())));
     };
@@ -420,7 +382,7 @@ fn replay_log(
             inference.reason
         ));
     }
-    let retime = injector.records().decision();
+    let retime = chain.retime_decision();
     if let Some(d) = retime.filter(|d| d.retimed) {
         notes.push(format!(
             "The scans' odometry was a held copy of the log's odometry records (all {} scans \
@@ -429,7 +391,7 @@ fn replay_log(
             d.moving_scans
         ));
     }
-    if let Some(n) = &range_noise {
+    if let Some(n) = range_noise {
         notes.push(format!(
             "σ_r was scaled by {:.3} to the range noise measured on the log's scans \
              (fsg_io::noise): {}.",
@@ -437,7 +399,7 @@ fn replay_log(
         ));
     }
     let mut extra = serde_json::Map::new();
-    if let Some(n) = &range_noise {
+    if let Some(n) = range_noise {
         extra.insert(
             "range_noise".into(),
             serde_json::json!({
@@ -478,12 +440,12 @@ fn replay_log(
             "no_returns_marked": no_returns,
         }),
     );
-    if !injector.plan().faults.is_empty() {
+    if !chain.faults().faults.is_empty() {
         extra.insert(
             "faults".into(),
             serde_json::json!({
-                "spec": injector.plan().to_string(),
-                "odometry_poses_changed": injector.counts(),
+                "spec": chain.faults().to_string(),
+                "odometry_poses_changed": chain.fault_counts(),
             }),
         );
     }
@@ -587,8 +549,6 @@ fn finish_with(
 }
 
 use fsg_io::input::InputReport;
-use fsg_io::replay::{scan_rate_hz, RATE_PROBE_SCANS};
-use fsg_io::retime::Retime;
 
 /// The relations metric of the estimate and of the odometry.
 fn evaluate_relations(path: &Path, result: &run::RunResult) -> anyhow::Result<serde_json::Value> {
