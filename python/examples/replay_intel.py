@@ -24,7 +24,7 @@ import fsgslam
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("log", nargs="?", default="/work/shared/data/intel/intel.clf.bz2")
-    ap.add_argument("--mode", default="hierarchical", choices=["hierarchical", "paper", "baseline"])
+    ap.add_argument("--mode", default=fsgslam.DEFAULT_SYSTEM, choices=fsgslam.SYSTEMS)
     ap.add_argument("--max-scans", type=int, default=None)
     ap.add_argument("--lidar-only", action="store_true")
     ap.add_argument("--out", default="intel.png")

@@ -24,7 +24,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="corridor-people", choices=fsgslam.scenarios())
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--mode", default="hierarchical", choices=["hierarchical", "paper", "baseline"])
+    ap.add_argument("--mode", default=fsgslam.DEFAULT_SYSTEM, choices=fsgslam.SYSTEMS)
     ap.add_argument("--lidar-only", action="store_true")
     ap.add_argument("--out", default="map.png")
     args = ap.parse_args()

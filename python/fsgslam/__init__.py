@@ -33,6 +33,8 @@ from ._native import (
     Pipeline,
     PipelineConfig,
     PoseGraphConfig,
+    PreparedLog,
+    prepare_log,
     read_log,
     infer_range_mode,
     range_mode_covering,
@@ -57,9 +59,11 @@ from ._native import (
     WlsmConfig,
     write_mcap_scans,
     write_tum,
+    DEFAULT_SYSTEM,
+    SYSTEMS,
     __version__,
 )
-from .runs import PreparedLog, PreparedScan, Run, prepare_log, replay_log, run_scenario
+from .runs import Run, replay_log, run_scenario
 
 if TYPE_CHECKING:
     from .batch import LogResult, replay_many
@@ -69,8 +73,9 @@ __all__ = [
     "replay_many",
     "Run",
     "PreparedLog",
-    "PreparedScan",
     "prepare_log",
+    "DEFAULT_SYSTEM",
+    "SYSTEMS",
     "replay_log",
     "run_scenario",
     "scan_rate_hz",

@@ -41,6 +41,8 @@ __all__ = [
     "read_log",
     "ScanReader",
     "read_scans",
+    "PreparedLog",
+    "prepare_log",
     "range_mode_covering",
     "scan_rate_hz",
     "RangeModeInference",
@@ -56,10 +58,16 @@ __all__ = [
     "Simulation",
     "scenarios",
     "simulate",
+    "SYSTEMS",
+    "DEFAULT_SYSTEM",
     "__version__",
 ]
 
 __version__: str
+SYSTEMS: tuple[str, ...]
+"""The names of the systems, the default first: ('hierarchical', 'paper', 'baseline')."""
+DEFAULT_SYSTEM: str
+"""The default system: 'hierarchical'."""
 
 _F64 = npt.NDArray[np.float64]
 _Ranges = Union[npt.NDArray[np.float64], npt.NDArray[np.float32]]
@@ -482,7 +490,7 @@ class PipelineConfig:
     """The whole pipeline (`fsg_core::pipeline::PipelineConfig`)."""
 
     mode: str
-    """'paper' or 'baseline' (hierarchical SLAM is `hierarchy.enabled` on top of 'paper')."""
+    """The estimator, 'paper' or 'baseline'; with `hierarchy.enabled` it makes `system`."""
     sensor: SensorConfig
     """Sensor model."""
     mount: tuple[float, float, float]
@@ -508,13 +516,18 @@ class PipelineConfig:
     ekf: EkfConfig
     """EKF-SLAM."""
     hierarchy: HierarchyConfig
-    """Local maps under a global level (hierarchical SLAM); off by default."""
+    """Local maps under a global level (hierarchical SLAM); on in the default system."""
     def __new__(cls, *, mode: str = ..., sensor: SensorConfig = ..., mount: tuple[float, float, float] = ..., max_beams: int = ..., max_segments: int = ..., schedule: tuple[str, int] | tuple[str, float] | tuple[str, float, float] = ..., odometry: OdometryNoise = ..., grid: GridConfig = ..., extractor: ExtractorConfig = ..., wlsm: WlsmConfig = ..., altodom: AltOdomConfig = ..., free_space_veto: float = ..., ekf: EkfConfig = ..., hierarchy: HierarchyConfig = ...) -> PipelineConfig: ...
     def validate(self) -> None: ...
     def to_dict(self) -> dict[str, Any]: ...
     def __eq__(self, other: object, /) -> bool: ...
     @property
     def system(self) -> str: ...
+    def to_toml(self) -> str: ...
+    @staticmethod
+    def from_toml(text: str) -> PipelineConfig: ...
+    @staticmethod
+    def for_system(name: str) -> PipelineConfig: ...
     @staticmethod
     def paper() -> PipelineConfig: ...
     @staticmethod
@@ -792,16 +805,43 @@ def read_log(path: _Path, skip_errors: bool = True) -> LogReader: ...
 
 @final
 class ScanReader:
-    """An iterator over the scans of a log with their odometry: a scan's own (CARMEN), else the
-    odometry records interpolated at its stamp (ROS MCAP: nav_msgs/Odometry or /tf), as
-    `fsg-cli replay` feeds them (`fsg_io::replay::OdomSync`)."""
+    """An iterator over the scans of a log with their odometry and `fed_stamp`, by the reader
+    chain of `fsg-cli replay` (`fsg_io::prepare::LogScans`)."""
 
     def __iter__(self) -> Iterator[ScanRecord]: ...
     def __next__(self) -> ScanRecord: ...
     @property
     def skipped(self) -> int: ...
+    def input_report(self) -> dict[str, int]: ...
 
 def read_scans(path: _Path, skip_errors: bool = True) -> ScanReader: ...
+
+@final
+class PreparedLog:
+    """A log made ready for `Pipeline.step` as `fsg-cli replay` makes it (`fsg_io::prepare`)."""
+
+    def __iter__(self) -> PreparedLog: ...
+    def __next__(self) -> ScanRecord: ...
+    @property
+    def path(self) -> str: ...
+    @property
+    def config(self) -> PipelineConfig: ...
+    @property
+    def inference(self) -> RangeModeInference: ...
+    @property
+    def scan_rate_hz(self) -> float: ...
+    @property
+    def skipped(self) -> int: ...
+    def input_report(self) -> dict[str, int]: ...
+
+def prepare_log(
+    path: _Path,
+    mode: Optional[str] = None,
+    lidar_only: bool = False,
+    range_mode: Optional[str] = None,
+    feature_every: int = 10,
+    skip_errors: bool = True,
+) -> PreparedLog: ...
 def range_mode_covering(limit_m: float) -> str: ...
 def scan_rate_hz(stamps: npt.NDArray[np.float64]) -> float: ...
 
@@ -881,7 +921,7 @@ class Simulation:
     @property
     def sensor(self) -> SensorConfig: ...
     def walls(self) -> _F64: ...
-    def pipeline_config(self, mode: str = "hierarchical") -> PipelineConfig: ...
+    def pipeline_config(self, mode: Optional[str] = None) -> PipelineConfig: ...
 
 def scenarios() -> list[str]: ...
 def simulate(scenario: str, seed: int = 1) -> Simulation: ...

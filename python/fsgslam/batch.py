@@ -36,7 +36,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ._native import read_scans, relations_error, write_tum
-from .runs import Run, _relative, _system, replay_log
+from ._native import DEFAULT_SYSTEM, SYSTEMS, PipelineConfig
+from .runs import Run, _relative, replay_log
 
 #: Largest ``|t2 - t1|`` (s) of the relations counted as short ("within 10 s"), as
 #: ``fsg_io::relations::SHORT_RELATIONS_S`` and the ``within_10s`` of ``fsg-cli replay``.
@@ -317,10 +318,14 @@ def _check_options(options: dict[str, Any]) -> dict[str, Any]:
     full = {
         name: options.get(name, p.default) for name, p in params.items() if name != "path"
     }
-    _system(full["mode"])
-    if full["lidar_only"] and full["mode"] == "baseline":
+    # Recorded by its name: None is the default system.
+    if full["mode"] is None:
+        full["mode"] = DEFAULT_SYSTEM
+    system = PipelineConfig.for_system(full["mode"]).system  # ValueError for an unknown name
+    if full["lidar_only"] and system == "baseline":
         raise ValueError(
-            "the baseline needs wheel odometry: lidar_only goes with mode='paper' or 'hierarchical'"
+            "the baseline needs wheel odometry: lidar_only goes with mode='hierarchical' "
+            "or 'paper'"
         )
     return full
 
@@ -501,7 +506,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("logs", nargs="+", metavar="LOG", help="logs (CARMEN, ROS MCAP, ...)")
     ap.add_argument("--out", required=True, metavar="DIR", help="folder of the results")
     ap.add_argument("--workers", type=int, default=None, metavar="N", help="logs at once")
-    ap.add_argument("--mode", default="hierarchical", choices=["hierarchical", "paper", "baseline"])
+    ap.add_argument("--mode", default=None, choices=SYSTEMS, help=f"the system (default: {DEFAULT_SYSTEM})")
     ap.add_argument("--lidar-only", action="store_true", help="ignore the logs' odometry")
     ap.add_argument("--range-mode", default=None, help="e.g. 8m, 80m (default: inferred)")
     ap.add_argument("--max-scans", type=int, default=None, metavar="N", help="scans per log")

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from collections.abc import Iterator
 from typing import Any, Optional, Union
 
 import numpy as np
@@ -20,19 +19,9 @@ from ._native import (
     Estimate,
     InputError,
     Pipeline,
-    RANGE_PROBE_SCANS,
-    NOISE_PROBE_SCANS,
-    PipelineConfig,
-    ScanRecord,
-    infer_range_mode,
-    measure_range_noise,
-    read_scans,
-    scan_rate_hz,
+    prepare_log,
     simulate,
 )
-
-#: Scans read ahead to measure a log's scan rate (as ``fsg-cli replay``).
-RATE_PROBE_SCANS = 50
 
 
 @dataclass
@@ -77,7 +66,7 @@ class Run:
 
 class _Collector:
     """Collects a pipeline's outputs and each scan's own stamp (``stamps``, appended by the
-    driver: the time fed may differ, ``PreparedScan.fed_stamp``)."""
+    driver: the time fed may differ, ``ScanRecord.fed_stamp``)."""
 
     def __init__(self, pipeline: Pipeline) -> None:
         self.pipeline = pipeline
@@ -137,19 +126,21 @@ def _relative(poses: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
 
 
 def run_scenario(
-    scenario: str, seed: int = 1, mode: str = "hierarchical", lidar_only: bool = False
+    scenario: str, seed: int = 1, mode: Optional[str] = None, lidar_only: bool = False
 ) -> Run:
     """Full SLAM on a simulator scenario, as ``fsg-cli demo --scenario S --seed N --mode M``.
 
-    ``mode``: 'hierarchical' (the default, as in ``fsg-cli``: local maps under a pose graph with
-    loop closing), 'paper' (the paper's single EKF map, the system of its experiments) or
-    'baseline'."""
-    if lidar_only and mode == "baseline":
-        raise ValueError(
-            "the baseline needs wheel odometry: lidar_only goes with mode='paper' or 'hierarchical'"
-        )
+    ``mode``: None or 'hierarchical' (the default system, as in ``fsg-cli``: local maps under a
+    pose graph with loop closing), 'paper' (the paper's single EKF map, the system of its
+    experiments) or 'baseline'."""
     sim = simulate(scenario, seed)
-    c = _Collector(Pipeline(sim.pipeline_config(mode)))
+    config = sim.pipeline_config(mode)
+    if lidar_only and config.system == "baseline":
+        raise ValueError(
+            "the baseline needs wheel odometry: lidar_only goes with mode='hierarchical' "
+            "or 'paper'"
+        )
+    c = _Collector(Pipeline(config))
     truth = []
     for f in sim:
         truth.append(f.true_pose)
@@ -163,126 +154,19 @@ def run_scenario(
     return run
 
 
-@dataclass(frozen=True)
-class PreparedScan:
-    """One scan of a log as ``fsg-cli replay`` feeds it to the pipeline."""
-
-    #: Ranges (m) with the log's no-return value marked as no return.
-    ranges: npt.NDArray[np.float32]
-    #: Bearing of the first beam in the sensor frame (rad).
-    angle_min: float
-    #: Angle between beams (rad).
-    angle_increment: float
-    #: The scan's own stamp (s), the one the outputs keep.
-    stamp: float
-    #: The time to feed (s): the latest stamp so far, so it never goes back.
-    fed_stamp: float
-    #: Cumulative odometry pose ``[x, y, phi]`` (m, m, rad), or None (lidar-only, or none
-    #: within 0.5 s of the scan).
-    odometry: Optional[npt.NDArray[np.float64]]
-
-
-class PreparedLog:
-    """A log made ready for ``Pipeline.step`` as ``fsg-cli replay`` makes it: ``config`` is the
-    system's configuration with the grid's evidence scaled to the log's scan rate (first 50
-    scans), the first scan's laser offset as the mount, the range mode inferred from the first
-    scans' ranges unless given (``inference``), and σ_r scaled to the range noise the first
-    scans' matches show; iterating gives every scan (``PreparedScan``) with its odometry (its
-    own, or the log's odometry records interpolated at its stamp: ``read_scans``), the
-    no-return value marked and a stamp that never goes back::
-
-        log = fsgslam.prepare_log("intel.clf.bz2")
-        slam = fsgslam.Pipeline(log.config)
-        for s in log:
-            out = slam.step(s.ranges, s.angle_min, s.angle_increment, s.fed_stamp, s.odometry)
-
-    The scans are read once, as a stream; the first ones are held until iterated.
-    """
-
-    def __init__(
-        self,
-        path: Union[str, os.PathLike[str]],
-        mode: str = "hierarchical",
-        lidar_only: bool = False,
-        range_mode: Optional[str] = None,
-        feature_every: int = 10,
-    ) -> None:
-        if lidar_only and mode == "baseline":
-            raise ValueError(
-                "the baseline needs wheel odometry: lidar_only goes with mode='paper' or "
-                "'hierarchical'"
-            )
-        self.path = os.fspath(path)
-        self.lidar_only = lidar_only
-        config = _system(mode)
-        self._scans = iter(read_scans(path))
-        self._head: list[ScanRecord] = []
-        for s in self._scans:
-            self._head.append(s)
-            if len(self._head) >= max(RATE_PROBE_SCANS, RANGE_PROBE_SCANS):
-                break
-        if not self._head:
-            raise InputError(f"{self.path}: no laser scan in the log")
-        head = self._head
-        #: What the range-mode inference found in the first scans.
-        self.inference = infer_range_mode(head[:RANGE_PROBE_SCANS])
-        config.sensor.range_mode = range_mode or self.inference.mode
-        config.schedule = ("every", feature_every)
-        config.grid = config.grid.scaled_to_rate(
-            scan_rate_hz(np.array([s.stamp for s in head[:RATE_PROBE_SCANS]]))
-        )
-        off = head[0].laser_offset
-        config.mount = (float(off[0]), float(off[1]), float(off[2]))
-        config.sensor.sigma_r_scale = measure_range_noise(
-            head[:NOISE_PROBE_SCANS], config, self.inference, lidar_only
-        )
-        #: The configuration to build the pipeline with.
-        self.config = config
-        self._started = False
-
-    def __iter__(self) -> Iterator[PreparedScan]:
-        if self._started:
-            raise RuntimeError(f"{self.path}: a prepared log is read once; prepare it again")
-        self._started = True
-        mode = self.config.sensor.range_mode
-        head, self._head = self._head, []
-        for s in _chain(head, self._scans):
-            yield PreparedScan(
-                self.inference.apply(s.ranges, mode),
-                s.angle_min,
-                s.angle_increment,
-                s.stamp,
-                s.fed_stamp,
-                None if self.lidar_only else s.odometry,
-            )
-
-
-def prepare_log(
-    path: Union[str, os.PathLike[str]],
-    mode: str = "hierarchical",
-    lidar_only: bool = False,
-    range_mode: Optional[str] = None,
-    feature_every: int = 10,
-) -> PreparedLog:
-    """The log at ``path`` made ready for ``Pipeline.step`` as ``fsg-cli replay`` makes it
-    (``PreparedLog``): ``mode`` names the system ('hierarchical', the default, 'paper' or
-    'baseline'), ``range_mode`` overrides the inferred one, ``feature_every`` is the feature
-    schedule (scans)."""
-    return PreparedLog(path, mode, lidar_only, range_mode, feature_every)
-
-
 def replay_log(
     path: Union[str, os.PathLike[str]],
-    mode: str = "hierarchical",
+    mode: Optional[str] = None,
     lidar_only: bool = False,
     range_mode: Optional[str] = None,
     feature_every: int = 10,
     max_scans: Optional[int] = None,
 ) -> Run:
-    """SLAM offline on a log, as ``fsg-cli replay LOG --mode M``: by default the system
-    ``fsg-cli`` replays logs with, 'hierarchical' (local maps under a pose graph with loop
-    closing; ``Run.poses`` is then the smoothed trajectory fsg-cli writes to trajectory.tum),
-    else 'paper' (one EKF map) or 'baseline'. The log is prepared by ``prepare_log``: the
+    """SLAM offline on a log, as ``fsg-cli replay LOG --mode M``: by default (None) the default
+    system, 'hierarchical' (local maps under a pose graph with loop closing; ``Run.poses`` is
+    then the smoothed trajectory fsg-cli writes to trajectory.tum), else 'paper' (one EKF map)
+    or 'baseline'. The log is prepared by ``prepare_log`` (``fsg_io::prepare``, the code of
+    ``fsg-cli replay``): the
     grid's evidence scaled to the log's scan rate (from its first 50 scans), the first scan's
     laser offset as the mount, and (when ``range_mode`` is None) the range mode inferred from
     the ranges of the first scans (``infer_range_mode``: LMS error codes, a writer's no-return
@@ -292,7 +176,7 @@ def replay_log(
 
     Scans use the odometry they carry (CARMEN), else the log's odometry records (ROS MCAP:
     nav_msgs/Odometry or /tf) interpolated at their stamps, by the same code as ``fsg-cli
-    replay`` (``read_scans``, ``fsg_io::replay::OdomSync``). A CARMEN scan's odometry that is a
+    replay`` (``fsg_io::replay::OdomSync``). A CARMEN scan's odometry that is a
     held copy of the last ODOM line, in a log whose stamps are acquisition times, is replaced by
     the ODOM lines interpolated at its stamp (``fsg_io::retime``)."""
     log = prepare_log(path, mode, lidar_only, range_mode, feature_every)
@@ -307,20 +191,3 @@ def replay_log(
             )
         )
     return c.finish(log.path)
-
-
-def _system(mode: str) -> PipelineConfig:
-    """The configuration of the system ``mode`` names."""
-    systems = {
-        "paper": PipelineConfig.paper,
-        "hierarchical": PipelineConfig.hierarchical,
-        "baseline": PipelineConfig.baseline,
-    }
-    if mode not in systems:
-        raise ValueError(f"mode must be 'paper', 'hierarchical' or 'baseline', not {mode!r}")
-    return systems[mode]()
-
-
-def _chain(head, rest):  # type: ignore[no-untyped-def]
-    yield from head
-    yield from rest

@@ -191,7 +191,7 @@ def test_bad_arguments_raise_before_any_log_runs(sim_logs, tmp_path):
         fsgslam.replay_many(str(sim_logs.ok[0]), out)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="unknown replay_log option.*: speed"):
         fsgslam.replay_many(sim_logs.ok, out, speed=2)
-    with pytest.raises(ValueError, match="mode must be"):
+    with pytest.raises(ValueError, match="unknown system"):
         fsgslam.replay_many(sim_logs.ok, out, mode="fast")
     with pytest.raises(ValueError, match="baseline needs wheel odometry"):
         fsgslam.replay_many(sim_logs.ok, out, mode="baseline", lidar_only=True)

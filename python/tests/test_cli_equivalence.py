@@ -9,17 +9,19 @@ import pytest
 import fsgslam
 
 
-@pytest.mark.parametrize("mode", ["paper", "hierarchical"])
+@pytest.mark.parametrize("mode", ["paper", "hierarchical", None])
 def test_demo_trajectory_equals_fsg_cli(fsg_cli, tmp_path, mode):
-    # fsg-cli demo's default system is 'hierarchical', run_scenario's the paper's: give it.
+    # None: neither is told the system; both run the default one.
     out = tmp_path / "demo"
     subprocess.run(
-        [fsg_cli, "demo", "--scenario", "featureless-corridor", "--seed", "3", "--mode", mode,
-         "--out", str(out)],
+        [fsg_cli, "demo", "--scenario", "featureless-corridor", "--seed", "3",
+         *(["--mode", mode] if mode else []), "--out", str(out)],
         check=True,
         capture_output=True,
     )
     run = fsgslam.run_scenario("featureless-corridor", seed=3, mode=mode)
+    assert run.pipeline.config.system == (mode or fsgslam.DEFAULT_SYSTEM)
+    mode = run.pipeline.config.system
     assert len(run.stamps) == fsgslam.simulate("featureless-corridor", 3).frame_count
     mine = tmp_path / "py.tum"
     fsgslam.write_tum(mine, run.stamps, run.poses)

@@ -1,3 +1,6 @@
+import subprocess
+import sys
+
 import pytest
 
 import fsgslam
@@ -43,9 +46,31 @@ def test_config_round_trips_through_its_dict(cls):
         cls(no_such_field=1)
 
 
+def test_one_name_and_one_default_for_each_system():
+    assert fsgslam.SYSTEMS == ("hierarchical", "paper", "baseline")
+    assert fsgslam.DEFAULT_SYSTEM == "hierarchical"
+    # PipelineConfig(), Pipeline() and the named constructors agree on the default system.
+    assert fsgslam.PipelineConfig() == fsgslam.PipelineConfig.hierarchical()
+    assert fsgslam.Pipeline().config == fsgslam.PipelineConfig.for_system(fsgslam.DEFAULT_SYSTEM)
+    for name in fsgslam.SYSTEMS:
+        c = fsgslam.PipelineConfig.for_system(name)
+        assert c.system == name
+        assert c == getattr(fsgslam.PipelineConfig, name)()
+        assert fsgslam.Pipeline(mode=name).config == c
+    with pytest.raises(ValueError, match='unknown system "Paper"'):
+        fsgslam.PipelineConfig.for_system("Paper")
+    with pytest.raises(ValueError, match="disagrees"):
+        fsgslam.Pipeline(fsgslam.PipelineConfig.paper(), mode="hierarchical")
+    # The baseline is the paper's one-map comparison: no local maps under it.
+    b = fsgslam.PipelineConfig.baseline()
+    b.hierarchy.enabled = True
+    with pytest.raises(fsgslam.ConfigError, match="hierarchy.enabled"):
+        b.validate()
+
+
 def test_pipeline_config_mirrors_the_paper_defaults():
-    c = fsgslam.PipelineConfig()
-    assert c == fsgslam.PipelineConfig.paper() != fsgslam.PipelineConfig.baseline()
+    c = fsgslam.PipelineConfig.paper()
+    assert c != fsgslam.PipelineConfig.baseline()
     d = dict(flat(c.to_dict()))
     assert d["mode"] == "paper"
     assert d["schedule"] == ("every", 10)  # the paper: features every ten FSG cycles
@@ -99,3 +124,33 @@ def test_sensor_model_from_config():
     assert m.config == c
     with pytest.raises(fsgslam.ConfigError):
         fsgslam.SensorModel.from_config(fsgslam.SensorConfig(sigma_r_scale=-1.0))
+
+
+@pytest.mark.parametrize("name", fsgslam.SYSTEMS)
+def test_toml_round_trip_gives_fsg_cli_configs(fsg_cli, name):
+    # The file `fsg-cli config` prints, read and written back by Python: the same configuration
+    # and, key for key, the same TOML (the CLI's file has comments and another key order).
+    text = subprocess.run(
+        [fsg_cli, "config", "--mode", name], check=True, capture_output=True, text=True
+    ).stdout
+    c = fsgslam.PipelineConfig.from_toml(text)
+    assert c == fsgslam.PipelineConfig.for_system(name) and c.system == name
+    again = c.to_toml()
+    assert fsgslam.PipelineConfig.from_toml(again) == c
+    if sys.version_info >= (3, 11):
+        import tomllib
+
+        assert tomllib.loads(again) == tomllib.loads(text)
+    # The enum names are the file's, not the keyword arguments' ('split-and-merge').
+    if name == "baseline":
+        assert 'method = "split_and_merge"' in again
+
+
+def test_toml_errors_name_the_key():
+    with pytest.raises(ValueError, match="cel_size_m"):
+        fsgslam.PipelineConfig.from_toml("[grid]\ncel_size_m = 0.1\n")
+    with pytest.raises(fsgslam.ConfigError, match="grid.cell_size_m"):
+        fsgslam.PipelineConfig.from_toml("[grid]\ncell_size_m = -1.0\n")
+    # A missing key takes the default system's value.
+    c = fsgslam.PipelineConfig.from_toml('mode = "paper"\n')
+    assert c == fsgslam.PipelineConfig() and c.system == "hierarchical"

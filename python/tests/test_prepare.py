@@ -75,3 +75,25 @@ def test_the_loop_runs_on_every_shared_log(path: Path) -> None:
     assert len(stamps) == 1500
     assert len(poses) >= 1400, f"{path.name}: {len(poses)} estimates of 1500 scans"
     assert log.config.sensor.range_mode == log.inference.mode
+
+
+@pytest.mark.skipif(not _logs(), reason=f"SKIPPED: {SHARED} not found (the shared reference data is absent)")
+@pytest.mark.parametrize("path", _logs(), ids=lambda p: p.name)
+def test_read_scans_feed_the_pipeline_on_every_shared_log(path: Path) -> None:
+    # Every scan of the log is read; the first 1,500 are stepped (past the stamps that go back
+    # early in Intel), the rest are checked for a time the pipeline takes.
+    slam = fsgslam.Pipeline(mode="paper")
+    reader = fsgslam.read_scans(path)
+    last, n = -np.inf, 0
+    for s in reader:
+        assert np.isfinite(s.fed_stamp) and s.fed_stamp >= last, (path.name, n)
+        assert s.fed_stamp == max(last, s.stamp)
+        last = s.fed_stamp
+        if n < 1500:
+            slam.step(s.ranges, s.angle_min, s.angle_increment, s.fed_stamp, s.odometry)
+        n += 1
+    report = reader.input_report()
+    assert n > 1500 and reader.skipped == report["bad_lines"] + report["bad_values"] + report["read_errors"]
+    if path.name == "intel.clf.bz2":
+        # The stamps of the Intel log go back 1,612 times: each is fed at the latest stamp.
+        assert report["stamps_back"] == 1612, report

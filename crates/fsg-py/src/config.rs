@@ -22,7 +22,7 @@ use fsg_core::odometry::altodom::{AltOdomConfig, LidarOnlyGuess};
 use fsg_core::odometry::wheel::OdometryNoise;
 use fsg_core::pipeline::{FeatureSchedule, Mode, PipelineConfig};
 use fsg_core::sensor::{BiasCorrection, FieldOfView, RangeMode, Resolution, SensorConfig, Variant};
-use fsg_core::Pose2;
+use fsg_core::{Pose2, System};
 
 use crate::errors::config_err;
 
@@ -741,7 +741,7 @@ config_class! {
     /// The whole pipeline (`fsg_core::pipeline::PipelineConfig`).
     PyPipelineConfig = "PipelineConfig" mirrors PipelineConfig, validate |v| v.validate();
     {
-        /// 'paper' or 'baseline' (hierarchical SLAM is `hierarchy.enabled` on top of 'paper').
+        /// The estimator, 'paper' or 'baseline'; with `hierarchy.enabled` it makes `system`.
         mode: Mode,
         /// Sensor model.
         sensor: SensorConfig,
@@ -768,34 +768,60 @@ config_class! {
         free_space_veto: f64,
         /// EKF-SLAM.
         ekf: EkfConfig,
-        /// Local maps under a global level (hierarchical SLAM); off by default.
+        /// Local maps under a global level (hierarchical SLAM); on in the default system.
         hierarchy: HierarchyConfig,
     }
 
-    /// The paper's system with the defaults.
+    /// The configuration of the system `name` names with its defaults: 'hierarchical' (the
+    /// default, as `PipelineConfig()`: local maps under a pose graph with loop closing),
+    /// 'paper' (one EKF map) or 'baseline' (`SYSTEMS`).
+    #[staticmethod]
+    fn for_system(py: Python<'_>, name: &str) -> PyResult<Self> {
+        PyPipelineConfig::from_rust(py, &PipelineConfig::for_system(parse_system(name)?))
+    }
+
+    /// `for_system('paper')`: the paper's system, one EKF map.
     #[staticmethod]
     fn paper(py: Python<'_>) -> PyResult<Self> {
         PyPipelineConfig::from_rust(py, &PipelineConfig::paper())
     }
 
-    /// The baseline: split-and-merge on raw scans and wheel odometry.
+    /// `for_system('baseline')`: split-and-merge on raw scans and wheel odometry.
     #[staticmethod]
     fn baseline(py: Python<'_>) -> PyResult<Self> {
         PyPipelineConfig::from_rust(py, &PipelineConfig::baseline())
     }
 
-    /// The paper's system in local maps under a pose graph with loop closing (hierarchical
-    /// SLAM), the default system of `fsg-cli` for logs of whole buildings.
+    /// `for_system('hierarchical')`: the default system.
     #[staticmethod]
     fn hierarchical(py: Python<'_>) -> PyResult<Self> {
         PyPipelineConfig::from_rust(py, &PipelineConfig::hierarchical())
     }
 
-    /// The system this configuration runs: 'paper', 'hierarchical' (the paper's mode with
-    /// `hierarchy.enabled`) or 'baseline'.
+    /// The configuration as TOML text: fsg-core's serde form, the file `fsg-cli config` prints
+    /// and `fsg-cli ... --config` loads (without its comments), with the enum names of that
+    /// file (`mode = "paper"`, `method = "split_and_merge"`).
+    fn to_toml(&self, py: Python<'_>) -> PyResult<String> {
+        toml::to_string(&self.to_rust(py)?)
+            .map_err(|e| PyValueError::new_err(format!("configuration to TOML: {e}")))
+    }
+
+    /// A configuration from TOML text, as `fsg-cli ... --config` reads it: a missing key takes
+    /// the default system's value, an unknown key or a value of the wrong type is a ValueError
+    /// naming it, a value out of its domain a ConfigError.
+    #[staticmethod]
+    fn from_toml(py: Python<'_>, text: &str) -> PyResult<Self> {
+        let c: PipelineConfig = toml::from_str(text)
+            .map_err(|e| PyValueError::new_err(format!("configuration TOML: {e}")))?;
+        c.validate().map_err(config_err)?;
+        PyPipelineConfig::from_rust(py, &c)
+    }
+
+    /// The system this configuration runs ('hierarchical', 'paper' or 'baseline'): its `mode`
+    /// with `hierarchy.enabled`.
     #[getter]
     fn system(&self, py: Python<'_>) -> PyResult<&'static str> {
-        Ok(system_name(&self.to_rust(py)?))
+        Ok(self.to_rust(py)?.system().name())
     }
 }
 
@@ -819,28 +845,8 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// The names of the systems a `mode` argument selects.
-pub(crate) const SYSTEMS: &str = "'paper', 'hierarchical' or 'baseline'";
-
-/// The configuration of the system `mode` names: 'paper' (one EKF map), 'hierarchical' (local
-/// maps under a pose graph) or 'baseline'.
-pub(crate) fn system_config(mode: &str) -> PyResult<PipelineConfig> {
-    match mode {
-        "paper" => Ok(PipelineConfig::paper()),
-        "hierarchical" => Ok(PipelineConfig::hierarchical()),
-        "baseline" => Ok(PipelineConfig::baseline()),
-        other => Err(PyValueError::new_err(format!(
-            "mode must be {SYSTEMS}, not {other:?}"
-        ))),
-    }
-}
-
-/// The system a configuration runs, by the names of [`system_config`] ('hierarchical' for the
-/// paper's mode with local maps; the baseline's name with or without them).
-pub(crate) fn system_name(c: &PipelineConfig) -> &'static str {
-    match (c.mode, c.hierarchy.enabled) {
-        (Mode::Baseline, _) => "baseline",
-        (Mode::Paper, true) => "hierarchical",
-        (Mode::Paper, false) => "paper",
-    }
+/// The system `name` names, or a ValueError listing the systems.
+pub(crate) fn parse_system(name: &str) -> PyResult<System> {
+    name.parse()
+        .map_err(|e: fsg_core::UnknownSystem| PyValueError::new_err(e.to_string()))
 }

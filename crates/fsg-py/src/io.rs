@@ -10,10 +10,13 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use fsg_core::Pose2;
+use fsg_io::input::InputReport;
+use fsg_io::prepare::{LogScans, PrepareOptions, PreparedLog, ReadOptions};
 use fsg_io::record::{LogReader, LogRecord, OdomRecord, ScanRecord, StampedPose};
 use fsg_io::relations::{evaluate, read_relations, RelationsConfig, Stats};
 use fsg_io::replay::FedStamps;
 
+use crate::config::PyPipelineConfig;
 use crate::convert::pose_array;
 use crate::errors::{config_err, input_err};
 
@@ -33,7 +36,8 @@ impl PyScanRecord {
     }
     /// The time to give `Pipeline.step` (s): `stamp`, held at the latest stamp of the log so
     /// far when it goes back (some logs, Intel's among them, have such stamps; the pipeline
-    /// refuses time that decreases), as `fsg-cli replay` feeds it (`fsg_io::replay::FedStamps`).
+    /// refuses time that decreases), as `fsg-cli replay` feeds it (`fsg_io::replay::FedStamps`;
+    /// with `read_scans` and `prepare_log`, `fsg_io::prepare::LogScans`).
     #[getter]
     fn fed_stamp(&self) -> f64 {
         self.fed_stamp
@@ -213,16 +217,35 @@ pub(crate) fn read_log(path: PathBuf, skip_errors: bool) -> PyResult<PyLogReader
     })
 }
 
-type Synced = fsg_io::replay::OdomSync<fsg_io::retime::Retime<Box<dyn LogReader + Send>>>;
+/// The counts of an input report by kind, as in `summary.json`'s `input_report`.
+fn report_dict<'py>(py: Python<'py>, r: &InputReport) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, n) in r.counts() {
+        d.set_item(k, n)?;
+    }
+    d.set_item("total", r.total())?;
+    Ok(d)
+}
+
+/// Checks that `path` exists (a FileNotFoundError otherwise).
+fn existing(path: &std::path::Path) -> PyResult<()> {
+    if path.exists() {
+        return Ok(());
+    }
+    Err(pyo3::exceptions::PyFileNotFoundError::new_err(format!(
+        "{}: no such file",
+        path.display()
+    )))
+}
 
 /// An iterator over the scans of a log with their odometry: a scan's own (CARMEN), else the
 /// odometry records interpolated at its stamp (ROS MCAP: nav_msgs/Odometry or /tf, and CARMEN
-/// logs whose scans carry a held copy of the latest ODOM line: `fsg_io::retime`), as
-/// `fsg-cli replay` feeds them (`fsg_io::replay::OdomSync`).
+/// logs whose scans carry a held copy of the latest ODOM line: `fsg_io::retime`), and the time
+/// to feed it at (`fed_stamp`), by the reader chain of `fsg-cli replay`
+/// (`fsg_io::prepare::LogScans`).
 #[pyclass(name = "ScanReader", module = "fsgslam._native")]
 pub struct PyScanReader {
-    reader: Mutex<Synced>,
-    fed: FedStamps,
+    reader: Mutex<LogScans>,
     skip_errors: bool,
     skipped: u64,
 }
@@ -243,10 +266,9 @@ impl PyScanReader {
             match rec {
                 None => return Ok(None),
                 Some(Ok(s)) => {
-                    let fed_stamp = self.fed.feed(s.stamp);
                     return Ok(Some(PyScanRecord {
-                        inner: s,
-                        fed_stamp,
+                        inner: s.scan,
+                        fed_stamp: s.fed_stamp,
                     }));
                 }
                 Some(Err(_)) if self.skip_errors => self.skipped += 1,
@@ -260,25 +282,181 @@ impl PyScanReader {
     fn skipped(&self) -> u64 {
         self.skipped
     }
+
+    /// What the input dropped or repaired so far, by kind (counts): 'bad_lines',
+    /// 'bad_values', 'stamps_back', 'stamps_repeated', 'telegrams_lost', 'read_errors',
+    /// 'total', as `fsg-cli replay` reports them in summary.json.
+    fn input_report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let r = self
+            .reader
+            .lock()
+            .map_err(|_| input_err("reader poisoned"))?;
+        report_dict(py, r.report())
+    }
 }
 
 /// Opens a log like `read_log` and iterates its scans only, each with its odometry (its own,
 /// or the log's odometry records interpolated at its stamp, also in place of its own when that
 /// is a held copy of the last record and the stamps are acquisition times; None where there is
-/// none within 0.5 s). Bad records are skipped (counted) unless `skip_errors=False`.
+/// none within 0.5 s) and `fed_stamp`, the time `Pipeline.step` takes. Bad records are skipped
+/// (counted) unless `skip_errors=False`.
 #[pyfunction]
 #[pyo3(signature = (path, skip_errors = true))]
 pub(crate) fn read_scans(path: PathBuf, skip_errors: bool) -> PyResult<PyScanReader> {
-    let log = read_log(path, skip_errors)?;
-    let reader = log
-        .reader
-        .into_inner()
-        .map_err(|_| input_err("reader poisoned"))?;
+    existing(&path)?;
+    let reader = LogScans::open(&path, &ReadOptions::default()).map_err(input_err)?;
     Ok(PyScanReader {
-        reader: Mutex::new(fsg_io::replay::OdomSync::new(fsg_io::retime::Retime::new(
-            reader,
-        ))),
-        fed: FedStamps::new(),
+        reader: Mutex::new(reader),
+        skip_errors,
+        skipped: 0,
+    })
+}
+
+/// A log made ready for `Pipeline.step` as `fsg-cli replay` makes it (`fsg_io::prepare`).
+/// `config` is the system's configuration with the grid's evidence scaled to the log's scan
+/// rate (first 50 scans), the range mode inferred from the first scans' ranges unless given
+/// (`inference`), σ_r scaled to the range noise the first scans' matches show, and the first
+/// scan's laser offset as the mount; iterating gives every scan (`ScanRecord`) with its
+/// odometry (None when lidar-only), the no-return readings marked and `fed_stamp`, a time that
+/// never goes back. Read once, as a stream.
+#[pyclass(name = "PreparedLog", module = "fsgslam._native")]
+pub struct PyPreparedLog {
+    log: Mutex<PreparedLog>,
+    path: String,
+    config: Py<PyPipelineConfig>,
+    started: bool,
+    skip_errors: bool,
+    skipped: u64,
+}
+
+#[pymethods]
+impl PyPreparedLog {
+    fn __iter__(mut slf: PyRefMut<'_, Self>) -> PyResult<PyRefMut<'_, Self>> {
+        if slf.started {
+            return Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
+                "{}: a prepared log is read once; prepare it again",
+                slf.path
+            )));
+        }
+        slf.started = true;
+        Ok(slf)
+    }
+
+    fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<PyScanRecord>> {
+        self.started = true;
+        loop {
+            let log = self
+                .log
+                .get_mut()
+                .map_err(|_| input_err("reader poisoned"))?;
+            match py.allow_threads(|| log.next()) {
+                None => return Ok(None),
+                Some(Ok(s)) => {
+                    return Ok(Some(PyScanRecord {
+                        inner: s.scan,
+                        fed_stamp: s.fed_stamp,
+                    }))
+                }
+                Some(Err(_)) if self.skip_errors => self.skipped += 1,
+                Some(Err(e)) => return Err(input_err(e)),
+            }
+        }
+    }
+
+    /// The log's path.
+    #[getter]
+    fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// The configuration to build the pipeline with (one object: changes to it stay).
+    #[getter]
+    fn config(&self, py: Python<'_>) -> Py<PyPipelineConfig> {
+        self.config.clone_ref(py)
+    }
+
+    /// What the range-mode inference found in the first scans.
+    #[getter]
+    fn inference(&self) -> PyResult<PyRangeModeInference> {
+        let log = self.log.lock().map_err(|_| input_err("reader poisoned"))?;
+        Ok(PyRangeModeInference {
+            inner: log.preparation().range_mode.clone(),
+        })
+    }
+
+    /// The log's scan rate (Hz; NaN when it cannot be told) the grid's evidence was scaled to.
+    #[getter]
+    fn scan_rate_hz(&self) -> PyResult<f64> {
+        let log = self.log.lock().map_err(|_| input_err("reader poisoned"))?;
+        Ok(log.preparation().scan_rate_hz)
+    }
+
+    /// Records refused so far (with `skip_errors=True`) (count).
+    #[getter]
+    fn skipped(&self) -> u64 {
+        self.skipped
+    }
+
+    /// What the input dropped or repaired so far, by kind (counts), as `ScanReader.input_report`.
+    fn input_report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let log = self.log.lock().map_err(|_| input_err("reader poisoned"))?;
+        report_dict(py, log.scans().report())
+    }
+}
+
+/// The log at `path` made ready for `Pipeline.step` as `fsg-cli replay` makes it
+/// (`PreparedLog`): `mode` names the system (None: the default, 'hierarchical'; 'paper' or
+/// 'baseline'), `range_mode` overrides the inferred one, `feature_every` is the feature
+/// schedule (scans). Bad records are skipped (counted) unless `skip_errors=False`. A log
+/// without a scan raises InputError.
+#[pyfunction]
+#[pyo3(signature = (path, mode = None, lidar_only = false, range_mode = None, feature_every = 10, skip_errors = true))]
+pub(crate) fn prepare_log(
+    py: Python<'_>,
+    path: PathBuf,
+    mode: Option<&str>,
+    lidar_only: bool,
+    range_mode: Option<&str>,
+    feature_every: u32,
+    skip_errors: bool,
+) -> PyResult<PyPreparedLog> {
+    let system = mode
+        .map(crate::config::parse_system)
+        .transpose()?
+        .unwrap_or_default();
+    if lidar_only && system.needs_odometry() {
+        return Err(PyValueError::new_err(format!(
+            "the {system} needs wheel odometry: lidar_only goes with mode='{}' or '{}'",
+            fsg_core::System::Hierarchical,
+            fsg_core::System::Paper
+        )));
+    }
+    existing(&path)?;
+    let mut config = fsg_core::PipelineConfig::for_system(system);
+    if let Some(m) = range_mode {
+        config.sensor.range_mode = crate::sensor::parse_range_mode(m)?;
+    }
+    config.schedule = fsg_core::pipeline::FeatureSchedule::EveryScans(feature_every);
+    let options = PrepareOptions {
+        infer_range_mode: range_mode.is_none(),
+        lidar_only,
+        ..PrepareOptions::inferred()
+    };
+    let log = py
+        .allow_threads(|| PreparedLog::open(&path, config, &options))
+        .map_err(input_err)?;
+    if !log.has_scans() {
+        return Err(input_err(format!(
+            "{}: no laser scan in the log",
+            path.display()
+        )));
+    }
+    let config = Py::new(py, PyPipelineConfig::from_rust(py, log.config())?)?;
+    Ok(PyPreparedLog {
+        log: Mutex::new(log),
+        path: path.display().to_string(),
+        config,
+        started: false,
         skip_errors,
         skipped: 0,
     })

@@ -33,6 +33,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(io::read_log, m)?)?;
     m.add_class::<io::PyScanReader>()?;
     m.add_function(wrap_pyfunction!(io::read_scans, m)?)?;
+    m.add_class::<io::PyPreparedLog>()?;
+    m.add_function(wrap_pyfunction!(io::prepare_log, m)?)?;
     m.add_function(wrap_pyfunction!(io::scan_rate_hz, m)?)?;
     m.add_class::<io::PyRangeModeInference>()?;
     m.add_function(wrap_pyfunction!(io::infer_range_mode, m)?)?;
@@ -47,6 +49,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sim::PySimulation>()?;
     m.add_function(wrap_pyfunction!(sim::scenarios, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    let systems: Vec<&str> = fsg_core::System::ALL.iter().map(|s| s.name()).collect();
+    m.add("SYSTEMS", pyo3::types::PyTuple::new(m.py(), systems)?)?;
+    m.add("DEFAULT_SYSTEM", fsg_core::System::default().name())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -9,10 +9,10 @@ use fsg_core::global::graph::EdgeKind;
 use fsg_core::global::hierarchy::CloseReport;
 use fsg_core::map_consistency::{ConsistencyConfig, MapRecorder, OccupancyConfig};
 use fsg_core::odometry::altodom::IncrementSource;
-use fsg_core::pipeline::{EkfStep, Pipeline, ScanEstimate, StepOutput};
+use fsg_core::pipeline::{EkfStep, Pipeline, PipelineConfig, ScanEstimate, StepOutput};
 use fsg_core::{Pose2, Segment};
 
-use crate::config::{system_config, system_name, PyPipelineConfig};
+use crate::config::{parse_system, PyPipelineConfig};
 use crate::convert::{
     describe, mat3_array, pose_arg, pose_array, segment_arrays, slice_or_copy, Ranges,
     SegmentArrays,
@@ -289,9 +289,9 @@ pub struct PyPipeline {
 
 #[pymethods]
 impl PyPipeline {
-    /// A pipeline for `config`, else for the system `mode` names: 'hierarchical' (the default,
-    /// as in `fsg-cli`: local maps under a pose graph with loop closing), 'paper' (the paper's
-    /// single EKF map) or 'baseline'. A `mode` that disagrees with the system of `config`
+    /// A pipeline for `config`, else for the system `mode` names: 'hierarchical' (the default
+    /// system, `DEFAULT_SYSTEM`, as in `fsg-cli`: local maps under a pose graph with loop
+    /// closing), 'paper' (the paper's single EKF map) or 'baseline'. A `mode` that disagrees with the system of `config`
     /// (`PipelineConfig.system`) is a ValueError.
     #[new]
     #[pyo3(signature = (config = None, mode = None))]
@@ -303,19 +303,21 @@ impl PyPipeline {
         let config = match (config, mode) {
             (Some(c), m) => {
                 let c = c.to_rust(py)?;
-                if let Some(m) = m {
-                    system_config(m)?;
-                    if m != system_name(&c) {
+                if let Some(m) = m.map(parse_system).transpose()? {
+                    if m != c.system() {
                         return Err(PyValueError::new_err(format!(
-                            "mode {m:?} disagrees with the configuration's system {:?}: \
+                            "mode {:?} disagrees with the configuration's system {:?}: \
                              give one of them",
-                            system_name(&c)
+                            m.name(),
+                            c.system().name()
                         )));
                     }
                 }
                 c
             }
-            (None, m) => system_config(m.unwrap_or("hierarchical"))?,
+            (None, m) => {
+                PipelineConfig::for_system(m.map(parse_system).transpose()?.unwrap_or_default())
+            }
         };
         // Building allocates the whole EKF covariance: no GIL needed.
         let inner = py

@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 
 use fsg_sim::{BeamLabel, Frame, Scenario, Simulator};
 
-use crate::config::{system_config, PyPipelineConfig, PySensorConfig};
+use crate::config::{parse_system, PyPipelineConfig, PySensorConfig};
 use crate::convert::pose_array;
 use crate::errors::config_err;
 
@@ -128,12 +128,17 @@ impl PySimulation {
     }
 
     /// The pipeline configuration for this scenario, as `fsg-cli demo --mode M` builds it: the
-    /// system `mode` names ('hierarchical', the default, as in `fsg-cli demo`; 'paper', the
-    /// paper's single EKF map, or 'baseline') with the scenario's sensor, mount and nominal
-    /// odometry noise, and the grid's per-update evidence scaled to the scenario's scan rate.
-    #[pyo3(signature = (mode = "hierarchical"))]
-    fn pipeline_config(&self, py: Python<'_>, mode: &str) -> PyResult<PyPipelineConfig> {
-        let c = self.sim.scenario().configure(system_config(mode)?);
+    /// system `mode` names ('hierarchical', the default system when None, as in `fsg-cli demo`;
+    /// 'paper', the paper's single EKF map, or 'baseline') with the scenario's sensor, mount
+    /// and nominal odometry noise, and the grid's per-update evidence scaled to the scenario's
+    /// scan rate.
+    #[pyo3(signature = (mode = None))]
+    fn pipeline_config(&self, py: Python<'_>, mode: Option<&str>) -> PyResult<PyPipelineConfig> {
+        let system = mode.map(parse_system).transpose()?.unwrap_or_default();
+        let c = self
+            .sim
+            .scenario()
+            .configure(fsg_core::PipelineConfig::for_system(system));
         PyPipelineConfig::from_rust(py, &c)
     }
 }
