@@ -1,10 +1,11 @@
 //! The ground-truth-free consistency score (`fsg_core::map_consistency`): a simulator run scores
 //! better than the same run with its poses corrupted, and on the real Intel and ACES logs
 //! (`../shared/data`, skipped without them) it ranks the systems as the relations metric does.
-//! The runs are fsg-cli's replay in miniature: the log prepared as the replay prepares it
-//! (`fsg_io::prepare`), final (smoothed) poses.
+//! The runs are fsg-cli's replay in miniature: range mode from the log's valid-range limit, the
+//! grid scaled to the scan rate, the laser offset as mount, final (smoothed) poses.
 
 use fsg_core::map_consistency::{ConsistencyConfig, ConsistencyGrid, ConsistencyScore};
+use fsg_core::sensor::RangeMode;
 use fsg_core::{Pipeline, PipelineConfig, Pose2, ScanEstimate};
 use fsg_io::record::StampedPose;
 use fsg_io::relations::{evaluate, read_relations, RelationsConfig};
@@ -107,29 +108,31 @@ fn corrupted_poses_score_worse_on_the_simulator() {
 fn run_log(
     log: &std::path::Path,
     rel: &std::path::Path,
-    config: PipelineConfig,
+    mut config: PipelineConfig,
     odometry: bool,
 ) -> (f64, ConsistencyScore) {
-    let options = fsg_io::prepare::PrepareOptions {
-        lidar_only: !odometry,
-        ..fsg_io::prepare::PrepareOptions::inferred()
-    };
-    let prepared = fsg_io::prepare::PreparedLog::open(log, config, &options).unwrap();
-    let config = prepared.config().clone();
-    let scans: Vec<_> = prepared.filter_map(Result::ok).collect();
+    let reader = fsg_io::open_log(log, &fsg_io::OpenOptions::default()).unwrap();
+    let scans: Vec<_> = fsg_io::replay::OdomSync::new(fsg_io::retime::Retime::new(reader))
+        .filter_map(Result::ok)
+        .collect();
+    config.sensor.range_mode = RangeMode::covering(scans[0].range_max);
+    config.mount = scans[0].laser_offset;
+    let rate = fsg_io::replay::scan_rate_hz(
+        scans
+            .iter()
+            .take(fsg_io::replay::RATE_PROBE_SCANS)
+            .map(|s| s.stamp),
+    );
+    config.grid = config.grid.scaled_to_rate(rate);
     let mount = config.mount;
     let mut p = Pipeline::new(config).unwrap();
     let (mut rays, mut est, mut stamps) = (Vec::new(), Vec::new(), Vec::new());
-    for f in &scans {
-        let s = &f.scan;
+    let mut fed = f64::NEG_INFINITY;
+    for s in &scans {
+        fed = fed.max(s.stamp);
+        let odo = if odometry { s.odom } else { None };
         // A refused scan still takes an index: keep the indices aligned with the scans.
-        if let Ok(out) = p.step_ranges(
-            &s.ranges,
-            s.angle_min,
-            s.angle_increment,
-            f.fed_stamp,
-            s.odom,
-        ) {
+        if let Ok(out) = p.step_ranges(&s.ranges, s.angle_min, s.angle_increment, fed, odo) {
             est.extend(out.finished().copied());
         }
         rays.push(rays_of(&p, s.angle_min, s.angle_increment));
