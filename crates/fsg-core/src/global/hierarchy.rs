@@ -98,10 +98,13 @@ pub struct HierarchyConfig {
     /// admits (count). Default 6: six back-substitution sextets, a fraction of one
     /// optimisation.
     pub wide_checks: usize,
-    /// Largest translation half-width of that search (m, per axis). Default 8 m: the drift of
-    /// the chain around a building-sized loop (ACES: σ 2.5–4.7 m per axis after the square).
+    /// Largest translation half-width of that search (m, per axis). Default 16 m: twice the
+    /// drift of the chain around a building-sized loop (ACES: σ 2.5–4.7 m per axis after the
+    /// square); with the rotation cap below, the one change of the caps that no evaluation of
+    /// the criterion speaks against (`docs/tuning-sweeps.md`, "Wide loop search").
     pub wide_search_xy_m: f64,
-    /// Largest rotation half-width of that search (rad). Default 45°.
+    /// Largest rotation half-width of that search (rad). Default 60°: ACES's revisit of its
+    /// start lies 17–19° off the graph, beyond the ±22° its covariance asks for at 45°.
     pub wide_search_phi_rad: f64,
     /// Maps closed just before the current one are not loop candidates: their overlap is
     /// already in the sequential edges. Default 2 (the previous map).
@@ -132,9 +135,11 @@ pub struct HierarchyConfig {
     /// The result of a closing (the optimised bases) takes effect at the first scan this long
     /// after the closing (s of scan time), at the next closing or at the end, whichever comes
     /// first: a fixed point of the input, so that a replay is bit-identical to the live run.
-    /// Default 0.25 s: several times the longest closing measured on the logs, so that the
-    /// scan thread hardly ever waits, and a quarter second of online poses off the
-    /// correction at most (the final trajectory does not depend on it).
+    /// Default 2 s: longer than every closing measured on the logs (CPU time per closing on
+    /// ACES lidar-only: median 61 ms, 99th percentile 0.73 s, longest 1.66 s), so that the
+    /// scan thread does not wait for the worker; online poses lag a loop correction by two
+    /// seconds at most, and the final trajectory does not depend on it
+    /// (`docs/tuning-loops.md`, "The global level beside the scan thread").
     pub result_delay_s: f64,
 }
 
@@ -155,8 +160,8 @@ impl Default for HierarchyConfig {
             candidate_probability: 0.99,
             wide_candidates: 3,
             wide_checks: 6,
-            wide_search_xy_m: 8.0,
-            wide_search_phi_rad: 45f64.to_radians(),
+            wide_search_xy_m: 16.0,
+            wide_search_phi_rad: 60f64.to_radians(),
             min_separation: 2,
             min_score: 0.5,
             loop_gate_probability: 0.999,
@@ -166,7 +171,7 @@ impl Default for HierarchyConfig {
             },
             matcher,
             background: true,
-            result_delay_s: 0.25,
+            result_delay_s: 2.0,
         }
     }
 }
