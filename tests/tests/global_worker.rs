@@ -70,12 +70,18 @@ fn the_worker_gives_the_final_trajectory_of_the_scan_thread_bit_for_bit() {
     assert_eq!(worker.reports, inline.reports, "the same closings");
     // Without delay, the worker's online estimates are those of the scan thread too.
     let prompt = run("office-loops", 2, true, 0.0);
-    assert_eq!(prompt.online, inline.online, "online estimates without delay");
+    assert_eq!(
+        prompt.online, inline.online,
+        "online estimates without delay"
+    );
     // With it, the scans just after a closing with loops sit on the chain, not yet on the
     // optimised bases: their online poses differ, their local poses do not.
     assert_ne!(worker.online, inline.online);
     for (a, b) in worker.online.iter().zip(&inline.online) {
-        assert_eq!((a.index, a.local_map, a.local_pose), (b.index, b.local_map, b.local_pose));
+        assert_eq!(
+            (a.index, a.local_map, a.local_pose),
+            (b.index, b.local_map, b.local_pose)
+        );
     }
 }
 
@@ -99,6 +105,10 @@ fn results_are_taken_at_their_fixed_points_and_runs_repeat_bit_for_bit() {
             (Some(d), Some(n)) => Some(d.min(n)),
             (d, n) => d.or(n),
         };
-        assert_eq!(*at, expected, "result of map {} closed at {closed_at} s", r.map);
+        assert_eq!(
+            *at, expected,
+            "result of map {} closed at {closed_at} s",
+            r.map
+        );
     }
 }

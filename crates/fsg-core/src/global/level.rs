@@ -107,10 +107,9 @@ fn work(shared: Arc<Shared>) {
         state.cloud.clear();
         let hierarchy = &mut state.hierarchy;
         // A panic must not leave the scan thread waiting for ever.
-        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            hierarchy.close(&end, &cov)
-        }))
-        .unwrap_or(Err(HierarchyError::WorkerFailed));
+        let r =
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| hierarchy.close(&end, &cov)))
+                .unwrap_or(Err(HierarchyError::WorkerFailed));
         state.result = Some(r);
         shared.wake.notify_all();
     }
@@ -249,7 +248,14 @@ impl GlobalLevel {
     /// Adds the points of one scan to the current map's cloud ([`Hierarchy::add_points`]).
     pub fn add_points(&mut self, pose: &Pose2, points: impl Iterator<Item = Vector2<f64>>) {
         let spacing = self.config.cloud_spacing_m;
-        push_spaced(&mut self.cloud, 0, self.config.cloud_points, spacing, pose, points);
+        push_spaced(
+            &mut self.cloud,
+            0,
+            self.config.cloud_points,
+            spacing,
+            pose,
+            points,
+        );
     }
 
     /// True when the current map is due to be closed ([`Hierarchy::due`]).
@@ -480,10 +486,7 @@ impl std::fmt::Debug for GlobalLevel {
             .field("edges", &self.edges)
             .field("full", &self.full)
             .field("due_at", &self.due_at)
-            .field(
-                "background",
-                &matches!(self.back, Back::Worker { .. }),
-            )
+            .field("background", &matches!(self.back, Back::Worker { .. }))
             .finish_non_exhaustive()
     }
 }
