@@ -57,7 +57,7 @@ pub struct RunArgs {
     pub variant: Variant,
     /// Which system (lidar-only either way: the LMS gives no odometry; the baseline then has
     /// no motion prediction).
-    /// Default paper; not with --config.
+    /// Default hierarchical, the default system; not with --config.
     #[arg(long, value_enum)]
     pub mode: Option<ModeArg>,
     /// Pipeline configuration file (TOML; `fsg-cli config` prints the defaults). The variant,
@@ -552,7 +552,7 @@ impl Live<'_> {
             .as_deref()
             .map(crate::config::load)
             .transpose()?
-            .or_else(|| Some(crate::args::base_config(a.mode.unwrap_or(ModeArg::Paper))));
+            .or_else(|| Some(crate::args::base_config(a.mode.unwrap_or_default())));
         result.config_notes = vec![
             "The live run then took the variant and range mode from the device and scaled the \
              grid evidence to the delivered scan rate."

@@ -11,7 +11,7 @@
 
 use std::collections::VecDeque;
 use std::fs::File;
-use std::io::{self, BufReader, Read, Seek, SeekFrom, Write};
+use std::io::{self, Read, Seek, SeekFrom, Write};
 use std::sync::Arc;
 
 use fsg_core::Pose2;
@@ -102,26 +102,8 @@ impl ScanLog {
     /// Every scan in order: those in the file, then those in memory. A read error (the file
     /// damaged under the run) ends the iteration with it.
     pub fn iter(&self) -> impl Iterator<Item = io::Result<ScanTrace>> + '_ {
-        let reader = self.file.as_deref().map(|f| {
-            let mut f = f.try_clone()?;
-            f.seek(SeekFrom::Start(0))?;
-            Ok::<_, io::Error>(BufReader::with_capacity(1 << 16, f))
-        });
-        let from_file: Box<dyn Iterator<Item = io::Result<ScanTrace>>> = match reader {
-            None => Box::new(std::iter::empty()),
-            Some(Err(e)) => Box::new(std::iter::once(Err(e))),
-            Some(Ok(mut r)) => {
-                let mut failed = false;
-                Box::new((0..self.spooled).map_while(move |_| {
-                    (!failed).then(|| {
-                        let t = decode(&mut r);
-                        failed = t.is_err();
-                        t
-                    })
-                }))
-            }
-        };
-        from_file.chain(self.recent.iter().cloned().map(Ok))
+        crate::spill::read_back(self.file.as_deref(), self.spooled, decode)
+            .chain(self.recent.iter().cloned().map(Ok))
     }
 }
 

@@ -141,17 +141,8 @@ impl<T: Record + Clone> Spill<T> {
     /// Every record in order: those in the file, the batch, then those in memory. A read error
     /// (the file damaged under the run) ends the iteration with it.
     pub fn iter(&self) -> impl Iterator<Item = io::Result<T>> + '_ {
-        let reader = self.file.as_ref().map(|f| {
-            let mut f = f.try_clone()?;
-            f.seek(SeekFrom::Start(0))?;
-            Ok::<_, io::Error>(BufReader::with_capacity(1 << 16, f))
-        });
-        let from_file: Box<dyn Iterator<Item = io::Result<T>>> = match reader {
-            None => Box::new(std::iter::empty()),
-            Some(Err(e)) => Box::new(std::iter::once(Err(e))),
-            Some(Ok(r)) => Box::new(decode_all(r, self.spooled)),
-        };
-        let from_batch = decode_all(self.batch.as_slice(), self.batched);
+        let from_file = read_back(self.file.as_ref(), self.spooled, |r| T::decode(r));
+        let from_batch = decode_all(self.batch.as_slice(), self.batched, |r| T::decode(r));
         from_file
             .chain(from_batch)
             .chain(self.memory.iter().cloned().map(Ok))
@@ -163,12 +154,35 @@ impl<T: Record + Clone> Spill<T> {
     }
 }
 
-/// `n` records from `r`, ending at the first error.
-fn decode_all<T: Record, R: Read>(mut r: R, n: u64) -> impl Iterator<Item = io::Result<T>> {
+/// The `n` records of a spill file, read from its start with `decode`, ending at the first
+/// error (which is given); none without a file.
+pub fn read_back<'a, T: 'a>(
+    file: Option<&File>,
+    n: u64,
+    decode: impl FnMut(&mut BufReader<File>) -> io::Result<T> + 'a,
+) -> Box<dyn Iterator<Item = io::Result<T>> + 'a> {
+    let reader = file.map(|f| {
+        let mut f = f.try_clone()?;
+        f.seek(SeekFrom::Start(0))?;
+        Ok::<_, io::Error>(BufReader::with_capacity(1 << 16, f))
+    });
+    match reader {
+        None => Box::new(std::iter::empty()),
+        Some(Err(e)) => Box::new(std::iter::once(Err(e))),
+        Some(Ok(r)) => Box::new(decode_all(r, n, decode)),
+    }
+}
+
+/// `n` records from `r` by `decode`, ending at the first error.
+fn decode_all<T, R: Read>(
+    mut r: R,
+    n: u64,
+    mut decode: impl FnMut(&mut R) -> io::Result<T>,
+) -> impl Iterator<Item = io::Result<T>> {
     let mut failed = false;
     (0..n).map_while(move |_| {
         (!failed).then(|| {
-            let t = T::decode(&mut r);
+            let t = decode(&mut r);
             failed = t.is_err();
             t
         })
@@ -245,30 +259,13 @@ impl ByIndex {
 
     /// The estimates in scan order. A read error ends the iteration with it.
     pub fn iter(&self) -> impl Iterator<Item = io::Result<ScanEstimate>> + '_ {
-        let reader = self.file.as_ref().map(|f| {
-            let mut f = f.try_clone()?;
-            f.seek(SeekFrom::Start(0))?;
-            Ok::<_, io::Error>(BufReader::with_capacity(1 << 16, f))
+        // A slot is a presence byte and an estimate.
+        let slots = read_back(self.file.as_ref(), self.slots, |r| {
+            let [present] = get::<1>(r)?;
+            let e = ScanEstimate::decode(r)?;
+            Ok((present == 1).then_some(e))
         });
-        let from_file: Box<dyn Iterator<Item = io::Result<ScanEstimate>>> = match reader {
-            None => Box::new(std::iter::empty()),
-            Some(Err(e)) => Box::new(std::iter::once(Err(e))),
-            Some(Ok(mut r)) => {
-                let mut failed = false;
-                Box::new((0..self.slots).filter_map(move |_| {
-                    if failed {
-                        return None;
-                    }
-                    let slot = (|| {
-                        let [present] = get::<1>(&mut r)?;
-                        let e = ScanEstimate::decode(&mut r)?;
-                        Ok((present == 1).then_some(e))
-                    })();
-                    failed = slot.is_err();
-                    slot.transpose()
-                }))
-            }
-        };
+        let from_file = slots.filter_map(io::Result::transpose);
         from_file.chain(self.memory.values().copied().map(Ok))
     }
 }
