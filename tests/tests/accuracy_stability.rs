@@ -3,7 +3,10 @@
 //! ±1 ms seeded stamp jitter (the estimator sees jittered stamps, the trajectory keeps the
 //! logged ones, `fsg_io::perturb`), the log converted to ROS 2 MCAP and replayed from it, and
 //! features every 9 or 11 scans instead of 10. The replay is `fsg-cli replay`'s
-//! (`fsg_tests::replay`). Skips cleanly without `../shared/data`.
+//! (`fsg_tests::replay`). Intel's clean run is also held to its measured accuracy
+//! (`accuracy_common`). Skips cleanly without `../shared/data`.
+
+mod accuracy_common;
 
 use fsg_io::perturb::{StampJitter, DEFAULT_JITTER_SEED};
 use fsg_tests::replay::{run, shared_log, Options};
@@ -11,11 +14,16 @@ use fsg_tests::replay::{run, shared_log, Options};
 /// Largest relative change of the all-relations error.
 const BOUND: f64 = 0.20;
 
-fn check(name: &str) {
+/// The clean run's measured errors over all relations and within 10 s (m), when it is held to
+/// them.
+fn check(name: &str, accuracy: Option<(f64, f64)>) {
     let Some((log, rel)) = shared_log(name) else {
         return;
     };
     let clean = run(&log, &rel, &Options::default());
+    if let Some((all_m, short_m)) = accuracy {
+        accuracy_common::assert_accuracy(name, &clean, all_m, short_m);
+    }
     let c = clean.relations.translation_m.mean;
     eprintln!("{name}: clean {c:.4} m over {} scans", clean.scans);
     // The log as ROS 2 MCAP (`fsg-cli convert`).
@@ -89,14 +97,15 @@ fn check(name: &str) {
     assert!(failed.is_empty(), "{name}: {failed:?}");
 }
 
-/// Measured: −0.5 % (dropped scans) to +9.0 % (stamp jitter).
+/// Measured: −8.5 % (dropped scans) to +13.8 % (features every 9 scans); clean 0.0251 m over
+/// all relations, 0.0170 m within 10 s.
 #[test]
 fn intel_is_stable_under_perturbations() {
-    check("intel");
+    check("intel", Some((0.0251, 0.0170)));
 }
 
 #[test]
-#[ignore = "not met: ACES's unclosed loop makes the figure swing (docs/robustness.md)"]
+#[ignore = "not met: with stamp jitter or features every 9 scans ACES's large revisits stay open (+391 %, +485 %; docs/robustness.md)"]
 fn aces_is_stable_under_perturbations() {
-    check("aces");
+    check("aces", None);
 }

@@ -86,7 +86,7 @@ impl AltOdometry {
             // may be the ones at fault: the search decides).
             self.recover(scan, &guess, twist, fits.then_some(&m))
         };
-        let verdict = self.against_wheels(verdict, total_wheel);
+        let verdict = self.against_wheels(verdict, total_wheel, step_guess);
         // The wheels may have seeded the matcher into a wrong basin, or be at fault
         // themselves: the match from the lidar's own prediction competes.
         let verdict = match verdict {
@@ -177,7 +177,7 @@ impl AltOdometry {
         let mut out = Attempt::unmatched();
         out.error = Some(e);
         let verdict = self.recover(scan, &guess, twist, None);
-        let verdict = match self.against_wheels(verdict, total_wheel) {
+        let verdict = match self.against_wheels(verdict, total_wheel, step_guess) {
             Recovery::Agree(r) => Recovery::Agree(r),
             v => match self.lidar_seeded(scan, total_wheel, step_guess, twist) {
                 Some(r) => Recovery::Agree(r),

@@ -201,27 +201,40 @@ impl AltOdometry {
     }
 
     /// With wheel odometry, a match the recovery search accepted against the wheels' guess
-    /// replaces the wheels only when it also lies within the jump gate of the lidar's own
-    /// prediction, the last matched increment repeated (per scan period): the scan then has two
-    /// independent confirmations (the search's optimum and the continuity of its own motion)
-    /// against one (the wheels). Without that, a corridor's repeated doors give the search
-    /// optima a metre off that WLSM confirms (seen on ACES), and the wheels are kept.
-    pub(super) fn against_wheels(&self, verdict: Recovery, wheel: &Wheel) -> Recovery {
+    /// replaces the wheels only when a second, independent prediction backs it: it lies within
+    /// the jump gate of the lidar's own last increment repeated (per scan period), or within the
+    /// jump gate of the wheels' translation `step_guess`. The scan then has two confirmations
+    /// (the search's optimum and one prediction) against the rest of the wheels' increment.
+    /// A corridor's repeated doors give search optima a metre off that WLSM confirms (seen on
+    /// ACES): they are off along the corridor, in translation, and both predictions refuse
+    /// them. The wheels' translation counts on its own because encoders measure the distance
+    /// driven well, while their heading increment is what they get wrong in a turn: on ACES,
+    /// whose odometry is interpolated at the scan stamps, a robot wiggling at 40–100°/s gets
+    /// per-scan wheel headings off by up to 10° that the lidar's last increment does not predict
+    /// either (it turned the other way), and refusing the search's match there left 8–12°
+    /// heading errors that kept the large loops open (`docs/tuning-frontend.md`).
+    pub(super) fn against_wheels(
+        &self,
+        verdict: Recovery,
+        wheel: &Wheel,
+        step_guess: &Pose2,
+    ) -> Recovery {
         let Recovery::Agree(r) = verdict else {
             return verdict;
         };
         if !wheel.present {
             return Recovery::Agree(r);
         }
-        let Some(last) = self.last_step else {
-            return Recovery::Reject;
-        };
-        let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
-        let predicted = interpolate(&last, periods);
         let step = self.rel.between(&r.displacement);
-        let near = (step.translation() - predicted.translation()).norm() <= self.config.max_jump_m
-            && wrap_angle(step.phi - predicted.phi).abs() <= MAX_JUMP_RAD;
-        if near {
+        let near_wheels =
+            (step.translation() - step_guess.translation()).norm() <= self.config.max_jump_m;
+        let near_lidar = self.last_step.is_some_and(|last| {
+            let periods = if self.pending.is_some() { 2.0 } else { 1.0 };
+            let predicted = interpolate(&last, periods);
+            (step.translation() - predicted.translation()).norm() <= self.config.max_jump_m
+                && wrap_angle(step.phi - predicted.phi).abs() <= MAX_JUMP_RAD
+        });
+        if near_wheels || near_lidar {
             Recovery::Agree(r)
         } else {
             Recovery::Reject
