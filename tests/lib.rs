@@ -82,7 +82,7 @@ pub mod replay {
             }
         }
         assert!(stamps.len() > RATE_PROBE_SCANS, "a log of some length");
-        estimates.extend(p.finish());
+        estimates.extend(p.finish().expect("the global level's last result"));
         let traj: Vec<StampedPose> = estimates
             .iter()
             .map(|e| StampedPose::new(stamps[e.index as usize], p.smoothed_pose(e)))

@@ -33,7 +33,7 @@ fn pipeline(c: &mut Criterion) {
                         for f in &frames {
                             black_box(p.step_words(&f.words, f.stamp, Some(f.odometry)).unwrap());
                         }
-                        black_box(p.finish());
+                        black_box(p.finish().unwrap());
                         // Returned so that its deallocation is not timed either.
                         p
                     },

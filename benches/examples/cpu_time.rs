@@ -90,7 +90,7 @@ fn pipeline(name: &str, runs: usize) {
                 hash = (hash ^ u64::from(b)).wrapping_mul(0x100000001b3);
             }
         }
-        black_box(p.finish());
+        black_box(p.finish().unwrap());
     }
     let n = (frames.len() * runs) as f64;
     println!(

@@ -8,6 +8,7 @@ runs in the native pipeline.
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Optional, Union
 
@@ -89,7 +90,13 @@ class _Collector:
             self.ekf.append(out.ekf)
 
     def finish(self, name: str) -> Run:
-        last = self.pipeline.finish()
+        try:
+            last = self.pipeline.finish()
+        except InputError as e:
+            # The global level's last result failed (fsg-cli warns the same way); the results
+            # taken before it stand, and the feature scan still pending is closed.
+            warnings.warn(f"the global level's last result: {e}", RuntimeWarning, stacklevel=2)
+            last = self.pipeline.finish()
         if last is not None:
             self.estimates.append(last)
         n = len(self.estimates)

@@ -39,7 +39,7 @@ fn run(preset: &str, seed: u64, background: bool, delay_s: f64) -> Run {
             taken.push((r, Some(frame.stamp)));
         }
     }
-    online.extend(pipeline.finish());
+    online.extend(pipeline.finish().unwrap());
     let g = pipeline.global_level().expect("local maps");
     let reports = g.reports().to_vec();
     if reports.len() == taken.len() + 1 {

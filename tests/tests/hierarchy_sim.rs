@@ -35,7 +35,7 @@ fn run(preset: &str, seed: u64, config: PipelineConfig) -> Run {
             .expect("simulated scans are valid");
         estimates.extend(step.finished().copied());
     }
-    estimates.extend(pipeline.finish());
+    estimates.extend(pipeline.finish().unwrap());
     assert_eq!(estimates.len(), truth.len(), "every scan gets a pose");
     let sq: f64 = estimates
         .iter()

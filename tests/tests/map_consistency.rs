@@ -63,7 +63,7 @@ fn corrupted_poses_score_worse_on_the_simulator() {
             est.extend(out.finished().copied());
             rays.push(rays_of(&p, v.angle_min_rad(), v.resolution.step_rad()));
         }
-        est.extend(p.finish());
+        est.extend(p.finish().unwrap());
         let poses = final_poses(&p, est, rays.len());
         let good = score(&rays, &poses, &mount);
         // Corruptions a broken run shows: the second half off by a rigid 0.3 m and 3°
@@ -138,7 +138,7 @@ fn run_log(
         rays.push(rays_of(&p, s.angle_min, s.angle_increment));
         stamps.push(s.stamp);
     }
-    est.extend(p.finish());
+    est.extend(p.finish().unwrap());
     est.sort_by_key(|e| e.index);
     let (mut r, mut poses, mut traj) = (Vec::new(), Vec::new(), Vec::new());
     for e in &est {

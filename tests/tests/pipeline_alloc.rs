@@ -31,7 +31,7 @@ fn check_on(name: &str, scans: usize, config: PipelineConfig, lidar_only: bool) 
         let out = pipeline.step_words(&fr.words, fr.stamp, odo).unwrap();
         steps += usize::from(out.ekf.is_some());
     }
-    let _ = pipeline.finish();
+    pipeline.finish().unwrap();
     let allocs = allocations() - before;
     assert!(steps >= 30, "the run went through EKF steps ({steps})");
     let closed = pipeline

@@ -48,7 +48,7 @@ fn run_intel() -> Option<(RelationsReport, usize)> {
             estimates.extend(out.finished().copied());
         }
     }
-    estimates.extend(p.finish());
+    estimates.extend(p.finish().unwrap());
     let traj: Vec<StampedPose> = estimates
         .iter()
         .map(|e| StampedPose::new(scans[e.index as usize].stamp, p.smoothed_pose(e)))

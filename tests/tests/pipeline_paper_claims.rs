@@ -62,7 +62,7 @@ fn run(preset: &str, seed: u64, config: PipelineConfig) -> Outcome {
             }
         }
     }
-    if let Some(e) = pipeline.finish() {
+    if let Some(e) = pipeline.finish().expect("the global level's last result") {
         score(&e, &truth, &mut out);
     }
     assert_eq!(out.poses.len(), truth.len(), "every scan gets a pose");

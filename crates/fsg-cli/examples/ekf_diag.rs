@@ -112,7 +112,7 @@ fn main() {
             }
         }
     }
-    if let Some(e) = p.finish() {
+    if let Some(e) = p.finish().expect("the global level's last result") {
         traj.push(StampedPose::new(scans[e.index as usize].stamp, e.pose));
     }
     if let Ok(dir) = std::env::var("DUMP") {

@@ -7,6 +7,7 @@ mod decode;
 mod demo;
 mod emulate;
 mod errors;
+mod le;
 mod live;
 mod lmsformat;
 mod occupancy_out;

@@ -154,6 +154,9 @@ pub fn summary(r: &RunResult) -> anyhow::Result<Value> {
     if let Some((i, why)) = &r.first_skipped {
         s["first_skipped"] = json!({"scan": i, "reason": why});
     }
+    if let Some(why) = &r.global_error {
+        s["global_level_error"] = json!(why);
+    }
     Ok(s)
 }
 

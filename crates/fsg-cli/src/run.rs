@@ -143,6 +143,9 @@ pub struct RunResult {
     pub skipped: u64,
     /// The first scan the pipeline refused, with the reason.
     pub first_skipped: Option<(u64, String)>,
+    /// The error of the global level's last result, taken at the end of the run (the results
+    /// taken before it stand).
+    pub global_error: Option<String>,
     /// Wheel odometry of every scan that had it, in W (its first pose at the origin).
     pub odometry: Spill<StampedPose>,
     /// The final map in W, with the 2×2 covariance of each segment.
@@ -176,6 +179,7 @@ impl RunResult {
             steps: StepLog::default(),
             skipped: 0,
             first_skipped: None,
+            global_error: None,
             odometry: Spill::new("the wheel odometry"),
             map: Vec::new(),
             truth: None,
@@ -595,7 +599,14 @@ impl Runner {
     /// Closes the run: the pending feature scan, the final map, and every estimate on its
     /// final pose (with local maps, its map's final base).
     pub fn finish(mut self) -> RunResult {
-        if let Some(e) = self.pipeline.finish() {
+        let last = self.pipeline.finish().unwrap_or_else(|e| {
+            let why = crate::errors::with_causes(&e);
+            eprintln!("warning: the global level's last result: {why}");
+            self.result.global_error = Some(why);
+            // The feature scan still pending.
+            self.pipeline.finish().ok().flatten()
+        });
+        if let Some(e) = last {
             let stamp = self.stamp_of(e.index);
             self.keep_estimate(ScanEstimate { stamp, ..e });
         }

@@ -16,6 +16,7 @@ use std::sync::Arc;
 
 use fsg_core::Pose2;
 
+use crate::le::{get, get_f32, get_f64, get_u32, get_u64, put_f32, put_f64, put_u32, put_u64};
 use crate::run::ScanTrace;
 
 /// Scans that stay in memory: the newest ones, whose kept beams may still be set (a feature
@@ -68,7 +69,7 @@ impl ScanLog {
         let n = self.recent.len() - KEEP;
         self.batch.clear();
         for t in self.recent.range(..n) {
-            encode(&mut self.batch, t)?;
+            encode(&mut self.batch, t);
         }
         // Reading shares the file's offset: append at the end whatever was read.
         file.seek(SeekFrom::End(0))?;
@@ -107,54 +108,29 @@ impl ScanLog {
     }
 }
 
-fn put_f64(w: &mut impl Write, v: f64) -> io::Result<()> {
-    w.write_all(&v.to_bits().to_le_bytes())
-}
-
-fn put_u64(w: &mut impl Write, v: u64) -> io::Result<()> {
-    w.write_all(&v.to_le_bytes())
-}
-
 /// An optional list: a flag byte, then its length and items.
-fn put_list<W: Write, T>(
-    w: &mut W,
-    list: Option<&[T]>,
-    put: impl Fn(&mut W, &T) -> io::Result<()>,
-) -> io::Result<()> {
+fn put_list<T: Copy>(out: &mut Vec<u8>, list: Option<&[T]>, put: impl Fn(&mut Vec<u8>, T)) {
     let Some(list) = list else {
-        return w.write_all(&[0]);
+        out.push(0);
+        return;
     };
-    w.write_all(&[1])?;
-    put_u64(w, list.len() as u64)?;
-    list.iter().try_for_each(|x| put(w, x))
+    out.push(1);
+    put_u64(out, list.len() as u64);
+    for &x in list {
+        put(out, x);
+    }
 }
 
-fn encode(w: &mut impl Write, t: &ScanTrace) -> io::Result<()> {
-    put_u64(w, t.index)?;
-    put_f64(w, t.stamp)?;
-    put_f64(w, t.angle_min)?;
-    put_f64(w, t.angle_increment)?;
-    put_list(w, Some(&t.ranges), |w, r| {
-        w.write_all(&r.to_bits().to_le_bytes())
-    })?;
+fn encode(out: &mut Vec<u8>, t: &ScanTrace) {
+    put_u64(out, t.index);
+    put_f64(out, t.stamp);
+    put_f64(out, t.angle_min);
+    put_f64(out, t.angle_increment);
+    put_list(out, Some(&t.ranges), put_f32);
     let odometry = t.odometry.map(|o| [o.x, o.y, o.phi]);
-    put_list(w, odometry.as_ref().map(|o| &o[..]), |w, v| put_f64(w, *v))?;
-    put_list(w, t.kept.as_deref(), |w, b| w.write_all(&b.to_le_bytes()))?;
-    put_list(w, t.static_beams.as_deref(), |w, b| put_u64(w, *b))
-}
-
-fn get<const N: usize>(r: &mut impl Read) -> io::Result<[u8; N]> {
-    let mut b = [0u8; N];
-    r.read_exact(&mut b)?;
-    Ok(b)
-}
-
-fn get_u64(r: &mut impl Read) -> io::Result<u64> {
-    Ok(u64::from_le_bytes(get(r)?))
-}
-
-fn get_f64(r: &mut impl Read) -> io::Result<f64> {
-    Ok(f64::from_bits(get_u64(r)?))
+    put_list(out, odometry.as_ref().map(|o| &o[..]), put_f64);
+    put_list(out, t.kept.as_deref(), put_u32);
+    put_list(out, t.static_beams.as_deref(), put_u64);
 }
 
 fn damaged() -> io::Error {
@@ -187,14 +163,13 @@ fn decode(r: &mut impl Read) -> io::Result<ScanTrace> {
     let stamp = get_f64(r)?;
     let angle_min = get_f64(r)?;
     let angle_increment = get_f64(r)?;
-    let ranges =
-        get_list(r, |r| Ok(f32::from_bits(u32::from_le_bytes(get(r)?))))?.ok_or_else(damaged)?;
+    let ranges = get_list(r, get_f32)?.ok_or_else(damaged)?;
     let odometry = match get_list(r, get_f64)?.as_deref() {
         None => None,
         Some(&[x, y, phi]) => Some(Pose2::new(x, y, phi)),
         Some(_) => return Err(damaged()),
     };
-    let kept = get_list(r, |r| Ok(u32::from_le_bytes(get(r)?)))?;
+    let kept = get_list(r, get_u32)?;
     let static_beams = get_list(r, get_u64)?;
     Ok(ScanTrace {
         index,
@@ -283,7 +258,7 @@ mod tests {
     #[test]
     fn a_damaged_record_ends_the_reading_with_an_error() {
         let mut buf = Vec::new();
-        encode(&mut buf, &trace(3)).unwrap();
+        encode(&mut buf, &trace(3));
         buf[33] = 0xff; // the ranges' length, after their flag byte
         buf[40] = 0xff;
         assert!(decode(&mut buf.as_slice()).is_err());

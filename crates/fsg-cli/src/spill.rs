@@ -10,10 +10,11 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom, Write};
 
-use fsg_core::{Pose2, ScanEstimate};
+use fsg_core::ScanEstimate;
 use fsg_io::record::StampedPose;
 use nalgebra::Matrix3;
 
+use crate::le::{get, get_f64, get_pose, get_u32, get_u64, put_f64, put_pose, put_u32, put_u64};
 use crate::run::GridSnapshot;
 
 /// Bytes of records buffered before they go to the file in one write.
@@ -274,38 +275,6 @@ fn damaged() -> io::Error {
     io::Error::new(io::ErrorKind::InvalidData, "damaged record")
 }
 
-fn put_f64(out: &mut Vec<u8>, v: f64) {
-    out.extend_from_slice(&v.to_bits().to_le_bytes());
-}
-
-fn put_u64(out: &mut Vec<u8>, v: u64) {
-    out.extend_from_slice(&v.to_le_bytes());
-}
-
-fn put_pose(out: &mut Vec<u8>, p: &Pose2) {
-    put_f64(out, p.x);
-    put_f64(out, p.y);
-    put_f64(out, p.phi);
-}
-
-fn get<const N: usize>(r: &mut impl Read) -> io::Result<[u8; N]> {
-    let mut b = [0u8; N];
-    r.read_exact(&mut b)?;
-    Ok(b)
-}
-
-fn get_u64(r: &mut impl Read) -> io::Result<u64> {
-    Ok(u64::from_le_bytes(get(r)?))
-}
-
-fn get_f64(r: &mut impl Read) -> io::Result<f64> {
-    Ok(f64::from_bits(get_u64(r)?))
-}
-
-fn get_pose(r: &mut impl Read) -> io::Result<Pose2> {
-    Ok(Pose2::new(get_f64(r)?, get_f64(r)?, get_f64(r)?))
-}
-
 /// Bytes of an encoded [`ScanEstimate`].
 const ESTIMATE_BYTES: usize = 8 + 8 + 1 + 24 + 72 + 4 + 24;
 
@@ -318,7 +287,7 @@ impl Record for ScanEstimate {
         for v in self.covariance.iter() {
             put_f64(out, *v);
         }
-        out.extend_from_slice(&self.local_map.to_le_bytes());
+        put_u32(out, self.local_map);
         put_pose(out, &self.local_pose);
     }
 
@@ -335,7 +304,7 @@ impl Record for ScanEstimate {
         for v in &mut c {
             *v = get_f64(r)?;
         }
-        let local_map = u32::from_le_bytes(get(r)?);
+        let local_map = get_u32(r)?;
         let local_pose = get_pose(r)?;
         Ok(ScanEstimate {
             index,
@@ -367,8 +336,8 @@ impl Record for GridSnapshot {
         put_f64(out, self.origin[0]);
         put_f64(out, self.origin[1]);
         put_f64(out, self.resolution);
-        out.extend_from_slice(&self.width.to_le_bytes());
-        out.extend_from_slice(&self.height.to_le_bytes());
+        put_u32(out, self.width);
+        put_u32(out, self.height);
         put_u64(out, self.data.len() as u64);
         out.extend(self.data.iter().map(|&v| v as u8));
     }
@@ -378,8 +347,8 @@ impl Record for GridSnapshot {
         let stamp = get_f64(r)?;
         let origin = [get_f64(r)?, get_f64(r)?];
         let resolution = get_f64(r)?;
-        let width = u32::from_le_bytes(get(r)?);
-        let height = u32::from_le_bytes(get(r)?);
+        let width = get_u32(r)?;
+        let height = get_u32(r)?;
         // The file is this run's own; a length other than the grid's means it was damaged.
         let n = usize::try_from(get_u64(r)?).map_err(|_| damaged())?;
         if n as u64 != u64::from(width) * u64::from(height) {
@@ -431,6 +400,7 @@ impl Record for f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fsg_core::Pose2;
 
     fn estimate(k: u64) -> ScanEstimate {
         ScanEstimate {

@@ -698,15 +698,18 @@ impl Pipeline {
     /// prediction alone (no later scan exists to match across it): its pose is the last pose
     /// compounded with the interval so far, and its segments are not used. Returns its estimate.
     /// The global level's last result is taken first, so that [`Self::smoothed_pose`] gives
-    /// the final poses (its report is the last of [`GlobalLevel::reports`]; an error there
-    /// is dropped, as the closing's own step would have reported it).
-    pub fn finish(&mut self) -> Option<ScanEstimate> {
+    /// the final poses (its report is the last of [`GlobalLevel::reports`]). The worker thread
+    /// computed that result after the last closing's step, so no step reports its error: it is
+    /// returned here, with the feature scan still pending: a second call gives its estimate.
+    pub fn finish(&mut self) -> Result<Option<ScanEstimate>, PipelineError> {
         if let Some(h) = self.hierarchy.as_mut() {
-            let _ = h.take();
+            h.take().map_err(PipelineError::Hierarchy)?;
         }
-        let p = self.pending.take()?;
+        let Some(p) = self.pending.take() else {
+            return Ok(None);
+        };
         let (local, cov) = self.local_estimate();
-        Some(self.estimate(p.index, p.stamp, true, local, &cov))
+        Ok(Some(self.estimate(p.index, p.stamp, true, local, &cov)))
     }
 
     fn check_stamp(&self, stamp: f64) -> Result<(), PipelineError> {

@@ -11,10 +11,11 @@ use pyo3::types::PyDict;
 
 use fsg_core::Pose2;
 use fsg_io::input::InputReport;
-use fsg_io::prepare::{LogScans, PrepareOptions, PreparedLog, ReadOptions};
+use fsg_io::prepare::{FedScan, LogScans, PrepareOptions, PreparedLog, ReadOptions};
 use fsg_io::record::{LogReader, LogRecord, OdomRecord, ScanRecord, StampedPose};
 use fsg_io::relations::{evaluate, read_relations, RelationsConfig, Stats};
 use fsg_io::replay::FedStamps;
+use fsg_io::LogError;
 
 use crate::config::PyPipelineConfig;
 use crate::convert::pose_array;
@@ -227,6 +228,30 @@ fn report_dict<'py>(py: Python<'py>, r: &InputReport) -> PyResult<Bound<'py, PyD
     Ok(d)
 }
 
+/// The next scan of `scans`, read without the GIL; with `skip_errors`, records that fail are
+/// counted in `skipped` and passed over, else the first one raises InputError.
+fn next_scan(
+    py: Python<'_>,
+    scans: &mut Mutex<impl Iterator<Item = Result<FedScan, LogError>> + Send>,
+    skip_errors: bool,
+    skipped: &mut u64,
+) -> PyResult<Option<PyScanRecord>> {
+    let scans = scans.get_mut().map_err(|_| input_err("reader poisoned"))?;
+    loop {
+        match py.allow_threads(|| scans.next()) {
+            None => return Ok(None),
+            Some(Ok(s)) => {
+                return Ok(Some(PyScanRecord {
+                    inner: s.scan,
+                    fed_stamp: s.fed_stamp,
+                }))
+            }
+            Some(Err(_)) if skip_errors => *skipped += 1,
+            Some(Err(e)) => return Err(input_err(e)),
+        }
+    }
+}
+
 /// Checks that `path` exists (a FileNotFoundError otherwise).
 fn existing(path: &std::path::Path) -> PyResult<()> {
     if path.exists() {
@@ -257,24 +282,7 @@ impl PyScanReader {
     }
 
     fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<PyScanRecord>> {
-        loop {
-            let reader = self
-                .reader
-                .get_mut()
-                .map_err(|_| input_err("reader poisoned"))?;
-            let rec = py.allow_threads(|| reader.next());
-            match rec {
-                None => return Ok(None),
-                Some(Ok(s)) => {
-                    return Ok(Some(PyScanRecord {
-                        inner: s.scan,
-                        fed_stamp: s.fed_stamp,
-                    }));
-                }
-                Some(Err(_)) if self.skip_errors => self.skipped += 1,
-                Some(Err(e)) => return Err(input_err(e)),
-            }
-        }
+        next_scan(py, &mut self.reader, self.skip_errors, &mut self.skipped)
     }
 
     /// Records refused so far (with `skip_errors=True`) (count).
@@ -344,23 +352,7 @@ impl PyPreparedLog {
 
     fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<PyScanRecord>> {
         self.started = true;
-        loop {
-            let log = self
-                .log
-                .get_mut()
-                .map_err(|_| input_err("reader poisoned"))?;
-            match py.allow_threads(|| log.next()) {
-                None => return Ok(None),
-                Some(Ok(s)) => {
-                    return Ok(Some(PyScanRecord {
-                        inner: s.scan,
-                        fed_stamp: s.fed_stamp,
-                    }))
-                }
-                Some(Err(_)) if self.skip_errors => self.skipped += 1,
-                Some(Err(e)) => return Err(input_err(e)),
-            }
-        }
+        next_scan(py, &mut self.log, self.skip_errors, &mut self.skipped)
     }
 
     /// The log's path.

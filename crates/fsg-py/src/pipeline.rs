@@ -559,9 +559,14 @@ impl PyPipeline {
         PyTuple::new(py, items)
     }
 
-    /// Closes a feature scan still waiting at the end of the input; its estimate, or None.
-    fn finish(&mut self) -> Option<PyEstimate> {
-        self.inner.finish().map(|inner| PyEstimate { inner })
+    /// Closes a feature scan still waiting at the end of the input; its estimate, or None. The
+    /// global level's last result is taken first; InputError when it failed, the feature scan
+    /// then still pending (a second call gives its estimate).
+    fn finish(&mut self, py: Python<'_>) -> PyResult<Option<PyEstimate>> {
+        let inner = &mut self.inner;
+        py.allow_threads(|| inner.finish())
+            .map(|e| e.map(|inner| PyEstimate { inner }))
+            .map_err(|e| input_err_with_causes(&e))
     }
 
     /// The map in the world frame: segment endpoints (N, 4) `[x0, y0, x1, y1]` (m) and the

@@ -62,6 +62,9 @@ enum Back {
         hierarchy: Box<Hierarchy>,
         result: Option<Result<Option<CloseReport>, HierarchyError>>,
     },
+    /// On the worker thread; with no thread (the system gave none), the job handed over is
+    /// done on the scan thread where its result or the hierarchy is wanted: the same result,
+    /// taken at the same point of the input.
     Worker {
         shared: Arc<Shared>,
         thread: Option<JoinHandle<()>>,
@@ -99,20 +102,48 @@ fn work(shared: Arc<Shared>) {
         if s.stop {
             return;
         }
-        let Some((end, cov)) = s.job.take() else {
-            continue;
-        };
-        let state = &mut *s;
-        state.hierarchy.extend_cloud(&state.cloud);
-        state.cloud.clear();
-        let hierarchy = &mut state.hierarchy;
-        // A panic must not leave the scan thread waiting for ever.
-        let r =
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| hierarchy.close(&end, &cov)))
-                .unwrap_or(Err(HierarchyError::WorkerFailed));
-        state.result = Some(r);
-        shared.wake.notify_all();
+        if do_job(&mut s) {
+            shared.wake.notify_all();
+        }
     }
+}
+
+/// Closes the map handed over, if any, and leaves its result; true when there was one.
+fn do_job(state: &mut State) -> bool {
+    let Some((end, cov)) = state.job.take() else {
+        return false;
+    };
+    state.hierarchy.extend_cloud(&state.cloud);
+    state.cloud.clear();
+    let hierarchy = &mut state.hierarchy;
+    // A panic must not leave the scan thread waiting for ever.
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| hierarchy.close(&end, &cov)))
+        .unwrap_or(Err(HierarchyError::WorkerFailed));
+    state.result = Some(r);
+    true
+}
+
+/// The worker thread of `shared`; None when the system has no thread to give, the jobs then
+/// done on the scan thread ([`Back::Worker`]).
+fn spawn_worker(shared: &Arc<Shared>) -> Option<JoinHandle<()>> {
+    let s = Arc::clone(shared);
+    std::thread::Builder::new()
+        .name("fsg-global".into())
+        .spawn(move || work(s))
+        .ok()
+}
+
+/// The state once the job handed over is done: by the worker thread (which holds the lock
+/// while it works), or here when there is none.
+fn settled<'a>(shared: &'a Shared, thread: &Option<JoinHandle<()>>) -> MutexGuard<'a, State> {
+    let mut s = lock(shared);
+    if thread.is_none() {
+        do_job(&mut s);
+    }
+    shared
+        .wake
+        .wait_while(s, |s| s.job.is_some())
+        .unwrap_or_else(PoisonError::into_inner)
 }
 
 /// The hierarchy as the scan thread may read it (after the worker has done what it was given;
@@ -136,7 +167,8 @@ impl Deref for HierarchyRef<'_> {
 
 impl GlobalLevel {
     /// The global level with map 0 started at W's origin; with
-    /// [`HierarchyConfig::background`], its worker thread is started here.
+    /// [`HierarchyConfig::background`], its worker thread is started here (when the system
+    /// gives none, its work is done on the scan thread, with the same results).
     pub fn new(config: HierarchyConfig) -> Result<Self, ConfigError> {
         let hierarchy = Hierarchy::new(config.clone())?;
         let n = config.graph.max_nodes;
@@ -151,15 +183,8 @@ impl GlobalLevel {
                 }),
                 wake: Condvar::new(),
             });
-            let s = Arc::clone(&shared);
-            let thread = std::thread::Builder::new()
-                .name("fsg-global".into())
-                .spawn(move || work(s))
-                .map_err(|_| ConfigError::new("hierarchy.background", "no thread for it"))?;
-            Back::Worker {
-                shared,
-                thread: Some(thread),
-            }
+            let thread = spawn_worker(&shared);
+            Back::Worker { shared, thread }
         } else {
             Back::Inline {
                 hierarchy: Box::new(hierarchy),
@@ -301,11 +326,10 @@ impl GlobalLevel {
                 mirror(hierarchy);
                 result.take()
             }
-            Back::Worker { shared, .. } => {
-                let s = lock(shared);
+            Back::Worker { shared, thread } => {
                 let mut s = shared
                     .wake
-                    .wait_while(s, |s| s.result.is_none())
+                    .wait_while(settled(shared, thread), |s| s.result.is_none())
                     .unwrap_or_else(PoisonError::into_inner);
                 mirror(&s.hierarchy);
                 s.result.take()
@@ -394,12 +418,7 @@ impl GlobalLevel {
     pub fn hierarchy(&self) -> HierarchyRef<'_> {
         match &self.back {
             Back::Inline { hierarchy, .. } => HierarchyRef(Guard::Inline(hierarchy)),
-            Back::Worker { shared, .. } => HierarchyRef(Guard::Worker(
-                shared
-                    .wake
-                    .wait_while(lock(shared), |s| s.job.is_some())
-                    .unwrap_or_else(PoisonError::into_inner),
-            )),
+            Back::Worker { shared, thread } => HierarchyRef(Guard::Worker(settled(shared, thread))),
         }
     }
 }
@@ -422,11 +441,8 @@ impl Clone for GlobalLevel {
     fn clone(&self) -> Self {
         let (hierarchy, result) = match &self.back {
             Back::Inline { hierarchy, result } => ((**hierarchy).clone(), result.clone()),
-            Back::Worker { shared, .. } => {
-                let s = shared
-                    .wake
-                    .wait_while(lock(shared), |s| s.job.is_some())
-                    .unwrap_or_else(PoisonError::into_inner);
+            Back::Worker { shared, thread } => {
+                let s = settled(shared, thread);
                 (s.hierarchy.clone(), s.result.clone())
             }
         };
@@ -446,11 +462,7 @@ impl Clone for GlobalLevel {
                     }),
                     wake: Condvar::new(),
                 });
-                let s = Arc::clone(&shared);
-                let thread = std::thread::Builder::new()
-                    .name("fsg-global".into())
-                    .spawn(move || work(s))
-                    .ok();
+                let thread = spawn_worker(&shared);
                 Back::Worker { shared, thread }
             }
         };
@@ -488,5 +500,106 @@ impl std::fmt::Debug for GlobalLevel {
             .field("due_at", &self.due_at)
             .field("background", &matches!(self.back, Back::Worker { .. }))
             .finish_non_exhaustive()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    /// The walls of a 6 m × 4 m room with W's origin at (1, 1), seen from `pose` (in W).
+    fn room_from(pose: &Pose2) -> Vec<Vector2<f64>> {
+        let mut walls = Vec::new();
+        for i in 0..=120 {
+            let t = f64::from(i) * 0.05;
+            walls.push(Vector2::new(t, 0.0));
+            walls.push(Vector2::new(t, 4.0));
+        }
+        for i in 0..=80 {
+            let t = f64::from(i) * 0.05;
+            walls.push(Vector2::new(0.0, t));
+            walls.push(Vector2::new(6.0, t));
+        }
+        let origin = Pose2::new(1.0, 1.0, 0.0);
+        walls
+            .iter()
+            .map(|p| pose.inverse_transform_point(&origin.inverse_transform_point(p)))
+            .collect()
+    }
+
+    /// Closes local maps of 2 m round the room and back along its first leg (with a heading
+    /// drift), taking each result at its due scan time: the bases and the result after each
+    /// closing.
+    fn round_the_room(level: &mut GlobalLevel) -> Vec<(Vec<Pose2>, String)> {
+        let path = [
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (4.0, 0.0),
+            (4.0, 2.0),
+            (2.0, 2.0),
+            (0.0, 2.0),
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (4.0, 0.0),
+        ];
+        let poses: Vec<Pose2> = path
+            .iter()
+            .enumerate()
+            .map(|(k, &(x, y))| Pose2::new(x, y, 0.01 * k as f64))
+            .collect();
+        let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-5));
+        let mut out = Vec::new();
+        for (k, w) in poses.windows(2).enumerate() {
+            level.add_points(&Pose2::IDENTITY, room_from(&w[0]).into_iter());
+            let end = w[0].between(&w[1]);
+            let stamp = 10.0 * k as f64;
+            let (closed, earlier) = level.close(k as u64, stamp, &end, &cov, std::iter::empty());
+            assert!(closed && earlier.is_ok(), "map {k}: {earlier:?}");
+            let taken = level.poll(stamp + 5.0);
+            out.push((
+                (0..level.maps()).map(|i| level.base(i)).collect(),
+                format!("{taken:?}"),
+            ));
+        }
+        out
+    }
+
+    /// The worker's thread stopped and gone, as if the system had given none.
+    fn without_thread(level: &mut GlobalLevel) {
+        let Back::Worker { shared, thread } = &mut level.back else {
+            panic!("a worker");
+        };
+        lock(shared).stop = true;
+        shared.wake.notify_all();
+        thread.take().expect("a thread").join().expect("joins");
+        lock(shared).stop = false;
+    }
+
+    #[test]
+    fn without_a_thread_the_worker_gives_the_same_results_on_the_scan_thread() {
+        let config = HierarchyConfig {
+            enabled: true,
+            ..HierarchyConfig::default()
+        };
+        assert!(config.background);
+        let mut threaded = GlobalLevel::new(config.clone()).unwrap();
+        let expected = round_the_room(&mut threaded);
+        assert!(
+            expected.iter().any(|(_, r)| r.contains("Some")),
+            "results taken: {expected:?}"
+        );
+        let mut bare = GlobalLevel::new(config).unwrap();
+        without_thread(&mut bare);
+        assert_eq!(round_the_room(&mut bare), expected);
+        assert_eq!(bare.reports(), threaded.reports());
+        // A copy made with a closing handed over gives its result too.
+        bare.add_points(&Pose2::IDENTITY, room_from(&Pose2::IDENTITY).into_iter());
+        let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-5));
+        let end = Pose2::new(2.0, 0.0, 0.0);
+        let (closed, _) = bare.close(99, 1000.0, &end, &cov, std::iter::empty());
+        assert!(closed);
+        let mut copy = bare.clone();
+        assert_eq!(format!("{:?}", copy.take()), format!("{:?}", bare.take()));
     }
 }
