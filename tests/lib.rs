@@ -96,6 +96,22 @@ pub mod replay {
         }
     }
 
+    /// Several replays at once, one thread each ([`run`] for each `(log, options)`, all scored
+    /// against `relations`), the outcomes in the order given: the replays are independent, and
+    /// the machine's cores share them.
+    pub fn run_all(relations: &Path, runs: &[(&Path, &Options)]) -> Vec<Outcome> {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = runs
+                .iter()
+                .map(|&(log, opts)| s.spawn(move || run(log, relations, opts)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+                .collect()
+        })
+    }
+
     /// `name`'s log and relations under the shared data (`intel`, `aces`), when present.
     pub fn shared_log(name: &str) -> Option<(std::path::PathBuf, std::path::PathBuf)> {
         Some((

@@ -19,8 +19,8 @@ for cand in (Path("/work/shared/data/intel"), INTEL):
 
 @pytest.fixture(scope="session")
 def fsg_cli():
-    """The release fsg-cli binary: $FSG_CLI, else target/release/fsg-cli, built with cargo if
-    missing (skipped without cargo)."""
+    """The fsg-cli binary: $FSG_CLI (scripts/test-all gives the one `cargo test` built), else
+    target/release/fsg-cli, built with cargo if missing (skipped without cargo)."""
     env = os.environ.get("FSG_CLI")
     if env:
         return env

@@ -5,7 +5,7 @@
 //! (`fsg_tests::replay`). Skips cleanly without `../shared/data`.
 
 use fsg_io::faults::{log_span, FaultPlan};
-use fsg_tests::replay::{run, shared_log, Options};
+use fsg_tests::replay::{run_all, shared_log, Options};
 
 /// Largest ratio of the faulted error to the clean one (all relations).
 const BOUND: f64 = 1.25;
@@ -14,17 +14,16 @@ fn check(name: &str) {
     let Some((log, rel)) = shared_log(name) else {
         return;
     };
-    let clean = run(&log, &rel, &Options::default());
     let (a, b) = log_span(&log, &fsg_io::OpenOptions::default()).unwrap();
     let faults = FaultPlan::spread(b - a);
-    let faulted = run(
-        &log,
-        &rel,
-        &Options {
-            faults: faults.clone(),
-            ..Options::default()
-        },
-    );
+    let with_faults = Options {
+        faults: faults.clone(),
+        ..Options::default()
+    };
+    let [clean, faulted]: [_; 2] =
+        run_all(&rel, &[(&log, &Options::default()), (&log, &with_faults)])
+            .try_into()
+            .unwrap();
     let (c, f) = (
         clean.relations.translation_m.mean,
         faulted.relations.translation_m.mean,
@@ -45,7 +44,7 @@ fn intel_with_wheel_faults_stays_within_125_percent_of_clean() {
     check("intel");
 }
 
-/// Met, but on a clean run far off its own target (ACES 0.529 m clean, 0.568 m with the five
+/// Met, but on a clean run far off its own target (ACES 0.529 m clean, 0.225 m with the five
 /// faults; docs/accuracy.md): the bound says the faults add nothing, not that the run is good.
 #[test]
 fn aces_with_wheel_faults_stays_within_125_percent_of_clean() {

@@ -6,7 +6,7 @@
 //! (`fsg_tests::replay`). Skips cleanly without `../shared/data`.
 
 use fsg_io::perturb::{StampJitter, DEFAULT_JITTER_SEED};
-use fsg_tests::replay::{run, shared_log, Options};
+use fsg_tests::replay::{run_all, shared_log, Options};
 
 /// Largest relative change of the all-relations error.
 const BOUND: f64 = 0.20;
@@ -15,9 +15,6 @@ fn check(name: &str) {
     let Some((log, rel)) = shared_log(name) else {
         return;
     };
-    let clean = run(&log, &rel, &Options::default());
-    let c = clean.relations.translation_m.mean;
-    eprintln!("{name}: clean {c:.4} m over {} scans", clean.scans);
     // The log as ROS 2 MCAP (`fsg-cli convert`).
     let mcap =
         std::env::temp_dir().join(format!("fsg-stability-{name}-{}.mcap", std::process::id()));
@@ -66,9 +63,16 @@ fn check(name: &str) {
             },
         ),
     ];
+    // The clean replay and every perturbed one at once.
+    let clean_options = Options::default();
+    let mut runs = vec![(log.as_path(), &clean_options)];
+    runs.extend(cases.iter().map(|(_, path, opts)| (path.as_path(), opts)));
+    let mut outcomes = run_all(&rel, &runs).into_iter();
+    let clean = outcomes.next().unwrap();
+    let c = clean.relations.translation_m.mean;
+    eprintln!("{name}: clean {c:.4} m over {} scans", clean.scans);
     let mut failed = Vec::new();
-    for (what, path, opts) in &cases {
-        let o = run(path, &rel, opts);
+    for ((what, _, opts), o) in cases.iter().zip(outcomes) {
         let e = o.relations.translation_m.mean;
         let change = e / c - 1.0;
         eprintln!(
