@@ -82,7 +82,7 @@ pub mod replay {
             }
         }
         assert!(stamps.len() > RATE_PROBE_SCANS, "a log of some length");
-        estimates.extend(p.finish());
+        estimates.extend(p.finish().expect("the global level's last result"));
         let traj: Vec<StampedPose> = estimates
             .iter()
             .map(|e| StampedPose::new(stamps[e.index as usize], p.smoothed_pose(e)))
@@ -94,6 +94,22 @@ pub mod replay {
             range: prepared.preparation().range_mode.clone(),
             scans: stamps.len(),
         }
+    }
+
+    /// Several replays at once, one thread each ([`run`] for each `(log, options)`, all scored
+    /// against `relations`), the outcomes in the order given: the replays are independent, and
+    /// the machine's cores share them.
+    pub fn run_all(relations: &Path, runs: &[(&Path, &Options)]) -> Vec<Outcome> {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = runs
+                .iter()
+                .map(|&(log, opts)| s.spawn(move || run(log, relations, opts)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+                .collect()
+        })
     }
 
     /// `name`'s log and relations under the shared data (`intel`, `aces`), when present.

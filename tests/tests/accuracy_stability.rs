@@ -9,7 +9,7 @@
 mod accuracy_common;
 
 use fsg_io::perturb::{StampJitter, DEFAULT_JITTER_SEED};
-use fsg_tests::replay::{run, shared_log, Options};
+use fsg_tests::replay::{run_all, shared_log, Options};
 
 /// Largest relative change of the all-relations error.
 const BOUND: f64 = 0.20;
@@ -20,12 +20,6 @@ fn check(name: &str, accuracy: Option<(f64, f64)>) {
     let Some((log, rel)) = shared_log(name) else {
         return;
     };
-    let clean = run(&log, &rel, &Options::default());
-    if let Some((all_m, short_m)) = accuracy {
-        accuracy_common::assert_accuracy(name, &clean, all_m, short_m);
-    }
-    let c = clean.relations.translation_m.mean;
-    eprintln!("{name}: clean {c:.4} m over {} scans", clean.scans);
     // The log as ROS 2 MCAP (`fsg-cli convert`).
     let mcap =
         std::env::temp_dir().join(format!("fsg-stability-{name}-{}.mcap", std::process::id()));
@@ -74,9 +68,19 @@ fn check(name: &str, accuracy: Option<(f64, f64)>) {
             },
         ),
     ];
+    // The clean replay and every perturbed one at once.
+    let clean_options = Options::default();
+    let mut runs = vec![(log.as_path(), &clean_options)];
+    runs.extend(cases.iter().map(|(_, path, opts)| (path.as_path(), opts)));
+    let mut outcomes = run_all(&rel, &runs).into_iter();
+    let clean = outcomes.next().unwrap();
+    if let Some((all_m, short_m)) = accuracy {
+        accuracy_common::assert_accuracy(name, &clean, all_m, short_m);
+    }
+    let c = clean.relations.translation_m.mean;
+    eprintln!("{name}: clean {c:.4} m over {} scans", clean.scans);
     let mut failed = Vec::new();
-    for (what, path, opts) in &cases {
-        let o = run(path, &rel, opts);
+    for ((what, _, opts), o) in cases.iter().zip(outcomes) {
         let e = o.relations.translation_m.mean;
         let change = e / c - 1.0;
         eprintln!(
