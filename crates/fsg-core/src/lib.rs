@@ -14,6 +14,7 @@ pub mod ekf;
 pub mod frontend;
 pub mod geometry;
 pub mod global;
+pub mod localize;
 pub mod map_consistency;
 pub mod matching;
 pub mod odometry;

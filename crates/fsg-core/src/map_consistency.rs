@@ -578,6 +578,30 @@ impl MapRecorder {
     }
 }
 
+impl MapRecorder {
+    /// The map cloud of the kept scans (`crate::localize`), each at its final pose
+    /// ([`Pipeline::smoothed_pose`]) ⊕ the mount: the reference of a later localization.
+    pub fn cloud(
+        &self,
+        pipeline: &Pipeline,
+        config: &crate::localize::MapCloudConfig,
+    ) -> Result<Vec<nalgebra::Vector2<f64>>, ConfigError> {
+        let mut b = crate::localize::MapCloudBuilder::new(*config)?;
+        let mount = pipeline.config().mount;
+        for s in &self.scans {
+            let sensor = pipeline.smoothed_pose(&s.estimate).compose(&mount);
+            b.add_scan(
+                &sensor,
+                s.angle_min,
+                s.angle_increment,
+                &s.ranges,
+                &s.static_beams,
+            );
+        }
+        Ok(b.cloud())
+    }
+}
+
 /// `H(p) = −p log₂ p − (1 − p) log₂(1 − p)` (bits), 0 at 0 and 1.
 fn binary_entropy(p: f64) -> f64 {
     let term = |q: f64| if q > 0.0 { -q * q.log2() } else { 0.0 };
