@@ -29,6 +29,7 @@ pub mod convert;
 pub mod faults;
 pub mod input;
 pub mod kitti;
+pub mod mapfolder;
 pub mod mcap;
 pub mod noise;
 pub mod perturb;

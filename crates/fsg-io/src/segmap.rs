@@ -20,8 +20,8 @@
 //! location and extent (within [`ENDPOINT_TOLERANCE_M`]), so a hand-edited file that moves one
 //! without the other is refused rather than read half-right. `points` is optional.
 //!
-//! The frame is the map frame W of the run (the initial robot pose). A later localization run
-//! would load this file; fsgslam has no localization mode yet.
+//! The frame is the map frame W of the run (the initial robot pose). A localization run loads
+//! it as part of the map folder ([`crate::mapfolder`]).
 
 use std::fmt;
 use std::io::{Read, Write};
