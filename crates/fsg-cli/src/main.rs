@@ -9,6 +9,7 @@ mod emulate;
 mod errors;
 mod live;
 mod lmsformat;
+mod localize_out;
 mod occupancy_out;
 mod output;
 mod picture;
@@ -64,6 +65,10 @@ enum Command {
         /// Results folder.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
+        /// Localize the run on the saved map of this results folder (of an earlier `demo` or
+        /// `replay`) instead of mapping: trajectory.tum, localization.csv, summary.json.
+        #[arg(long, value_name = "RESULTS_DIR")]
+        localize: Option<PathBuf>,
     },
     /// Prints the default pipeline configuration as commented TOML (for --config).
     Config {
@@ -197,8 +202,11 @@ fn main() -> ExitCode {
             config,
             lidar_only,
             out,
-        } => args::base_from(config.as_deref(), mode)
-            .and_then(|base| demo::demo(&scenario, seed, base, lidar_only, &out)),
+            localize,
+        } => args::base_from(config.as_deref(), mode).and_then(|base| match &localize {
+            Some(map) => localize_out::demo(&scenario, seed, base, lidar_only, map, &out),
+            None => demo::demo(&scenario, seed, base, lidar_only, &out),
+        }),
         Command::Config { mode, baseline } => {
             let c = PipelineConfig::for_system(if baseline {
                 System::Baseline

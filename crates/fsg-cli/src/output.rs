@@ -572,6 +572,8 @@ pub fn write_all(dir: &Path, r: &RunResult, title: &str) -> anyhow::Result<Value
         write_tum(&dir.join("truth.tum"), t.poses.iter().copied().map(Ok))?;
     }
     write_json(&dir.join("map.json"), &map_json(&r.map))?;
+    // The map folder a localization run loads (map.json again, the same bytes).
+    crate::localize_out::save_map_folder(dir, r)?;
     if let Some(c) = &r.config {
         let mut header = vec![
             format!("Configuration of the fsgslam run on {}.", r.input),

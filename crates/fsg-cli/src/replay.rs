@@ -85,6 +85,12 @@ pub struct ReplayArgs {
     /// it). Default: as fast as they are mapped.
     #[arg(long, value_name = "R", value_parser = crate::view::parse_rate)]
     pub rate: Option<f64>,
+    /// Localize the log on the saved map of this results folder (of an earlier `replay`,
+    /// `demo` or `run`) instead of mapping it: the map is not changed; `--out` gets
+    /// trajectory.tum (the localized scans), localization.csv (every scan: lost, tracking or
+    /// relocalized) and summary.json.
+    #[arg(long, value_name = "RESULTS_DIR", conflicts_with_all = ["foxglove", "rate"])]
+    pub localize: Option<PathBuf>,
 }
 
 // A clap value parser: clap prints the message with the option it belongs to.
@@ -125,6 +131,13 @@ pub fn replay(a: &ReplayArgs) -> anyhow::Result<()> {
             // A rosbag2 directory: its one .mcap file.
             None => telegrams::TelegramReader::open(&fsg_io::mcap::resolve_mcap_path(&a.log)?)?,
         };
+        if a.localize.is_some() {
+            bail!(
+                "{}: --localize takes a log of ranges (CARMEN or ROS MCAP), not a telegram \
+                 recording",
+                a.log.display()
+            );
+        }
         return replay_telegrams(a, reader, total);
     }
     let mut base = base_from(a.config.as_deref(), a.mode)?;
@@ -335,6 +348,9 @@ fn replay_log(
     if let Some(n) = range_noise {
         base.sensor.sigma_r_scale = n.scale;
     }
+    if let Some(map) = &a.localize {
+        return localize_log(a, map, &config, log_scans);
+    }
     let mut runner: Option<run::Runner> = None;
     let mut bad_records = 0usize;
     let mut fatal = None;
@@ -478,6 +494,63 @@ fn replay_log(
     match fatal {
         Some(e) => Err(anyhow!("{e:#} (results written for what was read before)")),
         None => strict_check(a, &report),
+    }
+}
+
+/// `replay --localize`: every prepared scan through the localizer on the saved map.
+fn localize_log(
+    a: &ReplayArgs,
+    map: &Path,
+    config: &fsg_core::PipelineConfig,
+    mut log_scans: fsg_io::prepare::PreparedLog,
+) -> anyhow::Result<()> {
+    let mut l = crate::localize_out::open(map, config, &a.log.display().to_string())?;
+    let mut progress = Progress::new(a.quiet, None);
+    let mut fatal = None;
+    let mut bad_records = 0usize;
+    for rec in log_scans.by_ref() {
+        let scan = match rec {
+            Ok(r) => r,
+            Err(e) if e.ends_input() => {
+                fatal = Some(log_error(e));
+                continue;
+            }
+            Err(e) => {
+                bad_records += 1;
+                if bad_records <= 5 {
+                    eprintln!("warning: {e}");
+                }
+                continue;
+            }
+        };
+        let s = &scan.scan;
+        l.ranges(
+            &s.ranges,
+            s.angle_min,
+            s.angle_increment,
+            s.stamp,
+            scan.fed_stamp,
+            s.odom,
+        );
+        progress.tick(l.len() as u64, 0);
+    }
+    progress.done();
+    if l.len() == 0 {
+        return Err(
+            fatal.unwrap_or_else(|| anyhow!("{}: no laser scan in the log", a.log.display()))
+        );
+    }
+    let relations = a.relations.clone().or_else(|| default_relations(&a.log));
+    let s = l.write(&a.out, None, relations.as_deref())?;
+    println!("{}", serde_json::to_string_pretty(&s)?);
+    eprintln!(
+        "{} scans localized; results in {}/",
+        l.len(),
+        a.out.display()
+    );
+    match fatal {
+        Some(e) => Err(anyhow!("{e:#} (results written for what was read before)")),
+        None => strict_check(a, log_scans.scans().report()),
     }
 }
 
