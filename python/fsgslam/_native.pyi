@@ -32,6 +32,8 @@ __all__ = [
     "EkfStep",
     "StepResult",
     "Pipeline",
+    "LocalizeResult",
+    "Localizer",
     "Match",
     "extract_segments",
     "match_scans",
@@ -689,6 +691,7 @@ class Pipeline:
         local: Literal[True],
     ) -> tuple[npt.NDArray[np.uint64], _F64, _F64, int, npt.NDArray[np.uint32], _F64]: ...
     def occupancy_grid(self) -> tuple[npt.NDArray[np.int8], tuple[float, float], float]: ...
+    def save_map(self, map_dir: Union[str, PathLike[str]]) -> int: ...
     def finish(self) -> Optional[Estimate]: ...
     def map_segments(self) -> tuple[_F64, _F64]: ...
     def smoothed_pose(self, estimate: Estimate) -> _F64: ...
@@ -711,6 +714,56 @@ class Pipeline:
     @property
     def config(self) -> PipelineConfig: ...
     def grid(self) -> FuzzyGrid: ...
+
+@final
+class LocalizeResult:
+    """The result of one scan on the saved map."""
+
+    @property
+    def index(self) -> int:
+        """Index of the scan (0-based)."""
+    @property
+    def stamp(self) -> float:
+        """Stamp of the scan (s)."""
+    @property
+    def status(self) -> Literal["lost", "tracking", "relocalized"]:
+        """'lost', 'tracking' or 'relocalized'."""
+    @property
+    def pose(self) -> Optional[_F64]:
+        """The robot pose in the map frame, (3,) (x m, y m, phi rad), or None when lost."""
+    @property
+    def covariance(self) -> _F64:
+        """Differential covariance of `pose` (3, 3) (m², m·rad, rad²); zero when lost or coasting."""
+    @property
+    def matched(self) -> bool:
+        """Whether the scan was matched against the map."""
+    @property
+    def score(self) -> float:
+        """Fraction of the scan's points explained by the map at the match, in [0, 1]."""
+
+@final
+class Localizer:
+    """Tracks the pose on the saved map of a results folder, without changing it; relocalizes over the whole map when it has no pose or is lost."""
+
+    def __new__(
+        cls, map_dir: Union[str, PathLike[str]], config: Optional[PipelineConfig] = None
+    ) -> Localizer: ...
+    def step(
+        self,
+        ranges: _Ranges,
+        angle_min: float,
+        angle_increment: float,
+        stamp: float,
+        odometry: Optional[_Pose] = None,
+    ) -> LocalizeResult: ...
+    def step_words(
+        self, words: npt.NDArray[np.uint16], stamp: float, odometry: Optional[_Pose] = None
+    ) -> LocalizeResult: ...
+    def set_pose(self, pose: _Pose) -> None: ...
+    @property
+    def pose(self) -> Optional[_F64]:
+        """The pose being tracked (3,) (x m, y m, phi rad), or None when lost."""
+    def counts(self) -> dict[str, int]: ...
 
 @final
 class Match:

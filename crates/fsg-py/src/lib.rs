@@ -10,6 +10,7 @@ mod convert;
 mod errors;
 mod grid;
 mod io;
+mod localize;
 mod pipeline;
 mod sensor;
 mod sim;
@@ -45,6 +46,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(io::write_tum, m)?)?;
     m.add_function(wrap_pyfunction!(io::read_tum, m)?)?;
     m.add_function(wrap_pyfunction!(io::write_mcap_scans, m)?)?;
+    m.add_class::<localize::PyLocalizer>()?;
+    m.add_class::<localize::PyLocalizeResult>()?;
     m.add_class::<sim::PyFrame>()?;
     m.add_class::<sim::PySimulation>()?;
     m.add_function(wrap_pyfunction!(sim::scenarios, m)?)?;

@@ -559,6 +559,31 @@ impl PyPipeline {
         PyTuple::new(py, items)
     }
 
+    /// Writes the map folder a `Localizer` loads into `map_dir` (created if missing): the map
+    /// cloud of every kept scan at its final pose (only static beams), the segment map, and
+    /// the versioned manifest (`fsg_io::mapfolder`). Returns the cloud's point count.
+    fn save_map(&self, py: Python<'_>, map_dir: std::path::PathBuf) -> PyResult<usize> {
+        py.allow_threads(|| {
+            let config = fsg_core::localize::MapCloudConfig::default();
+            let cloud = self
+                .recorder
+                .cloud(&self.inner, &config)
+                .map_err(config_err)?;
+            let n = cloud.len();
+            let folder = fsg_io::mapfolder::MapFolder {
+                cloud,
+                cloud_cell_m: config.cell_m,
+                segments: fsg_io::segmap::SegmentMap {
+                    frame: "map".into(),
+                    segments: self.inner.world_map().collect(),
+                },
+            };
+            fsg_io::mapfolder::save_map_folder(&map_dir, &folder)
+                .map_err(|e| crate::errors::input_err_with_causes(&e))?;
+            Ok(n)
+        })
+    }
+
     /// Closes a feature scan still waiting at the end of the input; its estimate, or None.
     fn finish(&mut self) -> Option<PyEstimate> {
         self.inner.finish().map(|inner| PyEstimate { inner })
