@@ -95,6 +95,11 @@ pub struct RunArgs {
     #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1,
           default_missing_value = crate::view::DEFAULT_ADDR, value_parser = crate::view::parse_addr)]
     pub foxglove: Option<std::net::SocketAddr>,
+    /// Localize on the saved map of this results folder instead of mapping: the map is not
+    /// changed; `--out` gets trajectory.tum, localization.csv (every scan: lost, tracking or
+    /// relocalized) and summary.json.
+    #[arg(long, value_name = "RESULTS_DIR", conflicts_with = "foxglove")]
+    pub localize: Option<PathBuf>,
 }
 
 /// Scans per second the LMS delivers in continuous mode at a baud (one B0h every N scan
@@ -139,6 +144,8 @@ struct LiveTap {
     setup: Vec<(u64, Vec<u8>)>,
     setup_dropped: u64,
     runner: Option<run::Runner>,
+    /// With `--localize`, in place of the runner.
+    localizer: Option<crate::localize_out::Localization>,
     beams: usize,
     words: [u16; MAX_VALUES],
     fed: u64,
@@ -177,6 +184,7 @@ impl LiveTap {
             setup: Vec::new(),
             setup_dropped: 0,
             runner: None,
+            localizer: None,
             beams,
             words: [0; MAX_VALUES],
             fed: 0,
@@ -201,6 +209,7 @@ impl LiveTap {
             setup,
             setup_dropped,
             runner,
+            localizer,
             beams,
             words,
             fed,
@@ -215,7 +224,7 @@ impl LiveTap {
             let ns = read_ns.max(last_ns.saturating_add(wire_ns));
             *last_ns = ns;
             if let Some(w) = rec.as_mut() {
-                let r = if runner.is_some() {
+                let r = if runner.is_some() || localizer.is_some() {
                     w.write(ns, t.as_bytes())
                 } else {
                     if setup.len() < MAX_SETUP_TELEGRAMS {
@@ -229,7 +238,15 @@ impl LiveTap {
                     error.get_or_insert(e);
                 }
             }
-            if let Some(r) = runner.as_mut() {
+            if let Some(l) = localizer.as_mut() {
+                match telegrams::scan_words(&t, *beams, words) {
+                    Some(w) => {
+                        l.words(w, stamp_of(ns), None);
+                        *fed += 1;
+                    }
+                    None => *not_scans += 1,
+                }
+            } else if let Some(r) = runner.as_mut() {
                 match telegrams::scan_words(&t, *beams, words) {
                     Some(w) => {
                         r.words(w, stamp_of(ns), None);
@@ -426,7 +443,7 @@ impl Live<'_> {
         let port = &self.port;
         let driver = &self.driver;
         let fed = driver.tap().fed;
-        let started = driver.tap().runner.is_some();
+        let started = driver.tap().runner.is_some() || driver.tap().localizer.is_some();
         match ev {
             DriverEvent::Session(SessionEvent::Ready) if started => self.check_resumed()?,
             DriverEvent::Session(SessionEvent::Ready) => self.start()?,
@@ -490,7 +507,10 @@ impl Live<'_> {
         let base = base_from(a.config.as_deref(), a.mode)?;
         let config = live_config(base.clone(), a.variant, range, baud);
         let tap = driver.tap_mut();
-        tap.runner = Some(run::Runner::new(config, port)?.live_view(a.foxglove, None)?);
+        match &a.localize {
+            Some(map) => tap.localizer = Some(crate::localize_out::open(map, &config, port)?),
+            None => tap.runner = Some(run::Runner::new(config, port)?.live_view(a.foxglove, None)?),
+        }
         if let Some(w) = tap.rec.as_mut() {
             let fed_from = u64::from(w.sequence()) + tap.setup.len() as u64;
             let units = match units {
@@ -537,6 +557,19 @@ impl Live<'_> {
         let elapsed = driver.elapsed().as_secs_f64();
         if let Some(w) = driver.tap_mut().rec.take() {
             w.finish()?;
+        }
+        if let Some(l) = driver.tap_mut().localizer.take() {
+            let mut s = l.write(&a.out, None, None)?;
+            s["live"] = live_json(a, &self.port, driver, end_reason, &failure, elapsed);
+            let text = serde_json::to_string_pretty(&s)?;
+            std::fs::write(a.out.join("summary.json"), &text)?;
+            println!("{text}");
+            eprintln!(
+                "{} scans localized; results in {}/",
+                l.len(),
+                a.out.display()
+            );
+            return failure.map_or(Ok(()), Err);
         }
         let Some(runner) = driver.tap_mut().runner.take() else {
             return Err(failure.unwrap_or_else(|| {
