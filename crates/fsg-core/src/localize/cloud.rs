@@ -22,6 +22,8 @@ pub struct MapCloudBuilder {
     /// Per cell `(i, j)`: the sums of x and y (m) and the count.
     cells: BTreeMap<(i64, i64), (f64, f64, u32)>,
     last_key: Option<Pose2>,
+    /// Whether most valid beams of the last keyframe were static.
+    last_supported: bool,
     keyframes: usize,
 }
 
@@ -33,6 +35,7 @@ impl MapCloudBuilder {
             config,
             cells: BTreeMap::new(),
             last_key: None,
+            last_supported: false,
             keyframes: 0,
         })
     }
@@ -45,7 +48,10 @@ impl MapCloudBuilder {
     /// Offers one scan: `sensor` the sensor pose in W (m, rad), `ranges` (m; NaN or
     /// non-finite for invalid beams) at bearings `angle_min + k·angle_increment` (rad),
     /// `static_beams` the bitset of the beams the support grid held as static (beam `k` is bit
-    /// `k % 64` of word `k / 64`). Returns whether the scan was used (a keyframe).
+    /// `k % 64` of word `k / 64`). Returns whether the scan was used (a keyframe): after the
+    /// sensor moved or turned enough, or while most valid beams of the last keyframe were not
+    /// static (a robot standing still at the start, its support grid still filling: the place
+    /// gets its points once the grid supports them).
     pub fn add_scan(
         &mut self,
         sensor: &Pose2,
@@ -61,24 +67,27 @@ impl MapCloudBuilder {
             let d = k.between(sensor);
             let moved = d.translation().norm() >= self.config.keyframe_travel_m;
             let turned = wrap_angle(d.phi).abs() >= self.config.keyframe_turn_rad;
-            if !(moved || turned) {
+            if !(moved || turned || !self.last_supported) {
                 return false;
             }
         }
         self.last_key = Some(*sensor);
         self.keyframes += 1;
+        let (mut valid, mut supported) = (0usize, 0usize);
         let a = self.config.cell_m;
         for (k, &r) in ranges.iter().enumerate() {
             let r = f64::from(r);
             if !(r.is_finite() && r > 0.0 && r <= self.config.max_range_m) {
                 continue;
             }
+            valid += 1;
             let is_static = static_beams
                 .get(k / 64)
                 .is_some_and(|w| (w >> (k % 64)) & 1 == 1);
             if !is_static {
                 continue;
             }
+            supported += 1;
             let (s, c) = (angle_min + k as f64 * angle_increment).sin_cos();
             let p = sensor.transform_point(&Vector2::new(r * c, r * s));
             let key = ((p.x / a).floor() as i64, (p.y / a).floor() as i64);
@@ -87,6 +96,7 @@ impl MapCloudBuilder {
             e.1 += p.y;
             e.2 += 1;
         }
+        self.last_supported = 2 * supported >= valid;
         true
     }
 

@@ -166,7 +166,8 @@ pub struct MapCloudConfig {
     /// Sensor turn between the scans used (rad). Default 5°: the same in rotation.
     pub keyframe_turn_rad: f64,
     /// Fewest end points in a cell for it to enter the cloud. Default 2: a single static
-    /// return (a mixed pixel that the grid took) is not a wall.
+    /// return (a mixed pixel that the grid took) is not a wall (1 gave the Intel lab a denser
+    /// but noisier cloud and more failed tracking matches).
     pub min_hits: u32,
 }
 
