@@ -358,21 +358,8 @@ fn replay_log(
     let mut progress = Progress::new(a.quiet, total);
     let t0 = std::time::Instant::now();
     for rec in log_scans.by_ref() {
-        let scan = match rec {
-            Ok(r) => r,
-            Err(e) if e.ends_input() => {
-                // A truncated or unreadable file: nothing follows; the results of what was
-                // read are still written, then the error is reported.
-                fatal = Some(log_error(e));
-                continue;
-            }
-            Err(e) => {
-                bad_records += 1;
-                if bad_records <= 5 {
-                    eprintln!("warning: {e}");
-                }
-                continue;
-            }
+        let Some(scan) = usable(rec, &mut bad_records, &mut fatal) else {
+            continue;
         };
         let r = match runner.as_mut() {
             Some(r) => r,
@@ -509,19 +496,8 @@ fn localize_log(
     let mut fatal = None;
     let mut bad_records = 0usize;
     for rec in log_scans.by_ref() {
-        let scan = match rec {
-            Ok(r) => r,
-            Err(e) if e.ends_input() => {
-                fatal = Some(log_error(e));
-                continue;
-            }
-            Err(e) => {
-                bad_records += 1;
-                if bad_records <= 5 {
-                    eprintln!("warning: {e}");
-                }
-                continue;
-            }
+        let Some(scan) = usable(rec, &mut bad_records, &mut fatal) else {
+            continue;
         };
         let s = &scan.scan;
         l.ranges(
@@ -551,6 +527,31 @@ fn localize_log(
     match fatal {
         Some(e) => Err(anyhow!("{e:#} (results written for what was read before)")),
         None => strict_check(a, log_scans.scans().report()),
+    }
+}
+
+/// The scan of one record of a prepared log, or None: an error that ends the input (a truncated
+/// or unreadable file) is kept in `fatal`, so that the results of what was read are still
+/// written before it is reported; any other bad record is counted in `bad_records`, warned
+/// about (the first five) and skipped.
+fn usable(
+    rec: Result<fsg_io::prepare::PreparedScan, fsg_io::LogError>,
+    bad_records: &mut usize,
+    fatal: &mut Option<anyhow::Error>,
+) -> Option<fsg_io::prepare::PreparedScan> {
+    match rec {
+        Ok(r) => Some(r),
+        Err(e) if e.ends_input() => {
+            *fatal = Some(log_error(e));
+            None
+        }
+        Err(e) => {
+            *bad_records += 1;
+            if *bad_records <= 5 {
+                eprintln!("warning: {e}");
+            }
+            None
+        }
     }
 }
 

@@ -32,6 +32,17 @@ impl<'py> Ranges<'py> {
     }
 }
 
+/// A 1-D uint16 array of LMS 200 value words, read in place when contiguous; anything else is a
+/// ValueError.
+pub(crate) fn words_arg<'py>(words: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArray1<'py, u16>> {
+    words.extract().map_err(|_| {
+        PyValueError::new_err(format!(
+            "words must be a 1-D numpy array of uint16, got {}",
+            describe(words)
+        ))
+    })
+}
+
 /// "ndarray of shape (…) and dtype …" or the Python type.
 pub(crate) fn describe(obj: &Bound<'_, PyAny>) -> String {
     if let Ok(a) = obj.downcast::<numpy::PyUntypedArray>() {

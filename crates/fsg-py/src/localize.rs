@@ -1,7 +1,6 @@
 //! Localization on a saved map (`fsg_core::localize`, the map folder of `fsg_io::mapfolder`).
 
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1};
-use pyo3::exceptions::PyValueError;
+use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -10,7 +9,7 @@ use fsg_core::pipeline::PipelineConfig;
 use fsg_core::{Pose2, System};
 
 use crate::config::PyPipelineConfig;
-use crate::convert::{describe, mat3_array, pose_arg, pose_array, slice_or_copy, Ranges};
+use crate::convert::{mat3_array, pose_arg, pose_array, slice_or_copy, words_arg, Ranges};
 use crate::errors::{input_err, input_err_with_causes};
 
 /// The result of one scan on the saved map.
@@ -151,12 +150,7 @@ impl PyLocalizer {
         odometry: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyLocalizeResult> {
         let odometry = pose_arg(odometry, "odometry")?;
-        let w: PyReadonlyArray1<'_, u16> = words.extract().map_err(|_| {
-            PyValueError::new_err(format!(
-                "words must be a 1-D numpy array of uint16, got {}",
-                describe(words)
-            ))
-        })?;
+        let w = words_arg(words)?;
         let w = slice_or_copy(&w);
         let inner = &mut self.inner;
         py.allow_threads(|| inner.step_words(&w, stamp, odometry))

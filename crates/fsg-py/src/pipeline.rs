@@ -14,7 +14,7 @@ use fsg_core::{Pose2, Segment};
 
 use crate::config::{parse_system, PyPipelineConfig};
 use crate::convert::{
-    describe, mat3_array, pose_arg, pose_array, segment_arrays, slice_or_copy, Ranges,
+    describe, mat3_array, pose_arg, pose_array, segment_arrays, slice_or_copy, words_arg, Ranges,
     SegmentArrays,
 };
 use crate::errors::{config_err, input_err_with_causes};
@@ -394,12 +394,7 @@ impl PyPipeline {
         odometry: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyStepResult> {
         let odometry = pose_arg(odometry, "odometry")?;
-        let w: PyReadonlyArray1<'_, u16> = words.extract().map_err(|_| {
-            PyValueError::new_err(format!(
-                "words must be a 1-D numpy array of uint16, got {}",
-                describe(words)
-            ))
-        })?;
+        let w = words_arg(words)?;
         let w = slice_or_copy(&w);
         let inner = &mut self.inner;
         let recorder = &mut self.recorder;
